@@ -1,0 +1,152 @@
+//! The friction circle, eq. (20): √(F_x² + F_y²) ≤ μ F_z, applied to a planned trajectory.
+//!
+//! For the vehicle as a whole the planned acceleration vector a gives the utilisation
+//! |a| / (μ g). Per axle, with static loads and the vehicle's brake share, the same plan gives
+//! each axle's force demand; the simulator reuses [`axle_utilization`] with real tyre forces.
+
+use super::trajectory::{Trajectory, TrajectoryState};
+use crate::GRAVITY;
+use crate::error::{Domain, Error, Result, positive};
+use crate::vehicle::Vehicle;
+
+/// Largest friction coefficient accepted (racing slicks reach about 1.7).
+pub const MAX_MU: f64 = 2.0;
+
+/// Checks a friction coefficient (argument `mu`): finite, > 0 and ≤ [`MAX_MU`].
+pub fn check_mu(mu: f64) -> Result<f64> {
+    positive(Domain::Planning, "mu", mu)?;
+    if mu > MAX_MU {
+        return Err(Error::invalid(
+            Domain::Planning,
+            "mu",
+            format!("{mu} is above {MAX_MU}, beyond any tyre on any road"),
+        ));
+    }
+    Ok(mu)
+}
+
+/// Eq. (20) for one axle: √(F_x² + F_y²) / (μ F_z); infinite if the axle carries no load.
+pub fn axle_utilization(fx: f64, fy: f64, fz: f64, mu: f64) -> f64 {
+    if fz <= 0.0 {
+        f64::INFINITY
+    } else {
+        fx.hypot(fy) / (mu * fz)
+    }
+}
+
+/// Utilisation of the front and rear axles' friction circles.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct AxleUtilization {
+    /// Front axle.
+    pub front: f64,
+    /// Rear axle.
+    pub rear: f64,
+}
+
+/// Per-axle utilisation of a planned acceleration with static loads: lateral force split by
+/// the steady-state moment balance (F_yf = m a_y b / L), braking force by the vehicle's
+/// `front_brake_share`, normal loads F_z,f = m g b / L and F_z,r = m g a / L.
+pub fn static_axle_utilization(
+    vehicle: &Vehicle,
+    longitudinal: f64,
+    lateral: f64,
+    mu: f64,
+) -> AxleUtilization {
+    let l = vehicle.wheelbase();
+    let (fz_front, fz_rear) = vehicle.static_axle_loads();
+    let fx = vehicle.m * longitudinal;
+    let fy = vehicle.m * lateral;
+    AxleUtilization {
+        front: axle_utilization(
+            vehicle.front_brake_share * fx,
+            fy * vehicle.b / l,
+            fz_front,
+            mu,
+        ),
+        rear: axle_utilization(
+            (1.0 - vehicle.front_brake_share) * fx,
+            fy * vehicle.a / l,
+            fz_rear,
+            mu,
+        ),
+    }
+}
+
+/// Peaks of a plan's acceleration demands and friction utilisation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrictionReport {
+    /// Friction coefficient the report was computed for.
+    pub mu: f64,
+    /// Peak of |a(t)| / (μ g) (eq. 20 for the whole vehicle).
+    pub peak_utilization: f64,
+    /// Peak of |a(t)|, m/s².
+    pub peak_acceleration: f64,
+    /// Time of the peak of |a(t)|, s.
+    pub peak_acceleration_time: f64,
+    /// Peak of |a_lat(t)|, m/s².
+    pub peak_lateral_acceleration: f64,
+    /// Time of the peak of |a_lat(t)|, s.
+    pub peak_lateral_time: f64,
+    /// Peak of |a_tan(t)|, m/s².
+    pub peak_longitudinal_acceleration: f64,
+    /// Peaks of each axle's utilisation with static loads (not necessarily simultaneous).
+    pub peak_axle: AxleUtilization,
+}
+
+impl FrictionReport {
+    /// Evaluates the report on `trajectory` for `vehicle` on a road of friction `mu`.
+    pub fn of(trajectory: &Trajectory, vehicle: &Vehicle, mu: f64) -> Result<Self> {
+        check_mu(mu)?;
+        let (peak_acceleration_time, peak_acceleration) =
+            trajectory.peak(TrajectoryState::acceleration_magnitude);
+        let (peak_lateral_time, peak_lateral_acceleration) =
+            trajectory.peak(|s| s.lateral_acceleration().abs());
+        let (_, peak_longitudinal_acceleration) =
+            trajectory.peak(|s| s.tangential_acceleration().abs());
+        let axle = |s: &TrajectoryState| {
+            static_axle_utilization(
+                vehicle,
+                s.tangential_acceleration(),
+                s.lateral_acceleration(),
+                mu,
+            )
+        };
+        let (_, front) = trajectory.peak(|s| axle(s).front);
+        let (_, rear) = trajectory.peak(|s| axle(s).rear);
+        Ok(FrictionReport {
+            mu,
+            peak_utilization: peak_acceleration / (mu * GRAVITY),
+            peak_acceleration,
+            peak_acceleration_time,
+            peak_lateral_acceleration,
+            peak_lateral_time,
+            peak_longitudinal_acceleration,
+            peak_axle: AxleUtilization { front, rear },
+        })
+    }
+
+    /// True if the plan asks for more than the road can give (peak |a| > μ g).
+    pub fn exceeds_friction(&self) -> bool {
+        self.peak_utilization > 1.0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn proportional_braking_loads_both_axles_equally() {
+        // With the brake share equal to the static load share, each axle's utilisation equals
+        // the vehicle's |a| / (μ g).
+        let v = Vehicle {
+            front_brake_share: Vehicle::mkz().b / Vehicle::mkz().wheelbase(),
+            ..Vehicle::mkz()
+        };
+        let u = static_axle_utilization(&v, -3.0, 4.0, 0.8);
+        let whole = 5.0 / (0.8 * GRAVITY);
+        assert!((u.front - whole).abs() < 1e-12 && (u.rear - whole).abs() < 1e-12);
+        assert_eq!(axle_utilization(1.0, 0.0, 0.0, 1.0), f64::INFINITY);
+        assert!(check_mu(0.0).is_err() && check_mu(f64::NAN).is_err() && check_mu(3.0).is_err());
+    }
+}

@@ -1,0 +1,34 @@
+//! Planning: the stopping trajectory and its velocity profile.
+//!
+//! * [`waypoints`]: validated waypoint chains and their chord distances;
+//! * [`timing`]: eq. (11) constant acceleration, eq. (14) arrival times, and piecewise-constant
+//!   braking profiles in distance;
+//! * [`polynomial`]: the quintic segment basis and its jerk Hessian;
+//! * [`trajectory`]: the piecewise-polynomial 2-D trajectory and everything evaluated on it;
+//! * [`min_jerk`]: the minimum-jerk QP of eq. (13), solved directly or with clarabel;
+//! * [`cubic`]: the natural cubic spline the paper compares against;
+//! * [`friction`]: the friction circle of eq. (20) applied to a plan;
+//! * [`stop`]: `plan_stop`, the constant and friction-aware stop plans of section 4.2.
+
+pub mod cubic;
+pub mod friction;
+pub mod min_jerk;
+pub mod polynomial;
+pub mod stop;
+pub mod timing;
+pub mod trajectory;
+pub mod waypoints;
+
+pub use cubic::cubic_spline;
+pub use friction::{AxleUtilization, FrictionReport};
+pub use min_jerk::{BoundaryConditions, Solver, min_jerk, min_jerk_with};
+pub use stop::{
+    FallbackReason, FrictionAwareDetails, FrictionAwareOutcome, Profile, StopOptions, StopPlan,
+    plan_stop,
+};
+pub use timing::{BrakingPhase, SpeedProfile, arrival_times, constant_acceleration};
+pub use trajectory::{Segment, Trajectory, TrajectoryState};
+pub use waypoints::{Point, Waypoints};
+
+/// Largest speed any planner accepts, m/s (360 km/h): anything above is a units error.
+pub const MAX_SPEED: f64 = 100.0;

@@ -1,0 +1,487 @@
+//! `plan_stop`: the stopping trajectory with a constant (eq. 11) or friction-aware (section 4.2)
+//! braking profile.
+//!
+//! The friction-aware profile splits the braking at the point where the constant plan's lateral
+//! acceleration peaks. With d₁ the distance to that point, d₂ the distance from it to the end and
+//! κ the path curvature there, the transition speed v_c makes the acceleration magnitude equal in
+//! both phases, |a₁| = √(a₂² + a_y²) with a₁ = (v_c² − v₀²)/(2d₁), a₂ = −v_c²/(2d₂) and
+//! a_y = v_c² κ, which gives the closed form
+//!
+//! ```text
+//!     v_c² = v₀² / (1 + 2 d₁ √(1/(4 d₂²) + κ²)).
+//! ```
+//!
+//! The paper's balance holds for the idealised constant-speed geometry; the re-solved minimum-jerk
+//! trajectory smooths the profile, so the result is checked: the plan returned never has a higher
+//! peak acceleration than the constant plan. When the paper's split does not lower it, a bounded
+//! search over the transition speed looks for a split that does ("refined"); when none does, the
+//! constant plan is returned and the reason is reported.
+
+use std::fmt;
+use std::str::FromStr;
+
+use super::friction::{FrictionReport, check_mu};
+use super::min_jerk::{BoundaryConditions, MAX_ACCELERATION, Solver, min_jerk_with};
+use super::timing::{BrakingPhase, SpeedProfile};
+use super::trajectory::Trajectory;
+use super::waypoints::{Point, Waypoints};
+use crate::error::{Domain, Error, Result, finite};
+use crate::vehicle::Vehicle;
+
+/// Braking profile of a stop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum Profile {
+    /// Eq. (11): one constant deceleration to rest at the last waypoint.
+    #[default]
+    Constant,
+    /// Section 4.2: two phases split at the peak lateral demand.
+    FrictionAware,
+}
+
+impl Profile {
+    /// The name used by the Python API and the CLI.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Profile::Constant => "constant",
+            Profile::FrictionAware => "friction_aware",
+        }
+    }
+}
+
+impl fmt::Display for Profile {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for Profile {
+    type Err = Error;
+
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "constant" => Ok(Profile::Constant),
+            "friction_aware" | "friction-aware" => Ok(Profile::FrictionAware),
+            other => Err(Error::invalid(
+                Domain::Planning,
+                "profile",
+                format!("unknown profile {other:?}; expected \"constant\" or \"friction_aware\""),
+            )),
+        }
+    }
+}
+
+/// Options of [`plan_stop`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StopOptions {
+    /// Heading at the trigger, rad; `None` uses the direction of the first path segment.
+    pub heading: Option<f64>,
+    /// Longitudinal acceleration at the trigger, m/s², along the heading (the start
+    /// acceleration of the QP).
+    pub start_acceleration: f64,
+    /// Braking profile.
+    pub profile: Profile,
+    /// Road friction coefficient μ.
+    pub mu: f64,
+    /// Vehicle (for the per-axle friction view).
+    pub vehicle: Vehicle,
+    /// Solver of eq. (13).
+    pub solver: Solver,
+}
+
+impl Default for StopOptions {
+    fn default() -> Self {
+        StopOptions {
+            heading: None,
+            start_acceleration: 0.0,
+            profile: Profile::Constant,
+            mu: 1.0,
+            vehicle: Vehicle::mkz(),
+            solver: Solver::default(),
+        }
+    }
+}
+
+/// What the friction-aware planner did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FrictionAwareOutcome {
+    /// The paper's balanced two-phase split, which lowered the peak acceleration.
+    Split,
+    /// The paper's split did not lower the peak; a searched transition speed did.
+    Refined,
+    /// No split lowered the peak: the constant plan is returned.
+    ConstantFallback(FallbackReason),
+}
+
+impl FrictionAwareOutcome {
+    /// Short name: "split", "refined" or "constant_fallback".
+    pub fn name(&self) -> &'static str {
+        match self {
+            FrictionAwareOutcome::Split => "split",
+            FrictionAwareOutcome::Refined => "refined",
+            FrictionAwareOutcome::ConstantFallback(_) => "constant_fallback",
+        }
+    }
+}
+
+/// Why the friction-aware planner fell back to the constant plan.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FallbackReason {
+    /// The path is straight: there is no lateral demand to balance.
+    StraightPath,
+    /// Neither the paper's split nor any searched transition speed lowered the peak (typical when
+    /// the lateral demand peaks at the start or the very end of the path).
+    NoImprovement,
+}
+
+impl FallbackReason {
+    /// Human-readable explanation.
+    pub fn describe(&self) -> &'static str {
+        match self {
+            FallbackReason::StraightPath => "the path has no lateral demand to balance",
+            FallbackReason::NoImprovement => {
+                "no two-phase split lowered the peak acceleration of the constant plan"
+            }
+        }
+    }
+}
+
+/// Details of the friction-aware profile.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrictionAwareDetails {
+    /// Time of the constant plan's peak lateral acceleration, s.
+    pub critical_time: f64,
+    /// Where that peak is on the constant plan, m.
+    pub critical_point: Point,
+    /// Distance along the waypoint chain to the split, m (d₁).
+    pub critical_distance: f64,
+    /// Path curvature at the critical point, 1/m (unsigned).
+    pub critical_curvature: f64,
+    /// Transition speed at the split, m/s (of the returned plan when split or refined, of the
+    /// paper's balance otherwise).
+    pub transition_speed: f64,
+    /// First-phase acceleration, m/s² (negative).
+    pub first_acceleration: f64,
+    /// Second-phase acceleration, m/s² (negative).
+    pub second_acceleration: f64,
+    /// Peak |a| of the constant plan, m/s².
+    pub constant_peak_acceleration: f64,
+    /// Peak |a| of the paper's balanced split, m/s² (None when it could not be formed).
+    pub balanced_peak_acceleration: Option<f64>,
+    /// What was returned.
+    pub outcome: FrictionAwareOutcome,
+}
+
+/// A planned stop.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StopPlan {
+    /// The stopping trajectory (t = 0 at the trigger).
+    pub trajectory: Trajectory,
+    /// Profile requested.
+    pub profile: Profile,
+    /// Speed at the trigger, m/s.
+    pub speed: f64,
+    /// Heading at the trigger, rad.
+    pub heading: f64,
+    /// The braking profile the knot times come from.
+    pub speed_profile: SpeedProfile,
+    /// Eq. (11) acceleration of the constant plan, m/s².
+    pub constant_acceleration: f64,
+    /// Peaks and friction utilisation of the returned trajectory.
+    pub friction: FrictionReport,
+    /// Details of the friction-aware profile (None for the constant profile).
+    pub friction_aware: Option<FrictionAwareDetails>,
+}
+
+impl StopPlan {
+    /// True if the plan asks for more than μ g somewhere (it is still returned: an e-stop must
+    /// do something, and the caller decides whether to brake harder instead).
+    pub fn exceeds_friction(&self) -> bool {
+        self.friction.exceeds_friction()
+    }
+}
+
+/// Fraction of the path length kept on each side of a split: a phase shorter than this cannot
+/// change the demand at the critical point and only adds a jerk spike.
+const MIN_PHASE_FRACTION: f64 = 0.02;
+/// Golden-section iterations of the transition-speed search.
+const REFINE_ITERATIONS: usize = 24;
+
+/// Plans a stop along `waypoints` from `speed` (section 3.2 and 4.2).
+///
+/// A path too short for the speed is planned and flagged, not rejected: the plan's
+/// [`StopPlan::exceeds_friction`] says the road cannot give the deceleration it needs.
+pub fn plan_stop(waypoints: &Waypoints, speed: f64, options: &StopOptions) -> Result<StopPlan> {
+    options.vehicle.validate()?;
+    let mu = check_mu(options.mu)?;
+    let heading = match options.heading {
+        Some(h) => finite(Domain::Planning, "heading", h)?,
+        None => waypoints.initial_heading(),
+    };
+    let start_acceleration = finite(Domain::Planning, "acceleration", options.start_acceleration)?;
+    if start_acceleration.abs() > MAX_ACCELERATION {
+        return Err(Error::invalid(
+            Domain::Planning,
+            "acceleration",
+            format!("|{start_acceleration}| m/s² is above {MAX_ACCELERATION}"),
+        ));
+    }
+    let boundary = BoundaryConditions::stop(speed, heading, start_acceleration);
+    let length = waypoints.length();
+    let constant = SpeedProfile::constant_stop(speed, length)?;
+    let constant_acceleration = constant.phases().first().map_or(0.0, |p| p.acceleration);
+    let solve = |profile: &SpeedProfile| -> Result<Trajectory> {
+        min_jerk_with(
+            waypoints,
+            &profile.arrival_times(waypoints)?,
+            &boundary,
+            options.solver,
+        )
+    };
+    let trajectory = solve(&constant)?;
+    let friction = FrictionReport::of(&trajectory, &options.vehicle, mu)?;
+    let plan = StopPlan {
+        trajectory,
+        profile: options.profile,
+        speed,
+        heading,
+        speed_profile: constant,
+        constant_acceleration,
+        friction,
+        friction_aware: None,
+    };
+    match options.profile {
+        Profile::Constant => Ok(plan),
+        Profile::FrictionAware => friction_aware(plan, waypoints, &options.vehicle, &solve),
+    }
+}
+
+/// A candidate two-phase plan.
+struct Candidate {
+    trajectory: Trajectory,
+    profile: SpeedProfile,
+    peak: f64,
+    transition_speed: f64,
+}
+
+fn friction_aware(
+    constant: StopPlan,
+    waypoints: &Waypoints,
+    vehicle: &Vehicle,
+    solve: &dyn Fn(&SpeedProfile) -> Result<Trajectory>,
+) -> Result<StopPlan> {
+    let v0 = constant.speed;
+    let length = waypoints.length();
+    let constant_peak = constant.friction.peak_acceleration;
+    let critical_time = constant.friction.peak_lateral_time;
+    let at_peak = constant.trajectory.state(critical_time);
+    let curvature = at_peak.curvature().abs();
+    let critical_distance = constant.speed_profile.distance_at_time(critical_time)?;
+    let mut details = FrictionAwareDetails {
+        critical_time,
+        critical_point: at_peak.position,
+        critical_distance,
+        critical_curvature: curvature,
+        transition_speed: constant.speed_profile.speed_at(critical_distance)?,
+        first_acceleration: constant.constant_acceleration,
+        second_acceleration: constant.constant_acceleration,
+        constant_peak_acceleration: constant_peak,
+        balanced_peak_acceleration: None,
+        outcome: FrictionAwareOutcome::ConstantFallback(FallbackReason::StraightPath),
+    };
+    let fallback = |details: FrictionAwareDetails| StopPlan {
+        friction_aware: Some(details),
+        ..constant.clone()
+    };
+    // A lateral acceleration below a thousandth of g is a straight path for this purpose.
+    if constant.friction.peak_lateral_acceleration < 1e-3 * crate::GRAVITY {
+        return Ok(fallback(details));
+    }
+    let d1 = critical_distance.clamp(
+        MIN_PHASE_FRACTION * length,
+        (1.0 - MIN_PHASE_FRACTION) * length,
+    );
+    let d2 = length - d1;
+    details.critical_distance = d1;
+    let two_phase = |v_c: f64| -> Result<Candidate> {
+        let u = v_c * v_c;
+        let profile = SpeedProfile::new(
+            v0,
+            vec![
+                BrakingPhase {
+                    end_distance: d1,
+                    acceleration: (u - v0 * v0) / (2.0 * d1),
+                },
+                BrakingPhase {
+                    end_distance: length,
+                    acceleration: -u / (2.0 * d2),
+                },
+            ],
+        )?;
+        let trajectory = solve(&profile)?;
+        let (_, peak) = trajectory.peak(|s| s.acceleration_magnitude());
+        Ok(Candidate {
+            trajectory,
+            profile,
+            peak,
+            transition_speed: v_c,
+        })
+    };
+    // The paper's balance |a₁| = √(a₂² + a_y²) with a_y = v_c² κ, in closed form.
+    let c = (1.0 / (4.0 * d2 * d2) + curvature * curvature).sqrt();
+    let balanced_speed = (v0 * v0 / (1.0 + 2.0 * d1 * c)).sqrt();
+    let balanced = two_phase(balanced_speed)?;
+    details.balanced_peak_acceleration = Some(balanced.peak);
+    let balanced_phases = phase_accelerations(&balanced.profile);
+    let chosen = if balanced.peak < constant_peak {
+        Some((balanced, FrictionAwareOutcome::Split))
+    } else {
+        // Search the transition speed over (0, v₀): below the balance point the first phase
+        // brakes harder, above the constant plan's speed it brakes more gently than eq. (11).
+        let refined = refine(&two_phase, 0.25 * balanced_speed, v0 * (1.0 - 1e-6))?;
+        refined
+            .filter(|r| r.peak < constant_peak)
+            .map(|r| (r, FrictionAwareOutcome::Refined))
+    };
+    match chosen {
+        Some((candidate, outcome)) => {
+            details.transition_speed = candidate.transition_speed;
+            (details.first_acceleration, details.second_acceleration) =
+                phase_accelerations(&candidate.profile);
+            details.outcome = outcome;
+            let friction =
+                FrictionReport::of(&candidate.trajectory, vehicle, constant.friction.mu)?;
+            Ok(StopPlan {
+                trajectory: candidate.trajectory,
+                speed_profile: candidate.profile,
+                friction,
+                friction_aware: Some(details),
+                ..constant
+            })
+        }
+        None => {
+            details.transition_speed = balanced_speed;
+            details.outcome = FrictionAwareOutcome::ConstantFallback(FallbackReason::NoImprovement);
+            (details.first_acceleration, details.second_acceleration) = balanced_phases;
+            Ok(fallback(details))
+        }
+    }
+}
+
+/// Accelerations of the first and last phase of a profile.
+fn phase_accelerations(profile: &SpeedProfile) -> (f64, f64) {
+    let phases = profile.phases();
+    (
+        phases.first().map_or(0.0, |p| p.acceleration),
+        phases.last().map_or(0.0, |p| p.acceleration),
+    )
+}
+
+/// Golden-section search of the transition speed minimising the peak acceleration over
+/// [lo, hi]. Candidates that fail to plan are skipped (treated as infinitely bad).
+fn refine(
+    two_phase: &dyn Fn(f64) -> Result<Candidate>,
+    lo: f64,
+    hi: f64,
+) -> Result<Option<Candidate>> {
+    const INV_PHI: f64 = 0.618_033_988_749_894_8;
+    let eval = |v: f64| two_phase(v).ok();
+    let peak = |c: &Option<Candidate>| c.as_ref().map_or(f64::INFINITY, |c| c.peak);
+    let (mut lo, mut hi) = (lo, hi);
+    let mut x1 = hi - INV_PHI * (hi - lo);
+    let mut x2 = lo + INV_PHI * (hi - lo);
+    let mut c1 = eval(x1);
+    let mut c2 = eval(x2);
+    for _ in 0..REFINE_ITERATIONS {
+        if peak(&c1) < peak(&c2) {
+            hi = x2;
+            x2 = x1;
+            c2 = c1;
+            x1 = hi - INV_PHI * (hi - lo);
+            c1 = eval(x1);
+        } else {
+            lo = x1;
+            x1 = x2;
+            c1 = c2;
+            x2 = lo + INV_PHI * (hi - lo);
+            c2 = eval(x2);
+        }
+    }
+    Ok(if peak(&c1) <= peak(&c2) { c1 } else { c2 })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::planning::cubic_spline;
+
+    /// The paper's 4 m single lane change (waypoints every 5 m from 0 to 70 m).
+    pub(crate) fn lane_change() -> Waypoints {
+        let pts: Vec<[f64; 2]> = (0..15)
+            .map(|i| {
+                let x = 5.0 * i as f64;
+                let s = ((x - 15.0) / 25.0).clamp(0.0, 1.0);
+                let tau = std::f64::consts::TAU;
+                [x, 4.0 * (s - (tau * s).sin() / tau)]
+            })
+            .collect();
+        Waypoints::from_xy(&pts).unwrap()
+    }
+
+    fn plan(speed: f64, profile: Profile) -> StopPlan {
+        let options = StopOptions {
+            profile,
+            ..StopOptions::default()
+        };
+        plan_stop(&lane_change(), speed, &options).unwrap()
+    }
+
+    #[test]
+    fn canonical_lane_change_behaves_as_the_paper_says() {
+        for speed in [13.4, 15.0, 20.0] {
+            let c = plan(speed, Profile::Constant);
+            let f = plan(speed, Profile::FrictionAware);
+            let d = f.friction_aware.unwrap();
+            println!(
+                "{speed:5.1} m/s  constant: lat {:.3} |a| {:.3} u {:.3}  friction-aware ({}): lat {:.3} |a| {:.3} u {:.3}  v_c {:.2} a1 {:.2} a2 {:.2}",
+                c.friction.peak_lateral_acceleration,
+                c.friction.peak_acceleration,
+                c.friction.peak_utilization,
+                d.outcome.name(),
+                f.friction.peak_lateral_acceleration,
+                f.friction.peak_acceleration,
+                f.friction.peak_utilization,
+                d.transition_speed,
+                d.first_acceleration,
+                d.second_acceleration,
+            );
+            assert!(f.friction.peak_acceleration <= c.friction.peak_acceleration);
+            let cubic = cubic_spline(&lane_change(), c.trajectory.knot_times()).unwrap();
+            let (_, cubic_lat) = cubic.peak(|s| s.lateral_acceleration().abs());
+            println!("        cubic spline peak lateral {cubic_lat:.3}");
+            assert!(c.friction.peak_lateral_acceleration < cubic_lat);
+        }
+        assert!(!plan(15.0, Profile::Constant).exceeds_friction());
+        assert!(!plan(15.0, Profile::FrictionAware).exceeds_friction());
+        assert!(plan(20.0, Profile::Constant).exceeds_friction());
+        assert!(!plan(20.0, Profile::FrictionAware).exceeds_friction());
+    }
+
+    #[test]
+    fn balanced_split_satisfies_the_balance_condition() {
+        let f = plan(20.0, Profile::FrictionAware);
+        let d = f.friction_aware.unwrap();
+        let v0 = 20.0;
+        let u = d.transition_speed.powi(2);
+        let (d1, d2) = (
+            d.critical_distance,
+            lane_change().length() - d.critical_distance,
+        );
+        if d.outcome == FrictionAwareOutcome::Split {
+            assert!((d.first_acceleration - (u - v0 * v0) / (2.0 * d1)).abs() < 1e-12);
+            assert!((d.second_acceleration + u / (2.0 * d2)).abs() < 1e-12);
+            let lateral = u * d.critical_curvature;
+            let balance = d.second_acceleration.hypot(lateral);
+            assert!((d.first_acceleration.abs() - balance).abs() < 1e-9 * balance);
+        }
+    }
+}

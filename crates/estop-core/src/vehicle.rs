@@ -1,0 +1,163 @@
+//! Vehicle parameters: the paper's Table 3 design values for the Lincoln MKZ and the documented
+//! defaults for what the paper does not give.
+
+use crate::error::{Domain, Result, positive};
+
+/// Physical parameters of the vehicle (single-track model, eq. 1-4, plus what the controller and
+/// the simulator need).
+///
+/// The six bicycle-model values default to the paper's Table 3 design values. The rest are not in
+/// the paper; each default is documented with its source.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Vehicle {
+    /// Distance from the centre of gravity to the front axle, m (Table 3: 1.257).
+    pub a: f64,
+    /// Distance from the centre of gravity to the rear axle, m (Table 3: 1.593).
+    pub b: f64,
+    /// Mass, kg (Table 3: 1857).
+    pub m: f64,
+    /// Yaw moment of inertia, kg·m² (Table 3: 4292).
+    pub iz: f64,
+    /// Front axle cornering stiffness, N/rad (Table 3: 120 000).
+    pub c_af: f64,
+    /// Rear axle cornering stiffness, N/rad (Table 3: 184 600).
+    pub c_ar: f64,
+    /// Effective tyre rolling radius, m. Default 0.334 m: the MKZ's 235/45 R18 tyre
+    /// (0.2286 m rim radius + 0.1058 m sidewall).
+    pub wheel_radius: f64,
+    /// Steering-wheel angle per road-wheel angle. Default 14.8 (Dataspeed DBW, MKZ).
+    pub steering_ratio: f64,
+    /// Height of the centre of gravity, m. Default 0.55 m, a typical mid-size sedan value
+    /// (used only for longitudinal load transfer in the simulator).
+    pub cg_height: f64,
+    /// Largest road-wheel angle, rad. Default 470° steering-wheel angle (the DBW's SCMD range)
+    /// divided by the steering ratio: 0.554 rad.
+    pub max_steering_angle: f64,
+    /// Largest road-wheel angle rate, rad/s. Default 500°/s at the steering wheel divided by the
+    /// steering ratio: 0.590 rad/s.
+    pub max_steering_rate: f64,
+    /// Share of the braking force carried by the front axle. Default 0.6, a typical front-biased
+    /// proportioning (the static front load share of the MKZ is b/L = 0.559).
+    pub front_brake_share: f64,
+}
+
+impl Default for Vehicle {
+    fn default() -> Self {
+        Self::mkz()
+    }
+}
+
+impl Vehicle {
+    /// The paper's Table 3 design values for the 2017 Lincoln MKZ, with the documented defaults
+    /// for everything else.
+    pub const fn mkz() -> Self {
+        let steering_ratio = 14.8;
+        Vehicle {
+            a: 1.257,
+            b: 1.593,
+            m: 1857.0,
+            iz: 4292.0,
+            c_af: 120_000.0,
+            c_ar: 184_600.0,
+            wheel_radius: 0.334,
+            steering_ratio,
+            cg_height: 0.55,
+            max_steering_angle: 470.0_f64.to_radians() / steering_ratio,
+            max_steering_rate: 500.0_f64.to_radians() / steering_ratio,
+            front_brake_share: 0.6,
+        }
+    }
+
+    /// Checks every parameter: all must be finite and positive, and the brake share must lie in
+    /// [0, 1]. The error names the first offending field.
+    pub fn validate(&self) -> Result<()> {
+        let d = Domain::Vehicle;
+        positive(d, "a", self.a)?;
+        positive(d, "b", self.b)?;
+        positive(d, "m", self.m)?;
+        positive(d, "iz", self.iz)?;
+        positive(d, "c_af", self.c_af)?;
+        positive(d, "c_ar", self.c_ar)?;
+        positive(d, "wheel_radius", self.wheel_radius)?;
+        positive(d, "steering_ratio", self.steering_ratio)?;
+        positive(d, "cg_height", self.cg_height)?;
+        positive(d, "max_steering_angle", self.max_steering_angle)?;
+        positive(d, "max_steering_rate", self.max_steering_rate)?;
+        if !(0.0..=1.0).contains(&self.front_brake_share) {
+            return Err(crate::Error::invalid(
+                d,
+                "front_brake_share",
+                format!("must lie in [0, 1], got {}", self.front_brake_share),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Returns `self` if every parameter is valid (see [`Vehicle::validate`]).
+    pub fn validated(self) -> Result<Self> {
+        self.validate().map(|()| self)
+    }
+
+    /// Wheelbase L = a + b, m.
+    pub fn wheelbase(&self) -> f64 {
+        self.a + self.b
+    }
+
+    /// Static normal loads (front, rear) in N: F_z,f = m g b / L and F_z,r = m g a / L.
+    pub fn static_axle_loads(&self) -> (f64, f64) {
+        let weight = self.m * crate::GRAVITY;
+        let l = self.wheelbase();
+        (weight * self.b / l, weight * self.a / l)
+    }
+
+    /// Understeer gradient K_us = (m / L)·(b / C_αf − a / C_αr), rad·s²/m: the steady-state
+    /// steering angle is δ = L κ + K_us a_y.
+    pub fn understeer_gradient(&self) -> f64 {
+        self.m / self.wheelbase() * (self.b / self.c_af - self.a / self.c_ar)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mkz_matches_table_3() {
+        let v = Vehicle::mkz();
+        assert_eq!((v.a, v.b, v.m, v.iz), (1.257, 1.593, 1857.0, 4292.0));
+        assert_eq!((v.c_af, v.c_ar), (120_000.0, 184_600.0));
+        assert!(v.validate().is_ok());
+        assert!((v.wheelbase() - 2.85).abs() < 1e-12);
+        let (f, r) = v.static_axle_loads();
+        assert!((f + r - v.m * crate::GRAVITY).abs() < 1e-9);
+        assert!(v.understeer_gradient() > 0.0, "the MKZ understeers");
+    }
+
+    #[test]
+    fn rejects_bad_values_naming_the_field() {
+        for (field, value) in [
+            ("m", -1.0),
+            ("iz", f64::NAN),
+            ("c_ar", 0.0),
+            ("a", f64::INFINITY),
+        ] {
+            let mut v = Vehicle::mkz();
+            match field {
+                "m" => v.m = value,
+                "iz" => v.iz = value,
+                "c_ar" => v.c_ar = value,
+                _ => v.a = value,
+            }
+            let err = v.validate().unwrap_err();
+            assert_eq!(err.argument(), Some(field));
+        }
+        let v = Vehicle {
+            front_brake_share: 1.5,
+            ..Vehicle::mkz()
+        };
+        assert_eq!(
+            v.validate().unwrap_err().argument(),
+            Some("front_brake_share")
+        );
+    }
+}

@@ -1,0 +1,108 @@
+//! Conversions between Python values and core types, with errors that name the argument.
+//!
+//! Array-likes go through `numpy.asarray(x, dtype=float64)`, so lists, tuples and arrays of any
+//! real dtype are accepted; what cannot be read as numbers is a `TypeError` naming the argument,
+//! and a wrong shape is the domain's `ValueError` subclass naming the argument and the shape.
+
+use estop_core::Domain;
+use estop_core::planning::Point;
+use numpy::{PyArray1, PyArray2, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use crate::errors::{invalid, type_error};
+
+/// `numpy.asarray(obj, dtype=float64)` as an n-dimensional array.
+fn as_float_array<'py>(
+    obj: &Bound<'py, PyAny>,
+    argument: &'static str,
+) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+    let py = obj.py();
+    if obj.is_none() {
+        return Err(type_error(argument, "expected numbers, got None"));
+    }
+    let np = py.import("numpy")?;
+    let kwargs = PyDict::new(py);
+    kwargs.set_item("dtype", np.getattr("float64")?)?;
+    let array = np
+        .call_method("asarray", (obj,), Some(&kwargs))
+        .map_err(|e| type_error(argument, format!("expected real numbers ({e})")))?;
+    array
+        .cast_into::<PyArrayDyn<f64>>()
+        .map_err(|e| type_error(argument, e))
+}
+
+/// An (n, 2) array of points.
+pub fn points(
+    obj: &Bound<'_, PyAny>,
+    argument: &'static str,
+    domain: Domain,
+) -> PyResult<Vec<Point>> {
+    let array = as_float_array(obj, argument)?;
+    let shape = array.shape().to_vec();
+    if shape.len() != 2 || shape.get(1) != Some(&2) {
+        return Err(invalid(
+            domain,
+            argument,
+            format!("must have shape (n, 2), got {shape:?}"),
+        ));
+    }
+    let view = array.readonly();
+    let a = view.as_array();
+    Ok(a.rows()
+        .into_iter()
+        .map(|r| {
+            Point::new(
+                r.get(0).copied().unwrap_or(f64::NAN),
+                r.get(1).copied().unwrap_or(f64::NAN),
+            )
+        })
+        .collect())
+}
+
+/// A 1-D array (a scalar counts as one element).
+pub fn vector(
+    obj: &Bound<'_, PyAny>,
+    argument: &'static str,
+    domain: Domain,
+) -> PyResult<Vec<f64>> {
+    let array = as_float_array(obj, argument)?;
+    match array.ndim() {
+        0 | 1 => Ok(array.readonly().as_array().iter().copied().collect()),
+        _ => Err(invalid(
+            domain,
+            argument,
+            format!("must be 1-D, got shape {:?}", array.shape()),
+        )),
+    }
+}
+
+/// A 2-vector given as any length-2 sequence.
+pub fn pair(obj: &Bound<'_, PyAny>, argument: &'static str, domain: Domain) -> PyResult<Point> {
+    let array = as_float_array(obj, argument)?;
+    let values: Vec<f64> = array.readonly().as_array().iter().copied().collect();
+    match (array.ndim(), values.as_slice()) {
+        (1, [x, y]) => Ok(Point::new(*x, *y)),
+        _ => Err(invalid(
+            domain,
+            argument,
+            format!("must be a pair (x, y), got shape {:?}", array.shape()),
+        )),
+    }
+}
+
+/// An (n,) numpy array.
+pub fn to_array1<'py>(py: Python<'py>, values: &[f64]) -> Bound<'py, PyArray1<f64>> {
+    PyArray1::from_slice(py, values)
+}
+
+/// An (n, 2) numpy array of points.
+pub fn to_array2<'py>(py: Python<'py>, values: &[Point]) -> Bound<'py, PyArray2<f64>> {
+    let flat: Vec<f64> = values.iter().flat_map(|p| [p.x, p.y]).collect();
+    let array = PyArray1::from_vec(py, flat);
+    match array.reshape([values.len(), 2]) {
+        Ok(a) => a,
+        // Unreachable: the flat vector has exactly 2n elements.
+        Err(_) => PyArray2::zeros(py, [values.len(), 2], false),
+    }
+}

@@ -1,0 +1,64 @@
+"""estop: an intelligent emergency stop for autonomous ground vehicles.
+
+When the autonomy computer fails, estop brings the vehicle to a smooth, controlled stop along a
+known-safe path: a minimum-jerk trajectory (eq. 13 of the specification paper) with a constant or
+friction-aware braking profile, tracked by an LQR path controller.
+
+Quick start::
+
+    import estop
+
+    waypoints = estop.scenarios.lane_change()
+    plan = estop.plan_stop(waypoints, 15.0, profile="friction_aware")
+    print(plan.peak_friction_utilization)
+
+Units are SI throughout; angles are radians, counter-clockwise positive.
+"""
+
+from estop import scenarios
+from estop._core import (
+    ControlError,
+    EstimationError,
+    EstopError,
+    FrictionAwareDetails,
+    Plan,
+    PlanningError,
+    SimulationError,
+    SolverError,
+    Trajectory,
+    TrajectorySample,
+    Vehicle,
+    VehicleError,
+    __version__,
+    arrival_times,
+    axle_utilization,
+    constant_acceleration,
+    cubic_spline,
+    min_jerk,
+    plan_stop,
+    static_axle_utilization,
+)
+
+__all__ = [
+    "ControlError",
+    "EstimationError",
+    "EstopError",
+    "FrictionAwareDetails",
+    "Plan",
+    "PlanningError",
+    "SimulationError",
+    "SolverError",
+    "Trajectory",
+    "TrajectorySample",
+    "Vehicle",
+    "VehicleError",
+    "__version__",
+    "arrival_times",
+    "axle_utilization",
+    "constant_acceleration",
+    "cubic_spline",
+    "min_jerk",
+    "plan_stop",
+    "scenarios",
+    "static_axle_utilization",
+]

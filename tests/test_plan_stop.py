@@ -1,0 +1,139 @@
+"""plan_stop: the canonical lane change (the paper's claims) and properties of both profiles."""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+import estop
+from tests.strategies import paths, speeds
+
+G = 9.80665
+
+
+def test_lane_change_scenario_matches_the_issue() -> None:
+    w = estop.scenarios.lane_change()
+    assert w.shape == (15, 2)
+    np.testing.assert_allclose(w[:, 0], np.arange(0, 71, 5))
+    assert w[0].tolist() == [0.0, 0.0]
+    assert w[-1, 1] == pytest.approx(4.0)
+    assert np.all(w[w[:, 0] <= 15, 1] == 0)
+
+
+@pytest.mark.parametrize("profile", ["constant", "friction_aware"])
+def test_at_15_m_s_both_profiles_stay_inside_the_friction_circle(
+    lane_change: npt.NDArray[np.float64], profile: str
+) -> None:
+    plan = estop.plan_stop(lane_change, 15.0, profile=profile)
+    assert not plan.exceeds_friction
+    assert plan.peak_friction_utilization < 1.0
+
+
+def test_at_20_m_s_only_the_friction_aware_plan_stays_inside(
+    lane_change: npt.NDArray[np.float64],
+) -> None:
+    constant = estop.plan_stop(lane_change, 20.0)
+    aware = estop.plan_stop(lane_change, 20.0, profile="friction_aware")
+    assert constant.exceeds_friction
+    assert constant.peak_acceleration > G
+    assert not aware.exceeds_friction
+    assert aware.peak_acceleration < G
+    details = aware.friction_aware
+    assert details is not None
+    assert details.outcome == "split"
+    # The vehicle brakes harder before the turn and more gently after it.
+    assert details.first_acceleration < constant.constant_acceleration < details.second_acceleration
+    assert aware.phases[0][1] == details.first_acceleration
+
+
+@pytest.mark.parametrize("speed", [13.4, 15.0, 20.0])
+def test_min_jerk_peak_lateral_is_below_the_cubic_spline(
+    lane_change: npt.NDArray[np.float64], speed: float
+) -> None:
+    plan = estop.plan_stop(lane_change, speed)
+    spline = estop.cubic_spline(lane_change, plan.knot_times)
+    t = np.linspace(0, spline.duration, 20_001)
+    assert plan.peak_lateral_acceleration < np.abs(spline.lateral_acceleration(t)).max()
+
+
+def test_balance_condition_of_the_split(lane_change: npt.NDArray[np.float64]) -> None:
+    aware = estop.plan_stop(lane_change, 20.0, profile="friction_aware")
+    d = aware.friction_aware
+    assert d is not None
+    length = aware.phases[-1][0]
+    u = d.transition_speed**2
+    d1, d2 = d.critical_distance, length - d.critical_distance
+    assert d.first_acceleration == pytest.approx((u - 400.0) / (2 * d1), rel=1e-12)
+    assert d.second_acceleration == pytest.approx(-u / (2 * d2), rel=1e-12)
+    lateral = u * d.critical_curvature
+    assert abs(d.first_acceleration) == pytest.approx(np.hypot(d.second_acceleration, lateral))
+
+
+def test_reported_peaks_match_dense_sampling(lane_change: npt.NDArray[np.float64]) -> None:
+    plan = estop.plan_stop(lane_change, 20.0, profile="friction_aware")
+    t = np.linspace(0, plan.trajectory.duration, 50_001)
+    acc = np.linalg.norm(plan.trajectory.sample(t).acceleration, axis=1)
+    assert plan.peak_acceleration == pytest.approx(acc.max(), rel=1e-6)
+    assert plan.peak_acceleration >= acc.max() - 1e-12
+    assert plan.peak_friction_utilization == pytest.approx(acc.max() / (G * plan.mu), rel=1e-6)
+    front, rear = plan.axle_utilization(t)
+    assert plan.peak_front_utilization == pytest.approx(front.max(), rel=1e-6)
+    assert plan.peak_rear_utilization == pytest.approx(rear.max(), rel=1e-6)
+
+
+def test_straight_path_falls_back_and_says_why() -> None:
+    plan = estop.plan_stop(estop.scenarios.straight(), 15.0, profile="friction_aware")
+    d = plan.friction_aware
+    assert d is not None
+    assert d.outcome == "constant_fallback"
+    assert d.reason is not None
+    assert "lateral" in d.reason
+
+
+def test_curve_at_the_start_never_gets_worse() -> None:
+    # A turn that starts at the trigger point: the paper's split cannot help there.
+    theta = np.linspace(0, np.pi / 3, 12)
+    w = 40.0 * np.column_stack([np.sin(theta), 1 - np.cos(theta)])
+    constant = estop.plan_stop(w, 15.0)
+    aware = estop.plan_stop(w, 15.0, profile="friction_aware")
+    assert aware.peak_acceleration <= constant.peak_acceleration
+    assert aware.friction_aware is not None
+    assert aware.friction_aware.outcome in {"split", "refined", "constant_fallback"}
+
+
+def test_short_path_is_planned_and_flagged() -> None:
+    w = np.array([[0.0, 0.0], [5.0, 0.0], [10.0, 0.0]])
+    plan = estop.plan_stop(w, 20.0)
+    assert plan.exceeds_friction
+    assert plan.constant_acceleration == pytest.approx(-20.0)
+
+
+@given(paths(min_points=3, max_points=20), speeds)
+def test_friction_aware_never_above_constant(w: npt.NDArray[np.float64], speed: float) -> None:
+    constant = estop.plan_stop(w, speed)
+    aware = estop.plan_stop(w, speed, profile="friction_aware")
+    assert aware.peak_acceleration <= constant.peak_acceleration * (1 + 1e-12)
+    end = aware.trajectory.sample([aware.trajectory.end_time])
+    assert np.abs(end.velocity).max() < 1e-8 * speed
+    np.testing.assert_allclose(aware.trajectory.sample(aware.knot_times).position, w, atol=1e-8)
+
+
+@given(paths(), speeds, st.floats(-np.pi, np.pi), st.floats(-3.0, 1.0))
+def test_heading_and_start_acceleration_are_honoured(
+    w: npt.NDArray[np.float64], speed: float, heading: float, acceleration: float
+) -> None:
+    plan = estop.plan_stop(w, speed, heading=heading, acceleration=acceleration)
+    start = plan.trajectory.sample([0.0])
+    direction = np.array([np.cos(heading), np.sin(heading)])
+    np.testing.assert_allclose(start.velocity[0], speed * direction, atol=1e-8 * speed)
+    np.testing.assert_allclose(start.acceleration[0], acceleration * direction, atol=1e-7)
+    assert plan.heading == heading
+
+
+def test_default_heading_is_the_first_segment() -> None:
+    w = np.array([[0.0, 0.0], [3.0, 4.0], [6.0, 8.0]])
+    plan = estop.plan_stop(w, 10.0)
+    assert plan.heading == pytest.approx(np.arctan2(4, 3))
