@@ -1,0 +1,66 @@
+//! Path-tracking and longitudinal control (sections 2.2, 3.1 and 3.3).
+//!
+//! This module defines the controller's inputs and outputs, shared by the simulator, the gateway
+//! and the Python bindings: a [`Measurement`] goes in at each step, a [`Command`] comes out.
+
+use crate::planning::Point;
+
+/// What the controller is told at each step (world frame, SI units).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Measurement {
+    /// Position of the centre of gravity, m (from the INS).
+    pub position: Point,
+    /// Heading ψ, rad, counter-clockwise from +x.
+    pub heading: f64,
+    /// Yaw rate ψ̇, rad/s, positive counter-clockwise.
+    pub yaw_rate: f64,
+    /// Longitudinal speed v_x, m/s (≥ 0 during a stop).
+    pub speed: f64,
+    /// Measured road-wheel steering angle δ, rad, positive left.
+    pub steering_angle: f64,
+}
+
+/// Tracking state behind a command: the reference on the trajectory and the error states of
+/// the path-tracking model (eq. 5-6 and their rates).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Tracking {
+    /// Trajectory time of the closest point, s.
+    pub reference_time: f64,
+    /// Closest point on the trajectory, m.
+    pub reference_position: Point,
+    /// Reference heading ψ_des, rad (eq. 16 as atan2).
+    pub reference_heading: f64,
+    /// Signed path curvature κ at the closest point, 1/m (eq. 17 as 1/R).
+    pub reference_curvature: f64,
+    /// Planned speed at the closest point, m/s.
+    pub reference_speed: f64,
+    /// Lateral error e₁, m, positive when the vehicle is left of the path.
+    pub e1: f64,
+    /// ė₁, m/s.
+    pub e1_rate: f64,
+    /// Heading error e₂ = ψ − ψ_des wrapped to (−π, π], rad.
+    pub e2: f64,
+    /// ė₂, rad/s.
+    pub e2_rate: f64,
+    /// Feed-forward steering δ_ff of eq. (18-19), rad.
+    pub feedforward: f64,
+    /// Estimated lateral velocity v_y, m/s.
+    pub lateral_velocity: f64,
+}
+
+/// What the controller asks of the actuators.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Command {
+    /// Road-wheel steering angle δ, rad, positive left, after angle and rate limits.
+    pub steering_angle: f64,
+    /// Steering-wheel angle δ · steering ratio, rad (what the DBW steering module takes).
+    pub steering_wheel_angle: f64,
+    /// Total wheel torque of eq. (12), N·m; negative when braking.
+    pub wheel_torque: f64,
+    /// Brake torque, N·m, ≥ 0 (the braking part of the wheel torque).
+    pub brake_torque: f64,
+    /// Throttle, 0 to 1; zero during a stop.
+    pub throttle: f64,
+    /// The tracking state the command was computed from.
+    pub tracking: Tracking,
+}
