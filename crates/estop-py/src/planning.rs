@@ -21,15 +21,60 @@ fn waypoints(obj: &Bound<'_, PyAny>) -> PyResult<Waypoints> {
     Waypoints::new(points(obj, "waypoints", D)?).py()
 }
 
-/// Eq. (11): constant acceleration from `speed` to `final_speed` over `distance` (negative when
-/// braking), m/s².
+/// Constant acceleration that takes the vehicle from `speed` to `final_speed` over `distance`.
+///
+/// Eq. (11) of the specification:
+///
+/// .. math:: a = \frac{v_f^2 - v_0^2}{2 \Delta x}
+///
+/// Parameters
+/// ----------
+/// speed : float
+///     Initial speed :math:`v_0`, m/s, in (0, 100].
+/// distance : float
+///     Path length :math:`\Delta x`, m, > 0 (the sum of the waypoint distances).
+/// final_speed : float, default 0
+///     Final speed :math:`v_f`, m/s (0 for a stop).
+///
+/// Returns
+/// -------
+/// float
+///     Acceleration, m/s²; negative when braking.
+///
+/// Raises
+/// ------
+/// PlanningError
+///     If an argument is non-finite or out of range; the message names it.
 #[pyfunction]
 #[pyo3(signature = (speed, distance, final_speed = 0.0))]
 fn constant_acceleration(speed: f64, distance: f64, final_speed: f64) -> PyResult<f64> {
     core::constant_acceleration(speed, distance, final_speed).py()
 }
 
-/// Eq. (14): arrival time at each waypoint under constant `acceleration` from `speed`, s.
+/// Arrival time at each waypoint under constant acceleration.
+///
+/// Eq. (14): :math:`\tfrac12 a t_k^2 + v_0 t_k - d_k = 0` with :math:`d_k` the cumulative chord
+/// distance to waypoint k, solved as :math:`t_k = 2 d_k / (v_0 + \sqrt{v_0^2 + 2 a d_k})`, exact at
+/// :math:`a = 0` and at the stopping point.
+///
+/// Parameters
+/// ----------
+/// waypoints : array_like, shape (n, 2)
+///     Waypoints, m; at least 2, finite, no consecutive duplicates.
+/// speed : float
+///     Initial speed, m/s.
+/// acceleration : float
+///     Constant acceleration, m/s² (negative when braking).
+///
+/// Returns
+/// -------
+/// ndarray, shape (n,)
+///     Times, s, starting at 0.
+///
+/// Raises
+/// ------
+/// PlanningError
+///     On bad input, or if the vehicle stops before the last waypoint.
 #[pyfunction]
 fn arrival_times<'py>(
     py: Python<'py>,
@@ -42,7 +87,33 @@ fn arrival_times<'py>(
     Ok(to_array1(py, &t))
 }
 
-/// Eq. (13): minimum-jerk piecewise-quintic trajectory through `waypoints` at `knot_times`.
+/// Minimum-jerk piecewise-quintic trajectory through the waypoints (eq. 13).
+///
+/// Solves, independently for x and y with the same segment times,
+///
+/// .. math:: \min \sum_i \int_0^{T_i} \dddot p_i(\tau)^2 d\tau
+///
+/// subject to interpolation of every waypoint, C² continuity at the interior waypoints and the
+/// prescribed velocity and acceleration at both ends.
+///
+/// Parameters
+/// ----------
+/// waypoints : array_like, shape (n, 2)
+///     Waypoints, m.
+/// knot_times : array_like, shape (n,)
+///     Time at each waypoint, s, strictly increasing.
+/// start_velocity : array_like, shape (2,)
+///     Velocity at the first waypoint, m/s.
+/// start_acceleration, end_velocity, end_acceleration : array_like, shape (2,), optional
+///     Boundary states; None means zero (a stop).
+/// solver : {"banded", "clarabel"}
+///     "banded" eliminates the constraints exactly and solves the block-tridiagonal system in
+///     O(n); "clarabel" solves the QP as posed with clarabel (any status but Solved raises
+///     SolverError).
+///
+/// Returns
+/// -------
+/// Trajectory
 #[pyfunction]
 #[pyo3(signature = (
     waypoints, knot_times, start_velocity, start_acceleration = None, end_velocity = None,
@@ -79,7 +150,20 @@ fn min_jerk(
     Ok(PyTrajectory { inner })
 }
 
-/// Natural cubic spline through `waypoints` at `knot_times` (the paper's baseline).
+/// Natural cubic spline through the waypoints at the given knot times, each axis separately.
+///
+/// The paper's baseline in Figure 5 (zero second derivative at both ends).
+///
+/// Parameters
+/// ----------
+/// waypoints : array_like, shape (n, 2)
+///     Waypoints, m.
+/// knot_times : array_like, shape (n,)
+///     Time at each waypoint, s, strictly increasing.
+///
+/// Returns
+/// -------
+/// Trajectory
 #[pyfunction]
 fn cubic_spline(
     waypoints: &Bound<'_, PyAny>,
@@ -92,7 +176,47 @@ fn cubic_spline(
     })
 }
 
-/// Plans a stop along `waypoints` from `speed`.
+/// Plans a stop along the waypoints from the given speed.
+///
+/// The knot times come from the braking profile: "constant" is eq. (11) with eq. (14);
+/// "friction_aware" splits the braking at the constant plan's peak lateral demand so that the
+/// acceleration magnitude is balanced across both phases (section 4.2). The friction-aware plan
+/// never has a higher peak acceleration than the constant one: where the split does not help,
+/// a searched transition speed is used ("refined") or the constant plan is kept
+/// ("constant_fallback"); `plan.friction_aware.outcome` says which.
+///
+/// A path too short for the speed is planned and flagged (`plan.exceeds_friction`), not
+/// rejected: an e-stop must always have a plan.
+///
+/// Parameters
+/// ----------
+/// waypoints : array_like, shape (n, 2)
+///     The safe path, m; the vehicle starts at the first waypoint and stops at the last.
+///     Consecutive duplicates (closer than 1 mm) are rejected.
+/// speed : float
+///     Speed at the trigger, m/s, in (0, 100].
+/// heading : float, optional
+///     Heading at the trigger, rad; default: direction of the first segment.
+/// acceleration : float, default 0
+///     Longitudinal acceleration at the trigger, m/s².
+/// profile : {"constant", "friction_aware"}
+/// mu : float, default 1.0
+///     Road friction coefficient, in (0, 2].
+/// vehicle : Vehicle, optional
+///     Default: ``Vehicle.mkz()``.
+/// solver : {"banded", "clarabel"}
+///     Solver of eq. (13).
+///
+/// Returns
+/// -------
+/// Plan
+///
+/// Raises
+/// ------
+/// PlanningError
+///     On bad input; the message names the argument.
+/// SolverError
+///     If the QP solver does not reach a verified solution.
 #[pyfunction]
 #[pyo3(signature = (
     waypoints, speed, *, heading = None, acceleration = 0.0, profile = "constant", mu = 1.0,
