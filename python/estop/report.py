@@ -1,0 +1,88 @@
+"""One self-contained HTML page: figures embedded as PNG data URIs and tables of results."""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+
+from matplotlib.figure import Figure
+
+from estop._core import __version__
+
+
+@dataclass
+class Row:
+    """One line of a results table: a quantity, our value, the paper's value, and a verdict."""
+
+    quantity: str
+    ours: str
+    paper: str = "—"
+    verdict: str = ""
+
+
+@dataclass
+class Section:
+    """A titled part of the report: a paragraph, optional table rows and figures."""
+
+    title: str
+    text: str = ""
+    rows: list[Row] = field(default_factory=list)
+    figures: list[tuple[str, Figure]] = field(default_factory=list)
+
+
+def figure_data_uri(fig: Figure, dpi: int = 100) -> str:
+    """The figure as a ``data:image/png;base64,…`` URI."""
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=dpi)
+    return "data:image/png;base64," + base64.b64encode(buffer.getvalue()).decode("ascii")
+
+
+_STYLE = """
+body { font-family: system-ui, sans-serif; max-width: 1100px; margin: 2em auto; color: #222; }
+h1 { border-bottom: 2px solid #444; } h2 { margin-top: 2em; border-bottom: 1px solid #ccc; }
+table { border-collapse: collapse; margin: 1em 0; }
+th, td { border: 1px solid #bbb; padding: 4px 10px; text-align: left; }
+th { background: #eee; } td.pass { color: #075; font-weight: bold; }
+td.fail { color: #b00; font-weight: bold; }
+figure { margin: 1em 0; } figcaption { font-size: 90%; color: #555; }
+img { max-width: 100%; } .meta { color: #666; font-size: 90%; }
+"""
+
+
+def render(title: str, sections: Sequence[Section], *, command: str = "") -> str:
+    """Render the sections as one HTML page with no external resources."""
+    parts = [
+        "<!DOCTYPE html>",
+        '<html lang="en"><head><meta charset="utf-8">',
+        f"<title>{html.escape(title)}</title><style>{_STYLE}</style></head><body>",
+        f"<h1>{html.escape(title)}</h1>",
+        f'<p class="meta">estop {html.escape(__version__)} · generated '
+        f"{datetime.now(UTC).strftime('%Y-%m-%d %H:%M UTC')}"
+        + (f" · <code>{html.escape(command)}</code>" if command else "")
+        + "</p>",
+    ]
+    for section in sections:
+        parts.append(f"<h2>{html.escape(section.title)}</h2>")
+        if section.text:
+            parts.append(f"<p>{html.escape(section.text)}</p>")
+        if section.rows:
+            parts.append("<table><tr><th>quantity</th><th>estop</th><th>paper</th><th></th></tr>")
+            for row in section.rows:
+                css = {"pass": "pass", "fail": "fail"}.get(row.verdict, "")
+                parts.append(
+                    f"<tr><td>{html.escape(row.quantity)}</td><td>{html.escape(row.ours)}</td>"
+                    f"<td>{html.escape(row.paper)}</td>"
+                    f'<td class="{css}">{html.escape(row.verdict)}</td></tr>'
+                )
+            parts.append("</table>")
+        for caption, fig in section.figures:
+            parts.append(
+                f'<figure><img alt="{html.escape(caption)}" src="{figure_data_uri(fig)}">'
+                f"<figcaption>{html.escape(caption)}</figcaption></figure>"
+            )
+    parts.append("</body></html>")
+    return "\n".join(parts) + "\n"
