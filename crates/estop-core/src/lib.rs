@@ -16,6 +16,7 @@
 pub mod control;
 pub mod error;
 pub mod planning;
+pub mod sim;
 pub mod vehicle;
 
 pub use error::{Domain, Error, Result};

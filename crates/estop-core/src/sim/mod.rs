@@ -1,0 +1,21 @@
+//! Closed-loop simulation of an e-stop (section 4): the vehicle plant, its actuators and sensors,
+//! and the Monte Carlo parameter draws of Table 3.
+//!
+//! * [`tire`]: slip angles (eq. 1-2), the linear tyre and the saturating Fiala tyre (eq. 20).
+//! * [`plant`]: the dynamic bicycle model (eq. 1-4), tangent-frame mechanization, brakes, load
+//!   transfer, the low-speed hand-over and the stop condition.
+//! * [`actuator`]: delayed, rate-limited first-order lags for steering and wheel torque.
+//! * [`sensors`]: seeded measurement noise (section 4.3).
+//! * [`parameters`]: the true plant's parameters and the Table 3 draws.
+
+pub mod actuator;
+pub mod parameters;
+pub mod plant;
+pub mod sensors;
+pub mod tire;
+
+pub use actuator::ActuatorSettings;
+pub use parameters::{Gaussian, Integration, PlantParameters, Stream, Table3, trial_rng};
+pub use plant::{AxleForces, Plant, PlantInput, PlantState, TireForces};
+pub use sensors::{SensorNoise, Sensors};
+pub use tire::TireModel;
