@@ -17,14 +17,19 @@ Units are SI throughout; angles are radians, counter-clockwise positive.
 
 from estop import scenarios
 from estop._core import (
+    AxleForces,
     ControlError,
     EstimationError,
     EstopError,
     FrictionAwareDetails,
     Plan,
     PlanningError,
+    Plant,
+    PlantState,
+    Sensors,
     SimulationError,
     SolverError,
+    TireForces,
     Trajectory,
     TrajectorySample,
     Vehicle,
@@ -36,18 +41,24 @@ from estop._core import (
     cubic_spline,
     min_jerk,
     plan_stop,
+    sample_plant_parameters,
     static_axle_utilization,
 )
 
 __all__ = [
+    "AxleForces",
     "ControlError",
     "EstimationError",
     "EstopError",
     "FrictionAwareDetails",
     "Plan",
     "PlanningError",
+    "Plant",
+    "PlantState",
+    "Sensors",
     "SimulationError",
     "SolverError",
+    "TireForces",
     "Trajectory",
     "TrajectorySample",
     "Vehicle",
@@ -59,6 +70,7 @@ __all__ = [
     "cubic_spline",
     "min_jerk",
     "plan_stop",
+    "sample_plant_parameters",
     "scenarios",
     "static_axle_utilization",
 ]

@@ -6,14 +6,19 @@ import numpy as np
 import numpy.typing as npt
 
 __all__ = [
+    "AxleForces",
     "ControlError",
     "EstimationError",
     "EstopError",
     "FrictionAwareDetails",
     "Plan",
     "PlanningError",
+    "Plant",
+    "PlantState",
+    "Sensors",
     "SimulationError",
     "SolverError",
+    "TireForces",
     "Trajectory",
     "TrajectorySample",
     "Vehicle",
@@ -25,6 +30,7 @@ __all__ = [
     "cubic_spline",
     "min_jerk",
     "plan_stop",
+    "sample_plant_parameters",
     "static_axle_utilization",
 ]
 __version__: str
@@ -218,3 +224,110 @@ def axle_utilization(fx: float, fy: float, fz: float, mu: float) -> float: ...
 def static_axle_utilization(
     vehicle: Vehicle, longitudinal: float, lateral: float, mu: float = 1.0
 ) -> tuple[float, float]: ...
+
+@final
+class PlantState:
+    @property
+    def time(self) -> float: ...
+    @property
+    def position(self) -> tuple[float, float]: ...
+    @property
+    def heading(self) -> float: ...
+    @property
+    def vx(self) -> float: ...
+    @property
+    def vy(self) -> float: ...
+    @property
+    def yaw_rate(self) -> float: ...
+    @property
+    def steering_angle(self) -> float: ...
+    @property
+    def steering_rate(self) -> float: ...
+    @property
+    def wheel_torque(self) -> float: ...
+    @property
+    def stopped(self) -> bool: ...
+
+@final
+class AxleForces:
+    @property
+    def fx(self) -> float: ...
+    @property
+    def fy(self) -> float: ...
+    @property
+    def fz(self) -> float: ...
+    @property
+    def slip_angle(self) -> float: ...
+    @property
+    def utilization(self) -> float: ...
+
+@final
+class TireForces:
+    @property
+    def front(self) -> AxleForces: ...
+    @property
+    def rear(self) -> AxleForces: ...
+
+@final
+class Plant:
+    def __new__(
+        cls,
+        vehicle: Vehicle | None = None,
+        *,
+        speed: float = 0.0,
+        position: npt.ArrayLike | None = None,
+        heading: float = 0.0,
+        lateral_velocity: float = 0.0,
+        yaw_rate: float = 0.0,
+        mu: float = 1.0,
+        brake_efficiency: float = 1.0,
+        tire: str = "linear",
+        steering_time_constant: float = 0.0,
+        steering_rate_limit: float = ...,
+        steering_delay: float = 0.0,
+        torque_time_constant: float = 0.0,
+        torque_rate_limit: float = ...,
+        torque_delay: float = 0.0,
+        max_substep: float = 0.002,
+        kinematic_speed: float = 0.5,
+        dynamic_speed: float = 1.5,
+    ) -> Plant: ...
+    def step(self, dt: float, steering: float, wheel_torque: float) -> PlantState: ...
+    def run(
+        self, dt: float, steering: npt.ArrayLike, wheel_torque: npt.ArrayLike
+    ) -> dict[str, _FloatArray]: ...
+    @property
+    def state(self) -> PlantState: ...
+    @property
+    def forces(self) -> TireForces: ...
+    @property
+    def stopped(self) -> bool: ...
+    @property
+    def stop_time(self) -> float | None: ...
+    @property
+    def vehicle(self) -> Vehicle: ...
+    @property
+    def mu(self) -> float: ...
+    @property
+    def brake_efficiency(self) -> float: ...
+    @property
+    def tire(self) -> str: ...
+
+@final
+class Sensors:
+    def __new__(
+        cls,
+        seed: int = 0,
+        *,
+        trial: int = 0,
+        position_noise: float = 0.0,
+        heading_noise: float = 0.004,
+        yaw_rate_noise: float = 0.000192,
+        speed_noise: float = 0.0,
+        steering_noise: float = 0.0,
+    ) -> Sensors: ...
+    def measure(self, plant: Plant) -> dict[str, float]: ...
+
+def sample_plant_parameters(
+    n: int, seed: int = 0, *, vehicle: Vehicle | None = None
+) -> dict[str, _FloatArray]: ...

@@ -9,6 +9,7 @@ use pyo3::prelude::*;
 mod convert;
 mod errors;
 mod planning;
+mod sim;
 mod vehicle;
 
 /// The extension module; its name matches `[lib] name` and `module-name = "estop._core"`.
@@ -18,5 +19,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     errors::register(m)?;
     vehicle::register(m)?;
     planning::register(m)?;
+    sim::register(m)?;
     Ok(())
 }

@@ -12,13 +12,18 @@
 //! ẋ = v_x cos ψ − v_y sin ψ,   ẏ = v_x sin ψ + v_y cos ψ,   ψ̇ = r.
 //!
 //! Lateral and yaw dynamics are eq. (3-4) with the slip angles of eq. (1-2) and the chosen tyre
-//! ([`TireModel`]):
+//! ([`TireModel`]), the front one taken in the steered wheel's frame
+//! ([`super::tire::wheel_slip_angle`], eq. 1 to first order in δ):
 //!
-//! m (v̇_y + v_x r) = F_yf + F_yr,   I_z ṙ = a F_yf − b F_yr,
+//! m (v̇_x − v_y r) = F_xf cos δ − F_yf sin δ + F_xr,
+//! m (v̇_y + v_x r) = F_xf sin δ + F_yf cos δ + F_yr,
+//! I_z ṙ = a (F_xf sin δ + F_yf cos δ) − b F_yr,
 //!
-//! and the longitudinal balance is m (v̇_x − v_y r) = F_xf + F_xr. As in the paper the front
-//! forces act along the body axes (cos δ ≈ 1, sin δ ≈ 0); at an e-stop's road-wheel angles
-//! (< 0.1 rad) the neglected terms are below 0.5 % of the forces.
+//! with each axle's forces (F_x along the wheel, F_y across it) rotated into the body frame.
+//! With cos δ ≈ 1 and sin δ ≈ 0 these are the paper's eq. (3-4); the rotation matters at large
+//! angles, where without it the front lateral force would push the car along instead of
+//! dragging it (the energy test checks that tyres only dissipate). At the angles of an e-stop
+//! (< 0.05 rad) the two forms differ by under 0.1 %.
 //!
 //! # Wheel torque, brakes and loads
 //!
@@ -31,8 +36,8 @@
 //! F_zf = m g b / L − m h a_x / L,   F_zr = m g a / L + m h a_x / L,   a_x = (F_xf + F_xr)/m,
 //!
 //! with a_x from the forces actually transmitted (with the Fiala tyre, which caps each axle at
-//! μ F_z, a fixed-point iteration: its contraction factor is μ h / L ≈ 0.19, four passes reach
-//! 10⁻³). There is no rolling resistance or aerodynamic drag: a coasting vehicle keeps its speed.
+//! μ F_z, solved exactly: see `Plant::friction_limited`). There is no rolling resistance or
+//! aerodynamic drag: a coasting vehicle keeps its speed.
 //!
 //! # Integration
 //!
@@ -46,7 +51,8 @@
 //! Eq. (1-2) divide by v_x, so the lateral dynamics stiffen without bound as the vehicle stops.
 //! Below `Integration::kinematic_speed` (0.5 m/s) the plant uses the kinematic single-track
 //! model, no slip at either axle: ψ̇* = v_x tan δ / L and v_y* = b ψ̇*, towards which v_y and r
-//! relax with time constant `kinematic_relaxation` (plus the rate of change of the targets).
+//! relax with time constant `kinematic_relaxation` (plus the rate of change of the targets),
+//! and m v̇_x is the longitudinal force alone.
 //! Above `Integration::dynamic_speed` (1.5 m/s) it is purely dynamic, and in between the two
 //! models' derivatives are blended linearly in v_x. The dynamic model is never evaluated below
 //! 0.5 m/s, so nothing divides by a small speed. Below 1.5 m/s the reported lateral forces are
@@ -63,7 +69,7 @@
 
 use super::actuator::Actuator;
 use super::parameters::PlantParameters;
-use super::tire::{TireModel, front_slip_angle, rear_slip_angle};
+use super::tire::{TireModel, rear_slip_angle, wheel_slip_angle};
 use crate::GRAVITY;
 use crate::control::Command;
 use crate::error::{Domain, Error, Result, finite};
@@ -136,7 +142,9 @@ impl PlantState {
     }
 }
 
-/// Forces on one axle (body frame, N) and its friction-circle utilisation.
+/// Forces on one axle, N, in its wheel frame (F_x along the wheel, F_y across it: for the rear
+/// axle the body frame, for the front one the body frame turned by δ), and its friction-circle
+/// utilisation.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct AxleForces {
     /// Longitudinal force F_x, negative when braking.
@@ -148,6 +156,7 @@ pub struct AxleForces {
     /// Slip angle α of eq. (1-2), rad; 0 in the kinematic regime and at rest.
     pub slip_angle: f64,
     /// Eq. (20): √(F_x² + F_y²) / (μ F_z); above 1 the linear tyre has left the friction circle.
+    /// Infinite for an axle that braking has lifted off the road (F_z = 0).
     pub utilization: f64,
 }
 
@@ -332,14 +341,9 @@ impl Plant {
             s.yaw_rate,
         ];
         let trig = s.heading.sin_cos();
-        self.evaluate(
-            &motion,
-            trig,
-            s.steering_angle,
-            s.steering_rate,
-            s.wheel_torque,
-        )
-        .forces(self.params.mu)
+        let steer = Steer::new(s.steering_angle, s.steering_rate);
+        self.evaluate(&motion, trig, &steer, s.wheel_torque)
+            .forces(self.params.mu)
     }
 
     /// Advances the plant by `dt` seconds with `input` held constant (after the actuators).
@@ -514,17 +518,18 @@ impl Plant {
         let [d0, d1, d2] = inputs.delta;
         let [r0, r1, r2] = inputs.delta_rate;
         let [q0, q1, q2] = inputs.torque;
+        let (s0, s1, s2) = (Steer::new(d0, r0), Steer::new(d1, r1), Steer::new(d2, r2));
         let [_, _, psi0, _, _, _] = *start;
         let trig0 = psi0.sin_cos();
-        let stage = |m: &Motion, delta, rate, torque| {
+        let stage = |m: &Motion, steer: &Steer, torque| {
             let [_, _, psi, _, _, _] = *m;
-            self.evaluate(m, rotate(trig0, psi - psi0), delta, rate, torque)
+            self.evaluate(m, rotate(trig0, psi - psi0), steer, torque)
                 .rate
         };
-        let k1 = self.evaluate(start, trig0, d0, r0, q0).rate;
-        let k2 = stage(&axpy(start, 0.5 * h, &k1), d1, r1, q1);
-        let k3 = stage(&axpy(start, 0.5 * h, &k2), d1, r1, q1);
-        let k4 = stage(&axpy(start, h, &k3), d2, r2, q2);
+        let k1 = self.evaluate(start, trig0, &s0, q0).rate;
+        let k2 = stage(&axpy(start, 0.5 * h, &k1), &s1, q1);
+        let k3 = stage(&axpy(start, 0.5 * h, &k2), &s1, q1);
+        let k4 = stage(&axpy(start, h, &k3), &s2, q2);
         let mut out = *start;
         let stages = k1.iter().zip(&k2).zip(&k3).zip(&k4);
         for (o, (((a, b), c), d)) in out.iter_mut().zip(stages) {
@@ -545,6 +550,42 @@ impl Plant {
         }
     }
 
+    /// Longitudinal forces and normal loads when each axle transmits at most μ F_z and F_z
+    /// depends on the forces transmitted (load transfer): the exact solution of
+    /// F_xi = clamp(d_i, ±μ F_zi(F_xf + F_xr)). With t = h/L, a saturated front axle gives
+    /// F_xf = s μ (F_zf0 − t F_xr) / (1 + s μ t), a saturated rear one
+    /// F_xr = s μ (F_zr0 + t F_xf) / (1 − s μ t) (s the sign of the demand), and both saturated
+    /// F_xf + F_xr = μ (s_f F_zf0 + s_r F_zr0) / (1 − μ t (s_r − s_f)). The first consistent case
+    /// is the solution (it is unique: the loads are monotone in the forces).
+    fn friction_limited(&self, demand_f: f64, demand_r: f64) -> (f64, f64, f64, f64) {
+        let mu = self.params.mu;
+        let t = self.derived.transfer;
+        let (z0f, z0r) = (self.derived.fz_front, self.derived.fz_rear);
+        let fits = |fx: f64, fz: f64| fx.abs() <= mu * fz;
+        let (sf, sr) = (demand_f.signum(), demand_r.signum());
+        // Neither axle saturated.
+        let (zf, zr) = self.loads(demand_f + demand_r);
+        if fits(demand_f, zf) && fits(demand_r, zr) {
+            return (demand_f, demand_r, zf, zr);
+        }
+        // Front saturated, rear not.
+        let fxf = sf * mu * (z0f - t * demand_r) / (1.0 + sf * mu * t);
+        let (zf, zr) = self.loads(fxf + demand_r);
+        if fits(demand_r, zr) && demand_f.abs() >= fxf.abs() {
+            return (sf * mu * zf, demand_r, zf, zr);
+        }
+        // Rear saturated, front not.
+        let fxr = sr * mu * (z0r + t * demand_f) / (1.0 - sr * mu * t);
+        let (zf, zr) = self.loads(demand_f + fxr);
+        if fits(demand_f, zf) && demand_r.abs() >= fxr.abs() {
+            return (demand_f, sr * mu * zr, zf, zr);
+        }
+        // Both saturated.
+        let total = mu * (sf * z0f + sr * z0r) / (1.0 - mu * t * (sr - sf));
+        let (zf, zr) = self.loads(total);
+        (sf * mu * zf, sr * mu * zr, zf, zr)
+    }
+
     /// Normal loads with the longitudinal load transfer of a total longitudinal force `fx`.
     fn loads(&self, fx: f64) -> (f64, f64) {
         let moved = self.derived.transfer * fx;
@@ -561,8 +602,7 @@ impl Plant {
         &self,
         motion: &Motion,
         trig: (f64, f64),
-        delta: f64,
-        delta_rate: f64,
+        steer: &Steer,
         torque: f64,
     ) -> Evaluation {
         let [_, _, _, vx, vy, r] = *motion;
@@ -572,48 +612,51 @@ impl Plant {
         let (demand_f, demand_r) = self.demands(torque);
 
         // Longitudinal forces actually transmitted and the loads they produce.
-        let (mut fxf, mut fxr) = (demand_f, demand_r);
-        let (mut fzf, mut fzr) = self.loads(fxf + fxr);
-        let saturated = |fx: f64, fz: f64| fx.abs() > p.mu * fz;
-        if p.tire == TireModel::Fiala && (saturated(fxf, fzf) || saturated(fxr, fzr)) {
-            for _ in 0..4 {
-                fxf = demand_f.clamp(-p.mu * fzf, p.mu * fzf);
-                fxr = demand_r.clamp(-p.mu * fzr, p.mu * fzr);
-                (fzf, fzr) = self.loads(fxf + fxr);
+        let (mut fxf, mut fxr, fzf, fzr) = match p.tire {
+            TireModel::Linear => {
+                let (zf, zr) = self.loads(demand_f + demand_r);
+                (demand_f, demand_r, zf, zr)
             }
-            fxf = demand_f.clamp(-p.mu * fzf, p.mu * fzf);
-            fxr = demand_r.clamp(-p.mu * fzr, p.mu * fzr);
-        }
+            TireModel::Fiala => self.friction_limited(demand_f, demand_r),
+        };
 
         let w = self.blend(vx);
+        let (sd, cd) = (steer.sin, steer.cos);
         let (mut fyf, mut fyr, mut alpha_f, mut alpha_r) = (0.0, 0.0, 0.0, 0.0);
         if w > 0.0 {
             // w > 0 implies v_x > kinematic_speed > 0: eq. (1-2) are safe.
-            alpha_f = front_slip_angle(vx, vy, r, v.a, delta);
+            alpha_f = wheel_slip_angle(vx, vy, r, v.a, sd, cd);
             alpha_r = rear_slip_angle(vx, vy, r, v.b);
             (fxf, fyf) = p.tire.forces(fxf, alpha_f, v.c_af, fzf, p.mu);
             (fxr, fyr) = p.tire.forces(fxr, alpha_r, v.c_ar, fzr, p.mu);
         }
-        let vx_dot = (fxf + fxr) * dv.inv_m + vy * r;
+        // The front forces act in the wheel frame, rotated by δ into the body frame.
+        let front_x = fxf * cd - fyf * sd;
+        let front_y = fxf * sd + fyf * cd;
+        // The v_y r coupling belongs to the dynamic model; fading it with w keeps the blend
+        // dissipative (the kinematic model has no lateral slip to couple).
+        let vx_dot = (front_x + fxr) * dv.inv_m + w * vy * r;
 
         let (mut vy_dot, mut r_dot) = (0.0, 0.0);
         if w > 0.0 {
-            vy_dot = w * ((fyf + fyr) * dv.inv_m - vx * r);
-            r_dot = w * ((v.a * fyf - v.b * fyr) * dv.inv_iz);
+            vy_dot = w * ((front_y + fyr) * dv.inv_m - vx * r);
+            r_dot = w * ((v.a * front_y - v.b * fyr) * dv.inv_iz);
         }
         if w < 1.0 {
             // Kinematic single track: no slip at either axle.
-            let tan = delta.tan();
+            let tan = sd / cd;
             let r_kin = vx * tan * dv.inv_wheelbase;
-            let r_kin_dot = (vx_dot * tan + vx * delta_rate * (1.0 + tan * tan)) * dv.inv_wheelbase;
+            let r_kin_dot = (vx_dot * tan + vx * steer.rate * (1.0 + tan * tan)) * dv.inv_wheelbase;
             let relax = dv.inv_relaxation;
             vy_dot += (1.0 - w) * ((v.b * r_kin - vy) * relax + v.b * r_kin_dot);
             r_dot += (1.0 - w) * ((r_kin - r) * relax + r_kin_dot);
-            // The lateral forces that produce this motion (eq. 3-4 solved for F_yf, F_yr).
+            // The lateral forces that produce this motion (the balances solved for the body-
+            // frame front and rear lateral forces; the front one rotated back to the wheel).
             let fy_total = v.m * (vy_dot + vx * r);
             let moment = v.iz * r_dot;
-            fyf = (v.b * fy_total + moment) * dv.inv_wheelbase;
+            let front_body = (v.b * fy_total + moment) * dv.inv_wheelbase;
             fyr = (v.a * fy_total - moment) * dv.inv_wheelbase;
+            fyf = (front_body - fxf * sd) / cd;
         }
 
         let (sin, cos) = trig;
@@ -630,6 +673,20 @@ impl Plant {
             front: [fxf, fyf, fzf, alpha_f],
             rear: [fxr, fyr, fzr, alpha_r],
         }
+    }
+}
+
+/// The sine, cosine and rate of the road-wheel angle at one stage.
+struct Steer {
+    sin: f64,
+    cos: f64,
+    rate: f64,
+}
+
+impl Steer {
+    fn new(angle: f64, rate: f64) -> Self {
+        let (sin, cos) = angle.sin_cos();
+        Steer { sin, cos, rate }
     }
 }
 

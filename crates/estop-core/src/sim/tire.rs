@@ -9,6 +9,8 @@
 //! lateral force is limited to what the circle leaves, F_y,max = √((μ F_z)² − F_x²), so a tyre
 //! pushed past its limit loses cornering force and the vehicle runs wide or spins.
 
+use crate::error::{Domain, Error, Result};
+
 /// Which tyre model the plant uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum TireModel {
@@ -46,9 +48,48 @@ impl TireModel {
     }
 }
 
+impl std::str::FromStr for TireModel {
+    type Err = Error;
+
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "linear" => Ok(TireModel::Linear),
+            "fiala" => Ok(TireModel::Fiala),
+            other => Err(Error::invalid(
+                Domain::Simulation,
+                "tire",
+                format!("unknown tyre model {other:?}; expected \"linear\" or \"fiala\""),
+            )),
+        }
+    }
+}
+
 /// Eq. (1): front slip angle α_f ≈ (v_y + a ψ̇)/v_x − δ, rad. `vx` must be positive.
 pub fn front_slip_angle(vx: f64, vy: f64, yaw_rate: f64, a: f64, steering_angle: f64) -> f64 {
     (vy + a * yaw_rate) / vx - steering_angle
+}
+
+/// Eq. (1) in the steered wheel's frame: the ratio of the front contact point's lateral to
+/// longitudinal velocity in wheel axes,
+///
+/// α_f ≈ ((v_y + a ψ̇) cos δ − v_x sin δ) / (v_x cos δ + (v_y + a ψ̇) sin δ),
+///
+/// which is eq. (1) to first order in δ and, unlike it, zero when the wheel rolls without slip
+/// at any steering angle (so a steered linear tyre only dissipates energy). `sin_delta`,
+/// `cos_delta` are those of δ; `vx` must be positive. The denominator is kept above 0.1 v_x so
+/// that a spinning vehicle cannot divide by zero.
+pub fn wheel_slip_angle(
+    vx: f64,
+    vy: f64,
+    yaw_rate: f64,
+    a: f64,
+    sin_delta: f64,
+    cos_delta: f64,
+) -> f64 {
+    let lateral = vy + a * yaw_rate;
+    let across = lateral * cos_delta - vx * sin_delta;
+    let along = (vx * cos_delta + lateral * sin_delta).max(0.1 * vx);
+    across / along
 }
 
 /// Eq. (2): rear slip angle α_r ≈ (v_y − b ψ̇)/v_x, rad. `vx` must be positive.
@@ -95,6 +136,17 @@ mod tests {
     const FZ: f64 = 8_500.0;
 
     #[test]
+    fn names_round_trip() {
+        for model in [TireModel::Linear, TireModel::Fiala] {
+            assert_eq!(model.name().parse::<TireModel>().unwrap(), model);
+        }
+        assert_eq!(
+            "pacejka".parse::<TireModel>().unwrap_err().argument(),
+            Some("tire")
+        );
+    }
+
+    #[test]
     fn slip_angles_are_eq_1_and_2() {
         assert_relative_eq!(
             front_slip_angle(10.0, 0.2, 0.1, 1.257, 0.03),
@@ -104,6 +156,29 @@ mod tests {
             rear_slip_angle(10.0, 0.2, 0.1, 1.593),
             (0.2 - 0.1593) / 10.0
         );
+    }
+
+    #[test]
+    fn wheel_frame_slip_is_eq_1_at_small_steering_and_zero_when_rolling() {
+        let (vx, vy, r, a) = (12.0, 0.3, 0.2, 1.257);
+        for delta in [1e-4f64, 1e-3, 1e-2] {
+            let (s, c) = delta.sin_cos();
+            let exact = wheel_slip_angle(vx, vy, r, a, s, c);
+            let paper = front_slip_angle(vx, vy, r, a, delta);
+            // They differ at second order: ρ δ (ρ − δ) + … with ρ = (v_y + a r)/v_x ≈ 0.046.
+            assert!((exact - paper).abs() < 0.1 * delta + 1e-12, "{delta}");
+        }
+        // A wheel rolling along its own heading has no slip, whatever δ.
+        for delta in [0.1f64, 0.3, 0.55] {
+            let (s, c) = delta.sin_cos();
+            let lateral = vx * delta.tan();
+            assert!(wheel_slip_angle(vx, lateral, 0.0, a, s, c).abs() < 1e-15);
+            // Eq. (1) would report tan δ − δ.
+            assert!(
+                (front_slip_angle(vx, lateral, 0.0, a, delta) - (delta.tan() - delta)).abs()
+                    < 1e-15
+            );
+        }
     }
 
     #[test]

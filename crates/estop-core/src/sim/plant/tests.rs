@@ -46,19 +46,21 @@ fn steady_state_yaw_rate_gain_and_understeer_gradient() {
     };
     let v = params.vehicle;
     let (l, k_us) = (v.wheelbase(), v.understeer_gradient());
-    let delta = 0.01;
+    // The closed forms are those of the paper's small-angle eq. (1-4); the plant rotates the
+    // front forces and slip by δ, which changes them by O(δ²) = 10⁻⁶ here: 10⁻⁵ tolerances.
+    let delta = 0.001;
     for speed in [5.0, 10.0, 15.0, 20.0, 25.0] {
         let p = steady_turn(params, speed, delta);
         let s = p.state();
         // Closed form of eq. (1-4): ψ̇/δ = v / (L + K_us v²).
         let gain = s.vx / (l + k_us * s.vx * s.vx);
-        assert_relative_eq!(s.yaw_rate / delta, gain, max_relative = 1e-6);
+        assert_relative_eq!(s.yaw_rate / delta, gain, max_relative = 1e-5);
         // δ = L/R + K_us a_y with R = v/ψ̇ and a_y = v ψ̇.
         let k = (delta - l * s.yaw_rate / s.vx) / (s.vx * s.yaw_rate);
         assert_relative_eq!(k, k_us, max_relative = 1e-4);
         // Steady-state lateral velocity of the linear model: v_y = r (b − a m v² / (C_αr L)).
         let vy = s.yaw_rate * (v.b - v.a * v.m * s.vx * s.vx / (v.c_ar * l));
-        assert_relative_eq!(s.vy, vy, max_relative = 1e-6);
+        assert_relative_eq!(s.vy, vy, max_relative = 1e-5);
         // The reported forces are the linear tyre's and balance the centripetal force.
         let f = p.forces();
         assert_relative_eq!(
@@ -69,7 +71,7 @@ fn steady_state_yaw_rate_gain_and_understeer_gradient() {
         assert_relative_eq!(
             f.front.fy + f.rear.fy,
             v.m * s.vx * s.yaw_rate,
-            max_relative = 1e-6
+            max_relative = 1e-5
         );
     }
 }
@@ -165,6 +167,71 @@ fn braking_distance_with_a_lagging_brake() {
     let distance = speed * t - a * (t * t / 2.0 - t_c * t + t_c * t_c * (1.0 - (-t / t_c).exp()));
     assert_relative_eq!(p.stop_time().unwrap(), t, max_relative = 1e-9);
     assert_relative_eq!(p.state().position.x, distance, max_relative = 1e-9);
+}
+
+#[test]
+fn one_locked_axle_is_solved_exactly() {
+    // Rear-biased brakes on a slippery road: the rear locks, the front does not. The rear force
+    // is −μ F_zr with F_zr = F_zr0 + (h/L)(F_xf + F_xr), solved in closed form.
+    let mu = 0.3;
+    let params = PlantParameters {
+        mu,
+        tire: TireModel::Fiala,
+        vehicle: Vehicle {
+            front_brake_share: 0.2,
+            ..Vehicle::mkz()
+        },
+        ..PlantParameters::default()
+    };
+    let v = params.vehicle;
+    let mut p = plant(params, 20.0);
+    let torque = -2000.0;
+    p.step(
+        DT,
+        &PlantInput {
+            steering_angle: 0.0,
+            wheel_torque: torque,
+        },
+    )
+    .unwrap();
+    let f = p.forces();
+    let t = v.cg_height / v.wheelbase();
+    let (fzf0, fzr0) = v.static_axle_loads();
+    let demand_f = 0.2 * torque / v.wheel_radius;
+    let fxr = -mu * (fzr0 + t * demand_f) / (1.0 + mu * t);
+    assert_relative_eq!(f.front.fx, demand_f, max_relative = 1e-12);
+    assert_relative_eq!(f.rear.fx, fxr, max_relative = 1e-12);
+    assert_relative_eq!(f.rear.fz, fzr0 + t * (demand_f + fxr), max_relative = 1e-12);
+    assert_relative_eq!(
+        f.front.fz,
+        fzf0 - t * (demand_f + fxr),
+        max_relative = 1e-12
+    );
+    assert_relative_eq!(f.rear.utilization, 1.0, max_relative = 1e-12);
+    assert!(f.front.utilization < 1.0);
+    // And the front alone: front-biased brakes.
+    let params = PlantParameters {
+        vehicle: Vehicle {
+            front_brake_share: 0.95,
+            ..Vehicle::mkz()
+        },
+        ..params
+    };
+    let mut p = plant(params, 20.0);
+    p.step(
+        DT,
+        &PlantInput {
+            steering_angle: 0.0,
+            wheel_torque: -3000.0,
+        },
+    )
+    .unwrap();
+    let f = p.forces();
+    let demand_r = 0.05 * -3000.0 / v.wheel_radius;
+    let fxf = -mu * (fzf0 - t * demand_r) / (1.0 - mu * t);
+    assert_relative_eq!(f.front.fx, fxf, max_relative = 1e-12);
+    assert_relative_eq!(f.rear.fx, demand_r, max_relative = 1e-12);
+    assert_relative_eq!(f.front.utilization, 1.0, max_relative = 1e-12);
 }
 
 #[test]
@@ -535,7 +602,9 @@ proptest! {
             let f = p.forces();
             for a in [f.front, f.rear] {
                 prop_assert!(a.fx.is_finite() && a.fy.is_finite() && a.fz.is_finite());
-                prop_assert!(a.utilization.is_finite() && a.slip_angle.is_finite());
+                prop_assert!(a.slip_angle.is_finite() && a.fz >= 0.0);
+                // Infinite only for an axle lifted off the road by extreme braking.
+                prop_assert!(a.utilization.is_finite() || a.fz == 0.0);
                 if tire == TireModel::Fiala {
                     prop_assert!(a.utilization <= 1.0 + 1e-9 || p.state().vx < 1.5);
                 }
@@ -544,4 +613,24 @@ proptest! {
         }
         prop_assert!(p.is_stopped(), "not stopped after {} steps: {:?}", k, p.state());
     }
+}
+
+#[test]
+fn full_lock_at_low_speed_still_brakes_to_a_stop() {
+    // With eq. (1) taken literally at δ = 0.5 a rolling front wheel would report a slip of
+    // tan δ − δ and its rotated force would push the car along; in the wheel frame it does not.
+    let params = PlantParameters::default();
+    let v = params.vehicle;
+    let mut p = plant(params, 2.0);
+    let input = PlantInput {
+        steering_angle: 0.5,
+        wheel_torque: -500.0,
+    };
+    while !p.is_stopped() {
+        p.step(DT, &input).unwrap();
+        assert!(p.state().time < 10.0, "{:?}", p.state());
+    }
+    // Braking alone would take v/a = 2.5 s; cornering drag only shortens it.
+    let a = 500.0 / (v.wheel_radius * v.m);
+    assert!(p.stop_time().unwrap() <= 2.0 / a + 1e-9);
 }
