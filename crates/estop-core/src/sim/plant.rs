@@ -20,10 +20,12 @@
 //! I_z ṙ = a (F_xf sin δ + F_yf cos δ) − b F_yr,
 //!
 //! with each axle's forces (F_x along the wheel, F_y across it) rotated into the body frame.
-//! With cos δ ≈ 1 and sin δ ≈ 0 these are the paper's eq. (3-4); the rotation matters at large
-//! angles, where without it the front lateral force would push the car along instead of
-//! dragging it (the energy test checks that tyres only dissipate). At the angles of an e-stop
-//! (< 0.05 rad) the two forms differ by under 0.1 %.
+//! With cos δ ≈ 1 and sin δ ≈ 0 these reduce to the paper's eq. (3-4) (and
+//! m (v̇_x − v_y r) = F_xf + F_xr), the model the controller is designed on. The plant keeps the
+//! rotation because it is the physics the controller must cope with: braking while steered, the
+//! front braking force has a lateral component F_xf sin δ (180 N for 6 kN at δ = 0.03 rad), and
+//! at large angles, without the rotation, the front lateral force would push the car along
+//! instead of dragging it (the energy tests check that tyres only dissipate).
 //!
 //! # Wheel torque, brakes and loads
 //!
@@ -43,7 +45,8 @@
 //!
 //! Each [`Plant::step`] of `dt` is split into equal sub-steps of classical RK4, no longer than
 //! `Integration::max_substep` and short enough that h·λ ≤ `stiffness_step` for the lateral
-//! eigenvalue bound λ (the lateral dynamics scale as 1/v_x). At 500 Hz this is one sub-step.
+//! eigenvalue bound λ (the lateral dynamics scale as 1/v_x). At 500 Hz and for the nominal MKZ
+//! this is one sub-step at every speed.
 //! The actuators' commands are constant over a sub-step and their lag is exact (closed form).
 //!
 //! # Low speed and the end of a run
@@ -74,7 +77,6 @@ use crate::GRAVITY;
 use crate::control::Command;
 use crate::error::{Domain, Error, Result, finite};
 use crate::planning::Point;
-use crate::planning::friction::axle_utilization;
 
 /// Longest step accepted by [`Plant::step`], s.
 pub const MAX_DT: f64 = 1.0;
@@ -218,6 +220,16 @@ struct Evaluation {
     rear: [f64; 4],
 }
 
+/// Eq. (20) as [`crate::planning::friction::axle_utilization`], with `sqrt` for `hypot` (tyre forces are far from the
+/// range where squaring overflows, and this runs at every recorded step).
+fn utilization(fx: f64, fy: f64, fz: f64, mu: f64) -> f64 {
+    if fz <= 0.0 {
+        f64::INFINITY
+    } else {
+        (fx * fx + fy * fy).sqrt() / (mu * fz)
+    }
+}
+
 impl Evaluation {
     fn forces(&self, mu: f64) -> TireForces {
         let axle = |[fx, fy, fz, slip_angle]: [f64; 4]| AxleForces {
@@ -225,7 +237,7 @@ impl Evaluation {
             fy,
             fz,
             slip_angle,
-            utilization: axle_utilization(fx, fy, fz, mu),
+            utilization: utilization(fx, fy, fz, mu),
         };
         TireForces {
             front: axle(self.front),
@@ -340,9 +352,10 @@ impl Plant {
             s.vy,
             s.yaw_rate,
         ];
-        let trig = s.heading.sin_cos();
+        // The heading only turns the world-frame rates, which the forces do not depend on.
+        let heading_unused = (0.0, 1.0);
         let steer = Steer::new(s.steering_angle, s.steering_rate);
-        self.evaluate(&motion, trig, &steer, s.wheel_torque)
+        self.evaluate(&motion, heading_unused, &steer, s.wheel_torque)
             .forces(self.params.mu)
     }
 
@@ -518,7 +531,9 @@ impl Plant {
         let [d0, d1, d2] = inputs.delta;
         let [r0, r1, r2] = inputs.delta_rate;
         let [q0, q1, q2] = inputs.torque;
-        let (s0, s1, s2) = (Steer::new(d0, r0), Steer::new(d1, r1), Steer::new(d2, r2));
+        // One sin_cos per sub-step: the later stages' δ differ from δ₀ by at most ṙ_max h.
+        let s0 = Steer::new(d0, r0);
+        let (s1, s2) = (s0.turned(d1 - d0, r1), s0.turned(d2 - d0, r2));
         let [_, _, psi0, _, _, _] = *start;
         let trig0 = psi0.sin_cos();
         let stage = |m: &Motion, steer: &Steer, torque| {
@@ -686,6 +701,12 @@ struct Steer {
 impl Steer {
     fn new(angle: f64, rate: f64) -> Self {
         let (sin, cos) = angle.sin_cos();
+        Steer { sin, cos, rate }
+    }
+
+    /// The steer of angle δ + `d`, with rate `rate`.
+    fn turned(&self, d: f64, rate: f64) -> Self {
+        let (sin, cos) = rotate((self.sin, self.cos), d);
         Steer { sin, cos, rate }
     }
 }
