@@ -4,7 +4,7 @@
 //! |a| / (μ g). Per axle, with static loads and the vehicle's brake share, the same plan gives
 //! each axle's force demand; the simulator reuses [`axle_utilization`] with real tyre forces.
 
-use super::trajectory::{Trajectory, TrajectoryState};
+use super::trajectory::Trajectory;
 use crate::GRAVITY;
 use crate::error::{Domain, Error, Result, positive};
 use crate::vehicle::Vehicle;
@@ -97,22 +97,23 @@ impl FrictionReport {
     /// Evaluates the report on `trajectory` for `vehicle` on a road of friction `mu`.
     pub fn of(trajectory: &Trajectory, vehicle: &Vehicle, mu: f64) -> Result<Self> {
         check_mu(mu)?;
-        let (peak_acceleration_time, peak_acceleration) =
-            trajectory.peak(TrajectoryState::acceleration_magnitude);
-        let (peak_lateral_time, peak_lateral_acceleration) =
-            trajectory.peak(|s| s.lateral_acceleration().abs());
-        let (_, peak_longitudinal_acceleration) =
-            trajectory.peak(|s| s.tangential_acceleration().abs());
-        let axle = |s: &TrajectoryState| {
-            static_axle_utilization(
-                vehicle,
-                s.tangential_acceleration(),
-                s.lateral_acceleration(),
-                mu,
-            )
-        };
-        let (_, front) = trajectory.peak(|s| axle(s).front);
-        let (_, rear) = trajectory.peak(|s| axle(s).rear);
+        let [
+            (peak_acceleration_time, peak_acceleration),
+            (peak_lateral_time, peak_lateral_acceleration),
+            (_, peak_longitudinal_acceleration),
+            (_, front),
+            (_, rear),
+        ] = trajectory.peaks(|s| {
+            let (longitudinal, lateral) = (s.tangential_acceleration(), s.lateral_acceleration());
+            let axle = static_axle_utilization(vehicle, longitudinal, lateral, mu);
+            [
+                s.acceleration_magnitude(),
+                lateral.abs(),
+                longitudinal.abs(),
+                axle.front,
+                axle.rear,
+            ]
+        });
         Ok(FrictionReport {
             mu,
             peak_utilization: peak_acceleration / (mu * GRAVITY),

@@ -93,9 +93,39 @@ pub struct Trajectory {
 }
 
 /// Uniform samples per segment used to bracket a peak before refining it.
-const PEAK_SAMPLES_PER_SEGMENT: usize = 24;
-/// Golden-section iterations refining a peak (bracket shrinks by 0.618 each).
-const PEAK_REFINE_ITERATIONS: usize = 40;
+pub const PEAK_SAMPLES_PER_SEGMENT: usize = 24;
+/// Best samples refined per quantity: a peak that is not among the best few samples cannot
+/// overtake them by more than the curvature of the quantity over one sample interval.
+pub const PEAK_CANDIDATES: usize = 3;
+/// Golden-section iterations refining a peak (the bracket shrinks by 0.618 each: 32 iterations
+/// narrow it to 2e-7 of a sample interval, far below what a smooth maximum can tell apart).
+const PEAK_REFINE_ITERATIONS: usize = 32;
+
+/// A segment's best sample of one quantity: where a refinement starts.
+#[derive(Debug, Clone, Copy)]
+struct Candidate {
+    segment: usize,
+    tau: f64,
+    value: f64,
+}
+
+impl Candidate {
+    const NONE: Candidate = Candidate {
+        segment: 0,
+        tau: 0.0,
+        value: f64::NEG_INFINITY,
+    };
+}
+
+/// Keeps `list` as the best candidates in decreasing value (one per segment by construction).
+fn insert_candidate(list: &mut [Candidate; PEAK_CANDIDATES], c: Candidate) {
+    if let Some(last) = list.last_mut()
+        && c.value > last.value
+    {
+        *last = c;
+        list.sort_by(|x, y| y.value.total_cmp(&x.value));
+    }
+}
 
 impl Trajectory {
     /// Builds a trajectory from its knot times and segments; segment i spans
@@ -224,37 +254,75 @@ impl Trajectory {
         self.arc_length(self.end_time())
     }
 
-    /// Time and value of the largest `f(state)` over the trajectory: uniform samples bracket
-    /// the peak in each segment, golden-section search refines it.
+    /// Time and value of the largest `f(state)` over the trajectory (see [`Trajectory::peaks`]).
     pub fn peak(&self, f: impl Fn(&TrajectoryState) -> f64) -> (f64, f64) {
-        let mut best = (self.start_time(), f64::NEG_INFINITY);
+        let [p] = self.peaks(|s| [f(s)]);
+        p
+    }
+
+    /// Time and value of the largest of each of the N quantities `f(state)` over the trajectory,
+    /// in one pass.
+    ///
+    /// Every segment is sampled at [`PEAK_SAMPLES_PER_SEGMENT`] + 1 evenly spaced points; for each
+    /// quantity the [`PEAK_CANDIDATES`] best samples (in different segments or far enough apart)
+    /// are refined by golden-section search over the two sample intervals around them. The
+    /// result is never below the best sample. NaN values count as −∞.
+    pub fn peaks<const N: usize>(
+        &self,
+        f: impl Fn(&TrajectoryState) -> [f64; N],
+    ) -> [(f64, f64); N] {
+        let value = |state: &TrajectoryState| {
+            f(state).map(|v| if v.is_nan() { f64::NEG_INFINITY } else { v })
+        };
+        let mut candidates = [[Candidate::NONE; PEAK_CANDIDATES]; N];
         for (i, s) in self.segments.iter().enumerate() {
             let t0 = self.knot_times.get(i).copied().unwrap_or(0.0);
             let h = s.duration / PEAK_SAMPLES_PER_SEGMENT as f64;
-            let value = |tau: f64| {
-                let v = f(&segment_state(s, tau, t0));
-                if v.is_nan() { f64::NEG_INFINITY } else { v }
-            };
-            let mut seg_best = (0usize, f64::NEG_INFINITY);
+            let mut segment_best = [Candidate::NONE; N];
             for k in 0..=PEAK_SAMPLES_PER_SEGMENT {
-                let v = value(k as f64 * h);
-                if v > seg_best.1 {
-                    seg_best = (k, v);
+                let tau = k as f64 * h;
+                let values = value(&segment_state(s, tau, t0));
+                for (best, v) in segment_best.iter_mut().zip(values) {
+                    if v > best.value {
+                        *best = Candidate {
+                            segment: i,
+                            tau,
+                            value: v,
+                        };
+                    }
                 }
             }
-            let centre = seg_best.0 as f64 * h;
-            let (tau, v) = golden_max(
-                &value,
-                (centre - h).max(0.0),
-                (centre + h).min(s.duration),
-                seg_best,
-                h,
-            );
-            if v > best.1 {
-                best = (t0 + tau, v);
+            for (list, best) in candidates.iter_mut().zip(segment_best) {
+                insert_candidate(list, best);
             }
         }
-        best
+        let mut out = [(self.start_time(), f64::NEG_INFINITY); N];
+        for (q, (list, best)) in candidates.iter().zip(out.iter_mut()).enumerate() {
+            for c in list.iter().filter(|c| c.value > f64::NEG_INFINITY) {
+                let (Some(s), Some(t0)) =
+                    (self.segments.get(c.segment), self.knot_times.get(c.segment))
+                else {
+                    continue;
+                };
+                let h = s.duration / PEAK_SAMPLES_PER_SEGMENT as f64;
+                let component = |tau: f64| {
+                    value(&segment_state(s, tau, *t0))
+                        .get(q)
+                        .copied()
+                        .unwrap_or(f64::NEG_INFINITY)
+                };
+                let (tau, v) = golden_max(
+                    &component,
+                    (c.tau - h).max(0.0),
+                    (c.tau + h).min(s.duration),
+                    (c.tau, c.value),
+                );
+                if v > best.1 {
+                    *best = (t0 + tau, v);
+                }
+            }
+        }
+        out
     }
 
     /// Samples `f(state)` at `count` evenly spaced times over the span (both ends included).
@@ -271,16 +339,15 @@ impl Trajectory {
 }
 
 /// Golden-section refinement of a maximum bracketed in [lo, hi], never returning less than the
-/// sampled best.
+/// sampled best `(tau, value)`.
 fn golden_max(
     value: &impl Fn(f64) -> f64,
     mut lo: f64,
     mut hi: f64,
-    sampled: (usize, f64),
-    h: f64,
+    sampled: (f64, f64),
 ) -> (f64, f64) {
     const INV_PHI: f64 = 0.618_033_988_749_894_8;
-    let mut best = (sampled.0 as f64 * h, sampled.1);
+    let mut best = sampled;
     let mut x1 = hi - INV_PHI * (hi - lo);
     let mut x2 = lo + INV_PHI * (hi - lo);
     let (mut f1, mut f2) = (value(x1), value(x2));
