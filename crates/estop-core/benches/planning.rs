@@ -1,0 +1,63 @@
+//! Planning benchmarks: eq. (13) with both solvers over 5-100 waypoints, and `plan_stop`.
+//!
+//! Run with `cargo bench -p estop-core --bench planning` (or `make bench`).
+
+// Benchmark inputs are constants known to be valid; a failure here is a bug in the benchmark.
+#![allow(clippy::expect_used)]
+
+use std::hint::black_box;
+
+use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
+use estop_core::planning::{
+    BoundaryConditions, Profile, Solver, StopOptions, Waypoints, arrival_times,
+    constant_acceleration, min_jerk_with, plan_stop,
+};
+
+/// The paper's lane change resampled to `n` waypoints over the same 70 m.
+fn lane_change(n: usize) -> Waypoints {
+    let tau = std::f64::consts::TAU;
+    let pts: Vec<[f64; 2]> = (0..n)
+        .map(|i| {
+            let x = 70.0 * i as f64 / (n - 1) as f64;
+            let s = ((x - 15.0) / 25.0).clamp(0.0, 1.0);
+            [x, 4.0 * (s - (tau * s).sin() / tau)]
+        })
+        .collect();
+    Waypoints::from_xy(&pts).expect("valid benchmark path")
+}
+
+fn min_jerk(c: &mut Criterion) {
+    let mut group = c.benchmark_group("min_jerk");
+    for n in [5, 10, 30, 100] {
+        let w = lane_change(n);
+        let a = constant_acceleration(15.0, w.length(), 0.0).expect("valid");
+        let t = arrival_times(&w, 15.0, a).expect("valid");
+        let bc = BoundaryConditions::stop(15.0, 0.0, 0.0);
+        for solver in [Solver::Banded, Solver::Clarabel] {
+            group.bench_with_input(BenchmarkId::new(solver.name(), n), &n, |b, _| {
+                b.iter(|| min_jerk_with(black_box(&w), black_box(&t), &bc, solver))
+            });
+        }
+    }
+    group.finish();
+}
+
+fn stop(c: &mut Criterion) {
+    let mut group = c.benchmark_group("plan_stop");
+    for n in [10, 30, 100] {
+        let w = lane_change(n);
+        for profile in [Profile::Constant, Profile::FrictionAware] {
+            let options = StopOptions {
+                profile,
+                ..StopOptions::default()
+            };
+            group.bench_with_input(BenchmarkId::new(profile.name(), n), &n, |b, _| {
+                b.iter(|| plan_stop(black_box(&w), black_box(15.0), &options))
+            });
+        }
+    }
+    group.finish();
+}
+
+criterion_group!(benches, min_jerk, stop);
+criterion_main!(benches);
