@@ -17,10 +17,14 @@ Units are SI throughout; angles are radians, counter-clockwise positive.
 
 from estop import scenarios
 from estop._core import (
+    ControlCommand,
     ControlError,
+    Controller,
     EstimationError,
     EstopError,
     FrictionAwareDetails,
+    GainSchedule,
+    LateralVelocityFilter,
     Plan,
     PlanningError,
     SimulationError,
@@ -34,16 +38,24 @@ from estop._core import (
     axle_utilization,
     constant_acceleration,
     cubic_spline,
+    default_lqr_weights,
+    lqr_gain,
     min_jerk,
+    path_model,
     plan_stop,
     static_axle_utilization,
+    steering_feedforward,
 )
 
 __all__ = [
+    "ControlCommand",
     "ControlError",
+    "Controller",
     "EstimationError",
     "EstopError",
     "FrictionAwareDetails",
+    "GainSchedule",
+    "LateralVelocityFilter",
     "Plan",
     "PlanningError",
     "SimulationError",
@@ -57,8 +69,12 @@ __all__ = [
     "axle_utilization",
     "constant_acceleration",
     "cubic_spline",
+    "default_lqr_weights",
+    "lqr_gain",
     "min_jerk",
+    "path_model",
     "plan_stop",
     "scenarios",
     "static_axle_utilization",
+    "steering_feedforward",
 ]

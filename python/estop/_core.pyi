@@ -6,10 +6,14 @@ import numpy as np
 import numpy.typing as npt
 
 __all__ = [
+    "ControlCommand",
     "ControlError",
+    "Controller",
     "EstimationError",
     "EstopError",
     "FrictionAwareDetails",
+    "GainSchedule",
+    "LateralVelocityFilter",
     "Plan",
     "PlanningError",
     "SimulationError",
@@ -23,9 +27,13 @@ __all__ = [
     "axle_utilization",
     "constant_acceleration",
     "cubic_spline",
+    "default_lqr_weights",
+    "lqr_gain",
     "min_jerk",
+    "path_model",
     "plan_stop",
     "static_axle_utilization",
+    "steering_feedforward",
 ]
 __version__: str
 
@@ -218,3 +226,136 @@ def axle_utilization(fx: float, fy: float, fz: float, mu: float) -> float: ...
 def static_axle_utilization(
     vehicle: Vehicle, longitudinal: float, lateral: float, mu: float = 1.0
 ) -> tuple[float, float]: ...
+def path_model(vehicle: Vehicle, speed: float) -> tuple[_FloatArray, _FloatArray]: ...
+def lqr_gain(
+    vehicle: Vehicle,
+    speed: float,
+    q: npt.ArrayLike | None = None,
+    r: npt.ArrayLike | None = None,
+) -> _FloatArray: ...
+def steering_feedforward(vehicle: Vehicle, speed: float, curvature: float, k3: float) -> float: ...
+def default_lqr_weights() -> tuple[_FloatArray, float]: ...
+
+@final
+class GainSchedule:
+    def __new__(
+        cls,
+        vehicle: Vehicle | None = None,
+        speeds: npt.ArrayLike | None = None,
+        q: npt.ArrayLike | None = None,
+        r: npt.ArrayLike | None = None,
+    ) -> GainSchedule: ...
+    def gain(self, speed: float) -> _FloatArray: ...
+    @property
+    def speeds(self) -> _FloatArray: ...
+    @property
+    def gains(self) -> _FloatArray: ...
+    @property
+    def q(self) -> _FloatArray: ...
+    @property
+    def r(self) -> float: ...
+    @property
+    def min_speed(self) -> float: ...
+    @property
+    def max_speed(self) -> float: ...
+
+@final
+class ControlCommand:
+    @property
+    def steering_angle(self) -> float: ...
+    @property
+    def steering_wheel_angle(self) -> float: ...
+    @property
+    def wheel_torque(self) -> float: ...
+    @property
+    def brake_torque(self) -> float: ...
+    @property
+    def throttle(self) -> float: ...
+    @property
+    def status(self) -> str: ...
+    @property
+    def fault(self) -> str | None: ...
+    @property
+    def reference_time(self) -> float: ...
+    @property
+    def reference_position(self) -> tuple[float, float]: ...
+    @property
+    def reference_heading(self) -> float: ...
+    @property
+    def reference_curvature(self) -> float: ...
+    @property
+    def reference_speed(self) -> float: ...
+    @property
+    def e1(self) -> float: ...
+    @property
+    def e1_rate(self) -> float: ...
+    @property
+    def e2(self) -> float: ...
+    @property
+    def e2_rate(self) -> float: ...
+    @property
+    def feedforward(self) -> float: ...
+    @property
+    def lateral_velocity(self) -> float: ...
+    def as_dict(self) -> list[tuple[str, float]]: ...
+
+@final
+class Controller:
+    def __new__(
+        cls,
+        trajectory: Plan | Trajectory,
+        vehicle: Vehicle | None = None,
+        schedule: GainSchedule | None = None,
+        *,
+        kp: float | None = None,
+        ki: float | None = None,
+        kd: float | None = None,
+        fallback_deceleration: float | None = None,
+        steering_hold_speed: float | None = None,
+        use_filtered_heading: bool = True,
+    ) -> Controller: ...
+    def step(
+        self,
+        t: float,
+        position: npt.ArrayLike,
+        heading: float,
+        yaw_rate: float,
+        speed: float,
+        steering_angle: float,
+    ) -> ControlCommand: ...
+    def replace_trajectory(self, trajectory: Plan | Trajectory) -> None: ...
+    @property
+    def trajectory(self) -> Trajectory: ...
+    @property
+    def schedule(self) -> GainSchedule: ...
+    @property
+    def vehicle(self) -> Vehicle: ...
+
+@final
+class LateralVelocityFilter:
+    def __new__(
+        cls,
+        vehicle: Vehicle | None = None,
+        *,
+        lateral_acceleration_noise: float = 0.5,
+        yaw_acceleration_noise: float = 0.2,
+        yaw_noise: float = 0.004,
+        yaw_rate_noise: float = 0.000192,
+        min_model_speed: float = 1.0,
+        initial_lateral_velocity_std: float = 0.5,
+    ) -> LateralVelocityFilter: ...
+    def predict(self, dt: float, speed: float, steering_angle: float) -> None: ...
+    def update(self, yaw: float, yaw_rate: float) -> float: ...
+    def reset(self, state: npt.ArrayLike, covariance: npt.ArrayLike) -> None: ...
+    def discretize(
+        self, speed: float, dt: float
+    ) -> tuple[_FloatArray, _FloatArray, _FloatArray]: ...
+    def continuous_model(self, speed: float) -> tuple[_FloatArray, _FloatArray]: ...
+    @property
+    def state(self) -> _FloatArray: ...
+    @property
+    def covariance(self) -> _FloatArray: ...
+    @property
+    def lateral_velocity(self) -> float: ...
+    @property
+    def is_initialized(self) -> bool: ...

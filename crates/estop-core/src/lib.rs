@@ -15,6 +15,7 @@
 
 pub mod control;
 pub mod error;
+pub mod estimation;
 pub mod planning;
 pub mod vehicle;
 

@@ -6,8 +6,10 @@
 
 use pyo3::prelude::*;
 
+mod control;
 mod convert;
 mod errors;
+mod estimation;
 mod planning;
 mod vehicle;
 
@@ -18,5 +20,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     errors::register(m)?;
     vehicle::register(m)?;
     planning::register(m)?;
+    control::register(m)?;
+    estimation::register(m)?;
     Ok(())
 }

@@ -1,7 +1,45 @@
 //! Path-tracking and longitudinal control (sections 2.2, 3.1 and 3.3).
 //!
 //! This module defines the controller's inputs and outputs, shared by the simulator, the gateway
-//! and the Python bindings: a [`Measurement`] goes in at each step, a [`Command`] comes out.
+//! and the Python bindings: a [`Measurement`] goes in at each step, a [`Command`] comes out of
+//! [`Controller::step`]. One submodule per concept:
+//!
+//! * [`path_model`]: the error model of eq. (5)-(10) and Table 2;
+//! * [`riccati`]: the continuous algebraic Riccati equation (matrix sign function + Newton);
+//! * [`lqr`]: the LQR of eq. (15) on the steering input, with the default weights;
+//! * [`gain_schedule`]: K over a speed grid, cubic Hermite interpolation with exact slopes;
+//! * [`reference`]: closest point, heading and curvature on the spline (eq. 16-17), error states;
+//! * [`feedforward`]: the steady-state steering of eq. (18)-(19) in curvature;
+//! * [`steering`]: angle and rate limits, steering-wheel angle;
+//! * [`longitudinal`]: eq. (12) feed-forward + PID to brake torque;
+//! * [`controller`]: the per-step controller tying them together.
+
+pub mod controller;
+pub mod feedforward;
+pub mod gain_schedule;
+pub mod longitudinal;
+pub mod lqr;
+pub mod path_model;
+pub mod reference;
+pub mod riccati;
+pub mod steering;
+
+#[cfg(test)]
+mod closed_loop_check;
+
+pub use controller::{Controller, ControllerConfig, Fault, Status};
+pub use feedforward::{steering_feedforward, steering_feedforward_checked};
+pub use gain_schedule::{GainSchedule, default_speeds};
+pub use longitudinal::{
+    LongitudinalCommand, LongitudinalConfig, LongitudinalController, SpeedPidGains,
+};
+pub use lqr::{Gain, LqrDesign, LqrWeights, lqr_design, lqr_gain};
+pub use path_model::{PathModel, path_model};
+pub use reference::{
+    ErrorStates, PathPoint, ReferenceConfig, ReferenceTracker, error_states, path_point, wrap_angle,
+};
+pub use riccati::{CareSolution, solve_care};
+pub use steering::{SteeringLimiter, SteeringLimits, steering_wheel_angle};
 
 use crate::planning::Point;
 
@@ -63,4 +101,6 @@ pub struct Command {
     pub throttle: f64,
     /// The tracking state the command was computed from.
     pub tracking: Tracking,
+    /// What the controller did: normal tracking, standstill, or a safe fallback and why.
+    pub status: Status,
 }

@@ -1,0 +1,489 @@
+//! The linear Kalman filter for the lateral velocity v_y.
+//!
+//! # Model
+//!
+//! State x = [v_y, ψ̇, ψ]ᵀ (lateral velocity at the CG, yaw rate, yaw), input δ (measured
+//! road-wheel angle), parameter v_x (measured speed). The single-track model of eq. (1)-(4)
+//! with linear tyres gives ẋ = A(v_x) x + B δ + w:
+//!
+//! ```text
+//!         ⎡ −(C_f+C_r)/(m v)        −v − (aC_f − bC_r)/(m v)    0 ⎤        ⎡ C_f/m   ⎤
+//!     A = ⎢ −(aC_f − bC_r)/(I_z v)  −(a²C_f + b²C_r)/(I_z v)    0 ⎥    B = ⎢ aC_f/I_z⎥
+//!         ⎣  0                        1                         0 ⎦        ⎣ 0       ⎦
+//! ```
+//!
+//! with w white noise of spectral density Q_c = diag(q_vy, q_r, 0): unmodelled lateral force
+//! and yaw moment (tyre non-linearity, road bank, parameter error). The measurements are
+//! z = [ψ, ψ̇] + ν with the paper's noise σ_ψ = 0.004 rad and σ_ψ̇ = 0.000192 rad/s.
+//!
+//! # Discretisation
+//!
+//! At every prediction, at the current speed, exactly by the matrix exponential: Φ and the
+//! zero-order-hold input Γ from e^{[[A, B], [0, 0]] h}, and the process noise by Van Loan's
+//! method, Q_d = Φ · (e^{[[−A, Q_c], [0, Aᵀ]] h})₁₂, on a substep h = Δt/2ˢ small enough that
+//! Van Loan's block exponential does not cancel, then doubled back to Δt exactly
+//! (Q_d(2h) = Q_d(h) + Φ(h) Q_d(h) Φ(h)ᵀ).
+//!
+//! # Observability and assumptions
+//!
+//! With z = [ψ, ψ̇], v_y is observable through the yaw dynamics: ψ̈ depends on v_y through
+//! a₂₁ = −(aC_f − bC_r)/(I_z v_x), which is non-zero unless the vehicle is exactly neutral
+//! steer (aC_f = bC_r; for the MKZ aC_f − bC_r = −1.43·10⁵ N). Observability weakens as
+//! 1/v_x at speed, and the yaw measurement adds nothing about v_y (it only smooths ψ). The
+//! filter assumes: linear tyres and the vehicle's nominal parameters, v_x and δ known exactly
+//! (they are measured far more accurately than v_y matters), a bias-free gyro, and a flat road.
+//! Below `min_model_speed` (default 1 m/s) the model's 1/v_x terms are held at that speed:
+//! the single-track model is not valid near standstill, where v_y → 0 anyway.
+//!
+//! The yaw innovation is wrapped to (−π, π] and the yaw estimate kept wrapped, so headings that
+//! cross ±π are handled.
+
+use std::f64::consts::PI;
+
+use nalgebra::{Matrix2, Matrix2x3, Matrix3, SMatrix, Vector2, Vector3};
+
+use super::matrix_exponential::expm;
+use crate::error::{Domain, Error, Result, positive};
+use crate::planning::MAX_SPEED;
+use crate::vehicle::Vehicle;
+
+/// Settings of the filter.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct KalmanConfig {
+    /// √q_vy: density of the unmodelled lateral acceleration, m/s² per √Hz. Default 0.5.
+    pub lateral_acceleration_noise: f64,
+    /// √q_r: density of the unmodelled yaw acceleration, rad/s² per √Hz. Default 0.2.
+    pub yaw_acceleration_noise: f64,
+    /// σ_ψ, rad (paper: 0.004).
+    pub yaw_noise: f64,
+    /// σ_ψ̇, rad/s (paper: 0.000192).
+    pub yaw_rate_noise: f64,
+    /// Speed below which the model is evaluated at this speed, m/s. Default 1.
+    pub min_model_speed: f64,
+    /// Standard deviation of v_y at initialisation, m/s. Default 0.5.
+    pub initial_lateral_velocity_std: f64,
+}
+
+impl KalmanConfig {
+    /// The defaults (see the fields).
+    pub const fn mkz() -> Self {
+        KalmanConfig {
+            lateral_acceleration_noise: 0.5,
+            yaw_acceleration_noise: 0.2,
+            yaw_noise: 0.004,
+            yaw_rate_noise: 0.000_192,
+            min_model_speed: 1.0,
+            initial_lateral_velocity_std: 0.5,
+        }
+    }
+
+    /// Checks the settings (names are the field names).
+    pub fn validate(&self) -> Result<()> {
+        let d = Domain::Estimation;
+        positive(
+            d,
+            "lateral_acceleration_noise",
+            self.lateral_acceleration_noise,
+        )?;
+        positive(d, "yaw_acceleration_noise", self.yaw_acceleration_noise)?;
+        positive(d, "yaw_noise", self.yaw_noise)?;
+        positive(d, "yaw_rate_noise", self.yaw_rate_noise)?;
+        positive(d, "min_model_speed", self.min_model_speed)?;
+        positive(
+            d,
+            "initial_lateral_velocity_std",
+            self.initial_lateral_velocity_std,
+        )?;
+        Ok(())
+    }
+}
+
+impl Default for KalmanConfig {
+    fn default() -> Self {
+        Self::mkz()
+    }
+}
+
+/// Why a filter step was refused (no allocation; the state is left unchanged).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FilterFault {
+    /// An input is NaN, infinite or out of range; names the argument.
+    InvalidInput(&'static str),
+    /// The discretisation or the innovation covariance failed numerically.
+    Numerical,
+}
+
+impl From<FilterFault> for Error {
+    fn from(f: FilterFault) -> Self {
+        match f {
+            FilterFault::InvalidInput(argument) => Error::invalid(
+                Domain::Estimation,
+                argument,
+                "must be finite (and dt >= 0, speed in [0, 100] m/s)",
+            ),
+            FilterFault::Numerical => Error::solver(
+                Domain::Estimation,
+                "Kalman filter",
+                "discretisation or innovation covariance failed",
+            ),
+        }
+    }
+}
+
+/// The discrete model over one step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Discretization {
+    /// State transition Φ = e^{AΔt}.
+    pub phi: Matrix3<f64>,
+    /// Zero-order-hold input Γ = ∫₀^Δt e^{As} ds B.
+    pub gamma: Vector3<f64>,
+    /// Process noise covariance Q_d = ∫₀^Δt e^{As} Q_c e^{Aᵀs} ds.
+    pub qd: Matrix3<f64>,
+}
+
+/// A measurement update's innovation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Innovation {
+    /// ν = [wrap(ψ_m − ψ̂), ψ̇_m − ψ̂̇].
+    pub residual: Vector2<f64>,
+    /// Its covariance S = H P Hᵀ + R.
+    pub covariance: Matrix2<f64>,
+    /// Normalised innovation squared νᵀ S⁻¹ ν.
+    pub nis: f64,
+}
+
+/// The lateral-velocity Kalman filter (see the module documentation).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LateralVelocityFilter {
+    vehicle: Vehicle,
+    config: KalmanConfig,
+    x: Vector3<f64>,
+    p: Matrix3<f64>,
+    initialized: bool,
+}
+
+fn wrap(angle: f64) -> f64 {
+    let r = angle.rem_euclid(2.0 * PI);
+    if r > PI { r - 2.0 * PI } else { r }
+}
+
+impl LateralVelocityFilter {
+    /// A filter for `vehicle`; it initialises itself from the first measurement update (v_y = 0
+    /// with `initial_lateral_velocity_std`, yaw and yaw rate from the measurement).
+    pub fn new(vehicle: &Vehicle, config: KalmanConfig) -> Result<Self> {
+        vehicle.validate()?;
+        config.validate()?;
+        Ok(LateralVelocityFilter {
+            vehicle: *vehicle,
+            config,
+            x: Vector3::zeros(),
+            p: Matrix3::from_diagonal(&Vector3::new(
+                config.initial_lateral_velocity_std.powi(2),
+                1.0,
+                1.0,
+            )),
+            initialized: false,
+        })
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &KalmanConfig {
+        &self.config
+    }
+
+    /// Sets the state and covariance (for tests and restarts): `state` finite, `covariance`
+    /// finite, symmetric and positive semidefinite.
+    pub fn reset(&mut self, state: Vector3<f64>, covariance: Matrix3<f64>) -> Result<()> {
+        let d = Domain::Estimation;
+        if !state.iter().all(|v| v.is_finite()) {
+            return Err(Error::invalid(d, "state", "must be finite"));
+        }
+        if !covariance.iter().all(|v| v.is_finite())
+            || (covariance - covariance.transpose()).norm() > 1e-9 * covariance.norm()
+        {
+            return Err(Error::invalid(
+                d,
+                "covariance",
+                "must be finite and symmetric",
+            ));
+        }
+        let min = nalgebra::SymmetricEigen::try_new(covariance, f64::EPSILON, 200)
+            .map(|e| e.eigenvalues.min());
+        if min.is_none_or(|m| m < -1e-12 * covariance.norm()) {
+            return Err(Error::invalid(
+                d,
+                "covariance",
+                "must be positive semidefinite",
+            ));
+        }
+        self.x = Vector3::new(state.x, state.y, wrap(state.z));
+        self.p = covariance;
+        self.initialized = true;
+        Ok(())
+    }
+
+    /// Whether the first measurement has been taken.
+    pub fn is_initialized(&self) -> bool {
+        self.initialized
+    }
+
+    /// The estimate [v_y, ψ̇, ψ].
+    pub fn state(&self) -> Vector3<f64> {
+        self.x
+    }
+
+    /// The estimate's covariance.
+    pub fn covariance(&self) -> Matrix3<f64> {
+        self.p
+    }
+
+    /// Estimated lateral velocity v_y, m/s.
+    pub fn lateral_velocity(&self) -> f64 {
+        self.x.x
+    }
+
+    /// A(v_x) and B of the module documentation (v_x clamped to
+    /// [`KalmanConfig::min_model_speed`, 100 m/s]).
+    pub fn continuous_model(&self, speed: f64) -> (Matrix3<f64>, Vector3<f64>) {
+        let Vehicle {
+            a,
+            b,
+            m,
+            iz,
+            c_af,
+            c_ar,
+            ..
+        } = self.vehicle;
+        let v = speed.clamp(self.config.min_model_speed, MAX_SPEED);
+        #[rustfmt::skip]
+        let a_matrix = Matrix3::new(
+            -(c_af + c_ar) / (m * v), -v - (a * c_af - b * c_ar) / (m * v), 0.0,
+            -(a * c_af - b * c_ar) / (iz * v), -(a * a * c_af + b * b * c_ar) / (iz * v), 0.0,
+            0.0, 1.0, 0.0,
+        );
+        (a_matrix, Vector3::new(c_af / m, a * c_af / iz, 0.0))
+    }
+
+    /// The exact discrete model over `dt` seconds at `speed` (see the module documentation).
+    pub fn discretize(
+        &self,
+        speed: f64,
+        dt: f64,
+    ) -> std::result::Result<Discretization, FilterFault> {
+        if !(speed.is_finite() && (0.0..=MAX_SPEED).contains(&speed)) {
+            return Err(FilterFault::InvalidInput("speed"));
+        }
+        if !(0.0..=10.0).contains(&dt) {
+            return Err(FilterFault::InvalidInput("dt"));
+        }
+        let (a, b) = self.continuous_model(speed);
+        // Van Loan's block exponential cancels catastrophically when ‖A Δt‖ is large (e^{−AΔt}
+        // grows like e^{300} at low speed), so the step is split into 2ˢ substeps h with
+        // ‖[A B] h‖₁ ≤ ½, discretised exactly there, and doubled back up without cancellation:
+        //     Φ(2h) = Φ(h)²,  Γ(2h) = Γ(h) + Φ(h) Γ(h),  Q_d(2h) = Q_d(h) + Φ(h) Q_d(h) Φ(h)ᵀ.
+        let norm = a
+            .column_iter()
+            .map(|c| c.iter().map(|v| v.abs()).sum::<f64>())
+            .fold(b.iter().map(|v| v.abs()).sum::<f64>(), f64::max)
+            * dt;
+        let doublings = if norm > 0.5 {
+            ((norm / 0.5).log2().ceil() as i32).clamp(0, 64)
+        } else {
+            0
+        };
+        let h = dt * 0.5f64.powi(doublings);
+        // Zero-order hold: e^{[[A, B], [0, 0]] h} = [[Φ, Γ], [0, 1]].
+        let mut m = SMatrix::<f64, 4, 4>::zeros();
+        m.fixed_view_mut::<3, 3>(0, 0).copy_from(&(a * h));
+        m.fixed_view_mut::<3, 1>(0, 3).copy_from(&(b * h));
+        let e = expm(&m).map_err(|_| FilterFault::Numerical)?;
+        let mut phi = e.fixed_view::<3, 3>(0, 0).into_owned();
+        let mut gamma = e.fixed_view::<3, 1>(0, 3).into_owned();
+        // Van Loan: e^{[[−A, Q_c], [0, Aᵀ]] h} = [[·, Φ⁻¹Q_d], [0, Φᵀ]].
+        let qc = Matrix3::from_diagonal(&Vector3::new(
+            self.config.lateral_acceleration_noise.powi(2),
+            self.config.yaw_acceleration_noise.powi(2),
+            0.0,
+        ));
+        let mut v = SMatrix::<f64, 6, 6>::zeros();
+        v.fixed_view_mut::<3, 3>(0, 0).copy_from(&(-a * h));
+        v.fixed_view_mut::<3, 3>(0, 3).copy_from(&(qc * h));
+        v.fixed_view_mut::<3, 3>(3, 3)
+            .copy_from(&(a.transpose() * h));
+        let ev = expm(&v).map_err(|_| FilterFault::Numerical)?;
+        let upper = ev.fixed_view::<3, 3>(0, 3).into_owned();
+        let mut qd = phi * upper;
+        qd = (qd + qd.transpose()) * 0.5;
+        for _ in 0..doublings {
+            qd += phi * qd * phi.transpose();
+            gamma += phi * gamma;
+            phi *= phi;
+        }
+        if !(phi
+            .iter()
+            .chain(gamma.iter())
+            .chain(qd.iter())
+            .all(|x| x.is_finite()))
+        {
+            return Err(FilterFault::Numerical);
+        }
+        Ok(Discretization {
+            phi,
+            gamma,
+            qd: (qd + qd.transpose()) * 0.5,
+        })
+    }
+
+    /// Time update over `dt` seconds at `speed` with road-wheel angle `steering` (held over the
+    /// step). On error the state is unchanged.
+    pub fn predict(
+        &mut self,
+        dt: f64,
+        speed: f64,
+        steering: f64,
+    ) -> std::result::Result<(), FilterFault> {
+        if !steering.is_finite() {
+            return Err(FilterFault::InvalidInput("steering"));
+        }
+        let d = self.discretize(speed, dt)?;
+        let x = d.phi * self.x + d.gamma * steering;
+        let p = d.phi * self.p * d.phi.transpose() + d.qd;
+        if !(x.iter().all(|v| v.is_finite()) && p.iter().all(|v| v.is_finite())) {
+            return Err(FilterFault::Numerical);
+        }
+        self.x = Vector3::new(x.x, x.y, wrap(x.z));
+        self.p = (p + p.transpose()) * 0.5;
+        Ok(())
+    }
+
+    /// Measurement update with yaw `yaw` (rad) and yaw rate `yaw_rate` (rad/s). The first
+    /// update initialises the filter. On error the state is unchanged.
+    pub fn update(
+        &mut self,
+        yaw: f64,
+        yaw_rate: f64,
+    ) -> std::result::Result<Innovation, FilterFault> {
+        if !yaw.is_finite() {
+            return Err(FilterFault::InvalidInput("yaw"));
+        }
+        if !yaw_rate.is_finite() {
+            return Err(FilterFault::InvalidInput("yaw_rate"));
+        }
+        let r = Matrix2::from_diagonal(&Vector2::new(
+            self.config.yaw_noise.powi(2),
+            self.config.yaw_rate_noise.powi(2),
+        ));
+        if !self.initialized {
+            self.x = Vector3::new(0.0, yaw_rate, wrap(yaw));
+            self.p = Matrix3::from_diagonal(&Vector3::new(
+                self.config.initial_lateral_velocity_std.powi(2),
+                r.m22,
+                r.m11,
+            ));
+            self.initialized = true;
+            return Ok(Innovation {
+                residual: Vector2::zeros(),
+                covariance: r,
+                nis: 0.0,
+            });
+        }
+        // z = H x with H selecting ψ and ψ̇.
+        #[rustfmt::skip]
+        let h = Matrix2x3::new(
+            0.0, 0.0, 1.0,
+            0.0, 1.0, 0.0,
+        );
+        let residual = Vector2::new(wrap(yaw - self.x.z), yaw_rate - self.x.y);
+        let s = h * self.p * h.transpose() + r;
+        let Some(s_inv) = s.try_inverse() else {
+            return Err(FilterFault::Numerical);
+        };
+        let k = self.p * h.transpose() * s_inv;
+        let x = self.x + k * residual;
+        // Joseph form keeps P symmetric positive semidefinite.
+        let i_kh = Matrix3::identity() - k * h;
+        let p = i_kh * self.p * i_kh.transpose() + k * r * k.transpose();
+        if !(x.iter().all(|v| v.is_finite()) && p.iter().all(|v| v.is_finite())) {
+            return Err(FilterFault::Numerical);
+        }
+        self.x = Vector3::new(x.x, x.y, wrap(x.z));
+        self.p = (p + p.transpose()) * 0.5;
+        let nis = (residual.transpose() * s_inv * residual).x;
+        Ok(Innovation {
+            residual,
+            covariance: s,
+            nis,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn discretisation_limits() {
+        let f = LateralVelocityFilter::new(&Vehicle::mkz(), KalmanConfig::mkz()).unwrap();
+        // Δt = 0: identity, no input, no noise.
+        let d = f.discretize(10.0, 0.0).unwrap();
+        assert!((d.phi - Matrix3::identity()).norm() < 1e-15);
+        assert!(d.gamma.norm() < 1e-15 && d.qd.norm() < 1e-15);
+        // Small Δt: Φ ≈ I + AΔt, Γ ≈ BΔt, Q_d ≈ Q_c Δt.
+        let dt = 1e-6;
+        let (a, b) = f.continuous_model(10.0);
+        let d = f.discretize(10.0, dt).unwrap();
+        assert!((d.phi - Matrix3::identity() - a * dt).norm() < 1e-9);
+        assert!((d.gamma - b * dt - a * b * (dt * dt / 2.0)).norm() < 1e-10 * b.norm() * dt);
+        assert!((d.qd[(0, 0)] - 0.25 * dt).abs() < 1e-3 * 0.25 * dt);
+        // Φ from the augmented exponential equals e^{AΔt} directly.
+        let phi = expm(&(a * 0.02)).unwrap();
+        assert!((f.discretize(10.0, 0.02).unwrap().phi - phi).norm() < 1e-14);
+        assert_eq!(
+            f.discretize(f64::NAN, 0.1),
+            Err(FilterFault::InvalidInput("speed"))
+        );
+        assert_eq!(
+            f.discretize(1.0, -0.1),
+            Err(FilterFault::InvalidInput("dt"))
+        );
+    }
+
+    #[test]
+    fn converges_to_the_lateral_velocity_of_a_steady_turn() {
+        // Noise-free steady turn of the same model: the estimate converges to its v_y.
+        let v = Vehicle::mkz();
+        let mut f = LateralVelocityFilter::new(&v, KalmanConfig::mkz()).unwrap();
+        let (speed, delta) = (15.0, 0.03);
+        let (a, b) = f.continuous_model(speed);
+        // Steady state of the (v_y, r) block: A₂ x = −B₂ δ.
+        let a2 = a.fixed_view::<2, 2>(0, 0).into_owned();
+        let b2 = b.fixed_rows::<2>(0).into_owned();
+        let steady = a2.try_inverse().unwrap() * (-b2 * delta);
+        let dt = 0.01;
+        let mut yaw = 0.0;
+        for _ in 0..500 {
+            yaw = wrap(yaw + steady.y * dt);
+            f.predict(dt, speed, delta).unwrap();
+            f.update(yaw, steady.y).unwrap();
+        }
+        assert!(
+            (f.lateral_velocity() - steady.x).abs() < 1e-3,
+            "{} vs {}",
+            f.lateral_velocity(),
+            steady.x
+        );
+        let p = f.covariance();
+        assert!(p.symmetric_eigenvalues().min() > 0.0);
+        // Bad inputs leave the state unchanged.
+        let before = f.state();
+        assert_eq!(
+            f.update(f64::NAN, 0.0),
+            Err(FilterFault::InvalidInput("yaw"))
+        );
+        assert_eq!(
+            f.predict(0.01, 15.0, f64::INFINITY),
+            Err(FilterFault::InvalidInput("steering"))
+        );
+        assert_eq!(f.state(), before);
+    }
+}

@@ -1,0 +1,15 @@
+//! State estimation: the Kalman filter for the lateral velocity the path controller needs
+//! (section 4: "Knowledge of the vehicle's lateral velocity state was generated using a linear
+//! Kalman filter").
+//!
+//! * [`matrix_exponential`]: a fixed-size matrix exponential (scaling and squaring with a
+//!   [6/6] Padé approximant) and the exact zero-order-hold / Van Loan discretisation built on it;
+//! * [`lateral_velocity`]: the filter itself.
+
+pub mod lateral_velocity;
+pub mod matrix_exponential;
+
+pub use lateral_velocity::{
+    Discretization, FilterFault, Innovation, KalmanConfig, LateralVelocityFilter,
+};
+pub use matrix_exponential::{ExpmError, expm};
