@@ -6,8 +6,10 @@
 
 use pyo3::prelude::*;
 
+mod control;
 mod convert;
 mod errors;
+mod estimation;
 mod planning;
 mod sim;
 mod vehicle;
@@ -20,5 +22,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     vehicle::register(m)?;
     planning::register(m)?;
     sim::register(m)?;
+    control::register(m)?;
+    estimation::register(m)?;
     Ok(())
 }
