@@ -278,6 +278,67 @@ class TireForces:
 
 @final
 class Plant:
+    def __new__(
+        cls,
+        vehicle: Vehicle | None = None,
+        *,
+        speed: float = 0.0,
+        position: npt.ArrayLike | None = None,
+        heading: float = 0.0,
+        lateral_velocity: float = 0.0,
+        yaw_rate: float = 0.0,
+        mu: float = 1.0,
+        brake_efficiency: float = 1.0,
+        tire: str = "linear",
+        steering_time_constant: float = 0.0,
+        steering_rate_limit: float = ...,
+        steering_delay: float = 0.0,
+        torque_time_constant: float = 0.0,
+        torque_rate_limit: float = ...,
+        torque_delay: float = 0.0,
+        max_substep: float = 0.002,
+        kinematic_speed: float = 0.5,
+        dynamic_speed: float = 1.5,
+    ) -> Plant: ...
+    def step(self, dt: float, steering: float, wheel_torque: float) -> PlantState: ...
+    def run(
+        self, dt: float, steering: npt.ArrayLike, wheel_torque: npt.ArrayLike
+    ) -> dict[str, _FloatArray]: ...
+    @property
+    def state(self) -> PlantState: ...
+    @property
+    def forces(self) -> TireForces: ...
+    @property
+    def stopped(self) -> bool: ...
+    @property
+    def stop_time(self) -> float | None: ...
+    @property
+    def vehicle(self) -> Vehicle: ...
+    @property
+    def mu(self) -> float: ...
+    @property
+    def brake_efficiency(self) -> float: ...
+    @property
+    def tire(self) -> str: ...
+
+@final
+class Sensors:
+    def __new__(
+        cls,
+        seed: int = 0,
+        *,
+        trial: int = 0,
+        position_noise: float = 0.0,
+        heading_noise: float = 0.004,
+        yaw_rate_noise: float = 0.000192,
+        speed_noise: float = 0.0,
+        steering_noise: float = 0.0,
+    ) -> Sensors: ...
+    def measure(self, plant: Plant) -> dict[str, float]: ...
+
+def sample_plant_parameters(
+    n: int, seed: int = 0, *, vehicle: Vehicle | None = None
+) -> dict[str, _FloatArray]: ...
 def path_model(vehicle: Vehicle, speed: float) -> tuple[_FloatArray, _FloatArray]: ...
 def lqr_gain(
     vehicle: Vehicle,
@@ -389,63 +450,6 @@ class LateralVelocityFilter:
         cls,
         vehicle: Vehicle | None = None,
         *,
-        speed: float = 0.0,
-        position: npt.ArrayLike | None = None,
-        heading: float = 0.0,
-        lateral_velocity: float = 0.0,
-        yaw_rate: float = 0.0,
-        mu: float = 1.0,
-        brake_efficiency: float = 1.0,
-        tire: str = "linear",
-        steering_time_constant: float = 0.0,
-        steering_rate_limit: float = ...,
-        steering_delay: float = 0.0,
-        torque_time_constant: float = 0.0,
-        torque_rate_limit: float = ...,
-        torque_delay: float = 0.0,
-        max_substep: float = 0.002,
-        kinematic_speed: float = 0.5,
-        dynamic_speed: float = 1.5,
-    ) -> Plant: ...
-    def step(self, dt: float, steering: float, wheel_torque: float) -> PlantState: ...
-    def run(
-        self, dt: float, steering: npt.ArrayLike, wheel_torque: npt.ArrayLike
-    ) -> dict[str, _FloatArray]: ...
-    @property
-    def state(self) -> PlantState: ...
-    @property
-    def forces(self) -> TireForces: ...
-    @property
-    def stopped(self) -> bool: ...
-    @property
-    def stop_time(self) -> float | None: ...
-    @property
-    def vehicle(self) -> Vehicle: ...
-    @property
-    def mu(self) -> float: ...
-    @property
-    def brake_efficiency(self) -> float: ...
-    @property
-    def tire(self) -> str: ...
-
-@final
-class Sensors:
-    def __new__(
-        cls,
-        seed: int = 0,
-        *,
-        trial: int = 0,
-        position_noise: float = 0.0,
-        heading_noise: float = 0.004,
-        yaw_rate_noise: float = 0.000192,
-        speed_noise: float = 0.0,
-        steering_noise: float = 0.0,
-    ) -> Sensors: ...
-    def measure(self, plant: Plant) -> dict[str, float]: ...
-
-def sample_plant_parameters(
-    n: int, seed: int = 0, *, vehicle: Vehicle | None = None
-) -> dict[str, _FloatArray]: ...
         lateral_acceleration_noise: float = 0.5,
         yaw_acceleration_noise: float = 0.2,
         yaw_noise: float = 0.004,
