@@ -13,6 +13,7 @@
 //! Conventions: SI units; world frame x, y in metres; heading counter-clockwise from +x;
 //! steering angle is the road-wheel angle, positive to the left.
 
+pub mod angle;
 pub mod control;
 pub mod error;
 pub mod estimation;

@@ -7,11 +7,11 @@ use estop_core::control::{
 };
 use estop_core::planning::{Point, Trajectory};
 use estop_core::{Domain, Vehicle};
-use nalgebra::{Matrix4, SMatrix};
-use numpy::{PyArray1, PyArray2, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
+use nalgebra::Matrix4;
+use numpy::{PyArray1, PyArray2};
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
 
+use crate::convert::{matrix, to_matrix};
 use crate::errors::{IntoPyResult, invalid, type_error};
 use crate::planning::{PyPlan, PyTrajectory};
 use crate::vehicle::{PyVehicle, or_mkz};
@@ -20,59 +20,6 @@ const D: Domain = Domain::Control;
 
 /// Two 2-D arrays.
 type MatrixPair<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>);
-
-/// `numpy.asarray(obj, dtype=float64)` read as an R × C matrix (TypeError if not numbers,
-/// the domain's error naming `argument` for a wrong shape).
-pub fn matrix<const R: usize, const C: usize>(
-    obj: &Bound<'_, PyAny>,
-    argument: &'static str,
-    domain: Domain,
-) -> PyResult<SMatrix<f64, R, C>> {
-    let py = obj.py();
-    if obj.is_none() {
-        return Err(type_error(argument, "expected numbers, got None"));
-    }
-    let np = py.import("numpy")?;
-    let kwargs = PyDict::new(py);
-    kwargs.set_item("dtype", np.getattr("float64")?)?;
-    let array = np
-        .call_method("asarray", (obj,), Some(&kwargs))
-        .map_err(|e| type_error(argument, format!("expected real numbers ({e})")))?;
-    let array = array
-        .cast_into::<PyArrayDyn<f64>>()
-        .map_err(|e| type_error(argument, e))?;
-    let shape = array.shape().to_vec();
-    let ok = match shape.as_slice() {
-        [r, c] => *r == R && *c == C,
-        [n] => C == 1 && *n == R,
-        [] => R == 1 && C == 1,
-        _ => false,
-    };
-    if !ok {
-        return Err(invalid(
-            domain,
-            argument,
-            format!("must have shape ({R}, {C}), got {shape:?}"),
-        ));
-    }
-    let view = array.readonly();
-    let values: Vec<f64> = view.as_array().iter().copied().collect();
-    // numpy iterates in row-major order.
-    Ok(SMatrix::<f64, R, C>::from_row_iterator(values))
-}
-
-/// An R × C matrix as an (R, C) numpy array.
-pub fn to_matrix<'py, const R: usize, const C: usize>(
-    py: Python<'py>,
-    m: &SMatrix<f64, R, C>,
-) -> Bound<'py, PyArray2<f64>> {
-    let rows: Vec<Vec<f64>> = (0..R).map(|i| m.row(i).iter().copied().collect()).collect();
-    match PyArray2::from_vec2(py, &rows) {
-        Ok(a) => a,
-        // Unreachable: every row has C entries.
-        Err(_) => PyArray2::zeros(py, [R, C], false),
-    }
-}
 
 /// The weights of `q=None, r=None` arguments (defaults: [`LqrWeights::mkz`]).
 fn weights(q: Option<&Bound<'_, PyAny>>, r: Option<&Bound<'_, PyAny>>) -> PyResult<LqrWeights> {

@@ -6,6 +6,7 @@
 
 use estop_core::Domain;
 use estop_core::planning::Point;
+use nalgebra::SMatrix;
 use numpy::{PyArray1, PyArray2, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -104,5 +105,46 @@ pub fn to_array2<'py>(py: Python<'py>, values: &[Point]) -> Bound<'py, PyArray2<
         Ok(a) => a,
         // Unreachable: the flat vector has exactly 2n elements.
         Err(_) => PyArray2::zeros(py, [values.len(), 2], false),
+    }
+}
+
+/// `numpy.asarray(obj, dtype=float64)` read as an R × C matrix (TypeError if not numbers,
+/// the domain's error naming `argument` for a wrong shape).
+pub fn matrix<const R: usize, const C: usize>(
+    obj: &Bound<'_, PyAny>,
+    argument: &'static str,
+    domain: Domain,
+) -> PyResult<SMatrix<f64, R, C>> {
+    let array = as_float_array(obj, argument)?;
+    let shape = array.shape().to_vec();
+    let ok = match shape.as_slice() {
+        [r, c] => *r == R && *c == C,
+        [n] => C == 1 && *n == R,
+        [] => R == 1 && C == 1,
+        _ => false,
+    };
+    if !ok {
+        return Err(invalid(
+            domain,
+            argument,
+            format!("must have shape ({R}, {C}), got {shape:?}"),
+        ));
+    }
+    let view = array.readonly();
+    let values: Vec<f64> = view.as_array().iter().copied().collect();
+    // numpy iterates in row-major order.
+    Ok(SMatrix::<f64, R, C>::from_row_iterator(values))
+}
+
+/// An R × C matrix as an (R, C) numpy array.
+pub fn to_matrix<'py, const R: usize, const C: usize>(
+    py: Python<'py>,
+    m: &SMatrix<f64, R, C>,
+) -> Bound<'py, PyArray2<f64>> {
+    let rows: Vec<Vec<f64>> = (0..R).map(|i| m.row(i).iter().copied().collect()).collect();
+    match PyArray2::from_vec2(py, &rows) {
+        Ok(a) => a,
+        // Unreachable: every row has C entries.
+        Err(_) => PyArray2::zeros(py, [R, C], false),
     }
 }

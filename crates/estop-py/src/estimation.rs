@@ -6,7 +6,7 @@ use nalgebra::{Matrix3, Vector3};
 use numpy::{PyArray1, PyArray2};
 use pyo3::prelude::*;
 
-use crate::control::{matrix, to_matrix};
+use crate::convert::{matrix, to_matrix};
 use crate::errors::IntoPyResult;
 use crate::vehicle::{PyVehicle, or_mkz};
 

@@ -36,7 +36,7 @@ pub use longitudinal::{
 pub use lqr::{Gain, LqrDesign, LqrWeights, lqr_design, lqr_gain};
 pub use path_model::{PathModel, path_model};
 pub use reference::{
-    ErrorStates, PathPoint, ReferenceConfig, ReferenceTracker, error_states, path_point, wrap_angle,
+    ErrorStates, PathPoint, ReferenceConfig, ReferenceTracker, error_states, path_point,
 };
 pub use riccati::{CareSolution, solve_care};
 pub use steering::{SteeringLimiter, SteeringLimits, steering_wheel_angle};

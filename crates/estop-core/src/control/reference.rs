@@ -29,8 +29,7 @@
 //! The paper's eq. (16) uses atan(ẋ/ẏ) (north-referenced); here ψ_des = atan2(ẏ, ẋ),
 //! counter-clockwise from +x.
 
-use std::f64::consts::PI;
-
+use crate::angle::wrap_angle;
 use crate::error::{Domain, Error, Result};
 use crate::planning::polynomial::Quintic;
 use crate::planning::trajectory::{Segment, cross};
@@ -127,12 +126,6 @@ pub struct ErrorStates {
     /// t·(p − r), m: how far ahead of the closest point along its tangent (non-zero only
     /// beyond the ends).
     pub along_track: f64,
-}
-
-/// Wraps an angle to (−π, π].
-pub fn wrap_angle(angle: f64) -> f64 {
-    let r = angle.rem_euclid(2.0 * PI);
-    if r > PI { r - 2.0 * PI } else { r }
 }
 
 /// Eq. (5)-(6) and their rates for a vehicle at `position` with `heading`, longitudinal speed
@@ -451,6 +444,7 @@ mod tests {
     use super::*;
     use crate::planning::{BoundaryConditions, StopOptions, Waypoints, min_jerk, plan_stop};
     use proptest::prelude::*;
+    use std::f64::consts::PI;
 
     fn lane_change_waypoints() -> Waypoints {
         let pts: Vec<Point> = (0..=14)
@@ -475,14 +469,6 @@ mod tests {
             .map(|k| t0 + (t1 - t0) * k as f64 / n as f64)
             .map(|t| (t, (tr.state(t).position - p).norm()))
             .fold((t0, f64::INFINITY), |a, b| if b.1 < a.1 { b } else { a })
-    }
-
-    #[test]
-    fn wraps_angles() {
-        assert_eq!(wrap_angle(PI), PI);
-        assert!((wrap_angle(-PI) - PI).abs() < 1e-15);
-        assert!((wrap_angle(3.0 * PI / 2.0) + PI / 2.0).abs() < 1e-12);
-        assert!((wrap_angle(0.1 + 8.0 * PI) - 0.1).abs() < 1e-12);
     }
 
     #[test]

@@ -38,11 +38,10 @@
 //! The yaw innovation is wrapped to (−π, π] and the yaw estimate kept wrapped, so headings that
 //! cross ±π are handled.
 
-use std::f64::consts::PI;
-
 use nalgebra::{Matrix2, Matrix2x3, Matrix3, SMatrix, Vector2, Vector3};
 
 use super::matrix_exponential::expm;
+use crate::angle::wrap_angle;
 use crate::error::{Domain, Error, Result, positive};
 use crate::planning::MAX_SPEED;
 use crate::vehicle::Vehicle;
@@ -144,7 +143,7 @@ pub struct Discretization {
 /// A measurement update's innovation.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Innovation {
-    /// ν = [wrap(ψ_m − ψ̂), ψ̇_m − ψ̂̇].
+    /// ν = [wrap_angle(ψ_m − ψ̂), ψ̇_m − ψ̂̇].
     pub residual: Vector2<f64>,
     /// Its covariance S = H P Hᵀ + R.
     pub covariance: Matrix2<f64>,
@@ -160,11 +159,6 @@ pub struct LateralVelocityFilter {
     x: Vector3<f64>,
     p: Matrix3<f64>,
     initialized: bool,
-}
-
-fn wrap(angle: f64) -> f64 {
-    let r = angle.rem_euclid(2.0 * PI);
-    if r > PI { r - 2.0 * PI } else { r }
 }
 
 impl LateralVelocityFilter {
@@ -216,7 +210,7 @@ impl LateralVelocityFilter {
                 "must be positive semidefinite",
             ));
         }
-        self.x = Vector3::new(state.x, state.y, wrap(state.z));
+        self.x = Vector3::new(state.x, state.y, wrap_angle(state.z));
         self.p = covariance;
         self.initialized = true;
         Ok(())
@@ -351,7 +345,7 @@ impl LateralVelocityFilter {
         if !(x.iter().all(|v| v.is_finite()) && p.iter().all(|v| v.is_finite())) {
             return Err(FilterFault::Numerical);
         }
-        self.x = Vector3::new(x.x, x.y, wrap(x.z));
+        self.x = Vector3::new(x.x, x.y, wrap_angle(x.z));
         self.p = (p + p.transpose()) * 0.5;
         Ok(())
     }
@@ -374,7 +368,7 @@ impl LateralVelocityFilter {
             self.config.yaw_rate_noise.powi(2),
         ));
         if !self.initialized {
-            self.x = Vector3::new(0.0, yaw_rate, wrap(yaw));
+            self.x = Vector3::new(0.0, yaw_rate, wrap_angle(yaw));
             self.p = Matrix3::from_diagonal(&Vector3::new(
                 self.config.initial_lateral_velocity_std.powi(2),
                 r.m22,
@@ -393,7 +387,7 @@ impl LateralVelocityFilter {
             0.0, 0.0, 1.0,
             0.0, 1.0, 0.0,
         );
-        let residual = Vector2::new(wrap(yaw - self.x.z), yaw_rate - self.x.y);
+        let residual = Vector2::new(wrap_angle(yaw - self.x.z), yaw_rate - self.x.y);
         let s = h * self.p * h.transpose() + r;
         let Some(s_inv) = s.try_inverse() else {
             return Err(FilterFault::Numerical);
@@ -406,7 +400,7 @@ impl LateralVelocityFilter {
         if !(x.iter().all(|v| v.is_finite()) && p.iter().all(|v| v.is_finite())) {
             return Err(FilterFault::Numerical);
         }
-        self.x = Vector3::new(x.x, x.y, wrap(x.z));
+        self.x = Vector3::new(x.x, x.y, wrap_angle(x.z));
         self.p = (p + p.transpose()) * 0.5;
         let nis = (residual.transpose() * s_inv * residual).x;
         Ok(Innovation {
@@ -462,7 +456,7 @@ mod tests {
         let dt = 0.01;
         let mut yaw = 0.0;
         for _ in 0..500 {
-            yaw = wrap(yaw + steady.y * dt);
+            yaw = wrap_angle(yaw + steady.y * dt);
             f.predict(dt, speed, delta).unwrap();
             f.update(yaw, steady.y).unwrap();
         }

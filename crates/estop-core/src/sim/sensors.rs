@@ -9,10 +9,10 @@
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
-use std::f64::consts::{PI, TAU};
 
 use super::parameters::{Stream, trial_rng};
 use super::plant::PlantState;
+use crate::angle::wrap_angle;
 use crate::control::Measurement;
 use crate::error::{Domain, Result, non_negative};
 use crate::planning::Point;
@@ -120,20 +120,10 @@ fn standard_normal<R: Rng + ?Sized>(rng: &mut R) -> f64 {
     StandardNormal.sample(rng)
 }
 
-/// An angle wrapped to (−π, π].
-pub fn wrap_angle(angle: f64) -> f64 {
-    let wrapped = angle - TAU * ((angle + PI) / TAU).floor();
-    // `wrapped` lies in [−π, π); move −π to π.
-    if wrapped <= -PI {
-        wrapped + TAU
-    } else {
-        wrapped
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::f64::consts::TAU;
 
     fn state() -> PlantState {
         PlantState {
@@ -212,18 +202,5 @@ mod tests {
         };
         let err = Sensors::seeded(bad, 0, 0).unwrap_err();
         assert_eq!(err.argument(), Some("yaw_rate_noise"));
-    }
-
-    #[test]
-    fn wrap_angle_lands_in_the_half_open_interval() {
-        for (a, want) in [
-            (PI, PI),
-            (-PI, PI),
-            (3.0 * PI, PI),
-            (0.5, 0.5),
-            (-7.0, -7.0 + TAU),
-        ] {
-            assert!((wrap_angle(a) - want).abs() < 1e-12, "{a}");
-        }
     }
 }
