@@ -18,7 +18,17 @@ ENV_STAMP := $(VENV)/.requirements-installed
 OUT ?= out
 export HYPOTHESIS_PROFILE ?= ci
 
-.PHONY: help env build demo test lint fmt test-rust test-python stubtest clean
+.PHONY: help env build demo test lint fmt test-rust test-python stubtest clean \
+	gateway gateway-aarch64 cross-deps test-aarch64
+
+# aarch64 cross-build (Raspberry Pi Zero 2) with Debian's Rust and cross toolchain, in its own
+# target directory so that it never fights the rustup toolchain's artefacts.
+CROSS_TARGET := aarch64-unknown-linux-gnu
+CROSS_DIR := $(CURDIR)/target/cross
+CROSS_CARGO := RUSTC=/usr/bin/rustc CARGO_TARGET_DIR=$(CROSS_DIR) /usr/bin/cargo
+CROSS_PKGS := rustc-web cargo-web libstd-rust-web-dev:arm64 libc6:arm64 gcc-aarch64-linux-gnu \
+	libc6-dev-arm64-cross qemu-user-static
+GATEWAY_AARCH64 := $(CROSS_DIR)/$(CROSS_TARGET)/release/estop-gateway
 
 help: ## list the targets
 	@grep -E '^[a-zA-Z0-9_-]+:.*## ' $(MAKEFILE_LIST) | \
@@ -38,7 +48,7 @@ build: env ## build the extension (release) into .venv
 demo: build ## the main job: plan the paper's e-stop lane change, write figures and a summary
 	$(BIN)/estop demo --out $(OUT)/demo
 
-test: lint test-rust test-python stubtest ## every test suite
+test: lint test-rust test-aarch64 test-python stubtest ## every test suite
 	@echo "== make test: all suites passed"
 
 lint: env ## rustfmt, clippy -D warnings, ruff, mypy
@@ -56,8 +66,34 @@ fmt: env ## format Rust and Python sources
 test-rust: ## Rust unit and property tests
 	cargo test --workspace --locked
 
-test-python: build ## pytest + hypothesis
-	$(BIN)/pytest -q
+test-python: build gateway gateway-aarch64 ## pytest + hypothesis (+ the gateway's codec and SIL tests)
+	ESTOP_GATEWAY=$(CURDIR)/target/release/estop-gateway ESTOP_GATEWAY_AARCH64=$(GATEWAY_AARCH64) \
+		$(BIN)/pytest -q
+
+gateway: ## build the gateway (x86-64, release)
+	cargo build --release --locked -p estop-gateway
+
+cross-deps: ## install Debian's aarch64 cross toolchain and qemu when missing (as root)
+	@missing=""; \
+	for p in $(CROSS_PKGS); do \
+		dpkg-query -W -f='$${Status}' "$$p" 2>/dev/null | grep -q 'install ok installed' \
+			|| missing="$$missing $$p"; \
+	done; \
+	if [ -z "$$missing" ]; then exit 0; fi; \
+	if [ "$$(id -u)" != 0 ]; then \
+		echo "missing Debian packages:$$missing (run 'make cross-deps' as root)" >&2; exit 1; \
+	fi; \
+	echo "installing$$missing"; \
+	dpkg --print-foreign-architectures | grep -qx arm64 || dpkg --add-architecture arm64; \
+	apt-get update -qq; \
+	DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $$missing
+
+gateway-aarch64: cross-deps ## build the gateway for the Pi Zero 2 (aarch64, Cortex-A53)
+	$(CROSS_CARGO) build --release --locked --target $(CROSS_TARGET) -p estop-gateway
+	@echo "built $(GATEWAY_AARCH64)"
+
+test-aarch64: cross-deps ## the gateway's and estop-core's tests under qemu-aarch64-static
+	$(CROSS_CARGO) test --release --locked --target $(CROSS_TARGET) -p estop-gateway -p estop-core --lib --bins
 
 stubtest: build ## check python/estop/_core.pyi against the extension
 	$(PY) -m mypy.stubtest estop._core

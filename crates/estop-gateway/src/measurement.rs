@@ -1,0 +1,283 @@
+//! The controller's measurement, assembled from the DBW reports and the INS pose:
+//! steering angle from SteeringReport, speed from WheelSpeed, yaw rate from Gyro, position and
+//! heading from Pose + PoseMotion (paired by stamp).
+//!
+//! Every source is timestamped; a source older than the configured age is not used. The speed
+//! falls back from WheelSpeed to SteeringReport to PoseMotion; when none is fresh the speed is
+//! unknown, and an unknown speed is never taken for standstill.
+
+use std::time::Duration;
+
+use estop_core::control::Measurement;
+use estop_core::planning::Point;
+
+use crate::codec::dbw_report::{Gyro, SteeringReport, WheelSpeed};
+use crate::codec::pose::{Pose, PoseMotion};
+
+/// A value and when it was received.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Stamped<T> {
+    value: T,
+    at: Duration,
+}
+
+/// A complete INS sample (position and motion with the same stamp).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PoseSample {
+    /// Position, m.
+    pub position: Point,
+    /// Heading, rad.
+    pub heading: f64,
+    /// Speed, m/s.
+    pub speed: f64,
+    /// Yaw rate, rad/s.
+    pub yaw_rate: f64,
+    /// INS stamp.
+    pub stamp: u8,
+}
+
+/// Number of INS samples kept to resolve a SafePath's pose stamp. Far fewer than the 256
+/// stamps of the rolling counter, so an old stamp is never mistaken for a new one.
+pub const POSE_HISTORY: usize = 64;
+
+/// The latest value of every measured quantity.
+#[derive(Debug, Clone)]
+pub struct MeasurementState {
+    max_age: Duration,
+    wheel_radius: f64,
+    steering_ratio: f64,
+    steering: Option<Stamped<f64>>,
+    steering_speed: Option<Stamped<f64>>,
+    wheel_speed: Option<Stamped<f64>>,
+    yaw_rate: Option<Stamped<f64>>,
+    pending_pose: Option<Stamped<Pose>>,
+    pending_motion: Option<Stamped<PoseMotion>>,
+    poses: Vec<Stamped<PoseSample>>,
+}
+
+impl MeasurementState {
+    /// Sources older than `max_age` are ignored.
+    pub fn new(max_age: Duration, wheel_radius: f64, steering_ratio: f64) -> Self {
+        MeasurementState {
+            max_age,
+            wheel_radius,
+            steering_ratio,
+            steering: None,
+            steering_speed: None,
+            wheel_speed: None,
+            yaw_rate: None,
+            pending_pose: None,
+            pending_motion: None,
+            poses: Vec::with_capacity(POSE_HISTORY),
+        }
+    }
+
+    fn fresh<T: Copy>(&self, now: Duration, s: Option<Stamped<T>>) -> Option<T> {
+        s.filter(|s| now.saturating_sub(s.at) <= self.max_age)
+            .map(|s| s.value)
+    }
+
+    /// Records a SteeringReport.
+    pub fn steering_report(&mut self, now: Duration, r: &SteeringReport) {
+        if let Some(angle) = r.angle {
+            self.steering = Some(Stamped {
+                value: angle / self.steering_ratio,
+                at: now,
+            });
+        }
+        self.steering_speed = Some(Stamped {
+            value: r.speed,
+            at: now,
+        });
+    }
+
+    /// Records a WheelSpeed report.
+    pub fn wheel_speed(&mut self, now: Duration, w: &WheelSpeed) {
+        self.wheel_speed = Some(Stamped {
+            value: w.vehicle_speed(self.wheel_radius),
+            at: now,
+        });
+    }
+
+    /// Records a Gyro report.
+    pub fn gyro(&mut self, now: Duration, g: &Gyro) {
+        self.yaw_rate = Some(Stamped {
+            value: g.yaw_rate,
+            at: now,
+        });
+    }
+
+    /// Records a Pose; completes a sample if the motion with the same stamp is here.
+    pub fn pose(&mut self, now: Duration, p: &Pose) {
+        if !p.valid {
+            return;
+        }
+        self.pending_pose = Some(Stamped { value: *p, at: now });
+        self.pair(now);
+    }
+
+    /// Records a PoseMotion; completes a sample if the pose with the same stamp is here.
+    pub fn pose_motion(&mut self, now: Duration, m: &PoseMotion) {
+        self.pending_motion = Some(Stamped { value: *m, at: now });
+        self.pair(now);
+    }
+
+    fn pair(&mut self, now: Duration) {
+        let (Some(p), Some(m)) = (self.pending_pose, self.pending_motion) else {
+            return;
+        };
+        if p.value.stamp != m.value.stamp || now.saturating_sub(p.at.min(m.at)) > self.max_age {
+            return;
+        }
+        let sample = PoseSample {
+            position: Point::new(p.value.x, p.value.y),
+            heading: crate::codec::pose::wrap_angle(m.value.heading),
+            speed: m.value.speed,
+            yaw_rate: m.value.yaw_rate,
+            stamp: p.value.stamp,
+        };
+        self.poses.retain(|s| s.value.stamp != sample.stamp);
+        if self.poses.len() >= POSE_HISTORY {
+            self.poses.remove(0);
+        }
+        self.poses.push(Stamped {
+            value: sample,
+            at: now,
+        });
+        self.pending_pose = None;
+        self.pending_motion = None;
+    }
+
+    /// The latest fresh INS sample.
+    pub fn latest_pose(&self, now: Duration) -> Option<PoseSample> {
+        self.fresh(now, self.poses.last().copied())
+    }
+
+    /// The INS sample with `stamp` received within `max_age` of `now`, and when it arrived.
+    pub fn pose_with_stamp(
+        &self,
+        now: Duration,
+        stamp: u8,
+        max_age: Duration,
+    ) -> Option<(PoseSample, Duration)> {
+        self.poses
+            .iter()
+            .rev()
+            .find(|s| s.value.stamp == stamp)
+            .filter(|s| now.saturating_sub(s.at) <= max_age)
+            .map(|s| (s.value, s.at))
+    }
+
+    /// Measured speed, m/s: WheelSpeed, else SteeringReport, else the INS; None if none is
+    /// fresh.
+    pub fn speed(&self, now: Duration) -> Option<f64> {
+        self.fresh(now, self.wheel_speed)
+            .or_else(|| self.fresh(now, self.steering_speed))
+            .or_else(|| self.latest_pose(now).map(|p| p.speed))
+            .filter(|v| v.is_finite())
+    }
+
+    /// Measured road-wheel angle, rad, if fresh.
+    pub fn steering_angle(&self, now: Duration) -> Option<f64> {
+        self.fresh(now, self.steering)
+    }
+
+    /// True when the speed is known and below `threshold`.
+    pub fn at_standstill(&self, now: Duration, threshold: f64) -> bool {
+        self.speed(now).is_some_and(|v| v.abs() < threshold)
+    }
+
+    /// The controller's measurement; unknown quantities are zero (position, heading) or the
+    /// given defaults.
+    pub fn measurement(&self, now: Duration, steering_default: f64) -> Measurement {
+        let pose = self.latest_pose(now);
+        Measurement {
+            position: pose.map_or(Point::zeros(), |p| p.position),
+            heading: pose.map_or(0.0, |p| p.heading),
+            yaw_rate: self
+                .fresh(now, self.yaw_rate)
+                .or(pose.map(|p| p.yaw_rate))
+                .unwrap_or(0.0),
+            speed: self.speed(now).unwrap_or(0.0).max(0.0),
+            steering_angle: self.steering_angle(now).unwrap_or(steering_default),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MS: Duration = Duration::from_millis(1);
+
+    #[test]
+    fn speed_sources_fall_back_and_expire() {
+        let mut m = MeasurementState::new(100 * MS, 0.334, 14.8);
+        assert_eq!(m.speed(Duration::ZERO), None);
+        assert!(!m.at_standstill(Duration::ZERO, 0.1));
+        let report = SteeringReport {
+            angle: Some(1.48),
+            speed: 5.0,
+            ..Default::default()
+        };
+        m.steering_report(10 * MS, &report);
+        assert_eq!(m.speed(20 * MS), Some(5.0));
+        assert!((m.steering_angle(20 * MS).unwrap() - 0.1).abs() < 1e-12);
+        m.wheel_speed(
+            30 * MS,
+            &WheelSpeed {
+                front_left: 10.0,
+                front_right: 10.0,
+                rear_left: 10.0,
+                rear_right: 10.0,
+            },
+        );
+        assert!((m.speed(40 * MS).unwrap() - 3.34).abs() < 1e-12);
+        assert_eq!(m.speed(300 * MS), None);
+    }
+
+    #[test]
+    fn poses_pair_by_stamp() {
+        let mut m = MeasurementState::new(100 * MS, 0.334, 14.8);
+        let p = Pose {
+            x: 1.0,
+            y: 2.0,
+            stamp: 5,
+            valid: true,
+        };
+        m.pose(MS, &p);
+        assert!(m.latest_pose(MS).is_none());
+        m.pose_motion(
+            2 * MS,
+            &PoseMotion {
+                heading: 0.5,
+                speed: 3.0,
+                yaw_rate: 0.1,
+                stamp: 4,
+            },
+        );
+        assert!(m.latest_pose(2 * MS).is_none());
+        m.pose_motion(
+            3 * MS,
+            &PoseMotion {
+                heading: 0.5,
+                speed: 3.0,
+                yaw_rate: 0.1,
+                stamp: 5,
+            },
+        );
+        let s = m.latest_pose(3 * MS).unwrap();
+        assert_eq!(s.position, Point::new(1.0, 2.0));
+        assert!(
+            m.pose_with_stamp(3 * MS, 5, Duration::from_secs(1))
+                .is_some()
+        );
+        assert!(
+            m.pose_with_stamp(3 * MS, 6, Duration::from_secs(1))
+                .is_none()
+        );
+        let meas = m.measurement(3 * MS, 0.0);
+        assert_eq!(meas.heading, 0.5);
+        assert_eq!(meas.speed, 3.0);
+    }
+}

@@ -1,0 +1,348 @@
+//! The imperative shell: clock, threads, signals and transports around the supervisor.
+//!
+//! One run loop owns the [`Supervisor`]. It waits on a single input channel (frames from the
+//! transports' receive threads, planning results from the planner thread, the GPIO hook) with
+//! a timeout of at most one control period, then calls `handle_tick` and drains the outputs:
+//! frames to the transport (and the candump log), planning jobs to the planner thread, events
+//! to the structured log. SIGUSR1 is a local trigger; SIGTERM and SIGINT stop the gateway.
+//!
+//! GPIO hook: with `trigger.gpio_path` set (a sysfs GPIO `value` file, e.g. exported with
+//! `echo 17 > /sys/class/gpio/export`), a thread polls the file every `trigger.gpio_poll_s`;
+//! the input triggers on the edge to its active level (`0` when `gpio_active_low`). Wire a
+//! normally-closed e-stop loop so that a broken wire also triggers.
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender, channel};
+use std::time::{Duration, Instant};
+
+use crate::candump::{CandumpLog, Direction};
+use crate::config::Config;
+use crate::io::socketcan::SocketCan;
+use crate::io::socketcand::{ServerSettings, Socketcand};
+use crate::io::{Input, Transport};
+use crate::log::{self, Level};
+use crate::planning::PlanRequest;
+use crate::supervisor::{Event, LocalTrigger, Output, Supervisor};
+
+/// Which transport to run on.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum TransportChoice {
+    /// SocketCAN interfaces from the configuration.
+    SocketCan,
+    /// The socketcand server on a loopback address.
+    Sil(SocketAddr),
+}
+
+/// Why the gateway could not run.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ShellError {
+    /// Invalid settings.
+    #[error(transparent)]
+    Settings(#[from] crate::supervisor::SettingsError),
+    /// A transport could not start.
+    #[error("transport: {0}")]
+    Transport(String),
+    /// The candump log could not be opened.
+    #[error("candump log {path}: {source}")]
+    Candump {
+        /// The file.
+        path: PathBuf,
+        /// The error.
+        source: std::io::Error,
+    },
+    /// A thread or signal handler could not be set up.
+    #[error("setup: {0}")]
+    Setup(std::io::Error),
+}
+
+/// Runs the gateway until SIGTERM or SIGINT.
+pub fn run(config: &Config, choice: &TransportChoice) -> Result<(), ShellError> {
+    if let Some(level) = Level::parse(&config.log.level) {
+        log::set_level(level);
+    }
+    let settings = config.settings()?;
+    let control_period = settings.control_period;
+    let mut supervisor = Supervisor::new(settings)?;
+    let start = Instant::now();
+    let now = || start.elapsed();
+
+    let (inputs, rx) = channel::<Input>();
+    let mut transport: Box<dyn Transport> = match choice {
+        TransportChoice::SocketCan => {
+            let restart = Duration::try_from_secs_f64(config.buses.restart_after_s)
+                .ok()
+                .filter(|d| !d.is_zero());
+            let t = SocketCan::open(
+                &config.buses.autonomy,
+                &config.buses.vehicle,
+                restart,
+                inputs.clone(),
+            )
+            .map_err(|e| ShellError::Transport(e.to_string()))?;
+            log::emit(
+                now(),
+                Level::Info,
+                "listening",
+                &[
+                    ("transport", &"socketcan"),
+                    ("autonomy", &config.buses.autonomy),
+                    ("vehicle", &config.buses.vehicle),
+                ],
+            );
+            Box::new(t)
+        }
+        TransportChoice::Sil(addr) => {
+            let server_settings = ServerSettings {
+                handshake_delay: Duration::try_from_secs_f64(config.sil.handshake_delay_s)
+                    .unwrap_or(Duration::from_millis(20)),
+                client_queue: config.sil.client_queue,
+            };
+            let server = Socketcand::start(*addr, server_settings, inputs.clone())
+                .map_err(|e| ShellError::Transport(e.to_string()))?;
+            log::emit(
+                now(),
+                Level::Info,
+                "listening",
+                &[("transport", &"socketcand"), ("addr", &server.local_addr())],
+            );
+            Box::new(server)
+        }
+    };
+    let candump = if config.log.candump.is_empty() {
+        None
+    } else {
+        let path = PathBuf::from(&config.log.candump);
+        Some(CandumpLog::open(&path).map_err(|source| ShellError::Candump { path, source })?)
+    };
+    let planner = spawn_planner(inputs.clone()).map_err(ShellError::Setup)?;
+    if !config.trigger.gpio_path.is_empty() {
+        spawn_gpio(config, inputs.clone()).map_err(ShellError::Setup)?;
+    }
+    drop(inputs);
+
+    let usr1 = Arc::new(AtomicBool::new(false));
+    let stop = Arc::new(AtomicBool::new(false));
+    signal_hook::flag::register(signal_hook::consts::SIGUSR1, Arc::clone(&usr1))
+        .map_err(ShellError::Setup)?;
+    for sig in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
+        signal_hook::flag::register(sig, Arc::clone(&stop)).map_err(ShellError::Setup)?;
+    }
+
+    let mut frames_in: u64 = 0;
+    let mut send_errors: u64 = 0;
+    while !stop.load(Ordering::Relaxed) {
+        if usr1.swap(false, Ordering::Relaxed) {
+            supervisor.handle_local_trigger(now(), LocalTrigger::Signal);
+        }
+        let wait = supervisor
+            .poll_timeout()
+            .saturating_sub(now())
+            .min(control_period);
+        match rx.recv_timeout(wait) {
+            Ok(input) => {
+                if let Input::Frame { bus, frame } = &input {
+                    frames_in += 1;
+                    if let Some(c) = &candump {
+                        c.record(*bus, Direction::Rx, frame);
+                    }
+                }
+                handle_input(&mut supervisor, now(), input);
+            }
+            Err(RecvTimeoutError::Timeout) => {}
+            Err(RecvTimeoutError::Disconnected) => break,
+        }
+        let t = now();
+        if t >= supervisor.poll_timeout() {
+            supervisor.handle_tick(t);
+        }
+        while let Some(output) = supervisor.poll_output() {
+            match output {
+                Output::Forward { to: bus, frame } | Output::Transmit { bus, frame } => {
+                    if let Some(c) = &candump {
+                        c.record(bus, Direction::Tx, &frame);
+                    }
+                    if let Err(e) = transport.send(bus, &frame) {
+                        send_errors += 1;
+                        // Rate-limited: the first and every 1000th.
+                        if send_errors % 1000 == 1 {
+                            log::emit(
+                                t,
+                                Level::Warn,
+                                "send_failed",
+                                &[("error", &e), ("count", &send_errors)],
+                            );
+                        }
+                    }
+                }
+                Output::Plan(request) => {
+                    let _ = planner.send(request);
+                }
+                Output::Event(event) => log_event(t, &supervisor, &event),
+            }
+        }
+    }
+    log::emit(
+        now(),
+        Level::Info,
+        "shutdown",
+        &[
+            ("state", &format!("{:?}", supervisor.state())),
+            ("frames_in", &frames_in),
+            ("send_errors", &send_errors),
+            ("deadline_misses", &supervisor.deadline_misses()),
+            (
+                "candump_dropped",
+                &candump.as_ref().map_or(0, CandumpLog::dropped),
+            ),
+        ],
+    );
+    Ok(())
+}
+
+fn handle_input(supervisor: &mut Supervisor, now: Duration, input: Input) {
+    match input {
+        Input::Frame { bus, frame } => supervisor.handle_frame(now, bus, frame),
+        Input::Plan(outcome) => supervisor.handle_plan(now, *outcome),
+        Input::Local(trigger) => supervisor.handle_local_trigger(now, trigger),
+        Input::BusProblem { bus, description } => log::emit(
+            now,
+            Level::Warn,
+            "bus_problem",
+            &[("bus", &bus), ("description", &description)],
+        ),
+    }
+}
+
+fn log_event(t: Duration, supervisor: &Supervisor, event: &Event) {
+    let speed = supervisor
+        .speed(t)
+        .map_or_else(|| "unknown".to_owned(), |v| format!("{v:.3}"));
+    match event {
+        Event::Triggered { cause, source } => log::emit(
+            t,
+            Level::Warn,
+            "triggered",
+            &[
+                ("cause", &cause.name()),
+                ("source", &source.name()),
+                ("speed", &speed),
+            ],
+        ),
+        Event::Stopped => log::emit(t, Level::Info, "stopped", &[("speed", &speed)]),
+        Event::Reset => log::emit(t, Level::Info, "reset", &[]),
+        Event::Armed => log::emit(t, Level::Info, "armed", &[]),
+        Event::Disarmed => log::emit(t, Level::Info, "disarmed", &[]),
+        Event::ResetRejected(r) => log::emit(
+            t,
+            Level::Warn,
+            "reset_rejected",
+            &[("reason", &format!("{r:?}"))],
+        ),
+        Event::TriggerWhileActive(cause) => log::emit(
+            t,
+            Level::Info,
+            "trigger_while_active",
+            &[("cause", &cause.name())],
+        ),
+        Event::PathReceived { seq, points } => log::emit(
+            t,
+            Level::Debug,
+            "path_received",
+            &[("seq", seq), ("points", points)],
+        ),
+        Event::PathRejected { seq } => log::emit(
+            t,
+            Level::Warn,
+            "path_rejected",
+            &[("seq", seq), ("reason", &"unknown or old pose stamp")],
+        ),
+        Event::PlanReady { id } => log::emit(t, Level::Debug, "plan_ready", &[("id", id)]),
+        Event::PlanFailed { id, error } => log::emit(
+            t,
+            Level::Warn,
+            "plan_failed",
+            &[("id", id), ("error", error)],
+        ),
+        Event::NonFiniteCommand => log::emit(t, Level::Error, "non_finite_command", &[]),
+    }
+}
+
+/// The planner thread: runs `plan_stop` off the frame path.
+fn spawn_planner(inputs: Sender<Input>) -> std::io::Result<Sender<PlanRequest>> {
+    let (tx, rx): (Sender<PlanRequest>, Receiver<PlanRequest>) = channel();
+    std::thread::Builder::new()
+        .name("planner".into())
+        .spawn(move || {
+            while let Ok(mut request) = rx.recv() {
+                // Only the newest job matters.
+                while let Ok(newer) = rx.try_recv() {
+                    request = newer;
+                }
+                if inputs
+                    .send(Input::Plan(Box::new(request.execute())))
+                    .is_err()
+                {
+                    return;
+                }
+            }
+        })?;
+    Ok(tx)
+}
+
+/// Active level of a sysfs GPIO value.
+pub fn gpio_active(content: &str, active_low: bool) -> Option<bool> {
+    match content.trim() {
+        "0" => Some(active_low),
+        "1" => Some(!active_low),
+        _ => None,
+    }
+}
+
+fn spawn_gpio(config: &Config, inputs: Sender<Input>) -> std::io::Result<()> {
+    let path = PathBuf::from(&config.trigger.gpio_path);
+    let active_low = config.trigger.gpio_active_low;
+    let poll =
+        Duration::try_from_secs_f64(config.trigger.gpio_poll_s).unwrap_or(Duration::from_millis(5));
+    std::thread::Builder::new()
+        .name("gpio".into())
+        .spawn(move || {
+            let mut was_active = false;
+            let mut warned = false;
+            loop {
+                // An unreadable input is treated as active: a broken hook must not hide a
+                // pressed e-stop.
+                let active = match std::fs::read_to_string(&path) {
+                    Ok(text) => gpio_active(&text, active_low).unwrap_or(true),
+                    Err(_) => true,
+                };
+                if active && !was_active {
+                    if !warned && std::fs::metadata(&path).is_err() {
+                        warned = true;
+                    }
+                    if inputs.send(Input::Local(LocalTrigger::Gpio)).is_err() {
+                        return;
+                    }
+                }
+                was_active = active;
+                std::thread::sleep(poll);
+            }
+        })?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gpio_levels() {
+        assert_eq!(gpio_active("0\n", true), Some(true));
+        assert_eq!(gpio_active("1\n", true), Some(false));
+        assert_eq!(gpio_active("1", false), Some(true));
+        assert_eq!(gpio_active("x", false), None);
+    }
+}

@@ -1,0 +1,302 @@
+//! The supervisor's settings, with MKZ defaults and validation.
+
+use std::time::Duration;
+
+use estop_core::Vehicle;
+use estop_core::planning::StopOptions;
+
+use crate::codec::dbw_command::MAX_BRAKE_TORQUE;
+use crate::rules::is_dbw_id;
+use crate::stop::fallback::FallbackSettings;
+
+/// Largest steering-wheel angle the DBW accepts, rad (470°).
+pub const MAX_STEERING_WHEEL_ANGLE: f64 = 470.0 * std::f64::consts::PI / 180.0;
+/// The DBW modules' own command timeout.
+pub const DBW_COMMAND_TIMEOUT: Duration = Duration::from_millis(100);
+
+/// Everything the supervisor needs to know.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Settings {
+    /// Silence of any of the autonomy's brake, throttle or steering commands longer than this
+    /// triggers the stop (must stay inside the DBW's 100 ms).
+    pub command_timeout: Duration,
+    /// Period of the gateway's own DBW commands while it drives (10-20 ms: 50-100 Hz).
+    pub command_period: Duration,
+    /// Control-loop period (≤ 2 ms: ≥ 500 Hz).
+    pub control_period: Duration,
+    /// EstopStatus heartbeat period.
+    pub status_period: Duration,
+    /// Replanning period in PASSIVE (a new SafePath also replans at once).
+    pub replan_period: Duration,
+    /// A SafePath (counted from its pose) older than this is stale.
+    pub path_max_age: Duration,
+    /// A measurement source older than this is not used.
+    pub measurement_max_age: Duration,
+    /// Arm only when at least one of the autonomy's commands has EN set (the car is under
+    /// autonomous control); disarm when all three have EN clear.
+    pub arm_requires_enable: bool,
+    /// The EstopReset token.
+    pub reset_token: u32,
+    /// Accept EstopReset from the autonomy bus.
+    pub reset_from_autonomy: bool,
+    /// Accept EstopReset from the vehicle bus.
+    pub reset_from_vehicle: bool,
+    /// Request Park once STOPPED.
+    pub park_when_stopped: bool,
+    /// Below this speed, m/s, the vehicle is at standstill.
+    pub standstill_speed: f64,
+    /// ACTIVE becomes STOPPED after this long at standstill.
+    pub standstill_time: Duration,
+    /// Brake torque held while STOPPED, N·m.
+    pub hold_brake_torque: f64,
+    /// Largest brake torque the gateway commands, N·m (≤ 3250).
+    pub max_brake_torque: f64,
+    /// Largest steering-wheel angle the gateway commands, rad (≤ 470°).
+    pub max_steering_wheel_angle: f64,
+    /// Largest steering-wheel rate between two of the gateway's commands, rad/s.
+    pub max_steering_wheel_rate: f64,
+    /// SVEL sent with the gateway's steering commands (raw; 0 = the module's maximum).
+    pub steering_rate_limit: u8,
+    /// The straight-ahead fallback stop.
+    pub fallback: FallbackSettings,
+    /// Vehicle parameters.
+    pub vehicle: Vehicle,
+    /// Options of the pre-planned stop.
+    pub plan_options: StopOptions,
+    /// Standard IDs still forwarded from the autonomy while the gateway drives (never DBW or
+    /// estop IDs).
+    pub forward_when_active: Vec<u16>,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        let vehicle = Vehicle::mkz();
+        Settings {
+            command_timeout: Duration::from_millis(50),
+            command_period: Duration::from_millis(20),
+            control_period: Duration::from_millis(2),
+            status_period: Duration::from_millis(100),
+            replan_period: Duration::from_millis(200),
+            path_max_age: Duration::from_secs(1),
+            measurement_max_age: Duration::from_millis(200),
+            arm_requires_enable: true,
+            reset_token: 0x5AFE_57A2,
+            reset_from_autonomy: true,
+            reset_from_vehicle: true,
+            park_when_stopped: true,
+            standstill_speed: 0.05,
+            standstill_time: Duration::from_millis(300),
+            hold_brake_torque: 1500.0,
+            max_brake_torque: MAX_BRAKE_TORQUE,
+            max_steering_wheel_angle: MAX_STEERING_WHEEL_ANGLE,
+            max_steering_wheel_rate: vehicle.max_steering_rate * vehicle.steering_ratio,
+            steering_rate_limit: 0,
+            fallback: FallbackSettings::default(),
+            vehicle,
+            plan_options: StopOptions {
+                vehicle,
+                ..StopOptions::default()
+            },
+            forward_when_active: Vec::new(),
+        }
+    }
+}
+
+/// A setting outside its domain.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("invalid `{field}`: {reason}")]
+pub struct SettingsError {
+    /// The setting, as the configuration file spells it.
+    pub field: &'static str,
+    /// What is wrong with it.
+    pub reason: String,
+}
+
+fn bad(field: &'static str, reason: impl Into<String>) -> SettingsError {
+    SettingsError {
+        field,
+        reason: reason.into(),
+    }
+}
+
+fn positive(field: &'static str, v: f64) -> Result<(), SettingsError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(bad(field, format!("must be finite and > 0, got {v}")))
+    }
+}
+
+impl Settings {
+    /// Checks every setting; the error names the first offending one.
+    pub fn validate(&self) -> Result<(), SettingsError> {
+        let ms = |d: Duration| d.as_secs_f64() * 1e3;
+        if self.command_timeout.is_zero() || self.command_timeout >= DBW_COMMAND_TIMEOUT {
+            return Err(bad(
+                "timing.command_timeout",
+                format!(
+                    "must be in (0, 100) ms (inside the DBW's own timeout), got {} ms",
+                    ms(self.command_timeout)
+                ),
+            ));
+        }
+        if !(Duration::from_millis(10)..=Duration::from_millis(20)).contains(&self.command_period) {
+            return Err(bad(
+                "timing.command_rate",
+                format!(
+                    "must be 50-100 Hz, got a period of {} ms",
+                    ms(self.command_period)
+                ),
+            ));
+        }
+        if self.control_period.is_zero() || self.control_period > Duration::from_millis(2) {
+            return Err(bad(
+                "timing.control_rate",
+                format!(
+                    "must be at least 500 Hz, got a period of {} ms",
+                    ms(self.control_period)
+                ),
+            ));
+        }
+        if self.command_timeout + self.control_period >= DBW_COMMAND_TIMEOUT {
+            return Err(bad(
+                "timing.command_timeout",
+                "command_timeout plus one control period must stay under 100 ms",
+            ));
+        }
+        for (field, d) in [
+            ("timing.status_period", self.status_period),
+            ("planning.replan_period", self.replan_period),
+            ("planning.path_max_age", self.path_max_age),
+            ("timing.measurement_max_age", self.measurement_max_age),
+        ] {
+            if d.is_zero() {
+                return Err(bad(field, "must be > 0"));
+            }
+        }
+        positive("stop.standstill_speed", self.standstill_speed)?;
+        positive("stop.max_brake_torque", self.max_brake_torque)?;
+        if self.max_brake_torque > MAX_BRAKE_TORQUE {
+            return Err(bad(
+                "stop.max_brake_torque",
+                format!(
+                    "must be ≤ {MAX_BRAKE_TORQUE} N·m, got {}",
+                    self.max_brake_torque
+                ),
+            ));
+        }
+        positive("stop.hold_brake_torque", self.hold_brake_torque)?;
+        if self.hold_brake_torque > self.max_brake_torque {
+            return Err(bad(
+                "stop.hold_brake_torque",
+                "must not exceed stop.max_brake_torque",
+            ));
+        }
+        positive(
+            "stop.max_steering_wheel_angle",
+            self.max_steering_wheel_angle,
+        )?;
+        if self.max_steering_wheel_angle > MAX_STEERING_WHEEL_ANGLE + 1e-12 {
+            return Err(bad("stop.max_steering_wheel_angle", "must be ≤ 470°"));
+        }
+        positive("stop.max_steering_wheel_rate", self.max_steering_wheel_rate)?;
+        let f = &self.fallback;
+        positive("fallback.deceleration", f.deceleration)?;
+        positive("fallback.jerk", f.jerk)?;
+        positive("fallback.max_deceleration", f.max_deceleration)?;
+        if f.max_deceleration < f.deceleration {
+            return Err(bad(
+                "fallback.max_deceleration",
+                "must be ≥ fallback.deceleration",
+            ));
+        }
+        if !(f.speed_gain.is_finite() && f.speed_gain >= 0.0) {
+            return Err(bad("fallback.speed_gain", "must be finite and ≥ 0"));
+        }
+        if !(f.brake_efficiency > 0.0 && f.brake_efficiency <= 1.0) {
+            return Err(bad("fallback.brake_efficiency", "must be in (0, 1]"));
+        }
+        self.vehicle
+            .validate()
+            .map_err(|e| bad("vehicle", e.to_string()))?;
+        if !(self.plan_options.mu.is_finite() && self.plan_options.mu > 0.0) {
+            return Err(bad("planning.mu", "must be finite and > 0"));
+        }
+        for &id in &self.forward_when_active {
+            if id > 0x7FF || is_dbw_id(id) || crate::codec::REGISTRY.iter().any(|c| c.id == id) {
+                return Err(bad(
+                    "active.forward_ids",
+                    format!("{id:#x} is not allowed (DBW, estop or beyond 11 bits)"),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid_and_bad_values_are_named() {
+        Settings::default().validate().unwrap();
+        let cases: Vec<(&str, Settings)> = vec![
+            (
+                "timing.command_timeout",
+                Settings {
+                    command_timeout: Duration::from_millis(100),
+                    ..Settings::default()
+                },
+            ),
+            (
+                "timing.command_rate",
+                Settings {
+                    command_period: Duration::from_millis(30),
+                    ..Settings::default()
+                },
+            ),
+            (
+                "timing.control_rate",
+                Settings {
+                    control_period: Duration::from_millis(3),
+                    ..Settings::default()
+                },
+            ),
+            (
+                "stop.max_brake_torque",
+                Settings {
+                    max_brake_torque: 4000.0,
+                    ..Settings::default()
+                },
+            ),
+            (
+                "stop.hold_brake_torque",
+                Settings {
+                    hold_brake_torque: f64::NAN,
+                    ..Settings::default()
+                },
+            ),
+            (
+                "active.forward_ids",
+                Settings {
+                    forward_when_active: vec![0x064],
+                    ..Settings::default()
+                },
+            ),
+            (
+                "fallback.max_deceleration",
+                Settings {
+                    fallback: FallbackSettings {
+                        max_deceleration: 1.0,
+                        ..FallbackSettings::default()
+                    },
+                    ..Settings::default()
+                },
+            ),
+        ];
+        for (field, s) in cases {
+            assert_eq!(s.validate().unwrap_err().field, field);
+        }
+    }
+}

@@ -1,0 +1,833 @@
+use super::*;
+use crate::codec::dbw_command::PEDAL_PER_BIT;
+use crate::codec::estop::TriggerSource;
+use estop_core::planning::Point;
+use proptest::prelude::*;
+
+const MS: Duration = Duration::from_millis(1);
+
+struct Harness {
+    sup: Supervisor,
+    now: Duration,
+    counts: [u8; 3],
+    outputs: Vec<(Duration, Output)>,
+}
+
+impl Harness {
+    fn new() -> Self {
+        Self::with(Settings::default())
+    }
+
+    fn with(settings: Settings) -> Self {
+        let mut sup = Supervisor::new(settings).unwrap();
+        sup.handle_tick(Duration::ZERO);
+        let mut h = Harness {
+            sup,
+            now: Duration::ZERO,
+            counts: [10, 100, 250],
+            outputs: Vec::new(),
+        };
+        h.drain();
+        h
+    }
+
+    fn drain(&mut self) -> Vec<Output> {
+        let mut new = Vec::new();
+        while let Some(o) = self.sup.poll_output() {
+            self.outputs.push((self.now, o.clone()));
+            new.push(o);
+        }
+        new
+    }
+
+    fn frame(&mut self, bus: Bus, frame: CanFrame) -> Vec<Output> {
+        self.sup.handle_frame(self.now, bus, frame);
+        self.drain()
+    }
+
+    /// Advances time in control-period ticks.
+    fn advance(&mut self, d: Duration) -> Vec<Output> {
+        let end = self.now + d;
+        let mut out = Vec::new();
+        while self.now < end {
+            self.now = (self.now + self.sup.settings().control_period).min(end);
+            self.sup.handle_tick(self.now);
+            out.extend(self.drain());
+        }
+        out
+    }
+
+    fn autonomy_commands(&mut self, enable: bool) -> Vec<Output> {
+        let [b, t, s] = self.counts;
+        let frames = [
+            BrakeCmd {
+                enable,
+                count: b,
+                ..BrakeCmd::torque_request(0.0, b).unwrap()
+            }
+            .encode()
+            .unwrap(),
+            ThrottleCmd {
+                enable,
+                ..ThrottleCmd::percent(0.2, t).unwrap()
+            }
+            .encode()
+            .unwrap(),
+            SteeringCmd {
+                angle: 0.3,
+                enable,
+                count: s,
+                ..Default::default()
+            }
+            .encode()
+            .unwrap(),
+        ];
+        for c in &mut self.counts {
+            *c = c.wrapping_add(1);
+        }
+        let mut out = Vec::new();
+        for f in frames {
+            out.extend(self.frame(Bus::Autonomy, f));
+        }
+        out
+    }
+
+    fn wheel_speed(&mut self, v: f64) -> Vec<Output> {
+        let w = v / self.sup.settings().vehicle.wheel_radius;
+        let f = WheelSpeed {
+            front_left: w,
+            front_right: w,
+            rear_left: w,
+            rear_right: w,
+        }
+        .encode()
+        .unwrap();
+        self.frame(Bus::Vehicle, f)
+    }
+
+    /// Drives in PASSIVE with the autonomy at 50 Hz for `d`.
+    fn drive(&mut self, d: Duration, speed: f64) {
+        let end = self.now + d;
+        while self.now < end {
+            self.autonomy_commands(true);
+            self.wheel_speed(speed);
+            self.advance(20 * MS);
+        }
+    }
+
+    fn own(&self, id: u16) -> Vec<(Duration, CanFrame)> {
+        self.outputs
+            .iter()
+            .filter_map(|(t, o)| match o {
+                Output::Transmit {
+                    bus: Bus::Vehicle,
+                    frame,
+                } if frame.standard_data_id() == Some(id) => Some((*t, *frame)),
+                _ => None,
+            })
+            .collect()
+    }
+
+    fn events(&self) -> Vec<Event> {
+        self.outputs
+            .iter()
+            .filter_map(|(_, o)| match o {
+                Output::Event(e) => Some(e.clone()),
+                _ => None,
+            })
+            .collect()
+    }
+}
+
+fn reset_frame(token: u32) -> CanFrame {
+    EstopReset { token }.encode().unwrap()
+}
+
+fn trigger_frame() -> CanFrame {
+    EstopTrigger {
+        source: TriggerSource::Remote,
+        reason: 7,
+    }
+    .encode()
+    .unwrap()
+}
+
+#[test]
+fn passive_forwards_everything_unchanged_and_in_order() {
+    let mut h = Harness::new();
+    let frames: Vec<(Bus, CanFrame)> = (0..200u16)
+        .map(|i| {
+            let bus = if i % 3 == 0 {
+                Bus::Vehicle
+            } else {
+                Bus::Autonomy
+            };
+            let id = (i * 37) % 0x7FF;
+            let id = if [0x050, 0x051].contains(&id) {
+                0x123
+            } else {
+                id
+            };
+            (bus, CanFrame::standard(id, &[i as u8; 5]).unwrap())
+        })
+        .collect();
+    let mut forwarded = Vec::new();
+    for (bus, f) in &frames {
+        for o in h.frame(*bus, *f) {
+            if let Output::Forward { to, frame } = o {
+                forwarded.push((to.other(), frame));
+            }
+        }
+    }
+    assert_eq!(forwarded, frames);
+}
+
+#[test]
+fn a_silent_autonomy_never_arms() {
+    let mut h = Harness::new();
+    for _ in 0..100 {
+        h.wheel_speed(10.0);
+        h.advance(20 * MS);
+    }
+    assert_eq!(h.sup.state(), State::Passive);
+    assert!(!h.sup.is_armed());
+    // Commands with EN clear (the driver drives) do not arm either.
+    h.autonomy_commands(false);
+    h.advance(200 * MS);
+    assert_eq!(h.sup.state(), State::Passive);
+}
+
+#[test]
+fn silence_triggers_a_fallback_stop_that_continues_every_count() {
+    let mut h = Harness::new();
+    h.drive(200 * MS, 13.4);
+    assert!(h.sup.is_armed());
+    let last_autonomy = h.now - 20 * MS;
+    let expected_counts = [h.counts[0], h.counts[1], h.counts[2]];
+    // The autonomy falls silent; the car keeps reporting its speed.
+    let mut t_trigger = None;
+    for _ in 0..40 {
+        h.wheel_speed(13.4);
+        h.advance(MS);
+        if h.sup.state() == State::Active && t_trigger.is_none() {
+            t_trigger = Some(h.now);
+        }
+    }
+    let t_trigger = t_trigger.unwrap();
+    let s = h.sup.settings().clone();
+    // Within command_timeout + one control period of the last autonomy command.
+    assert!(t_trigger - last_autonomy <= s.command_timeout + s.control_period);
+    assert_eq!(h.sup.cause(), Cause::CommandTimeout);
+    assert_eq!(h.sup.plan_source(h.now), PlanSource::FallbackNoPath);
+    for (i, id) in WATCHED.iter().enumerate() {
+        let own = h.own(*id);
+        assert!(!own.is_empty());
+        assert_eq!(own[0].0, t_trigger, "first command at the trigger");
+        for (k, (_, f)) in own.iter().enumerate() {
+            assert_eq!(f.dlc(), 8);
+            assert_eq!(
+                f.data()[COUNT_BYTE],
+                expected_counts[i].wrapping_add(k as u8)
+            );
+        }
+        for w in own.windows(2) {
+            assert!(w[1].0 - w[0].0 <= s.command_period + s.control_period);
+        }
+    }
+    let brake = BrakeCmd::decode(&h.own(BrakeCmd::ID)[0].1).unwrap();
+    assert!(brake.enable && !brake.ignore && !brake.clear);
+    // Autonomy commands that come back are blocked and cannot cancel the stop.
+    let out = h.autonomy_commands(true);
+    assert!(out.iter().all(|o| !matches!(o, Output::Forward { .. })));
+    assert_eq!(h.sup.state(), State::Active);
+    // Reports still reach the autonomy.
+    let out = h.wheel_speed(13.0);
+    assert!(matches!(
+        out[0],
+        Output::Forward {
+            to: Bus::Autonomy,
+            ..
+        }
+    ));
+}
+
+#[test]
+fn the_fallback_stops_the_car_then_holds_and_parks_until_reset() {
+    let mut h = Harness::new();
+    h.drive(100 * MS, 10.0);
+    h.frame(Bus::Autonomy, trigger_frame());
+    assert_eq!(h.sup.state(), State::Active);
+    assert_eq!(h.sup.cause(), Cause::TriggerFrame);
+    // A crude plant: v' = -T / (m r) · η.
+    let s = h.sup.settings().clone();
+    let mut v: f64 = 10.0;
+    for _ in 0..5000 {
+        h.wheel_speed(v);
+        h.advance(2 * MS);
+        let torque = h.sup.command().brake_torque;
+        v = (v - torque * s.fallback.brake_efficiency / (s.vehicle.m * s.vehicle.wheel_radius)
+            * 0.002)
+            .max(0.0);
+        if h.sup.state() == State::Stopped {
+            break;
+        }
+    }
+    assert_eq!(v, 0.0);
+    assert_eq!(h.sup.state(), State::Stopped);
+    h.wheel_speed(0.0);
+    h.advance(100 * MS);
+    assert_eq!(h.sup.command().brake_torque, s.hold_brake_torque);
+    assert!(!h.own(GearCmd::ID).is_empty(), "Park requested");
+    // Park engaged: no more gear commands.
+    let park = GearReport {
+        state: Gear::Park,
+        ..Default::default()
+    }
+    .encode()
+    .unwrap();
+    h.frame(Bus::Vehicle, park);
+    let before = h.own(GearCmd::ID).len();
+    h.wheel_speed(0.0);
+    h.advance(100 * MS);
+    assert_eq!(h.own(GearCmd::ID).len(), before);
+    // Wrong token: ignored.
+    h.frame(Bus::Autonomy, reset_frame(1234));
+    assert_eq!(h.sup.state(), State::Stopped);
+    assert!(
+        h.events()
+            .contains(&Event::ResetRejected(ResetRejection::Token))
+    );
+    // Right token at standstill: PASSIVE, disarmed until the autonomy is back.
+    h.wheel_speed(0.0);
+    h.frame(Bus::Autonomy, reset_frame(s.reset_token));
+    assert_eq!(h.sup.state(), State::Passive);
+    assert!(!h.sup.is_armed());
+    h.advance(500 * MS);
+    assert_eq!(h.sup.state(), State::Passive);
+}
+
+#[test]
+fn reset_is_refused_while_moving_and_before_stopped() {
+    let mut h = Harness::new();
+    let token = h.sup.settings().reset_token;
+    h.drive(100 * MS, 5.0);
+    h.frame(Bus::Vehicle, reset_frame(token));
+    assert!(
+        h.events()
+            .contains(&Event::ResetRejected(ResetRejection::NotStopped))
+    );
+    h.sup.handle_local_trigger(h.now, LocalTrigger::Signal);
+    assert_eq!(h.sup.cause(), Cause::LocalSignal);
+    h.wheel_speed(5.0);
+    h.frame(Bus::Vehicle, reset_frame(token));
+    assert_eq!(h.sup.state(), State::Active);
+    // Unknown speed is never standstill: no STOPPED without measurements.
+    h.advance(Duration::from_secs(2));
+    assert_eq!(h.sup.state(), State::Active);
+    // STOPPED, then the car rolls: a reset is refused until it is still again.
+    for _ in 0..200 {
+        h.wheel_speed(0.0);
+        h.advance(2 * MS);
+    }
+    assert_eq!(h.sup.state(), State::Stopped);
+    h.wheel_speed(1.0);
+    h.frame(Bus::Vehicle, reset_frame(token));
+    assert_eq!(h.sup.state(), State::Stopped);
+    assert!(
+        h.events()
+            .contains(&Event::ResetRejected(ResetRejection::Moving))
+    );
+    // Resets from a bus that is not allowed are refused.
+    let mut h2 = Harness::with(Settings {
+        reset_from_autonomy: false,
+        ..Settings::default()
+    });
+    h2.frame(Bus::Autonomy, trigger_frame());
+    h2.frame(Bus::Autonomy, reset_frame(token));
+    assert!(
+        h2.events()
+            .contains(&Event::ResetRejected(ResetRejection::Bus))
+    );
+}
+
+#[test]
+fn disarms_when_the_autonomy_disengages() {
+    let mut h = Harness::new();
+    h.drive(100 * MS, 5.0);
+    assert!(h.sup.is_armed());
+    h.autonomy_commands(false);
+    assert!(!h.sup.is_armed());
+    h.advance(300 * MS);
+    assert_eq!(h.sup.state(), State::Passive);
+    assert!(h.events().contains(&Event::Disarmed));
+}
+
+fn send_pose(h: &mut Harness, stamp: u8, x: f64, speed: f64) {
+    let p = Pose {
+        x,
+        y: 0.0,
+        stamp,
+        valid: true,
+    };
+    let m = PoseMotion {
+        heading: 0.0,
+        speed,
+        yaw_rate: 0.0,
+        stamp,
+    };
+    h.frame(Bus::Autonomy, p.encode().unwrap());
+    h.frame(Bus::Autonomy, m.encode().unwrap());
+}
+
+fn send_path(h: &mut Harness, seq: u8, stamp: u8, points: &[(f64, f64)]) {
+    let header = SafePathHeader {
+        seq,
+        points: points.len() as u8,
+        pose_stamp: stamp,
+    };
+    h.frame(Bus::Autonomy, header.encode().unwrap());
+    for (i, (x, y)) in points.iter().enumerate() {
+        let p = SafePathPoint {
+            seq,
+            index: i as u8,
+            x: *x,
+            y: *y,
+        };
+        h.frame(Bus::Autonomy, p.encode().unwrap());
+    }
+}
+
+fn run_plans(h: &mut Harness, outs: &[Output]) {
+    for o in outs {
+        if let Output::Plan(req) = o {
+            let outcome = req.execute();
+            h.sup.handle_plan(h.now, outcome);
+            h.drain();
+        }
+    }
+}
+
+struct Recording(std::sync::Arc<std::sync::atomic::AtomicUsize>);
+
+struct Hold;
+impl StopController for Hold {
+    fn step(&mut self, _now: Duration, m: &Measurement) -> Command {
+        Command {
+            brake_torque: 1000.0,
+            steering_wheel_angle: m.steering_angle * 14.8,
+            ..Default::default()
+        }
+    }
+}
+
+impl TrackerFactory for Recording {
+    fn tracker(
+        &mut self,
+        _plan: &ReadyPlan,
+        _now: Duration,
+        _m: &Measurement,
+    ) -> Option<Box<dyn StopController>> {
+        self.0.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+        Some(Box::new(Hold))
+    }
+}
+
+#[test]
+fn keeps_a_plan_ready_and_reports_the_source() {
+    let mut h = Harness::new();
+    send_pose(&mut h, 1, 100.0, 13.4);
+    h.wheel_speed(13.4);
+    let path: Vec<(f64, f64)> = (0..8).map(|i| (10.0 * f64::from(i), 0.0)).collect();
+    send_path(&mut h, 5, 1, &path);
+    assert!(
+        h.events()
+            .contains(&Event::PathReceived { seq: 5, points: 8 })
+    );
+    assert_eq!(h.sup.plan_source(h.now), PlanSource::FallbackPlanError);
+    let outs = h.advance(2 * MS);
+    let req = outs
+        .iter()
+        .find_map(|o| match o {
+            Output::Plan(r) => Some(r.clone()),
+            _ => None,
+        })
+        .unwrap();
+    // Planned from the vehicle's position, world frame.
+    assert_eq!(req.points[0], Point::new(100.0, 0.0));
+    assert!((req.points[1] - Point::new(110.0, 0.0)).norm() < 1e-9);
+    run_plans(&mut h, &outs);
+    assert!(h.sup.plan_ready(h.now));
+    assert_eq!(h.sup.plan_source(h.now), PlanSource::FallbackNoTracker);
+    // Status reports it.
+    let outs = h.advance(100 * MS);
+    let status = outs
+        .iter()
+        .rev()
+        .find_map(|o| match o {
+            Output::Transmit {
+                bus: Bus::Autonomy,
+                frame,
+            } if EstopStatus::matches(frame) => EstopStatus::decode(frame).ok(),
+            _ => None,
+        })
+        .unwrap();
+    assert!(status.plan_ready);
+    assert_eq!(status.plan_source, PlanSource::FallbackNoTracker);
+    // With a tracker installed, the trigger uses it.
+    let used = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    let mut h2 = Harness::new();
+    h2.sup =
+        Supervisor::with_tracker(Settings::default(), Box::new(Recording(used.clone()))).unwrap();
+    send_pose(&mut h2, 1, 100.0, 13.4);
+    h2.wheel_speed(13.4);
+    send_path(&mut h2, 5, 1, &path);
+    let outs = h2.advance(2 * MS);
+    run_plans(&mut h2, &outs);
+    assert_eq!(h2.sup.plan_source(h2.now), PlanSource::SafePath);
+    h2.frame(Bus::Vehicle, trigger_frame());
+    assert_eq!(used.load(std::sync::atomic::Ordering::SeqCst), 1);
+    assert_eq!(h2.sup.plan_source(h2.now), PlanSource::SafePath);
+    assert_eq!(h2.sup.command().brake_torque, 1000.0);
+    // The path goes stale after path_max_age.
+    h.advance(Duration::from_millis(1100));
+    assert_eq!(h.sup.plan_source(h.now), PlanSource::FallbackStalePath);
+}
+
+#[test]
+fn bad_paths_fall_back_with_the_reason() {
+    let mut h = Harness::new();
+    send_pose(&mut h, 1, 0.0, 5.0);
+    h.wheel_speed(5.0);
+    // Unknown pose stamp.
+    send_path(&mut h, 1, 9, &[(0.0, 0.0), (10.0, 0.0)]);
+    assert!(h.events().contains(&Event::PathRejected { seq: 1 }));
+    assert_eq!(h.sup.plan_source(h.now), PlanSource::FallbackNoPath);
+    // A path with repeated points fails planning.
+    send_path(&mut h, 2, 1, &[(10.0, 0.0), (10.0, 0.0), (20.0, 0.0)]);
+    let outs = h.advance(2 * MS);
+    run_plans(&mut h, &outs);
+    assert!(
+        h.events()
+            .iter()
+            .any(|e| matches!(e, Event::PlanFailed { .. }))
+    );
+    assert_eq!(h.sup.plan_source(h.now), PlanSource::FallbackPlanError);
+    h.frame(Bus::Autonomy, trigger_frame());
+    assert_eq!(h.sup.plan_source(h.now), PlanSource::FallbackPlanError);
+    assert!(h.sup.command().brake_torque >= 0.0);
+}
+
+#[test]
+fn status_heartbeat_and_deadline_misses() {
+    let mut h = Harness::new();
+    h.advance(Duration::from_secs(1));
+    let on_both = |bus| {
+        h.outputs
+            .iter()
+            .filter(|(_, o)| matches!(o, Output::Transmit { bus: b, frame } if *b == bus && EstopStatus::matches(frame)))
+            .count()
+    };
+    assert!((10..=11).contains(&on_both(Bus::Autonomy)));
+    assert_eq!(on_both(Bus::Autonomy), on_both(Bus::Vehicle));
+    assert_eq!(h.sup.deadline_misses(), 0);
+    // A tick 10 control periods late misses 9 deadlines.
+    h.now += 20 * MS;
+    h.sup.handle_tick(h.now);
+    assert_eq!(h.sup.deadline_misses(), 9);
+    assert!(h.sup.poll_timeout() > h.now);
+}
+
+#[test]
+fn a_late_command_does_not_cancel_the_silence_it_ends() {
+    let mut h = Harness::new();
+    h.drive(100 * MS, 5.0);
+    // No tick for 80 ms, then a command arrives: the deadline passed first.
+    h.now += 80 * MS;
+    let out = h.autonomy_commands(true);
+    assert_eq!(h.sup.state(), State::Active);
+    assert!(out.iter().all(|o| !matches!(
+        o,
+        Output::Forward {
+            to: Bus::Vehicle,
+            ..
+        }
+    )));
+}
+
+// ---------------------------------------------------------------------------------------------
+// Properties.
+
+#[derive(Debug, Clone)]
+enum Action {
+    Commands(bool),
+    Random(bool, u16, Vec<u8>),
+    Speed(f64),
+    Steering(f64),
+    Trigger(bool),
+    Reset(bool, bool),
+    Local,
+    Tick,
+}
+
+fn action() -> impl Strategy<Value = Action> {
+    let interesting = prop_oneof![
+        Just(0x060u16),
+        Just(0x062),
+        Just(0x064),
+        Just(0x066),
+        Just(0x065),
+        Just(0x06A),
+        Just(0x050),
+        Just(0x051),
+        Just(0x0A0),
+        Just(0x0A1),
+        Just(0x0B0),
+        Just(0x0B1),
+        0u16..=0x7FF,
+    ];
+    prop_oneof![
+        4 => any::<bool>().prop_map(Action::Commands),
+        3 => (any::<bool>(), interesting, proptest::collection::vec(any::<u8>(), 0..=8))
+            .prop_map(|(b, id, d)| Action::Random(b, id, d)),
+        3 => (-5.0f64..40.0).prop_map(Action::Speed),
+        1 => (-8.0f64..8.0).prop_map(Action::Steering),
+        1 => any::<bool>().prop_map(Action::Trigger),
+        1 => (any::<bool>(), any::<bool>()).prop_map(|(a, b)| Action::Reset(a, b)),
+        1 => Just(Action::Local),
+        3 => Just(Action::Tick),
+    ]
+}
+
+/// Checks the invariants over everything the supervisor said so far.
+struct Checker {
+    taken_over: bool,
+    last_forwarded: [Option<u8>; 3],
+    last_own: [Option<(Duration, u8)>; 3],
+    steering: Option<(Duration, f64)>,
+}
+
+impl Checker {
+    fn new() -> Self {
+        Checker {
+            taken_over: false,
+            last_forwarded: [None; 3],
+            last_own: [None; 3],
+            steering: None,
+        }
+    }
+
+    fn check(&mut self, now: Duration, sup: &Supervisor, outputs: &[Output]) {
+        let s = sup.settings();
+        for o in outputs {
+            match o {
+                Output::Event(Event::Triggered { .. }) => self.taken_over = true,
+                Output::Event(Event::Reset) => {
+                    // EN may only stop at standstill.
+                    let v = sup.speed(now).expect("reset with unknown speed");
+                    assert!(v.abs() < s.standstill_speed, "reset at {v} m/s");
+                    self.taken_over = false;
+                    self.last_forwarded = [None; 3];
+                    self.last_own = [None; 3];
+                    self.steering = None;
+                }
+                Output::Forward {
+                    to: Bus::Vehicle,
+                    frame,
+                } => {
+                    assert!(
+                        !self.taken_over,
+                        "forwarded {frame} to the vehicle while stopping"
+                    );
+                    if let Some(i) = WATCHED
+                        .iter()
+                        .position(|&w| Some(w) == frame.standard_data_id())
+                    {
+                        let ok = match i {
+                            0 => BrakeCmd::decode(frame).is_ok(),
+                            1 => ThrottleCmd::decode(frame).is_ok(),
+                            _ => SteeringCmd::decode(frame).is_ok(),
+                        };
+                        if ok {
+                            self.last_forwarded[i] = Some(frame.data()[COUNT_BYTE]);
+                        }
+                    }
+                }
+                Output::Transmit {
+                    bus: Bus::Vehicle,
+                    frame,
+                } => {
+                    let Some(id) = frame.standard_data_id() else {
+                        panic!("{frame}")
+                    };
+                    if id == EstopStatus::ID {
+                        let st = EstopStatus::decode(frame).unwrap();
+                        assert_eq!(st.state == StateCode::Passive, !self.taken_over);
+                        continue;
+                    }
+                    if id == GearCmd::ID {
+                        assert_eq!(GearCmd::decode(frame).unwrap().gear, Gear::Park);
+                        continue;
+                    }
+                    assert!(self.taken_over, "own command while passive");
+                    let i = WATCHED
+                        .iter()
+                        .position(|&w| w == id)
+                        .expect("unexpected own frame");
+                    assert_eq!(frame.dlc(), 8);
+                    let count = frame.data()[COUNT_BYTE];
+                    let expected = match self.last_own[i] {
+                        Some((_, c)) => c.wrapping_add(1),
+                        None => self.last_forwarded[i].map_or(0, |c| c.wrapping_add(1)),
+                    };
+                    assert_eq!(count, expected, "COUNT of {id:#x}");
+                    self.last_own[i] = Some((now, count));
+                    match i {
+                        0 => {
+                            let b = BrakeCmd::decode(frame).unwrap();
+                            assert!(b.enable && !b.ignore && !b.clear);
+                            let t = b.torque().unwrap();
+                            assert!((0.0..=s.max_brake_torque).contains(&t));
+                        }
+                        1 => {
+                            let t = ThrottleCmd::decode(frame).unwrap();
+                            assert!(t.enable && !t.ignore && !t.clear);
+                            assert!(t.fraction() <= PEDAL_PER_BIT);
+                        }
+                        _ => {
+                            let c = SteeringCmd::decode(frame).unwrap();
+                            assert!(c.enable && !c.ignore && !c.clear);
+                            let q = 0.05_f64.to_radians() + 1e-9;
+                            assert!(c.angle.abs() <= s.max_steering_wheel_angle + q);
+                            if let Some((at, previous)) = self.steering {
+                                let dt = (now - at).as_secs_f64();
+                                assert!(
+                                    (c.angle - previous).abs()
+                                        <= s.max_steering_wheel_rate * dt + 2.0 * q,
+                                    "steering rate"
+                                );
+                            }
+                            self.steering = Some((now, c.angle));
+                        }
+                    }
+                }
+                _ => {}
+            }
+        }
+        // The state machine and the checker agree.
+        assert_eq!(self.taken_over, sup.state() != State::Passive);
+    }
+}
+
+fn apply(h: &mut Harness, a: &Action) {
+    match a {
+        Action::Commands(en) => {
+            h.autonomy_commands(*en);
+        }
+        Action::Random(vehicle, id, data) => {
+            let bus = if *vehicle {
+                Bus::Vehicle
+            } else {
+                Bus::Autonomy
+            };
+            h.frame(bus, CanFrame::standard(*id, data).unwrap());
+        }
+        Action::Speed(v) => {
+            h.wheel_speed(*v);
+        }
+        Action::Steering(a) => {
+            let r = SteeringReport {
+                angle: Some(*a),
+                speed: 1.0,
+                ..Default::default()
+            };
+            h.frame(Bus::Vehicle, r.encode().unwrap());
+        }
+        Action::Trigger(vehicle) => {
+            let bus = if *vehicle {
+                Bus::Vehicle
+            } else {
+                Bus::Autonomy
+            };
+            h.frame(bus, trigger_frame());
+        }
+        Action::Reset(right, vehicle) => {
+            let token = if *right {
+                h.sup.settings().reset_token
+            } else {
+                99
+            };
+            let bus = if *vehicle {
+                Bus::Vehicle
+            } else {
+                Bus::Autonomy
+            };
+            h.frame(bus, reset_frame(token));
+        }
+        Action::Local => {
+            h.sup.handle_local_trigger(h.now, LocalTrigger::Gpio);
+            h.drain();
+        }
+        Action::Tick => {
+            h.sup.handle_tick(h.now);
+            h.drain();
+        }
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
+
+    /// For any frames at any times: no autonomy frame reaches the vehicle while the gateway
+    /// drives, its commands keep EN set, IGNORE clear, COUNT continuous and every value inside
+    /// the limits, it leaves a stop only at standstill, and nothing panics.
+    #[test]
+    fn supervisor_invariants(steps in proptest::collection::vec((0u64..30_000, action()), 1..300)) {
+        let mut h = Harness::new();
+        let mut checker = Checker::new();
+        for (dt_us, a) in &steps {
+            h.now += Duration::from_micros(*dt_us);
+            let before = h.outputs.len();
+            apply(&mut h, a);
+            h.sup.handle_tick(h.now);
+            h.drain();
+            let new: Vec<Output> = h.outputs[before..].iter().map(|(_, o)| o.clone()).collect();
+            checker.check(h.now, &h.sup, &new);
+        }
+    }
+
+    /// With the loop ticking every few milliseconds, the gateway's commands never pause longer
+    /// than one command period plus one tick while it drives, whatever arrives meanwhile.
+    #[test]
+    fn commands_never_pause_while_driving(
+        steps in proptest::collection::vec((0u64..3_000, action()), 50..400),
+    ) {
+        let mut h = Harness::new();
+        let mut checker = Checker::new();
+        let first = h.frame(Bus::Autonomy, trigger_frame());
+        checker.check(h.now, &h.sup, &first);
+        let period = h.sup.settings().command_period;
+        let mut last = [h.now; 3];
+        for (dt_us, a) in &steps {
+            h.now += Duration::from_micros(*dt_us);
+            let before = h.outputs.len();
+            // Never a reset here: the gateway drives throughout.
+            if !matches!(a, Action::Reset(..)) {
+                apply(&mut h, a);
+            }
+            h.sup.handle_tick(h.now);
+            h.drain();
+            let new: Vec<Output> = h.outputs[before..].iter().map(|(_, o)| o.clone()).collect();
+            checker.check(h.now, &h.sup, &new);
+            for o in &new {
+                if let Output::Transmit { bus: Bus::Vehicle, frame } = o
+                    && let Some(i) = WATCHED.iter().position(|&w| Some(w) == frame.standard_data_id())
+                {
+                    last[i] = h.now;
+                }
+            }
+            for t in last {
+                prop_assert!(h.now - t <= period + Duration::from_micros(3_000));
+            }
+        }
+    }
+}
