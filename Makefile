@@ -19,7 +19,7 @@ OUT ?= out
 export HYPOTHESIS_PROFILE ?= ci
 
 .PHONY: help env build demo test lint fmt test-rust test-python stubtest clean \
-	gateway gateway-aarch64 cross-deps test-aarch64
+	gateway gateway-aarch64 cross-deps cross-build test-aarch64
 
 # aarch64 cross-build (Raspberry Pi Zero 2) with Debian's Rust and cross toolchain, in its own
 # target directory so that it never fights the rustup toolchain's artefacts.
@@ -66,8 +66,12 @@ fmt: env ## format Rust and Python sources
 test-rust: ## Rust unit and property tests
 	cargo test --workspace --locked
 
-test-python: build gateway gateway-aarch64 ## pytest + hypothesis (+ the gateway's codec and SIL tests)
-	ESTOP_GATEWAY=$(CURDIR)/target/release/estop-gateway ESTOP_GATEWAY_AARCH64=$(GATEWAY_AARCH64) \
+# The gateway's codec, CLI and SIL tests run the x86-64 development build (its dependencies are
+# already built by test-rust; a release build would compile them all again) and the aarch64
+# release build under qemu.
+test-python: build gateway-aarch64 ## pytest + hypothesis (+ the gateway's codec, CLI and SIL tests)
+	cargo build --locked -p estop-gateway
+	ESTOP_GATEWAY=$(CURDIR)/target/debug/estop-gateway ESTOP_GATEWAY_AARCH64=$(GATEWAY_AARCH64) \
 		$(BIN)/pytest -q
 
 gateway: ## build the gateway (x86-64, release)
@@ -89,10 +93,16 @@ cross-deps: ## install Debian's aarch64 cross toolchain and qemu when missing (a
 	DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $$missing
 
 gateway-aarch64: cross-deps ## build the gateway for the Pi Zero 2 (aarch64, Cortex-A53)
-	$(CROSS_CARGO) build --release --locked --target $(CROSS_TARGET) -p estop-gateway
+	$(CROSS_CARGO) build --release --locked --target $(CROSS_TARGET) -p estop-gateway --bins
 	@echo "built $(GATEWAY_AARCH64)"
 
-test-aarch64: cross-deps ## the gateway's and estop-core's tests under qemu-aarch64-static
+# The binary and the test harnesses in one cargo run: it shares the work (about 40 % faster
+# than two runs on two cores).
+cross-build: cross-deps
+	$(CROSS_CARGO) build --release --locked --target $(CROSS_TARGET) \
+		-p estop-gateway -p estop-core --lib --bins --tests
+
+test-aarch64: cross-build ## the gateway's and estop-core's tests under qemu-aarch64-static
 	$(CROSS_CARGO) test --release --locked --target $(CROSS_TARGET) -p estop-gateway -p estop-core --lib --bins
 
 stubtest: build ## check python/estop/_core.pyi against the extension

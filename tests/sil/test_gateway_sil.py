@@ -167,7 +167,11 @@ def test_passive_forwards_random_traffic_unchanged_and_in_order(variant: str, co
             bus.shutdown()
         assert not errors, errors
         assert gw.events("triggered") == []
-    report: dict[str, Any] = {"variant": variant, "frames_each_way": n}
+    report: dict[str, Any] = {
+        "variant": variant,
+        "binary": " ".join(command_for(variant)),
+        "frames_each_way": n,
+    }
     for src, dst in (("autonomy", "vehicle"), ("vehicle", "autonomy")):
         got = [(f.id, f.extended, f.data) for f in received[dst]]
         assert got == outbound[src], f"{src} -> {dst}: frames changed, lost or reordered"

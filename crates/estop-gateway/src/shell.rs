@@ -120,7 +120,7 @@ pub fn run(config: &Config, choice: &TransportChoice) -> Result<(), ShellError> 
     };
     let planner = spawn_planner(inputs.clone()).map_err(ShellError::Setup)?;
     if !config.trigger.gpio_path.is_empty() {
-        spawn_gpio(config, inputs.clone()).map_err(ShellError::Setup)?;
+        spawn_gpio(config, inputs.clone(), start).map_err(ShellError::Setup)?;
     }
     drop(inputs);
 
@@ -302,7 +302,7 @@ pub fn gpio_active(content: &str, active_low: bool) -> Option<bool> {
     }
 }
 
-fn spawn_gpio(config: &Config, inputs: Sender<Input>) -> std::io::Result<()> {
+fn spawn_gpio(config: &Config, inputs: Sender<Input>, start: Instant) -> std::io::Result<()> {
     let path = PathBuf::from(&config.trigger.gpio_path);
     let active_low = config.trigger.gpio_active_low;
     let poll =
@@ -315,17 +315,21 @@ fn spawn_gpio(config: &Config, inputs: Sender<Input>) -> std::io::Result<()> {
             loop {
                 // An unreadable input is treated as active: a broken hook must not hide a
                 // pressed e-stop.
-                let active = match std::fs::read_to_string(&path) {
-                    Ok(text) => gpio_active(&text, active_low).unwrap_or(true),
-                    Err(_) => true,
-                };
-                if active && !was_active {
-                    if !warned && std::fs::metadata(&path).is_err() {
-                        warned = true;
-                    }
-                    if inputs.send(Input::Local(LocalTrigger::Gpio)).is_err() {
-                        return;
-                    }
+                let reading = std::fs::read_to_string(&path)
+                    .ok()
+                    .and_then(|text| gpio_active(&text, active_low));
+                if reading.is_none() && !warned {
+                    warned = true;
+                    log::emit(
+                        start.elapsed(),
+                        Level::Error,
+                        "gpio_unreadable",
+                        &[("path", &path.display())],
+                    );
+                }
+                let active = reading.unwrap_or(true);
+                if active && !was_active && inputs.send(Input::Local(LocalTrigger::Gpio)).is_err() {
+                    return;
                 }
                 was_active = active;
                 std::thread::sleep(poll);
