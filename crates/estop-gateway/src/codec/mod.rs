@@ -582,6 +582,7 @@ mod tests {
             // Signals fit in the DLC and do not overlap.
             let mut used = 0u64;
             for s in a.signals {
+                assert!((1..=32).contains(&s.length), "{}.{}", a.name, s.name);
                 let mask = s.mask() << s.start;
                 assert_eq!(used & mask, 0, "{}.{} overlaps", a.name, s.name);
                 assert!(u32::from(s.start) + u32::from(s.length) <= 8 * u32::from(a.dlc));

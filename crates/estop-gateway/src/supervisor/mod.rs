@@ -19,8 +19,9 @@
 //!   ThrottleCmd and SteeringCmd every `command_period` with EN set, IGNORE and CLEAR clear,
 //!   each COUNT continuing from the last forwarded autonomy value; reports still reach the
 //!   autonomy. A [`StopController`] computes the commands every control period.
-//! * STOPPED: the brake is held (and Park requested) until an EstopReset with the configured
-//!   token arrives at standstill. Nothing from the autonomy ever ends a stop.
+//! * STOPPED: the brake is held (at the largest allowed torque if the car creeps) and Park
+//!   requested until an EstopReset with the configured token arrives at standstill. Nothing
+//!   from the autonomy ever ends a stop.
 
 pub mod settings;
 
@@ -717,14 +718,27 @@ impl Supervisor {
         let measurement: Measurement = self.meas.measurement(now, self.held_steering);
         let raw = match (self.state, self.controller.as_mut()) {
             (State::Active, Some(c)) => c.step(now, &measurement),
-            _ => Command {
-                steering_angle: self.command.steering_angle,
-                steering_wheel_angle: self.command.steering_wheel_angle,
-                wheel_torque: -self.s.hold_brake_torque,
-                brake_torque: self.s.hold_brake_torque,
-                throttle: 0.0,
-                tracking: self.command.tracking,
-            },
+            _ => {
+                // Holding: if the car creeps (a slope the hold torque cannot hold), brake with
+                // everything the limits allow.
+                let creeping = self
+                    .meas
+                    .speed(now)
+                    .is_some_and(|v| v.abs() >= self.s.standstill_speed);
+                let brake = if creeping {
+                    self.s.max_brake_torque
+                } else {
+                    self.s.hold_brake_torque
+                };
+                Command {
+                    steering_angle: self.command.steering_angle,
+                    steering_wheel_angle: self.command.steering_wheel_angle,
+                    wheel_torque: -brake,
+                    brake_torque: brake,
+                    throttle: 0.0,
+                    tracking: self.command.tracking,
+                }
+            }
         };
         self.command = self.limit(raw);
         if self.state == State::Active {

@@ -337,6 +337,12 @@ fn reset_is_refused_while_moving_and_before_stopped() {
         h.events()
             .contains(&Event::ResetRejected(ResetRejection::Moving))
     );
+    // Creeping while held: full brake.
+    h.advance(4 * MS);
+    assert_eq!(
+        h.sup.command().brake_torque,
+        h.sup.settings().max_brake_torque
+    );
     // Resets from a bus that is not allowed are refused.
     let mut h2 = Harness::with(Settings {
         reset_from_autonomy: false,
