@@ -16,7 +16,7 @@
 use std::time::Duration;
 
 use estop_core::Vehicle;
-use estop_core::control::{Command, Measurement, Tracking};
+use estop_core::control::{Command, Measurement, Status, Tracking};
 
 use super::StopController;
 
@@ -141,6 +141,9 @@ impl StopController for FallbackStop {
             brake_torque,
             throttle: 0.0,
             tracking: Tracking::default(),
+            // The fallback follows its own straight-line profile; which stop is running is
+            // reported as the plan source in EstopStatus, not here.
+            status: Status::Tracking,
         }
     }
 }

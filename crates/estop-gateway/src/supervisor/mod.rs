@@ -28,7 +28,7 @@ pub mod settings;
 use std::collections::VecDeque;
 use std::time::Duration;
 
-use estop_core::control::{Command, Measurement};
+use estop_core::control::{Command, Measurement, Status};
 
 use crate::codec::Gear;
 use crate::codec::Message;
@@ -737,6 +737,7 @@ impl Supervisor {
                     brake_torque: brake,
                     throttle: 0.0,
                     tracking: self.command.tracking,
+                    status: Status::Standstill,
                 }
             }
         };
