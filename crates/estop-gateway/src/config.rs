@@ -11,6 +11,8 @@ use estop_core::planning::Profile;
 use serde::Deserialize;
 
 use crate::stop::fallback::FallbackSettings;
+use crate::stop::tracking::{ControlSettings, GATEWAY_LQR_Q, GATEWAY_LQR_R};
+use crate::supervisor::settings::ReplanSettings;
 use crate::supervisor::{Settings, SettingsError};
 
 /// The whole file.
@@ -31,6 +33,10 @@ pub struct Config {
     pub fallback: Fallback,
     /// Pre-planning.
     pub planning: Planning,
+    /// The path-tracking controller.
+    pub control: Control,
+    /// Replanning after the trigger.
+    pub replan: Replan,
     /// Vehicle parameters (defaults: estop-core's `Vehicle::mkz()`).
     pub vehicle: VehicleParams,
     /// Forwarding while the gateway drives.
@@ -221,6 +227,63 @@ impl Default for Planning {
             path_max_age_s: 1.0,
             mu: 1.0,
             profile: "constant".into(),
+        }
+    }
+}
+
+/// `[control]`: the path-tracking controller (estop-core's `Controller`).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Control {
+    /// Follow the planned stop along the SafePath (false: every stop is the fallback).
+    pub path_tracking: bool,
+    /// Diagonal of the LQR weight Q on [e₁, ė₁, e₂, ė₂] (eq. 15).
+    pub lqr_q: [f64; 4],
+    /// LQR weight R on the steering angle.
+    pub lqr_r: f64,
+    /// Below this speed the steering is held, m/s.
+    pub steering_hold_speed: f64,
+}
+
+impl Default for Control {
+    fn default() -> Self {
+        Control {
+            path_tracking: true,
+            lqr_q: GATEWAY_LQR_Q,
+            lqr_r: GATEWAY_LQR_R,
+            steering_hold_speed: ControlSettings::default().steering_hold_speed,
+        }
+    }
+}
+
+/// `[replan]`: replanning from the measured state after the trigger.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Replan {
+    /// Replan at all.
+    pub enabled: bool,
+    /// Speed difference from the plan that asks for a replan, m/s.
+    pub speed_error: f64,
+    /// Lateral error that asks for a replan, m.
+    pub lateral_error_m: f64,
+    /// Heading error that asks for a replan, rad.
+    pub heading_error_rad: f64,
+    /// Shortest time between two replans, s.
+    pub interval_s: f64,
+    /// No replans below this speed, m/s.
+    pub min_speed: f64,
+}
+
+impl Default for Replan {
+    fn default() -> Self {
+        let r = ReplanSettings::default();
+        Replan {
+            enabled: r.enabled,
+            speed_error: r.speed_error,
+            lateral_error_m: r.lateral_error,
+            heading_error_rad: r.heading_error,
+            interval_s: r.interval.as_secs_f64(),
+            min_speed: r.min_speed,
         }
     }
 }
@@ -509,6 +572,24 @@ impl Config {
                 ..d.plan_options
             },
             forward_when_active: self.active.forward_ids.clone(),
+            control: ControlSettings {
+                path_tracking: self.control.path_tracking,
+                weights: estop_core::control::LqrWeights {
+                    q: nalgebra::Matrix4::from_diagonal(&nalgebra::Vector4::from(
+                        self.control.lqr_q,
+                    )),
+                    r: self.control.lqr_r,
+                },
+                steering_hold_speed: self.control.steering_hold_speed,
+            },
+            replan: ReplanSettings {
+                enabled: self.replan.enabled,
+                speed_error: self.replan.speed_error,
+                lateral_error: self.replan.lateral_error_m,
+                heading_error: self.replan.heading_error_rad,
+                interval: seconds("replan.interval_s", self.replan.interval_s)?,
+                min_speed: self.replan.min_speed,
+            },
         };
         s.validate()?;
         Ok(s)
@@ -546,6 +627,14 @@ mod tests {
         .unwrap();
         let s = c.settings().unwrap();
         assert_eq!(s.command_period, Duration::from_millis(10));
+        let c = parse(
+            "[control]\nlqr_q = [2.0, 0.0, 1.0, 0.5]\nlqr_r = 3.0\n[replan]\ninterval_s = 1.0\n",
+        )
+        .unwrap();
+        let s2 = c.settings().unwrap();
+        assert_eq!(s2.control.weights.q[(0, 0)], 2.0);
+        assert_eq!(s2.control.weights.r, 3.0);
+        assert_eq!(s2.replan.interval, Duration::from_secs(1));
         assert_eq!(s.reset_token, 0xDEAD_BEEF);
         assert_eq!(s.vehicle.m, 2000.0);
         assert_eq!(s.plan_options.vehicle.m, 2000.0);
@@ -563,6 +652,12 @@ mod tests {
         assert!(e.to_string().contains("timing.control_rate"), "{e}");
         let e = parse("[planning]\nprofile = \"wild\"\n").unwrap_err();
         assert!(e.to_string().contains("planning.profile"), "{e}");
+        let e = parse("[control]\nlqr_q = [1.0, 0.0, -1.0, 0.0]\n").unwrap_err();
+        assert!(e.to_string().contains("control.lqr_q"), "{e}");
+        let e = parse("[control]\nlqr_q = [1.0, 0.0]\n").unwrap_err();
+        assert!(matches!(e, ConfigError::Parse { .. }), "{e}");
+        let e = parse("[replan]\nlateral_error_m = 0.0\n").unwrap_err();
+        assert!(e.to_string().contains("replan.lateral_error_m"), "{e}");
         let e = parse("[vehicle]\nm = -1.0\n").unwrap_err();
         assert!(e.to_string().contains("vehicle"), "{e}");
         let e = parse("[buses]\nautonomy = \"can0\"\nvehicle = \"can0\"\n").unwrap_err();

@@ -15,6 +15,7 @@ use estop_gateway::codec::{self, Values};
 use estop_gateway::config::Config;
 use estop_gateway::frame::CanFrame;
 use estop_gateway::shell::{self, TransportChoice};
+use estop_gateway::stop::tracking::PathTracking;
 
 const USAGE: &str = "usage:
   estop-gateway --config FILE [--sil 127.0.0.1:PORT]
@@ -83,11 +84,23 @@ fn main() -> ExitCode {
         Ok(Mode::Codec) => codec_session(),
         Ok(Mode::Check(path)) => match Config::load(&path) {
             Ok(config) => {
-                println!("{}: ok", path.display());
-                if let Ok(s) = config.settings() {
-                    println!("{s:#?}");
+                // Also design the gain schedule: a weight set without a stabilising LQR is an
+                // error of the file, found here rather than at start-up.
+                let checked = config.settings().and_then(|s| {
+                    PathTracking::from_settings(&s)?;
+                    Ok(s)
+                });
+                match checked {
+                    Ok(s) => {
+                        println!("{}: ok", path.display());
+                        println!("{s:#?}");
+                        ExitCode::SUCCESS
+                    }
+                    Err(e) => {
+                        eprintln!("error: {}: {e}", path.display());
+                        ExitCode::from(2)
+                    }
                 }
-                ExitCode::SUCCESS
             }
             Err(e) => {
                 eprintln!("error: {e}");

@@ -5,6 +5,12 @@
 //! Every source is timestamped; a source older than the configured age is not used. The speed
 //! falls back from WheelSpeed to SteeringReport to PoseMotion; when none is fresh the speed is
 //! unknown, and an unknown speed is never taken for standstill.
+//!
+//! The INS reports at 50-100 Hz while the controller runs at 500 Hz: at 13 m/s the car moves
+//! 13-27 cm between two poses, and a pose held that long adds its age to the loop's delay. The
+//! controller's pose is therefore the latest INS sample carried forward to `now` at the
+//! measured speed and yaw rate (a constant-turn-rate arc over at most `max_age`):
+//! ψ(now) = ψ + r Δt, p(now) = p + v Δt [cos(ψ + r Δt/2), sin(ψ + r Δt/2)].
 
 use std::time::Duration;
 
@@ -153,6 +159,30 @@ impl MeasurementState {
         self.fresh(now, self.poses.last().copied())
     }
 
+    /// The latest fresh INS sample carried forward to `now` (see the module documentation).
+    pub fn pose_at(&self, now: Duration) -> Option<PoseSample> {
+        let latest = self.poses.last().copied()?;
+        let dt = now.checked_sub(latest.at)?;
+        if dt > self.max_age {
+            return None;
+        }
+        let p = latest.value;
+        let dt = dt.as_secs_f64();
+        let speed = self.speed(now).unwrap_or(p.speed);
+        let yaw_rate = self
+            .fresh(now, self.yaw_rate)
+            .filter(|r| r.is_finite())
+            .unwrap_or(p.yaw_rate);
+        let (s, c) = (p.heading + 0.5 * yaw_rate * dt).sin_cos();
+        Some(PoseSample {
+            position: p.position + speed * dt * Point::new(c, s),
+            heading: crate::codec::pose::wrap_angle(p.heading + yaw_rate * dt),
+            speed,
+            yaw_rate,
+            ..p
+        })
+    }
+
     /// The INS sample with `stamp` received within `max_age` of `now`, and when it arrived.
     pub fn pose_with_stamp(
         &self,
@@ -187,18 +217,21 @@ impl MeasurementState {
         self.speed(now).is_some_and(|v| v.abs() < threshold)
     }
 
-    /// The controller's measurement; unknown quantities are zero (position, heading) or the
-    /// given defaults.
+    /// The controller's measurement at `now`: the INS pose carried forward to `now`, the yaw
+    /// rate from the Gyro (else the INS), the speed (clamped at 0), the road-wheel angle (else
+    /// `steering_default`). An unknown position, heading, yaw rate or speed is NaN, never a
+    /// plausible value: the path-tracking controller rejects it (and the supervisor falls back
+    /// to the straight stop), the fallback stop uses only the speed and handles NaN.
     pub fn measurement(&self, now: Duration, steering_default: f64) -> Measurement {
-        let pose = self.latest_pose(now);
+        let pose = self.pose_at(now);
         Measurement {
-            position: pose.map_or(Point::zeros(), |p| p.position),
-            heading: pose.map_or(0.0, |p| p.heading),
+            position: pose.map_or(Point::new(f64::NAN, f64::NAN), |p| p.position),
+            heading: pose.map_or(f64::NAN, |p| p.heading),
             yaw_rate: self
                 .fresh(now, self.yaw_rate)
                 .or(pose.map(|p| p.yaw_rate))
-                .unwrap_or(0.0),
-            speed: self.speed(now).unwrap_or(0.0).max(0.0),
+                .unwrap_or(f64::NAN),
+            speed: self.speed(now).map_or(f64::NAN, |v| v.max(0.0)),
             steering_angle: self.steering_angle(now).unwrap_or(steering_default),
         }
     }
@@ -279,5 +312,70 @@ mod tests {
         let meas = m.measurement(3 * MS, 0.0);
         assert_eq!(meas.heading, 0.5);
         assert_eq!(meas.speed, 3.0);
+        // Unknown quantities are NaN, not zero.
+        let empty = MeasurementState::new(100 * MS, 0.334, 14.8).measurement(MS, 0.1);
+        assert!(empty.position.x.is_nan() && empty.heading.is_nan());
+        assert!(empty.speed.is_nan() && empty.yaw_rate.is_nan());
+        assert_eq!(empty.steering_angle, 0.1);
+        // Expired: NaN again.
+        assert!(m.measurement(200 * MS, 0.0).position.x.is_nan());
+    }
+
+    /// The pose carried forward along a constant-turn-rate arc: against the exact arc
+    /// (x = R sin ψ, y = R (1 − cos ψ) from the origin heading +x), to second order in r Δt.
+    #[test]
+    fn poses_are_carried_forward_to_now() {
+        let mut m = MeasurementState::new(200 * MS, 0.334, 14.8);
+        let (v, r) = (13.4, 0.3);
+        m.pose(
+            10 * MS,
+            &Pose {
+                x: 0.0,
+                y: 0.0,
+                stamp: 1,
+                valid: true,
+            },
+        );
+        m.pose_motion(
+            10 * MS,
+            &PoseMotion {
+                heading: 0.0,
+                speed: v,
+                yaw_rate: r,
+                stamp: 1,
+            },
+        );
+        for dt_ms in [0u32, 5, 20, 100] {
+            let now = (10 + dt_ms) * MS;
+            let p = m.pose_at(now).unwrap();
+            let dt = f64::from(dt_ms) * 1e-3;
+            let psi = r * dt;
+            let exact = if dt == 0.0 {
+                Point::zeros()
+            } else {
+                Point::new(v / r * psi.sin(), v / r * (1.0 - psi.cos()))
+            };
+            // Chord of the arc vs the arc: error ≈ v dt (r dt)² / 24.
+            let tolerance = v * dt * psi * psi / 12.0 + 1e-12;
+            assert!(
+                (p.position - exact).norm() <= tolerance,
+                "{dt_ms} ms: {p:?}"
+            );
+            assert!((p.heading - psi).abs() < 1e-12);
+            let meas = m.measurement(now, 0.0);
+            assert_eq!(meas.position, p.position);
+        }
+        // A fresh Gyro reading overrides the INS yaw rate.
+        m.gyro(
+            12 * MS,
+            &Gyro {
+                roll_rate: 0.0,
+                yaw_rate: 0.0,
+            },
+        );
+        let p = m.pose_at(30 * MS).unwrap();
+        assert!((p.position - Point::new(v * 0.02, 0.0)).norm() < 1e-12);
+        assert!(m.pose_at(211 * MS).is_none(), "older than max_age");
+        assert!(m.pose_at(5 * MS).is_none(), "before the sample");
     }
 }

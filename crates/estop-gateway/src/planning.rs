@@ -1,10 +1,16 @@
-//! Pre-planning: the supervisor asks for a stop plan along the latest SafePath from the latest
-//! pose; the shell runs [`PlanRequest::execute`] off the frame path (a worker thread) and hands
-//! the [`PlanOutcome`] back with `Supervisor::handle_plan`.
+//! Pre-planning and replanning: the supervisor asks for a stop plan along the latest SafePath
+//! from the latest pose; the shell runs [`PlanRequest::execute`] off the frame path and off the
+//! control loop (the planner thread) and hands the [`PlanOutcome`] back with
+//! `Supervisor::handle_plan`.
+//!
+//! Time base: a plan's trajectory starts (t = 0) at the state it was planned from. A replan
+//! after the trigger must be followed by a tracker whose clock started at an earlier plan's
+//! start (its `origin`), so its trajectory is shifted by `start − origin` here, on the planner
+//! thread, and the tracker's clock never runs backwards.
 
 use std::time::Duration;
 
-use estop_core::planning::{Point, StopOptions, StopPlan, Waypoints, plan_stop};
+use estop_core::planning::{Point, StopOptions, StopPlan, Trajectory, Waypoints, plan_stop};
 
 /// A planning job.
 #[derive(Debug, Clone, PartialEq)]
@@ -21,7 +27,10 @@ pub struct PlanRequest {
     pub heading: f64,
     /// Supervisor time of the measurement the plan starts from.
     pub start: Duration,
-    /// Options of `plan_stop` (heading is set from `heading`).
+    /// Supervisor time the trajectory's t = 0 is put at (≤ `start`; `start` in PASSIVE).
+    pub origin: Duration,
+    /// Options of `plan_stop` (heading is set from `heading`; the start acceleration is the
+    /// planned one at a replan, 0 in PASSIVE).
     pub options: StopOptions,
 }
 
@@ -32,6 +41,8 @@ pub struct PlanOutcome {
     pub id: u64,
     /// The request's start time.
     pub start: Duration,
+    /// The request's origin (trajectory t = 0).
+    pub origin: Duration,
     /// The plan or why there is none.
     pub result: Result<StopPlan, estop_core::Error>,
 }
@@ -43,14 +54,32 @@ impl PlanRequest {
             heading: Some(self.heading),
             ..self.options
         };
+        let offset = self.start.saturating_sub(self.origin).as_secs_f64();
         let result = Waypoints::new(self.points.clone())
-            .and_then(|w| plan_stop(&w, self.speed.max(0.0), &options));
+            .and_then(|w| plan_stop(&w, self.speed.max(0.0), &options))
+            .and_then(|plan| {
+                if offset > 0.0 {
+                    Ok(StopPlan {
+                        trajectory: shifted(&plan.trajectory, offset)?,
+                        ..plan
+                    })
+                } else {
+                    Ok(plan)
+                }
+            });
         PlanOutcome {
             id: self.id,
             start: self.start,
+            origin: self.origin.min(self.start),
             result,
         }
     }
+}
+
+/// `trajectory` delayed by `offset` seconds: the same segments, knot times + `offset`.
+pub fn shifted(trajectory: &Trajectory, offset: f64) -> Result<Trajectory, estop_core::Error> {
+    let knots = trajectory.knot_times().iter().map(|t| t + offset).collect();
+    Trajectory::new(knots, trajectory.segments().to_vec())
 }
 
 #[cfg(test)]
@@ -69,11 +98,28 @@ mod tests {
             speed: 10.0,
             heading: 0.0,
             start: Duration::ZERO,
+            origin: Duration::ZERO,
             options: StopOptions::default(),
         };
         let out = req.execute();
         let plan = out.result.unwrap();
         assert!((plan.trajectory.state(plan.trajectory.end_time()).speed()).abs() < 1e-6);
+        assert_eq!(plan.trajectory.start_time(), 0.0);
+        // A replan for a tracker whose clock started 1.5 s earlier: the same plan, shifted.
+        let replan = PlanRequest {
+            start: Duration::from_millis(2500),
+            origin: Duration::from_millis(1000),
+            ..req.clone()
+        }
+        .execute();
+        let shifted = replan.result.unwrap().trajectory;
+        assert_eq!(replan.origin, Duration::from_millis(1000));
+        assert!((shifted.start_time() - 1.5).abs() < 1e-12);
+        for t in [0.0, 0.7, 2.0, plan.trajectory.end_time()] {
+            let (a, b) = (plan.trajectory.state(t), shifted.state(t + 1.5));
+            assert!((a.position - b.position).norm() < 1e-9, "at {t}");
+            assert!((a.velocity - b.velocity).norm() < 1e-9, "at {t}");
+        }
         let bad = PlanRequest {
             points: vec![Point::zeros(), Point::zeros()],
             ..req

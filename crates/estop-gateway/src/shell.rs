@@ -25,6 +25,7 @@ use crate::io::socketcand::{ServerSettings, Socketcand};
 use crate::io::{Input, Transport};
 use crate::log::{self, Level};
 use crate::planning::PlanRequest;
+use crate::stop::tracking::PathTracking;
 use crate::supervisor::{Event, LocalTrigger, Output, Supervisor};
 
 /// Which transport to run on.
@@ -66,9 +67,19 @@ pub fn run(config: &Config, choice: &TransportChoice) -> Result<(), ShellError> 
     }
     let settings = config.settings()?;
     let control_period = settings.control_period;
-    let mut supervisor = Supervisor::new(settings)?;
     let start = Instant::now();
     let now = || start.elapsed();
+    // The gain schedule is designed here, once, never on the frame path or at the trigger.
+    let mut supervisor = match PathTracking::from_settings(&settings)? {
+        Some(tracking) => Supervisor::with_tracker(settings, Box::new(tracking))?,
+        None => Supervisor::new(settings)?,
+    };
+    log::emit(
+        now(),
+        Level::Info,
+        "path_tracking",
+        &[("enabled", &config.control.path_tracking)],
+    );
 
     let (inputs, rx) = channel::<Input>();
     let mut transport: Box<dyn Transport> = match choice {
@@ -268,6 +279,29 @@ fn log_event(t: Duration, supervisor: &Supervisor, event: &Event) {
             &[("id", id), ("error", error)],
         ),
         Event::NonFiniteCommand => log::emit(t, Level::Error, "non_finite_command", &[]),
+        Event::TrackerFallback { fault } => log::emit(
+            t,
+            Level::Warn,
+            "tracker_fallback",
+            &[("fault", fault), ("speed", &speed)],
+        ),
+        Event::ReplanRequested {
+            id,
+            speed_error,
+            lateral_error,
+            heading_error,
+        } => log::emit(
+            t,
+            Level::Info,
+            "replan_requested",
+            &[
+                ("id", id),
+                ("speed_error", &format!("{speed_error:.3}")),
+                ("lateral_error", &format!("{lateral_error:.3}")),
+                ("heading_error", &format!("{heading_error:.4}")),
+            ],
+        ),
+        Event::Replanned { id } => log::emit(t, Level::Info, "replanned", &[("id", id)]),
     }
 }
 

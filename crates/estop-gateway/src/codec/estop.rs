@@ -194,6 +194,10 @@ pub enum PlanSource {
     FallbackPlanError,
     /// Fallback: a plan is ready but no path-tracking controller is installed.
     FallbackNoTracker,
+    /// Fallback: the path-tracking controller rejected its measurements during the stop
+    /// (stale or invalid pose, speed, yaw rate or steering angle) and the straight stop took
+    /// over.
+    FallbackTracker,
 }
 
 impl PlanSource {
@@ -205,6 +209,7 @@ impl PlanSource {
             3 => Self::FallbackStalePath,
             4 => Self::FallbackPlanError,
             5 => Self::FallbackNoTracker,
+            6 => Self::FallbackTracker,
             _ => return None,
         })
     }
@@ -217,6 +222,7 @@ impl PlanSource {
             Self::FallbackStalePath => 3,
             Self::FallbackPlanError => 4,
             Self::FallbackNoTracker => 5,
+            Self::FallbackTracker => 6,
         }
     }
 
@@ -234,6 +240,7 @@ impl PlanSource {
             Self::FallbackStalePath => "fallback_stale_path",
             Self::FallbackPlanError => "fallback_plan_error",
             Self::FallbackNoTracker => "fallback_no_tracker",
+            Self::FallbackTracker => "fallback_tracker",
         }
     }
 }
@@ -255,6 +262,8 @@ pub struct EstopStatus {
     pub deadline_misses: u16,
     /// Autonomy frames blocked since the trigger (saturating).
     pub blocked: u16,
+    /// Replans followed since the trigger (saturating).
+    pub replans: u8,
     /// Rolling heartbeat counter.
     pub counter: u8,
 }
@@ -268,9 +277,10 @@ impl Message for EstopStatus {
         Signal::flag("ARMED", 2),
         Signal::flag("PLAN_READY", 3),
         Signal::uint("CAUSE", 4, 4, 0.0, 4.0),
-        Signal::uint("PLAN_SOURCE", 8, 4, 0.0, 5.0),
+        Signal::uint("PLAN_SOURCE", 8, 4, 0.0, 6.0),
         Signal::uint("DEADLINE_MISSES", 16, 16, 0.0, 65_535.0),
         Signal::uint("BLOCKED", 32, 16, 0.0, 65_535.0),
+        Signal::uint("REPLANS", 48, 8, 0.0, 255.0),
         Signal::uint("COUNTER", 56, 8, 0.0, 255.0),
     ];
 
@@ -283,6 +293,7 @@ impl Message for EstopStatus {
             .put(f64::from(self.plan_source.raw()))
             .put(f64::from(self.deadline_misses))
             .put(f64::from(self.blocked))
+            .put(f64::from(self.replans))
             .put(f64::from(self.counter))
             .done()
     }
@@ -297,6 +308,7 @@ impl Message for EstopStatus {
             plan_source: r.choice(PlanSource::from_raw)?,
             deadline_misses: r.u16()?,
             blocked: r.u16()?,
+            replans: r.u8()?,
             counter: r.u8()?,
         })
     }
@@ -316,10 +328,17 @@ mod tests {
             plan_source: PlanSource::FallbackNoPath,
             deadline_misses: 65_535,
             blocked: 3,
+            replans: 2,
             counter: 200,
         };
         assert_eq!(EstopStatus::decode(&s.encode().unwrap()).unwrap(), s);
         assert!(PlanSource::FallbackNoTracker.is_fallback());
+        assert!(PlanSource::FallbackTracker.is_fallback());
+        let s = EstopStatus {
+            plan_source: PlanSource::FallbackTracker,
+            ..s
+        };
+        assert_eq!(EstopStatus::decode(&s.encode().unwrap()).unwrap(), s);
         assert!(!PlanSource::SafePath.is_fallback());
     }
 

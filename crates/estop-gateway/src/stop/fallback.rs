@@ -1,8 +1,11 @@
 //! The fallback stop: straight ahead, steering held, jerk-limited deceleration to rest.
 //!
-//! The reference deceleration rises at the jerk limit j to the configured deceleration a:
-//! a_ref(t) = min(a, j·t). The reference speed is v_ref(t) = v₀ − ∫a_ref, reaching zero at
-//! t_stop = v₀/a + a/(2j) when v₀ ≥ a²/(2j). The brake command is the feed-forward torque of
+//! The reference deceleration moves at the jerk limit j from its initial value a₀ to the
+//! configured deceleration a: a_ref(t) = min(a, a₀ + j·t) (or max(a, a₀ − j·t) when a₀ > a).
+//! From PASSIVE a₀ = 0, so a_ref = min(a, j·t) and the reference speed v_ref(t) = v₀ − ∫a_ref
+//! reaches zero at t_stop = v₀/a + a/(2j) when v₀ ≥ a²/(2j). When the path-tracking stop hands
+//! over ([`FallbackStop::continuing`]) a₀ is the deceleration it was braking at, so the brake
+//! never lets go at the switch. The brake command is the feed-forward torque of
 //! the reference plus a proportional correction on the speed error,
 //!
 //! ```text
@@ -56,6 +59,7 @@ pub struct FallbackStop {
     vehicle: Vehicle,
     start: Duration,
     initial_speed: f64,
+    initial_deceleration: f64,
     steering_angle: f64,
     last: Option<(Duration, f64)>,
 }
@@ -74,9 +78,38 @@ impl FallbackStop {
             vehicle,
             start: now,
             initial_speed: measurement.speed.max(0.0),
+            initial_deceleration: 0.0,
             steering_angle,
             last: None,
         }
+    }
+
+    /// Takes over a stop that is already braking at `deceleration` m/s² (clamped to [0, the
+    /// largest allowed]): the reference and the command start there and move to the target at
+    /// the jerk limit.
+    pub fn continuing(
+        settings: FallbackSettings,
+        vehicle: Vehicle,
+        now: Duration,
+        measurement: &Measurement,
+        steering_angle: f64,
+        deceleration: f64,
+    ) -> Self {
+        let a0 = if deceleration.is_finite() {
+            deceleration.clamp(0.0, settings.max_deceleration)
+        } else {
+            settings.deceleration
+        };
+        FallbackStop {
+            initial_deceleration: a0,
+            last: Some((now, a0)),
+            ..Self::new(settings, vehicle, now, measurement, steering_angle)
+        }
+    }
+
+    /// Time for the reference deceleration to go from a₀ to a, s.
+    fn ramp_time(&self) -> f64 {
+        (self.settings.deceleration - self.initial_deceleration).abs() / self.settings.jerk
     }
 
     /// Reference deceleration at `t` s after the start, m/s² (≥ 0).
@@ -85,18 +118,31 @@ impl FallbackStop {
         if self.reference_speed(t) <= 0.0 {
             return 0.0;
         }
-        (s.jerk * t).min(s.deceleration)
+        let a0 = self.initial_deceleration;
+        let t = t.max(0.0);
+        if a0 <= s.deceleration {
+            (a0 + s.jerk * t).min(s.deceleration)
+        } else {
+            (a0 - s.jerk * t).max(s.deceleration)
+        }
     }
 
     /// Reference speed at `t` s after the start, m/s (≥ 0).
     pub fn reference_speed(&self, t: f64) -> f64 {
         let s = &self.settings;
         let t = t.max(0.0);
-        let ramp = s.deceleration / s.jerk;
-        let lost = if t <= ramp {
-            0.5 * s.jerk * t * t
+        let a0 = self.initial_deceleration;
+        // Signed jerk of the ramp from a₀ to a.
+        let j = if a0 <= s.deceleration {
+            s.jerk
         } else {
-            0.5 * s.deceleration * ramp + s.deceleration * (t - ramp)
+            -s.jerk
+        };
+        let ramp = self.ramp_time();
+        let lost = if t <= ramp {
+            a0 * t + 0.5 * j * t * t
+        } else {
+            a0 * ramp + 0.5 * j * ramp * ramp + s.deceleration * (t - ramp)
         };
         (self.initial_speed - lost).max(0.0)
     }
@@ -202,5 +248,38 @@ mod tests {
             (t - t_stop).abs() < 0.1,
             "stopped at {t}, expected {t_stop}"
         );
+    }
+
+    /// Taking over at a deceleration a₀: the reference is ∫ of a ramp from a₀ to a at the jerk
+    /// limit (closed form below), and the command starts at a₀ (no release of the brake).
+    #[test]
+    fn continuing_starts_at_the_current_deceleration() {
+        let s = FallbackSettings::default();
+        let vehicle = Vehicle::mkz();
+        let at = Duration::from_secs(3);
+        for a0 in [0.0, 1.2, 3.0, 3.6] {
+            let mut f = FallbackStop::continuing(s, vehicle, at, &measurement(10.0), 0.05, a0);
+            let ramp = (s.deceleration - a0).abs() / s.jerk;
+            let j = if a0 <= s.deceleration {
+                s.jerk
+            } else {
+                -s.jerk
+            };
+            // Closed form: during the ramp v = v0 − a0 t − j t²/2, then linear at a.
+            let t = 0.5 * ramp;
+            let v = 10.0 - a0 * t - 0.5 * j * t * t;
+            assert!((f.reference_speed(t) - v).abs() < 1e-12, "a0 = {a0}");
+            let t = ramp + 1.0;
+            let v = 10.0 - a0 * ramp - 0.5 * j * ramp * ramp - s.deceleration;
+            assert!((f.reference_speed(t) - v).abs() < 1e-12, "a0 = {a0}");
+            assert!((f.reference_deceleration(0.0) - a0).abs() < 1e-12);
+            let c = f.step(at, &measurement(10.0));
+            let a = c.brake_torque * s.brake_efficiency / (vehicle.m * vehicle.wheel_radius);
+            assert!((a - a0).abs() < 1e-9, "first command at {a}, not {a0}");
+            assert_eq!(c.steering_angle, 0.05);
+        }
+        // A non-finite deceleration takes the target at once.
+        let f = FallbackStop::continuing(s, vehicle, at, &measurement(10.0), 0.0, f64::NAN);
+        assert_eq!(f.reference_deceleration(0.0), s.deceleration);
     }
 }

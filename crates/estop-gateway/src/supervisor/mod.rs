@@ -18,7 +18,14 @@
 //! * ACTIVE: the autonomy's frames are blocked; the gateway sends its own BrakeCmd,
 //!   ThrottleCmd and SteeringCmd every `command_period` with EN set, IGNORE and CLEAR clear,
 //!   each COUNT continuing from the last forwarded autonomy value; reports still reach the
-//!   autonomy. A [`StopController`] computes the commands every control period.
+//!   autonomy. A [`StopController`] computes the commands every control period: the
+//!   path-tracking controller along the ready plan when there is one (and a tracker is
+//!   installed), else the straight fallback. When the tracker rejects its measurements (a
+//!   [`Status::Fallback`] command: stale or invalid pose, speed, …) the straight fallback takes
+//!   over for good, continuing from the current deceleration. While tracking, a material
+//!   difference between the measured state and the plan asks for a replan (see
+//!   [`settings::ReplanSettings`]), made off the control loop and swapped in by the tracker;
+//!   the count is reported in EstopStatus.
 //! * STOPPED: the brake is held (at the largest allowed torque if the car creeps) and Park
 //!   requested until an EstopReset with the configured token arrives at standstill. Nothing
 //!   from the autonomy ever ends a stop.
@@ -146,6 +153,27 @@ pub enum Event {
     },
     /// The controller returned a non-finite command; a safe one was substituted.
     NonFiniteCommand,
+    /// The path-tracking controller rejected its measurement: the straight fallback took over.
+    TrackerFallback {
+        /// The rejected field ("position", "speed", …).
+        fault: &'static str,
+    },
+    /// The state differs materially from the plan: a replan was requested.
+    ReplanRequested {
+        /// Request id.
+        id: u64,
+        /// Measured minus planned speed, m/s.
+        speed_error: f64,
+        /// Lateral error e₁, m.
+        lateral_error: f64,
+        /// Heading error e₂, rad.
+        heading_error: f64,
+    },
+    /// A replan is being followed.
+    Replanned {
+        /// Request id.
+        id: u64,
+    },
 }
 
 /// What the caller must do.
@@ -206,6 +234,9 @@ pub struct Supervisor {
     last_plan_request: Option<Duration>,
     plan: Option<ReadyPlan>,
     plan_failed: bool,
+    tracking_origin: Duration,
+    last_replan_request: Option<Duration>,
+    replans: u8,
     tracker: Box<dyn TrackerFactory>,
     controller: Option<Box<dyn StopController>>,
     command: Command,
@@ -268,6 +299,9 @@ impl Supervisor {
             last_plan_request: None,
             plan: None,
             plan_failed: false,
+            tracking_origin: Duration::ZERO,
+            last_replan_request: None,
+            replans: 0,
             tracker,
             controller: None,
             command: Command::default(),
@@ -332,6 +366,11 @@ impl Supervisor {
     /// The latest (limited) command of the stop controller.
     pub fn command(&self) -> &Command {
         &self.command
+    }
+
+    /// Replans followed since the trigger.
+    pub fn replans(&self) -> u8 {
+        self.replans
     }
 
     /// Next output, if any.
@@ -425,30 +464,48 @@ impl Supervisor {
         );
     }
 
-    /// The outcome of a planning job.
+    /// The outcome of a planning job: in PASSIVE the plan kept ready, while tracking a replan
+    /// (a failed replan keeps the current plan).
     pub fn handle_plan(&mut self, _now: Duration, outcome: PlanOutcome) {
         if self.outstanding.map(|(id, _)| id) != Some(outcome.id) {
             return;
         }
         self.outstanding = None;
-        match outcome.result {
-            Ok(plan) => {
-                self.plan = Some(ReadyPlan {
-                    id: outcome.id,
-                    plan,
-                    start: outcome.start,
-                });
+        let id = outcome.id;
+        let ready = outcome.result.map(|plan| ReadyPlan {
+            id,
+            plan,
+            start: outcome.start,
+            origin: outcome.origin,
+        });
+        match (self.state, ready) {
+            (State::Passive, Ok(plan)) => {
+                self.plan = Some(plan);
                 self.plan_failed = false;
-                self.event(Event::PlanReady { id: outcome.id });
+                self.event(Event::PlanReady { id });
             }
-            Err(e) => {
+            (State::Passive, Err(e)) => {
                 self.plan = None;
                 self.plan_failed = true;
                 self.event(Event::PlanFailed {
-                    id: outcome.id,
+                    id,
                     error: e.to_string(),
                 });
             }
+            (State::Active, Ok(plan)) if self.source == PlanSource::SafePath => {
+                if let Some(c) = self.controller.as_mut()
+                    && c.replan(plan)
+                {
+                    self.replans = self.replans.saturating_add(1);
+                    self.event(Event::Replanned { id });
+                }
+            }
+            (State::Active, Err(e)) => self.event(Event::PlanFailed {
+                id,
+                error: e.to_string(),
+            }),
+            // The fallback took over meanwhile, or the car has stopped.
+            (State::Active | State::Stopped, _) => {}
         }
     }
 
@@ -639,32 +696,78 @@ impl Supervisor {
         if !(self.path_dirty || periodic) {
             return;
         }
-        let (Some(pose), Some(speed)) = (self.meas.latest_pose(now), self.meas.speed(now)) else {
+        let (Some(pose), Some(speed)) = (self.meas.pose_at(now), self.meas.speed(now)) else {
             return;
         };
-        // Plan from where the vehicle is: its position, then the waypoints still ahead.
-        let dir = estop_core::planning::Point::new(pose.heading.cos(), pose.heading.sin());
-        let mut points = vec![pose.position];
-        points.extend(
-            path.points
-                .iter()
-                .filter(|q| (*q - pose.position).dot(&dir) > MIN_AHEAD)
-                .copied(),
+        let request = plan_request(
+            self.next_plan_id,
+            path,
+            pose.position,
+            pose.heading,
+            speed,
+            now,
+            now,
+            self.s.plan_options,
         );
-        let id = self.next_plan_id;
         self.next_plan_id += 1;
-        let request = PlanRequest {
-            id,
-            seq: path.seq,
-            points,
-            speed: speed.max(0.0),
-            heading: pose.heading,
-            start: now,
-            options: self.s.plan_options,
-        };
-        self.outstanding = Some((id, now));
+        self.outstanding = Some((request.id, now));
         self.last_plan_request = Some(now);
         self.path_dirty = false;
+        self.out.push_back(Output::Plan(request));
+    }
+
+    /// While tracking: asks for a replan from the measured state when it differs materially
+    /// from the plan at the closest point (see [`settings::ReplanSettings`]).
+    fn maybe_replan(&mut self, now: Duration, m: &Measurement, command: &Command) {
+        let r = self.s.replan;
+        if !r.enabled
+            || self
+                .outstanding
+                .is_some_and(|(_, at)| now.saturating_sub(at) < PLAN_RETRY)
+            || self
+                .last_replan_request
+                .is_some_and(|at| now.saturating_sub(at) < r.interval)
+            || !(m.speed.is_finite() && m.speed >= r.min_speed)
+        {
+            return;
+        }
+        let t = &command.tracking;
+        let speed_error = m.speed - t.reference_speed;
+        let material = speed_error.abs() > r.speed_error
+            || t.e1.abs() > r.lateral_error
+            || t.e2.abs() > r.heading_error;
+        // The path held since the trigger: the stop is committed to it, however old it gets.
+        let Some(path) = self.path.as_ref().filter(|_| material) else {
+            return;
+        };
+        let acceleration = self
+            .controller
+            .as_ref()
+            .and_then(|c| c.planned_acceleration())
+            .unwrap_or(0.0);
+        let options = estop_core::planning::StopOptions {
+            start_acceleration: acceleration,
+            ..self.s.plan_options
+        };
+        let request = plan_request(
+            self.next_plan_id,
+            path,
+            m.position,
+            m.heading,
+            m.speed,
+            now,
+            self.tracking_origin,
+            options,
+        );
+        self.next_plan_id += 1;
+        self.outstanding = Some((request.id, now));
+        self.last_replan_request = Some(now);
+        self.event(Event::ReplanRequested {
+            id: request.id,
+            speed_error,
+            lateral_error: t.e1,
+            heading_error: t.e2,
+        });
         self.out.push_back(Output::Plan(request));
     }
 
@@ -684,9 +787,17 @@ impl Supervisor {
                 .map(|a| a / self.s.vehicle.steering_ratio))
             .unwrap_or(0.0);
         let measurement = self.meas.measurement(now, self.held_steering);
-        let (mut source, plan) = self.decide(now);
-        let plan = plan.cloned();
-        let tracker = plan.and_then(|p| self.tracker.tracker(&p, now, &measurement));
+        let (mut source, with_plan) = self.decide(now);
+        let with_plan = with_plan.is_some();
+        // A planning job still running was asked for in PASSIVE: its result is not used.
+        self.outstanding = None;
+        self.last_replan_request = None;
+        self.replans = 0;
+        let plan = if with_plan { self.plan.take() } else { None };
+        let tracker = plan.and_then(|p| {
+            self.tracking_origin = p.origin;
+            self.tracker.tracker(&p, now, &measurement)
+        });
         self.controller = match tracker {
             Some(t) => Some(t),
             None => {
@@ -717,7 +828,17 @@ impl Supervisor {
     fn control_step(&mut self, now: Duration) {
         let measurement: Measurement = self.meas.measurement(now, self.held_steering);
         let raw = match (self.state, self.controller.as_mut()) {
-            (State::Active, Some(c)) => c.step(now, &measurement),
+            (State::Active, Some(c)) => {
+                let command = c.step(now, &measurement);
+                if self.source != PlanSource::SafePath {
+                    command
+                } else if let Status::Fallback(fault) = command.status {
+                    self.tracker_fallback(now, &measurement, &command, fault)
+                } else {
+                    self.maybe_replan(now, &measurement, &command);
+                    command
+                }
+            }
             _ => {
                 // Holding: if the car creeps (a slope the hold torque cannot hold), brake with
                 // everything the limits allow.
@@ -754,6 +875,42 @@ impl Supervisor {
                 self.standstill_since = None;
             }
         }
+    }
+
+    /// The tracker rejected its measurement: the straight fallback takes over, holding the
+    /// tracker's (held) steering and continuing from the deceleration last commanded.
+    fn tracker_fallback(
+        &mut self,
+        now: Duration,
+        measurement: &Measurement,
+        rejected: &Command,
+        fault: estop_core::control::Fault,
+    ) -> Command {
+        let v = &self.s.vehicle;
+        let deceleration =
+            self.command.brake_torque * self.s.fallback.brake_efficiency / (v.m * v.wheel_radius);
+        let steering = if rejected.steering_angle.is_finite() {
+            rejected.steering_angle
+        } else {
+            self.held_steering
+        };
+        self.held_steering = steering;
+        let mut fallback = FallbackStop::continuing(
+            self.s.fallback,
+            self.s.vehicle,
+            now,
+            measurement,
+            steering,
+            deceleration,
+        );
+        let command = fallback.step(now, measurement);
+        self.controller = Some(Box::new(fallback));
+        self.source = PlanSource::FallbackTracker;
+        self.outstanding = None;
+        self.event(Event::TrackerFallback {
+            fault: fault.name(),
+        });
+        command
     }
 
     /// Keeps a command inside the configured limits; a non-finite part is replaced by the
@@ -840,6 +997,7 @@ impl Supervisor {
             plan_source: self.plan_source(now),
             deadline_misses: u16::try_from(self.deadline_misses).unwrap_or(u16::MAX),
             blocked: u16::try_from(self.blocked).unwrap_or(u16::MAX),
+            replans: self.replans,
             counter: self.status_counter,
         };
         self.status_counter = self.status_counter.wrapping_add(1);
@@ -874,11 +1032,48 @@ impl Supervisor {
         self.cause = Cause::None;
         self.source = PlanSource::None;
         self.controller = None;
+        self.outstanding = None;
+        self.last_replan_request = None;
+        self.replans = 0;
         self.watches = [Watch::default(); 3];
         self.armed = false;
         self.blocked = 0;
         self.sent_steering = None;
         self.event(Event::Reset);
+    }
+}
+
+/// A planning job from `position` (heading `heading`, `speed`) along `path`: the position,
+/// then the waypoints still ahead of it.
+#[allow(clippy::too_many_arguments)]
+fn plan_request(
+    id: u64,
+    path: &WorldPath,
+    position: estop_core::planning::Point,
+    heading: f64,
+    speed: f64,
+    start: Duration,
+    origin: Duration,
+    options: estop_core::planning::StopOptions,
+) -> PlanRequest {
+    let dir = estop_core::planning::Point::new(heading.cos(), heading.sin());
+    let mut points = Vec::with_capacity(path.points.len() + 1);
+    points.push(position);
+    points.extend(
+        path.points
+            .iter()
+            .filter(|q| (*q - position).dot(&dir) > MIN_AHEAD)
+            .copied(),
+    );
+    PlanRequest {
+        id,
+        seq: path.seq,
+        points,
+        speed: speed.max(0.0),
+        heading,
+        start,
+        origin,
+        options,
     }
 }
 

@@ -8,6 +8,7 @@ use estop_core::planning::StopOptions;
 use crate::codec::dbw_command::MAX_BRAKE_TORQUE;
 use crate::rules::is_dbw_id;
 use crate::stop::fallback::FallbackSettings;
+use crate::stop::tracking::ControlSettings;
 
 /// Largest steering-wheel angle the DBW accepts, rad (470°).
 pub const MAX_STEERING_WHEEL_ANGLE: f64 = 470.0 * std::f64::consts::PI / 180.0;
@@ -63,6 +64,10 @@ pub struct Settings {
     pub vehicle: Vehicle,
     /// Options of the pre-planned stop.
     pub plan_options: StopOptions,
+    /// The path-tracking controller.
+    pub control: ControlSettings,
+    /// Replanning after the trigger.
+    pub replan: ReplanSettings,
     /// Standard IDs still forwarded from the autonomy while the gateway drives (never DBW or
     /// estop IDs).
     pub forward_when_active: Vec<u16>,
@@ -98,10 +103,47 @@ impl Default for Settings {
                 ..StopOptions::default()
             },
             forward_when_active: Vec::new(),
+            control: ControlSettings::default(),
+            replan: ReplanSettings::default(),
         }
     }
 }
 
+/// Replanning after the trigger: while the path-tracking stop runs, the supervisor asks for a
+/// new plan from the measured state along the SafePath held at the trigger when the state
+/// differs materially from the plan at its closest point (any threshold exceeded). The plan is
+/// made on the planner thread and swapped in by the tracker; failures keep the current plan.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReplanSettings {
+    /// Replan at all.
+    pub enabled: bool,
+    /// |measured − planned speed|, m/s.
+    pub speed_error: f64,
+    /// |e₁|, m.
+    pub lateral_error: f64,
+    /// |e₂|, rad.
+    pub heading_error: f64,
+    /// Shortest time between two replans.
+    pub interval: Duration,
+    /// No replans below this speed, m/s (the stop is nearly over).
+    pub min_speed: f64,
+}
+
+impl Default for ReplanSettings {
+    /// A 0.3 m/s speed error is what a plan one PASSIVE replanning period old (0.2 s) leaves
+    /// at a 1.5 m/s² deceleration; 0.3 m and 0.1 rad are several times the tracking errors
+    /// of the lane change.
+    fn default() -> Self {
+        ReplanSettings {
+            enabled: true,
+            speed_error: 0.3,
+            lateral_error: 0.3,
+            heading_error: 0.1,
+            interval: Duration::from_millis(500),
+            min_speed: 2.0,
+        }
+    }
+}
 /// A setting outside its domain.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("invalid `{field}`: {reason}")]
@@ -222,6 +264,28 @@ impl Settings {
         if !(self.plan_options.mu.is_finite() && self.plan_options.mu > 0.0) {
             return Err(bad("planning.mu", "must be finite and > 0"));
         }
+        self.control.weights.validate().map_err(|e| {
+            let field = if e.argument() == Some("r") {
+                "control.lqr_r"
+            } else {
+                "control.lqr_q"
+            };
+            bad(field, e.to_string())
+        })?;
+        let hold = self.control.steering_hold_speed;
+        if !(hold.is_finite() && hold >= 0.0) {
+            return Err(bad(
+                "control.steering_hold_speed",
+                format!("must be finite and ≥ 0, got {hold}"),
+            ));
+        }
+        let r = &self.replan;
+        positive("replan.speed_error", r.speed_error)?;
+        positive("replan.lateral_error_m", r.lateral_error)?;
+        positive("replan.heading_error_rad", r.heading_error)?;
+        if !(r.min_speed.is_finite() && r.min_speed >= 0.0) {
+            return Err(bad("replan.min_speed", "must be finite and ≥ 0"));
+        }
         for &id in &self.forward_when_active {
             if id > 0x7FF || is_dbw_id(id) || crate::codec::REGISTRY.iter().any(|c| c.id == id) {
                 return Err(bad(
@@ -281,6 +345,29 @@ mod tests {
                 "active.forward_ids",
                 Settings {
                     forward_when_active: vec![0x064],
+                    ..Settings::default()
+                },
+            ),
+            (
+                "replan.speed_error",
+                Settings {
+                    replan: ReplanSettings {
+                        speed_error: 0.0,
+                        ..ReplanSettings::default()
+                    },
+                    ..Settings::default()
+                },
+            ),
+            (
+                "control.lqr_r",
+                Settings {
+                    control: ControlSettings {
+                        weights: estop_core::control::LqrWeights {
+                            r: -1.0,
+                            ..ControlSettings::gateway_weights()
+                        },
+                        ..ControlSettings::default()
+                    },
                     ..Settings::default()
                 },
             ),

@@ -458,8 +458,9 @@ fn keeps_a_plan_ready_and_reports_the_source() {
             _ => None,
         })
         .unwrap();
-    // Planned from the vehicle's position, world frame.
-    assert_eq!(req.points[0], Point::new(100.0, 0.0));
+    // Planned from the vehicle's position (the pose carried forward 2 ms), world frame.
+    // (WheelSpeed carries 0.01 rad/s: the speed is 13.4 m/s to 2e-3 m/s.)
+    assert!((req.points[0] - Point::new(100.0 + 13.4 * 0.002, 0.0)).norm() < 1e-5);
     assert!((req.points[1] - Point::new(110.0, 0.0)).norm() < 1e-9);
     run_plans(&mut h, &outs);
     assert!(h.sup.plan_ready(h.now));

@@ -1,0 +1,376 @@
+//! The path-tracking stop: estop-core's [`Controller`] (LQR steering of eq. 15 with the
+//! feed-forward of eq. 18-19, braking of eq. 12) following the pre-planned [`StopPlan`].
+//!
+//! * [`PathTracking`] is the [`TrackerFactory`]: it designs the [`GainSchedule`] once, at
+//!   start-up, from the configured vehicle and LQR weights (24 CARE solves, far too slow for
+//!   the trigger). At the trigger it only builds a [`Controller`] around the ready plan (a copy
+//!   of the trajectory and an `Arc` of the schedule): no planning, no gain design.
+//! * [`PathTracker`] is the [`StopController`]. Its clock: trajectory time t = 0 at the plan's
+//!   start state, the pose it was planned from, which is up to one PASSIVE replanning period
+//!   before the trigger. The tracker calls `Controller::step` with t = now − origin, so the
+//!   first step after the trigger is already at the plan time matching the trigger; the
+//!   controller's reference is the closest point of the path to the measured position (not a
+//!   point in time), so the car, which kept driving in the meantime, is tracked from where it
+//!   is. What the late start leaves is a speed difference (the plan began braking at its
+//!   start); when it is material the supervisor replans from the actual state (see
+//!   `Settings::replan`), on the planner thread, with the new trajectory shifted onto the
+//!   same clock, and the tracker swaps it in with `Controller::replace_trajectory`.
+//!
+//! [`StopPlan`]: estop_core::planning::StopPlan
+
+use std::time::Duration;
+
+use estop_core::Vehicle;
+use estop_core::control::{
+    Command, Controller, ControllerConfig, GainSchedule, LongitudinalConfig, LqrWeights,
+    Measurement, default_speeds,
+};
+
+use super::{ReadyPlan, StopController, TrackerFactory};
+use crate::planning::shifted;
+use crate::supervisor::{Settings, SettingsError};
+
+/// Settings of the path-tracking controller (the `[control]` section).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControlSettings {
+    /// Follow the planned stop along the SafePath; false makes every stop the fallback.
+    pub path_tracking: bool,
+    /// LQR weights of eq. (15) (see [`GATEWAY_LQR_Q`]).
+    pub weights: LqrWeights,
+    /// Below this speed the steering is held, m/s.
+    pub steering_hold_speed: f64,
+}
+
+/// Diagonal of the gateway's LQR state weight Q on [e₁, ė₁, e₂, ė₂], with R = 1.
+///
+/// estop-core's default, diag(30, 0, 1, 1), was chosen with measurements and commands at
+/// 500 Hz. Through the drive-by-wire the loop has more lag: commands at 50 Hz (held for
+/// 20 ms), the INS and the DBW reports at 100 Hz and 50 Hz, and the steering actuator of
+/// `ActuatorSettings::dbw_steering` (0.05 s lag, 0.02 s delay). With those, runs of the
+/// canonical lane change at 13.4 m/s (estop's plant, Fiala tyres, 1 cm position and the
+/// paper's heading noise) gave a peak distance to the path of:
+///
+/// | Q diag | nominal DBW | lag 0.15 s + delay 0.04 s | lag 0.1 s + delay 0.06 s |
+/// |---|---|---|---|
+/// | (30, 0, 1, 1) (core default) | diverges | diverges | diverges |
+/// | (1, 0, 1, 0.3) | 0.017 m | diverges | diverges |
+/// | (0.5, 0, 1, 0.5) | 0.011 m | 0.25 m | 0.073 m |
+/// | **(0.3, 0, 1, 0.5)** | **0.018 m** | **0.15 m** | **0.051 m** |
+/// | (0.2, 0, 1, 0.5) | 0.023 m | 0.094 m | 0.051 m |
+///
+/// The feed-forward does most of the tracking; the low e₁ weight keeps the loop's crossover
+/// below the actuator's bandwidth, and the ė₂ weight adds yaw damping. The supervisor's
+/// software-in-the-loop test (`tests/sil/test_gateway_sil.py`) runs this pipeline on that plant.
+pub const GATEWAY_LQR_Q: [f64; 4] = [0.3, 0.0, 1.0, 0.5];
+/// The gateway's LQR steering weight R.
+pub const GATEWAY_LQR_R: f64 = 1.0;
+
+impl ControlSettings {
+    /// The LQR weights of [`GATEWAY_LQR_Q`] and [`GATEWAY_LQR_R`].
+    pub fn gateway_weights() -> LqrWeights {
+        let [q1, q2, q3, q4] = GATEWAY_LQR_Q;
+        LqrWeights {
+            q: nalgebra::Matrix4::from_diagonal(&nalgebra::Vector4::new(q1, q2, q3, q4)),
+            r: GATEWAY_LQR_R,
+        }
+    }
+}
+
+impl Default for ControlSettings {
+    fn default() -> Self {
+        ControlSettings {
+            path_tracking: true,
+            weights: Self::gateway_weights(),
+            steering_hold_speed: ControllerConfig::default().steering_hold_speed,
+        }
+    }
+}
+
+/// Builds [`PathTracker`]s; holds the gain schedule designed at start-up.
+#[derive(Debug, Clone)]
+pub struct PathTracking {
+    vehicle: Vehicle,
+    schedule: GainSchedule,
+    config: ControllerConfig,
+}
+
+impl PathTracking {
+    /// Designs the gain schedule for `vehicle` with `control`'s weights on the default speed
+    /// grid, and the controller settings with the brake limits of the gateway. Slow (one CARE
+    /// and one Lyapunov solve per grid speed): call once, at start-up.
+    pub fn new(
+        vehicle: &Vehicle,
+        control: &ControlSettings,
+        max_brake_torque: f64,
+    ) -> Result<Self, estop_core::Error> {
+        let schedule = GainSchedule::with_weights(vehicle, &default_speeds(), &control.weights)?;
+        let mkz = LongitudinalConfig::mkz();
+        let config = ControllerConfig {
+            steering_hold_speed: control.steering_hold_speed,
+            longitudinal: LongitudinalConfig {
+                max_brake_torque,
+                standstill_brake_torque: mkz.standstill_brake_torque.min(max_brake_torque),
+                ..mkz
+            },
+            ..ControllerConfig::for_vehicle(vehicle)
+        };
+        config.validate()?;
+        Ok(PathTracking {
+            vehicle: *vehicle,
+            schedule,
+            config,
+        })
+    }
+
+    /// The factory the settings ask for: None when `control.path_tracking` is off. Errors
+    /// (a weight set whose Riccati equation has no stabilising solution, …) name `control`.
+    pub fn from_settings(settings: &Settings) -> Result<Option<Self>, SettingsError> {
+        if !settings.control.path_tracking {
+            return Ok(None);
+        }
+        Self::new(
+            &settings.vehicle,
+            &settings.control,
+            settings.max_brake_torque,
+        )
+        .map(Some)
+        .map_err(|e| SettingsError {
+            field: "control",
+            reason: e.to_string(),
+        })
+    }
+
+    /// The gain schedule.
+    pub fn schedule(&self) -> &GainSchedule {
+        &self.schedule
+    }
+
+    /// The controller settings.
+    pub fn config(&self) -> &ControllerConfig {
+        &self.config
+    }
+
+    /// A tracker for `plan` (None if the controller rejects its trajectory).
+    pub fn build(&self, plan: &ReadyPlan) -> Option<PathTracker> {
+        Controller::new(
+            self.vehicle,
+            self.schedule.clone(),
+            plan.plan.trajectory.clone(),
+            self.config,
+        )
+        .ok()
+        .map(|controller| PathTracker {
+            controller,
+            origin: plan.origin,
+        })
+    }
+}
+
+impl TrackerFactory for PathTracking {
+    fn tracker(
+        &mut self,
+        plan: &ReadyPlan,
+        _now: Duration,
+        _measurement: &Measurement,
+    ) -> Option<Box<dyn StopController>> {
+        self.build(plan)
+            .map(|t| Box::new(t) as Box<dyn StopController>)
+    }
+}
+
+/// The path-tracking stop controller (see the module documentation).
+#[derive(Debug, Clone)]
+pub struct PathTracker {
+    controller: Controller,
+    origin: Duration,
+}
+
+impl PathTracker {
+    /// Supervisor time of the trajectory's t = 0.
+    pub fn origin(&self) -> Duration {
+        self.origin
+    }
+
+    /// The controller.
+    pub fn controller(&self) -> &Controller {
+        &self.controller
+    }
+
+    /// Trajectory time at supervisor time `now`, s.
+    pub fn time(&self, now: Duration) -> f64 {
+        signed_seconds(now, self.origin)
+    }
+}
+
+/// a − b in seconds, negative when a < b.
+fn signed_seconds(a: Duration, b: Duration) -> f64 {
+    if a >= b {
+        (a - b).as_secs_f64()
+    } else {
+        -(b - a).as_secs_f64()
+    }
+}
+
+impl StopController for PathTracker {
+    fn step(&mut self, now: Duration, measurement: &Measurement) -> Command {
+        self.controller.step(self.time(now), measurement)
+    }
+
+    fn replan(&mut self, plan: ReadyPlan) -> bool {
+        let trajectory = if plan.origin == self.origin {
+            plan.plan.trajectory
+        } else {
+            // Not expected (replans are requested on this tracker's clock); re-shift rather
+            // than follow the plan on the wrong clock.
+            match shifted(
+                &plan.plan.trajectory,
+                signed_seconds(plan.origin, self.origin),
+            ) {
+                Ok(t) => t,
+                Err(_) => return false,
+            }
+        };
+        if trajectory.segments().is_empty() {
+            return false;
+        }
+        self.controller.replace_trajectory(trajectory);
+        true
+    }
+
+    fn planned_acceleration(&self) -> Option<f64> {
+        let t = self.controller.last_command().tracking.reference_time;
+        let a = self
+            .controller
+            .trajectory()
+            .state(t)
+            .tangential_acceleration();
+        a.is_finite().then_some(a)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::planning::PlanRequest;
+    use estop_core::control::Status;
+    use estop_core::planning::{Point, StopOptions};
+
+    fn lane_change() -> Vec<Point> {
+        (0..15)
+            .map(|i| {
+                let x = 5.0 * f64::from(i);
+                let s = ((x - 15.0) / 25.0).clamp(0.0, 1.0);
+                let tau = std::f64::consts::TAU;
+                Point::new(x, 4.0 * (s - (tau * s).sin() / tau))
+            })
+            .collect()
+    }
+
+    fn plan(start: Duration, origin: Duration, from: Point, speed: f64) -> ReadyPlan {
+        let mut points = vec![from];
+        points.extend(lane_change().into_iter().filter(|p| p.x > from.x + 0.5));
+        let out = PlanRequest {
+            id: 1,
+            seq: 0,
+            points,
+            speed,
+            heading: 0.0,
+            start,
+            origin,
+            options: StopOptions::default(),
+        }
+        .execute();
+        ReadyPlan {
+            id: out.id,
+            plan: out.result.unwrap(),
+            start: out.start,
+            origin: out.origin,
+        }
+    }
+
+    fn measurement(x: f64, speed: f64) -> Measurement {
+        Measurement {
+            position: Point::new(x, 0.0),
+            heading: 0.0,
+            yaw_rate: 0.0,
+            speed,
+            steering_angle: 0.0,
+        }
+    }
+
+    #[test]
+    fn the_schedule_uses_the_configured_weights() {
+        let v = Vehicle::mkz();
+        let t = PathTracking::new(&v, &ControlSettings::default(), 3250.0).unwrap();
+        // K(v) against a direct LQR design at a grid speed and between grid speeds.
+        for speed in [0.5, 7.3, 13.4, 40.0] {
+            let direct =
+                estop_core::control::lqr_gain(&v, speed, &ControlSettings::gateway_weights())
+                    .unwrap();
+            let k = t.schedule().gain(speed);
+            assert!(
+                (k - direct).norm() <= 1e-3 * direct.norm(),
+                "{speed}: {k} vs {direct}"
+            );
+        }
+        assert_eq!(t.config().longitudinal.max_brake_torque, 3250.0);
+        let bad = ControlSettings {
+            steering_hold_speed: -1.0,
+            ..ControlSettings::default()
+        };
+        assert!(PathTracking::new(&v, &bad, 3250.0).is_err());
+    }
+
+    /// The plan was made 0.2 s before the trigger: the first step runs at t = 0.2 s of the
+    /// plan, finds the reference where the car is, and brakes.
+    #[test]
+    fn starts_at_the_plan_time_of_the_trigger() {
+        let v = Vehicle::mkz();
+        let mut f = PathTracking::new(&v, &ControlSettings::default(), 3250.0).unwrap();
+        let planned_at = Duration::from_millis(10_000);
+        let p = plan(planned_at, planned_at, Point::new(-2.68, 0.0), 13.4);
+        let now = planned_at + Duration::from_millis(200);
+        let mut tracker = f.tracker(&p, now, &measurement(0.0, 13.4)).unwrap();
+        let c = tracker.step(now, &measurement(0.0, 13.4));
+        assert_eq!(c.status, Status::Tracking);
+        // The closest point to x = 0 is 2.68 m along the plan: ≈ 0.2 s at 13.4 m/s.
+        assert!(
+            (c.tracking.reference_time - 0.2).abs() < 0.01,
+            "{:?}",
+            c.tracking
+        );
+        assert!(c.brake_torque > 0.0);
+        let a = tracker.planned_acceleration().unwrap();
+        assert!(a < -1.0, "planned deceleration {a}");
+    }
+
+    /// A replan on the tracker's clock: the reference time continues from the shifted
+    /// trajectory, the clock never runs backwards, and a plan on another clock is re-shifted.
+    #[test]
+    fn replans_keep_one_clock() {
+        let v = Vehicle::mkz();
+        let f = PathTracking::new(&v, &ControlSettings::default(), 3250.0).unwrap();
+        let t0 = Duration::from_secs(5);
+        let mut tracker = f.build(&plan(t0, t0, Point::new(0.0, 0.0), 13.4)).unwrap();
+        let now = t0 + Duration::from_secs(1);
+        tracker.step(now, &measurement(12.0, 12.0));
+        // Replanned from x = 12 at t0 + 1 s, on the tracker's clock.
+        let replan = plan(now, t0, Point::new(12.0, 0.0), 12.0);
+        assert!((replan.plan.trajectory.start_time() - 1.0).abs() < 1e-12);
+        assert!(tracker.replan(replan));
+        let later = now + Duration::from_millis(2);
+        let c = tracker.step(later, &measurement(12.03, 12.0));
+        assert_eq!(c.status, Status::Tracking);
+        assert!(
+            (c.tracking.reference_time - 1.0).abs() < 0.01,
+            "{:?}",
+            c.tracking
+        );
+        // The same replan made on its own clock (origin = start) is shifted by the tracker.
+        let own = plan(now, now, Point::new(12.0, 0.0), 12.0);
+        assert!(tracker.replan(own));
+        assert!((tracker.controller().trajectory().start_time() - 1.0).abs() < 1e-9);
+        let c = tracker.step(later + Duration::from_millis(2), &measurement(12.05, 12.0));
+        assert_eq!(c.status, Status::Tracking);
+    }
+}
