@@ -1,7 +1,7 @@
 # estop — build, test and run everything from a fresh clone.
 #
 # The README's two commands:
-#   make demo   set up the environment, build, plan and simulate the paper's e-stop lane change
+#   make demo   set up the environment, build, simulate the paper's e-stop lane change, report
 #   make test   set up the environment, build, run every test suite
 # Everything else is a step of those two; `make help` lists them.
 
@@ -35,8 +35,9 @@ build: env ## build the extension (release) into .venv
 	VIRTUAL_ENV=$(CURDIR)/$(VENV) $(BIN)/maturin develop --release --quiet 2>&1 \
 		| sed '/^Requirement already satisfied/d'
 
-demo: build ## the main job: plan the paper's e-stop lane change, write figures and a summary
+demo: build ## the main job: simulate the paper's e-stop lane change, write the report
 	$(BIN)/estop demo --out $(OUT)/demo
+	@echo "== make demo: report in $(OUT)/demo/report.html"
 
 test: lint test-rust test-python stubtest ## every test suite
 	@echo "== make test: all suites passed"

@@ -12,6 +12,11 @@ Quick start::
     plan = estop.plan_stop(waypoints, 15.0, profile="friction_aware")
     print(plan.peak_friction_utilization)
 
+    result = estop.simulate(waypoints, 15.0, noise=False)   # closed loop, section 4.1
+    print(result.max_lateral_error, result.stop_error)
+    mc = estop.monte_carlo(waypoints, 15.0, trials=1000, seed=1)   # section 4.3
+    print(mc.max_lateral_error.max(), mc.violations)
+
 Units are SI throughout; angles are radians, counter-clockwise positive.
 """
 
@@ -29,6 +34,7 @@ from estop._core import (
     Plan,
     PlanningError,
     Plant,
+    PlantSettings,
     PlantState,
     Sensors,
     SimulationError,
@@ -52,6 +58,13 @@ from estop._core import (
     static_axle_utilization,
     steering_feedforward,
 )
+from estop.simulation import (
+    MonteCarloResult,
+    SimResult,
+    monte_carlo,
+    simulate,
+    trial_chunks,
+)
 
 __all__ = [
     "AxleForces",
@@ -63,11 +76,14 @@ __all__ = [
     "FrictionAwareDetails",
     "GainSchedule",
     "LateralVelocityFilter",
+    "MonteCarloResult",
     "Plan",
     "PlanningError",
     "Plant",
+    "PlantSettings",
     "PlantState",
     "Sensors",
+    "SimResult",
     "SimulationError",
     "SolverError",
     "TireForces",
@@ -83,10 +99,13 @@ __all__ = [
     "default_lqr_weights",
     "lqr_gain",
     "min_jerk",
+    "monte_carlo",
     "path_model",
     "plan_stop",
     "sample_plant_parameters",
     "scenarios",
+    "simulate",
     "static_axle_utilization",
     "steering_feedforward",
+    "trial_chunks",
 ]

@@ -1,6 +1,7 @@
 """Type stubs of the compiled extension ``estop._core`` (checked with ``mypy.stubtest``)."""
 
-from typing import TypeAlias, final
+from collections.abc import Mapping, Sequence
+from typing import Any, TypeAlias, final
 
 import numpy as np
 import numpy.typing as npt
@@ -18,6 +19,7 @@ __all__ = [
     "Plan",
     "PlanningError",
     "Plant",
+    "PlantSettings",
     "PlantState",
     "Sensors",
     "SimulationError",
@@ -37,6 +39,8 @@ __all__ = [
     "min_jerk",
     "path_model",
     "plan_stop",
+    "run_closed_loop",
+    "run_monte_carlo",
     "sample_plant_parameters",
     "static_axle_utilization",
     "steering_feedforward",
@@ -472,3 +476,75 @@ class LateralVelocityFilter:
     def lateral_velocity(self) -> float: ...
     @property
     def is_initialized(self) -> bool: ...
+
+@final
+class PlantSettings:
+    def __new__(
+        cls,
+        vehicle: Vehicle | None = None,
+        *,
+        mu: float | None = None,
+        brake_efficiency: float = 1.0,
+        tire: str = "linear",
+        steering_time_constant: float = 0.0,
+        steering_rate_limit: float = ...,
+        steering_delay: float = 0.0,
+        torque_time_constant: float = 0.0,
+        torque_rate_limit: float = ...,
+        torque_delay: float = 0.0,
+        max_substep: float = 0.002,
+    ) -> PlantSettings: ...
+    @staticmethod
+    def dbw(
+        vehicle: Vehicle | None = None,
+        *,
+        mu: float | None = None,
+        brake_efficiency: float = 1.0,
+        tire: str = "linear",
+    ) -> PlantSettings: ...
+    @property
+    def vehicle(self) -> Vehicle | None: ...
+    @property
+    def mu(self) -> float | None: ...
+    @property
+    def brake_efficiency(self) -> float: ...
+    @property
+    def tire(self) -> str: ...
+    @property
+    def steering(self) -> tuple[float, float, float]: ...
+    @property
+    def torque(self) -> tuple[float, float, float]: ...
+    @property
+    def max_substep(self) -> float: ...
+
+def run_closed_loop(
+    waypoints: npt.ArrayLike,
+    speed: float,
+    *,
+    profile: str = "constant",
+    mu: float = 1.0,
+    vehicle: Vehicle | None = None,
+    plant: PlantSettings | None = None,
+    seed: int = 0,
+    noise: bool | Mapping[str, float] | None = None,
+    control_rate: float = 500.0,
+    timeout: float = 10.0,
+    record_every: int = 1,
+) -> dict[str, Any]: ...
+def run_monte_carlo(
+    waypoints: npt.ArrayLike,
+    speed: float,
+    *,
+    trials: int | Sequence[int] | None = None,
+    seed: int = 0,
+    profile: str = "friction_aware",
+    mu: float = 1.0,
+    vehicle: Vehicle | None = None,
+    plant: PlantSettings | None = None,
+    noise: bool | Mapping[str, float] | None = None,
+    control_rate: float = 500.0,
+    timeout: float = 10.0,
+    traces: bool = False,
+    record_every: int = 20,
+    threads: int | None = None,
+) -> dict[str, Any]: ...

@@ -1,18 +1,42 @@
-"""The ``estop`` command line."""
+"""The ``estop`` command line.
+
+Commands: ``plan`` (figures and a summary of the planned stops), ``simulate`` (one closed-loop
+e-stop), ``monte-carlo`` (section 4.3's campaign), ``report`` (one self-contained HTML page with
+every figure and the results beside the paper's) and ``demo`` (the plan summary and the report).
+Exit codes: 0 on success, 2 for bad arguments or input files (with a message on stderr).
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
+import shlex
 import sys
-from collections.abc import Sequence
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+import numpy.typing as npt
 
 from estop import figures, scenarios
-from estop._core import EstopError, plan_stop
+from estop._core import EstopError, PlantSettings, Vehicle, plan_stop
+from estop.inputs import load_scenario, load_waypoints
+from estop.simulation import (
+    MonteCarloResult,
+    SimResult,
+    monte_carlo,
+    simulate,
+    trial_chunks,
+)
 
 #: The paper's speeds: the live test (30 mph), the simulation, and the high-speed case.
 PAPER_SPEEDS = (13.4, 15.0, 20.0)
+
+#: Figure resolution of files and of the report.
+DPI = 100
 
 
 def _plan_summary(speeds: Sequence[float], mu: float) -> list[dict[str, object]]:
@@ -83,6 +107,333 @@ def cmd_plan(args: argparse.Namespace) -> int:
     return 0
 
 
+# --- Scenario arguments shared by simulate and monte-carlo ---------------------------------------
+
+
+@dataclass(frozen=True)
+class _Setup:
+    """The resolved scenario of a command line."""
+
+    name: str
+    waypoints: npt.NDArray[np.float64]
+    speed: float
+    profile: str
+    mu: float
+    vehicle: Vehicle
+    seed: int
+    noise: bool
+    plant: PlantSettings | None
+
+
+def _plant(args: argparse.Namespace, vehicle: Vehicle) -> PlantSettings | None:
+    tire = args.tire or "linear"
+    if args.actuators == "dbw":
+        return PlantSettings.dbw(vehicle, tire=tire)
+    if args.tire is not None:
+        return PlantSettings(tire=tire)
+    return None
+
+
+def _setup(
+    args: argparse.Namespace, *, default_profile: str, default_speed: float | None
+) -> _Setup:
+    name = "lane change"
+    waypoints = scenarios.lane_change()
+    speed, profile, mu, seed, noise = default_speed, default_profile, 1.0, 0, True
+    vehicle = Vehicle.mkz()
+    if args.scenario is not None:
+        s = load_scenario(args.scenario)
+        name, waypoints, speed, profile = s.name, s.waypoints, s.speed, s.profile
+        mu, seed, noise, vehicle = s.mu, s.seed, s.noise, s.vehicle
+    if args.waypoints is not None:
+        waypoints = load_waypoints(args.waypoints)
+        name = Path(args.waypoints).stem
+    if args.speed is not None:
+        speed = args.speed
+    if speed is None:
+        raise _UsageError("--speed is required unless --scenario gives one")
+    if args.profile is not None:
+        profile = args.profile
+    if args.mu is not None:
+        mu = args.mu
+    if args.seed is not None:
+        seed = args.seed
+    if args.no_noise:
+        noise = False
+    return _Setup(
+        name=name,
+        waypoints=waypoints,
+        speed=float(speed),
+        profile=profile.replace("-", "_"),
+        mu=float(mu),
+        vehicle=vehicle,
+        seed=int(seed),
+        noise=noise,
+        plant=_plant(args, vehicle),
+    )
+
+
+class _UsageError(Exception):
+    """A command line that cannot be run; reported like argparse's errors (exit code 2)."""
+
+
+def _add_scenario_arguments(p: argparse.ArgumentParser, *, profile: str) -> None:
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--waypoints", metavar="CSV", help="waypoints, one 'x,y' per line")
+    where.add_argument("--scenario", metavar="TOML", help="a scenario file (see estop.inputs)")
+    p.add_argument("--speed", type=float, help="speed at the trigger, m/s")
+    p.add_argument(
+        "--profile",
+        choices=("constant", "friction-aware", "friction_aware"),
+        help=f"braking profile (default: {profile.replace('_', '-')}, or the scenario's)",
+    )
+    p.add_argument("--mu", type=float, help="road friction coefficient (default 1.0)")
+    p.add_argument("--seed", type=int, help="noise (and Monte Carlo) seed (default 0)")
+    p.add_argument("--no-noise", action="store_true", help="exact measurements")
+    p.add_argument(
+        "--actuators",
+        choices=("ideal", "dbw"),
+        default="ideal",
+        help="ideal (the paper's simulations, default) or the documented drive-by-wire estimates",
+    )
+    p.add_argument("--tire", choices=("linear", "fiala"), help="tyre model (default linear)")
+    p.add_argument("--out", required=True, help="output directory")
+
+
+def _describe(setup: _Setup) -> dict[str, Any]:
+    plant = setup.plant
+    return {
+        "scenario": setup.name,
+        "speed": setup.speed,
+        "profile": setup.profile,
+        "mu": setup.mu,
+        "seed": setup.seed,
+        "noise": setup.noise,
+        "tire": plant.tire if plant else "linear",
+        "steering_actuator": plant.steering if plant else (0.0, float("inf"), 0.0),
+        "torque_actuator": plant.torque if plant else (0.0, float("inf"), 0.0),
+        "waypoints": len(setup.waypoints),
+    }
+
+
+def _run_simulation(setup: _Setup) -> SimResult:
+    return simulate(
+        setup.waypoints,
+        setup.speed,
+        profile=setup.profile,
+        mu=setup.mu,
+        vehicle=setup.vehicle,
+        plant=setup.plant,
+        seed=setup.seed,
+        noise=setup.noise,
+    )
+
+
+def _sim_summary(result: SimResult) -> dict[str, Any]:
+    return {
+        "max_lateral_error_m": result.max_lateral_error,
+        "max_heading_error_rad": float(result.summary["max_heading_error"]),
+        "max_front_utilization": result.max_front_utilization,
+        "max_rear_utilization": result.max_rear_utilization,
+        "violated": result.violated,
+        "stop_position_m": [float(v) for v in result.stop_position],
+        "stop_error_m": result.stop_error,
+        "stop_time_s": result.stop_time,
+        "planned_duration_s": result.plan.trajectory.duration,
+        "fallbacks": result.fallbacks,
+        "timed_out": result.timed_out,
+    }
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    """One closed-loop e-stop: figures, a summary and the time series."""
+    setup = _setup(args, default_profile="constant", default_speed=None)
+    result = _run_simulation(setup)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    written = {
+        "fig7_lane_change_stop.png": figures.lane_change_stop(result),
+        "fig8_tracking_errors.png": figures.tracking_errors(result),
+        "fig10_11_tire_forces.png": figures.friction_circles(result),
+        "velocity.png": figures.velocity_profile([result]),
+    }
+    for name, fig in written.items():
+        fig.savefig(out / name, dpi=DPI)
+    series = out / f"timeseries.{args.format}"
+    if args.format == "csv":
+        result.save_csv(series)
+    else:
+        result.save_npz(series)
+    summary = {"settings": _describe(setup), "results": _sim_summary(result)}
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    r = summary["results"]
+    text = (
+        f"e-stop '{setup.name}' at {setup.speed:g} m/s, {setup.profile} profile, mu {setup.mu:g}\n"
+        f"  peak |e1|          {100 * r['max_lateral_error_m']:.2f} cm\n"
+        f"  stop error         {r['stop_error_m']:.3f} m after {r['stop_time_s']:.2f} s\n"
+        f"  peak utilisation   front {r['max_front_utilization']:.3f}, "
+        f"rear {r['max_rear_utilization']:.3f}"
+        f"{'  (OUTSIDE the friction circle)' if r['violated'] else ''}\n"
+        f"  fallbacks {r['fallbacks']}, timed out: {'yes' if r['timed_out'] else 'no'}\n"
+    )
+    (out / "summary.txt").write_text(text)
+    sys.stdout.write(text)
+    sys.stdout.write(f"wrote {', '.join(written)}, {series.name}, summary.* to {out}\n")
+    return 1 if result.timed_out else 0
+
+
+# --- Monte Carlo ---------------------------------------------------------------------------------
+
+
+class _Progress:
+    """A one-line progress bar on a terminal; silent elsewhere."""
+
+    def __init__(self, total: int, stream: TextIO, enabled: bool):
+        self.total, self.stream, self.enabled = total, stream, enabled
+        self.start = time.perf_counter()
+
+    def update(self, done: int) -> None:
+        if not self.enabled:
+            return
+        width = 30
+        filled = int(width * done / max(self.total, 1))
+        elapsed = time.perf_counter() - self.start
+        eta = elapsed / done * (self.total - done) if done else 0.0
+        self.stream.write(
+            f"\rmonte-carlo [{'#' * filled}{'.' * (width - filled)}] {done}/{self.total} "
+            f"{elapsed:5.1f} s (eta {eta:4.1f} s)"
+        )
+        self.stream.flush()
+
+    def close(self) -> None:
+        if self.enabled:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def run_campaign(
+    setup: _Setup,
+    trials: int,
+    *,
+    traces: bool,
+    chunk: int = 100,
+    threads: int | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> MonteCarloResult:
+    """Run a campaign in chunks (results are identical to one call), reporting progress."""
+    parts: list[MonteCarloResult] = []
+    done = 0
+    for indices in trial_chunks(trials, chunk) or [[]]:
+        parts.append(
+            monte_carlo(
+                setup.waypoints,
+                setup.speed,
+                trials=indices,
+                seed=setup.seed,
+                profile=setup.profile,
+                mu=setup.mu,
+                vehicle=setup.vehicle,
+                plant=setup.plant,
+                noise=setup.noise,
+                traces=traces,
+                threads=threads,
+            )
+        )
+        done += len(indices)
+        if progress is not None:
+            progress(done)
+    return MonteCarloResult.concatenate(parts)
+
+
+def _show_progress(args: argparse.Namespace) -> bool:
+    return not args.no_progress and sys.stderr.isatty() and sys.stdout.isatty()
+
+
+def _mc_summary(mc: MonteCarloResult, wall: float) -> dict[str, Any]:
+    s: dict[str, Any] = dict(mc.summary())
+    s["wall_time_s"] = wall
+    return s
+
+
+def _write_trials(mc: MonteCarloResult, path: Path) -> None:
+    names = (
+        "trial",
+        "max_lateral_error",
+        "max_front_utilization",
+        "max_rear_utilization",
+        "stop_error",
+        "stop_time",
+        "violated",
+        "timed_out",
+        "fallbacks",
+    )
+    columns = [
+        mc.trial,
+        mc.max_lateral_error,
+        mc.max_front_utilization,
+        mc.max_rear_utilization,
+        mc.stop_error,
+        mc.stop_time,
+        mc.violated.astype(int),
+        mc.timed_out.astype(int),
+        mc.fallbacks,
+    ]
+    params = [mc.parameters[k] for k in ("a", "b", "m", "iz", "c_af", "c_ar", "brake_efficiency")]
+    data = np.column_stack([*(np.asarray(c, dtype=float) for c in columns), *params])
+    header = ",".join((*names, "a", "b", "m", "iz", "c_af", "c_ar", "brake_efficiency"))
+    np.savetxt(path, data, delimiter=",", header=header, comments="", fmt="%.9g")
+
+
+def cmd_monte_carlo(args: argparse.Namespace) -> int:
+    """Section 4.3's campaign: per-trial results, Figures 12-14 and a summary."""
+    if args.trials < 1:
+        raise _UsageError(f"--trials must be at least 1, got {args.trials}")
+    setup = _setup(args, default_profile="friction_aware", default_speed=15.0)
+    bar = _Progress(args.trials, sys.stderr, _show_progress(args))
+    start = time.perf_counter()
+    mc = run_campaign(
+        setup,
+        args.trials,
+        traces=not args.no_figures,
+        chunk=args.chunk,
+        threads=args.threads,
+        progress=bar.update,
+    )
+    wall = time.perf_counter() - start
+    bar.close()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    written = ["trials.csv", "summary.json", "summary.txt"]
+    _write_trials(mc, out / "trials.csv")
+    if not args.no_figures:
+        for name, fig in {
+            "fig12_monte_carlo_paths.png": figures.monte_carlo_paths(mc),
+            "fig13_monte_carlo_lateral_errors.png": figures.monte_carlo_lateral_errors(mc),
+            "fig14_monte_carlo_tire_forces.png": figures.monte_carlo_tire_forces(mc),
+        }.items():
+            fig.savefig(out / name, dpi=DPI)
+            written.append(name)
+    s = _mc_summary(mc, wall)
+    (out / "summary.json").write_text(
+        json.dumps({"settings": _describe(setup), "results": s}, indent=2) + "\n"
+    )
+    text = (
+        f"Monte Carlo: {s['trials']} trials, '{setup.name}' at {setup.speed:g} m/s, "
+        f"{setup.profile}, seed {setup.seed}\n"
+        f"  worst |e1|               {100 * s['worst_lateral_error']:.2f} cm "
+        f"(mean of peaks {100 * s['mean_lateral_error']:.2f} cm)\n"
+        f"  worst utilisation        front {s['worst_front_utilization']:.3f}, "
+        f"rear {s['worst_rear_utilization']:.3f}\n"
+        f"  trials outside a circle  {s['violations']}\n"
+        f"  worst stop error         {s['worst_stop_error']:.3f} m; timeouts {s['timeouts']}\n"
+        f"  wall time                {wall:.2f} s\n"
+    )
+    (out / "summary.txt").write_text(text)
+    sys.stdout.write(text)
+    sys.stdout.write(f"wrote {', '.join(written)} to {out}\n")
+    return 1 if s["timeouts"] else 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``estop`` command."""
     parser = argparse.ArgumentParser(
@@ -94,10 +445,65 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mu", type=float, default=scenarios.DRY_ASPHALT_MU)
     p.add_argument("--out", default="out/plan")
     p.set_defaults(func=cmd_plan)
-    d = sub.add_parser("demo", help="the main job: plan the paper's e-stop lane change")
+
+    s = sub.add_parser("simulate", help="simulate one e-stop in closed loop")
+    _add_scenario_arguments(s, profile="constant")
+    s.add_argument("--format", choices=("csv", "npz"), default="csv", help="time-series file")
+    s.set_defaults(func=cmd_simulate)
+
+    m = sub.add_parser("monte-carlo", help="the Monte Carlo robustness campaign (section 4.3)")
+    _add_scenario_arguments(m, profile="friction_aware")
+    m.add_argument("--trials", type=int, default=1000)
+    m.add_argument("--chunk", type=int, default=100, help="trials per call (progress updates)")
+    m.add_argument("--threads", type=int, help="worker threads (default: all cores)")
+    m.add_argument("--no-progress", action="store_true", help="never show a progress bar")
+    m.add_argument("--no-figures", action="store_true", help="summaries only, no traces")
+    m.set_defaults(func=cmd_monte_carlo)
+
+    r = sub.add_parser("report", help="one self-contained HTML report of every result")
+    r.add_argument("--out", required=True, help="output directory (report.html)")
+    r.add_argument("--trials", type=int, default=1000, help="Monte Carlo trials")
+    r.add_argument("--seed", type=int, default=1, help="Monte Carlo seed")
+    r.add_argument("--no-progress", action="store_true", help="never show a progress bar")
+    r.set_defaults(func=cmd_report)
+
+    d = sub.add_parser("demo", help="the main job: plan and simulate the lane change, report")
     d.add_argument("--out", default="out/demo")
-    d.set_defaults(func=cmd_plan, speeds=list(PAPER_SPEEDS), mu=scenarios.DRY_ASPHALT_MU)
+    d.add_argument("--trials", type=int, default=1000, help="Monte Carlo trials")
+    d.add_argument("--seed", type=int, default=1, help="Monte Carlo seed")
+    d.add_argument("--no-progress", action="store_true", help="never show a progress bar")
+    d.set_defaults(func=cmd_demo, speeds=list(PAPER_SPEEDS), mu=scenarios.DRY_ASPHALT_MU)
     return parser
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    """Write report.html: every figure and the results beside the paper's."""
+    from estop.paper_report import build_report
+
+    if args.trials < 1:
+        raise _UsageError(f"--trials must be at least 1, got {args.trials}")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    command = "estop " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    page, rows = build_report(
+        trials=args.trials,
+        seed=args.seed,
+        progress=_show_progress(args),
+        command=command,
+    )
+    path = out / "report.html"
+    path.write_text(page, encoding="utf-8")
+    (out / "report.json").write_text(json.dumps(rows, indent=2) + "\n")
+    for row in rows:
+        sys.stdout.write(f"  {row['quantity']:<58} {row['ours']:<26} {row['verdict']}\n")
+    sys.stdout.write(f"wrote {path}\n")
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    """The main job: the plan summary and figures, then the full report."""
+    code = cmd_plan(args)
+    return code or cmd_report(args)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -106,6 +512,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         code: int = args.func(args)
+    except _UsageError as e:
+        parser.print_usage(sys.stderr)
+        print(f"estop: error: {e}", file=sys.stderr)
+        return 2
     except EstopError as e:
         print(f"estop: error: {e}", file=sys.stderr)
         return 2

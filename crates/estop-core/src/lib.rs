@@ -4,9 +4,10 @@
 //! models, the minimum-jerk stopping trajectory, friction-aware velocity planning, path-tracking
 //! control, state estimation and closed-loop simulation.
 //!
-//! Nothing in this crate reads a clock, touches a socket or spawns a thread of its own: time is
-//! always an argument, so the same code runs in the simulator, in the CAN gateway and under
-//! property tests. Equation numbers in the documentation refer to the specification paper,
+//! Nothing in this crate reads a clock or touches a socket: time is always an argument, so the
+//! same code runs in the simulator, in the CAN gateway and under property tests. The only
+//! parallelism is the Monte Carlo's ([`sim::monte_carlo`]), on rayon's pool, with results that do
+//! not depend on it. Equation numbers in the documentation refer to the specification paper,
 //! "Design and testing of a low-cost intelligent emergency stop system for autonomous ground
 //! vehicles".
 //!

@@ -12,6 +12,7 @@ mod errors;
 mod estimation;
 mod planning;
 mod sim;
+mod simulate;
 mod vehicle;
 
 /// The extension module; its name matches `[lib] name` and `module-name = "estop._core"`.
@@ -22,6 +23,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     vehicle::register(m)?;
     planning::register(m)?;
     sim::register(m)?;
+    simulate::register(m)?;
     control::register(m)?;
     estimation::register(m)?;
     Ok(())

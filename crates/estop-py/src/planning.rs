@@ -17,7 +17,7 @@ const D: Domain = Domain::Planning;
 /// Two 1-D arrays (front, rear).
 type ArrayPair<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>);
 
-fn waypoints(obj: &Bound<'_, PyAny>) -> PyResult<Waypoints> {
+pub(crate) fn waypoints(obj: &Bound<'_, PyAny>) -> PyResult<Waypoints> {
     Waypoints::new(points(obj, "waypoints", D)?).py()
 }
 

@@ -390,7 +390,7 @@ pub struct PySensors {
 }
 
 /// A non-negative integer argument that fits in u64, as a simulation error otherwise.
-fn index(value: i128, argument: &'static str) -> PyResult<u64> {
+pub fn index(value: i128, argument: &'static str) -> PyResult<u64> {
     u64::try_from(value).map_err(|_| {
         invalid(
             D,

@@ -7,14 +7,20 @@
 //! * [`actuator`]: delayed, rate-limited first-order lags for steering and wheel torque.
 //! * [`sensors`]: seeded measurement noise (section 4.3).
 //! * [`parameters`]: the true plant's parameters and the Table 3 draws.
+//! * [`closed_loop`]: one e-stop, planned and tracked by the controller until the plant stops.
+//! * [`monte_carlo`]: section 4.3's campaign over Table 3 plants, parallel and deterministic.
 
 pub mod actuator;
+pub mod closed_loop;
+pub mod monte_carlo;
 pub mod parameters;
 pub mod plant;
 pub mod sensors;
 pub mod tire;
 
 pub use actuator::ActuatorSettings;
+pub use closed_loop::{ClosedLoop, LoopSettings, Sample, Summary, Trace};
+pub use monte_carlo::{MonteCarlo, TrialResult};
 pub use parameters::{Gaussian, Integration, PlantParameters, Stream, Table3, trial_rng};
 pub use plant::{AxleForces, Plant, PlantInput, PlantState, TireForces};
 pub use sensors::{SensorNoise, Sensors};

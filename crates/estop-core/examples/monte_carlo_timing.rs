@@ -1,0 +1,114 @@
+//! Wall time of section 4.3's Monte Carlo on this machine:
+//! `cargo run --release -p estop-core --example monte_carlo_timing [trials] [threads]`.
+//!
+//! Runs the paper's campaign (15 m/s, friction-aware, Table 3 plants, the paper's sensor noise,
+//! no traces) on a rayon pool of `threads` (default: all cores), then times one nominal run's
+//! parts on one thread: `Controller::step`, `Plant::step`, `Plant::forces` and the sensors. A
+//! measurement, not a test: the numbers depend on the machine and its load.
+
+use std::f64::consts::PI;
+use std::hint::black_box;
+use std::time::Instant;
+
+use estop_core::control::{Controller, ControllerConfig, GainSchedule};
+use estop_core::planning::{Point, Profile, StopOptions, Waypoints};
+use estop_core::sim::{
+    ClosedLoop, LoopSettings, MonteCarlo, Plant, PlantInput, PlantParameters, SensorNoise, Sensors,
+};
+
+fn lane_change() -> Option<Waypoints> {
+    let pts: Vec<Point> = (0..=14)
+        .map(|i| {
+            let x = 5.0 * i as f64;
+            let s = ((x - 15.0) / 25.0).clamp(0.0, 1.0);
+            Point::new(x, 4.0 * (s - (2.0 * PI * s).sin() / (2.0 * PI)))
+        })
+        .collect();
+    Waypoints::new(pts).ok()
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let mut args = std::env::args().skip(1);
+    let trials: u64 = args.next().map(|a| a.parse()).transpose()?.unwrap_or(1000);
+    let threads: usize = args.next().map(|a| a.parse()).transpose()?.unwrap_or(0);
+    let waypoints = lane_change().ok_or("waypoints")?;
+    let options = StopOptions {
+        profile: Profile::FrictionAware,
+        ..StopOptions::default()
+    };
+    let start = Instant::now();
+    let cl = ClosedLoop::new(&waypoints, 15.0, &options, LoopSettings::default())?;
+    let setup = start.elapsed().as_secs_f64();
+    let mc = MonteCarlo::new(
+        cl.clone(),
+        PlantParameters::default(),
+        SensorNoise::PAPER,
+        1,
+    )?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()?;
+    let indices: Vec<u64> = (0..trials).collect();
+    let start = Instant::now();
+    let results = pool.install(|| mc.run(&indices, false))?;
+    let wall = start.elapsed().as_secs_f64();
+    let steps: usize = results.iter().map(|r| r.summary.steps).sum();
+    let worst = results
+        .iter()
+        .map(|r| r.summary.max_lateral_error)
+        .fold(0.0, f64::max);
+    let violations = results.iter().filter(|r| r.summary.violated).count();
+    println!(
+        "{trials} trials on {} threads: {wall:.3} s wall ({:.2} µs per control step per core; \
+         plan + gain schedule {:.1} ms); worst |e1| {:.4} m, {violations} violations",
+        pool.current_num_threads(),
+        wall * pool.current_num_threads() as f64 / steps as f64 * 1e6,
+        setup * 1e3,
+        worst,
+    );
+
+    // Parts of one nominal run, on one thread.
+    let params = PlantParameters::default();
+    let reps = 20;
+    let (mut t_ctrl, mut t_plant, mut t_forces, mut t_sense, mut n) = (0.0, 0.0, 0.0, 0.0, 0);
+    for rep in 0..reps {
+        let mut controller = Controller::new(
+            *cl.vehicle(),
+            GainSchedule::for_vehicle(cl.vehicle())?,
+            cl.plan().trajectory.clone(),
+            ControllerConfig::default(),
+        )?;
+        let mut plant = Plant::new(params, &cl.initial_state())?;
+        let mut sensors = Sensors::seeded(SensorNoise::PAPER, rep, 0)?;
+        let mut k = 0;
+        while !plant.is_stopped() {
+            let t = k as f64 * 0.002;
+            let a = Instant::now();
+            let m = sensors.measure(plant.state());
+            let b = Instant::now();
+            let c = controller.step(t, &m);
+            let d = Instant::now();
+            black_box(plant.forces());
+            let e = Instant::now();
+            plant.step(0.002, &PlantInput::from(&c))?;
+            let f = Instant::now();
+            t_sense += (b - a).as_secs_f64();
+            t_ctrl += (d - b).as_secs_f64();
+            t_forces += (e - d).as_secs_f64();
+            t_plant += (f - e).as_secs_f64();
+            k += 1;
+            n += 1;
+        }
+    }
+    let per = |t: f64| t / n as f64 * 1e9;
+    println!(
+        "per control step (ns): controller {:.0}, plant step {:.0}, forces {:.0}, sensors {:.0} \
+         ({} steps per run)",
+        per(t_ctrl),
+        per(t_plant),
+        per(t_forces),
+        per(t_sense),
+        n / reps as usize
+    );
+    Ok(())
+}
