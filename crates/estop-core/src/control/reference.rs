@@ -366,17 +366,21 @@ impl ReferenceTracker {
 }
 
 /// Trajectory time in [t0, t1] closest to `p`: `samples` uniform samples bracket the minimum,
-/// safeguarded Newton refines it.
+/// safeguarded Newton refines it. The samples walk the segments forward
+/// ([`Trajectory::position_from`]) and evaluate positions only: the same numbers as
+/// `trajectory.state(t).position`, at a fraction of the cost (this runs at every control step).
 fn closest_in(trajectory: &Trajectory, p: &Point, t0: f64, t1: f64, samples: usize) -> f64 {
     if t1 <= t0 {
         return t0;
     }
-    let distance = |t: f64| (trajectory.state(t).position - p).norm_squared();
     let h = (t1 - t0) / samples as f64;
     let at = |k: usize| if k == samples { t1 } else { t0 + h * k as f64 };
     let (mut best_k, mut best_d) = (0usize, f64::INFINITY);
+    let mut segment = trajectory.locate(t0).0;
     for k in 0..=samples {
-        let d = distance(at(k));
+        let (i, position) = trajectory.position_from(segment, at(k));
+        segment = i;
+        let d = (position - p).norm_squared();
         if d < best_d {
             best_k = k;
             best_d = d;
@@ -389,22 +393,32 @@ fn closest_in(trajectory: &Trajectory, p: &Point, t0: f64, t1: f64, samples: usi
     } else {
         at(best_k + 1)
     };
-    let refined = refine(trajectory, p, lo, hi, best_t);
-    if distance(refined) <= best_d {
+    let hint = trajectory.locate(lo).0;
+    let refined = refine(trajectory, p, lo, hi, best_t, hint);
+    let (_, position) = trajectory.position_from(hint, refined);
+    if (position - p).norm_squared() <= best_d {
         refined
     } else {
         best_t
     }
 }
 
-/// Safeguarded Newton (bisection fallback) on g(t) = (r − p)·ṙ in [lo, hi], starting at `t`.
-fn refine(trajectory: &Trajectory, p: &Point, mut lo: f64, mut hi: f64, mut t: f64) -> f64 {
+/// Safeguarded Newton (bisection fallback) on g(t) = (r − p)·ṙ in [lo, hi], starting at `t`;
+/// `hint` is a segment at or before the bracket.
+fn refine(
+    trajectory: &Trajectory,
+    p: &Point,
+    mut lo: f64,
+    mut hi: f64,
+    mut t: f64,
+    hint: usize,
+) -> f64 {
     let g = |t: f64| {
-        let s = trajectory.state(t);
-        let offset = s.position - p;
+        let (_, [position, velocity, acceleration]) = trajectory.kinematics_from(hint, t);
+        let offset = position - p;
         (
-            offset.dot(&s.velocity),
-            s.velocity.norm_squared() + offset.dot(&s.acceleration),
+            offset.dot(&velocity),
+            velocity.norm_squared() + offset.dot(&acceleration),
         )
     };
     let (g_lo, _) = g(lo);

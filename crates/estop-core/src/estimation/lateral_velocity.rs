@@ -18,11 +18,22 @@
 //!
 //! # Discretisation
 //!
-//! At every prediction, at the current speed, exactly by the matrix exponential: Φ and the
-//! zero-order-hold input Γ from e^{[[A, B], [0, 0]] h}, and the process noise by Van Loan's
-//! method, Q_d = Φ · (e^{[[−A, Q_c], [0, Aᵀ]] h})₁₂, on a substep h = Δt/2ˢ small enough that
-//! Van Loan's block exponential does not cancel, then doubled back to Δt exactly
-//! (Q_d(2h) = Q_d(h) + Φ(h) Q_d(h) Φ(h)ᵀ).
+//! At every prediction, at the current speed, exactly (to rounding): on a substep h = Δt/2ˢ
+//! with ‖[A B] h‖₁ ≤ ½, by the convergent series of the zero-order hold and of the process
+//! noise integral,
+//!
+//! ```text
+//! S = Σₖ (Ah)ᵏ/(k+1)!,   Φ(h) = e^{Ah} = I + Ah·S,   Γ(h) = ∫₀ʰ e^{As} ds B = h S B,
+//! Q_d(h) = ∫₀ʰ e^{As} Q_c e^{Aᵀs} ds = Σₖ hᵏ⁺¹/(k+1)! Lᵏ(Q_c),   L(X) = AX + XAᵀ,
+//! ```
+//!
+//! each summed until its terms fall below 10⁻¹⁷ of the sum (at most [`SERIES_TERMS`]; with
+//! ‖Ah‖₁ ≤ ½ the terms shrink faster than 1/(k+1)!, so about 15 terms in the worst case and 7
+//! at 15 m/s and 500 Hz), then doubled back to Δt exactly: Φ(2h) = Φ(h)², Γ(2h) = Γ(h) +
+//! Φ(h)Γ(h), Q_d(2h) = Q_d(h) + Φ(h) Q_d(h) Φ(h)ᵀ. These are the blocks of e^{[[A, B], [0, 0]] h}
+//! and of Van Loan's e^{[[−A, Q_c], [0, Aᵀ]] h} (the tests check them against the general
+//! matrix exponential and scipy), at a few 3×3 products per term instead of a 4×4 and a 6×6
+//! Padé exponential: this runs at every control step.
 //!
 //! # Observability and assumptions
 //!
@@ -38,13 +49,19 @@
 //! The yaw innovation is wrapped to (−π, π] and the yaw estimate kept wrapped, so headings that
 //! cross ±π are handled.
 
-use nalgebra::{Matrix2, Matrix2x3, Matrix3, SMatrix, Vector2, Vector3};
+use nalgebra::{Matrix2, Matrix2x3, Matrix3, Vector2, Vector3};
 
-use super::matrix_exponential::expm;
 use crate::angle::wrap_angle;
 use crate::error::{Domain, Error, Result, positive};
 use crate::planning::MAX_SPEED;
 use crate::vehicle::Vehicle;
+
+/// Most terms summed by each series of the discretisation (see the module documentation). With
+/// ‖Ah‖₁ ≤ ½ the 30th term is below 10⁻³⁰ of the first.
+pub const SERIES_TERMS: usize = 30;
+
+/// A series stops once its last term is below this fraction of its sum (max-abs entries).
+const SERIES_TOLERANCE: f64 = 1e-17;
 
 /// Settings of the filter.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -258,6 +275,46 @@ impl LateralVelocityFilter {
         (a_matrix, Vector3::new(c_af / m, a * c_af / iz, 0.0))
     }
 
+    /// Φ, Γ and Q_d over a substep `h` with ‖[A B] h‖₁ ≤ ½, by the series of the module
+    /// documentation.
+    fn substep(
+        &self,
+        a: &Matrix3<f64>,
+        b: &Vector3<f64>,
+        h: f64,
+    ) -> (Matrix3<f64>, Vector3<f64>, Matrix3<f64>) {
+        let ah = a * h;
+        // S = Σ (Ah)ᵏ/(k+1)!.
+        let mut term = Matrix3::identity();
+        let mut s = term;
+        for k in 1..SERIES_TERMS {
+            term = term * ah * (1.0 / (k + 1) as f64);
+            s += term;
+            if term.amax() <= SERIES_TOLERANCE * s.amax() {
+                break;
+            }
+        }
+        let phi = Matrix3::identity() + ah * s;
+        let gamma = s * b * h;
+        // Q_d = Σ hᵏ⁺¹/(k+1)! Lᵏ(Q_c), each term L(previous)·h/(k+1); L keeps symmetry.
+        let qc = Matrix3::from_diagonal(&Vector3::new(
+            self.config.lateral_acceleration_noise.powi(2),
+            self.config.yaw_acceleration_noise.powi(2),
+            0.0,
+        ));
+        let mut term = qc * h;
+        let mut qd = term;
+        for k in 1..SERIES_TERMS {
+            let at = a * term;
+            term = (at + at.transpose()) * (h / (k + 1) as f64);
+            qd += term;
+            if term.amax() <= SERIES_TOLERANCE * qd.amax() {
+                break;
+            }
+        }
+        (phi, gamma, (qd + qd.transpose()) * 0.5)
+    }
+
     /// The exact discrete model over `dt` seconds at `speed` (see the module documentation).
     pub fn discretize(
         &self,
@@ -286,28 +343,7 @@ impl LateralVelocityFilter {
             0
         };
         let h = dt * 0.5f64.powi(doublings);
-        // Zero-order hold: e^{[[A, B], [0, 0]] h} = [[Φ, Γ], [0, 1]].
-        let mut m = SMatrix::<f64, 4, 4>::zeros();
-        m.fixed_view_mut::<3, 3>(0, 0).copy_from(&(a * h));
-        m.fixed_view_mut::<3, 1>(0, 3).copy_from(&(b * h));
-        let e = expm(&m).map_err(|_| FilterFault::Numerical)?;
-        let mut phi = e.fixed_view::<3, 3>(0, 0).into_owned();
-        let mut gamma = e.fixed_view::<3, 1>(0, 3).into_owned();
-        // Van Loan: e^{[[−A, Q_c], [0, Aᵀ]] h} = [[·, Φ⁻¹Q_d], [0, Φᵀ]].
-        let qc = Matrix3::from_diagonal(&Vector3::new(
-            self.config.lateral_acceleration_noise.powi(2),
-            self.config.yaw_acceleration_noise.powi(2),
-            0.0,
-        ));
-        let mut v = SMatrix::<f64, 6, 6>::zeros();
-        v.fixed_view_mut::<3, 3>(0, 0).copy_from(&(-a * h));
-        v.fixed_view_mut::<3, 3>(0, 3).copy_from(&(qc * h));
-        v.fixed_view_mut::<3, 3>(3, 3)
-            .copy_from(&(a.transpose() * h));
-        let ev = expm(&v).map_err(|_| FilterFault::Numerical)?;
-        let upper = ev.fixed_view::<3, 3>(0, 3).into_owned();
-        let mut qd = phi * upper;
-        qd = (qd + qd.transpose()) * 0.5;
+        let (mut phi, mut gamma, mut qd) = self.substep(&a, &b, h);
         for _ in 0..doublings {
             qd += phi * qd * phi.transpose();
             gamma += phi * gamma;
@@ -414,6 +450,76 @@ impl LateralVelocityFilter {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::estimation::expm;
+    use nalgebra::SMatrix;
+    use proptest::prelude::*;
+
+    /// The discretisation by the general matrix exponential: Φ, Γ from e^{[[A, B], [0, 0]] h}
+    /// and Van Loan's Q_d = Φ (e^{[[−A, Q_c], [0, Aᵀ]] h})₁₂, with the same substeps and
+    /// doubling.
+    fn by_expm(f: &LateralVelocityFilter, speed: f64, dt: f64) -> Discretization {
+        let (a, b) = f.continuous_model(speed);
+        let norm = a
+            .column_iter()
+            .map(|c| c.iter().map(|v| v.abs()).sum::<f64>())
+            .fold(b.iter().map(|v| v.abs()).sum::<f64>(), f64::max)
+            * dt;
+        let doublings = if norm > 0.5 {
+            ((norm / 0.5).log2().ceil() as i32).clamp(0, 64)
+        } else {
+            0
+        };
+        let h = dt * 0.5f64.powi(doublings);
+        let mut m = SMatrix::<f64, 4, 4>::zeros();
+        m.fixed_view_mut::<3, 3>(0, 0).copy_from(&(a * h));
+        m.fixed_view_mut::<3, 1>(0, 3).copy_from(&(b * h));
+        let e = expm(&m).unwrap();
+        let mut phi = e.fixed_view::<3, 3>(0, 0).into_owned();
+        let mut gamma = e.fixed_view::<3, 1>(0, 3).into_owned();
+        let c = f.config();
+        let qc = Matrix3::from_diagonal(&Vector3::new(
+            c.lateral_acceleration_noise.powi(2),
+            c.yaw_acceleration_noise.powi(2),
+            0.0,
+        ));
+        let mut v = SMatrix::<f64, 6, 6>::zeros();
+        v.fixed_view_mut::<3, 3>(0, 0).copy_from(&(-a * h));
+        v.fixed_view_mut::<3, 3>(0, 3).copy_from(&(qc * h));
+        v.fixed_view_mut::<3, 3>(3, 3)
+            .copy_from(&(a.transpose() * h));
+        let ev = expm(&v).unwrap();
+        let mut qd = phi * ev.fixed_view::<3, 3>(0, 3).into_owned();
+        qd = (qd + qd.transpose()) * 0.5;
+        for _ in 0..doublings {
+            qd += phi * qd * phi.transpose();
+            gamma += phi * gamma;
+            phi *= phi;
+        }
+        Discretization { phi, gamma, qd }
+    }
+
+    fn close(x: &Matrix3<f64>, y: &Matrix3<f64>, tol: f64) -> bool {
+        (x - y).amax() <= tol * y.amax().max(f64::MIN_POSITIVE)
+    }
+
+    proptest! {
+        /// The series equal the general matrix exponential (itself checked against scipy in
+        /// the Python tests) to rounding, over the filter's whole speed range and steps from
+        /// 0.1 ms to 1 s.
+        #[test]
+        fn series_discretisation_equals_the_matrix_exponential(
+            speed in 0.0f64..100.0,
+            log_dt in -4.0f64..0.0,
+        ) {
+            let f = LateralVelocityFilter::new(&Vehicle::mkz(), KalmanConfig::mkz()).unwrap();
+            let dt = 10f64.powf(log_dt);
+            let d = f.discretize(speed, dt).unwrap();
+            let r = by_expm(&f, speed, dt);
+            prop_assert!(close(&d.phi, &r.phi, 1e-13), "{:?} {:?}", d.phi, r.phi);
+            prop_assert!((d.gamma - r.gamma).amax() <= 1e-13 * r.gamma.amax());
+            prop_assert!(close(&d.qd, &r.qd, 1e-12), "{:?} {:?}", d.qd, r.qd);
+        }
+    }
 
     #[test]
     fn discretisation_limits() {

@@ -16,6 +16,23 @@ pub fn derivatives(c: &Quintic, tau: f64) -> [f64; 5] {
     ]
 }
 
+/// Value of `c` at `tau` (the first entry of [`derivatives`], computed the same way).
+pub fn value(c: &Quintic, tau: f64) -> f64 {
+    let [c0, c1, c2, c3, c4, c5] = *c;
+    c0 + tau * (c1 + tau * (c2 + tau * (c3 + tau * (c4 + tau * c5))))
+}
+
+/// Value, first and second derivative of `c` at `tau` (the first three entries of
+/// [`derivatives`], computed the same way: bit-identical).
+pub fn value_rate_acceleration(c: &Quintic, tau: f64) -> [f64; 3] {
+    let [c0, c1, c2, c3, c4, c5] = *c;
+    [
+        c0 + tau * (c1 + tau * (c2 + tau * (c3 + tau * (c4 + tau * c5)))),
+        c1 + tau * (2.0 * c2 + tau * (3.0 * c3 + tau * (4.0 * c4 + tau * 5.0 * c5))),
+        2.0 * c2 + tau * (6.0 * c3 + tau * (12.0 * c4 + tau * 20.0 * c5)),
+    ]
+}
+
 /// k!/(k−3)!, the third-derivative factor of τᵏ (zero for k < 3).
 const fn third_derivative_factor(k: usize) -> f64 {
     match k {
@@ -60,6 +77,21 @@ pub fn jerk_cost(c: &Quintic, duration: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn partial_evaluations_are_bit_identical_to_derivatives() {
+        let c = [0.3, -1.0, 2.0, 0.7, -0.4, 0.11];
+        for k in 0..200 {
+            let tau = -1.0 + 0.0173 * k as f64;
+            let d = derivatives(&c, tau);
+            assert_eq!(value(&c, tau).to_bits(), d[0].to_bits());
+            let [p, v, a] = value_rate_acceleration(&c, tau);
+            assert_eq!(
+                [p, v, a].map(f64::to_bits),
+                [d[0], d[1], d[2]].map(f64::to_bits)
+            );
+        }
+    }
 
     #[test]
     fn derivatives_match_finite_differences() {

@@ -1,7 +1,7 @@
 //! The planned trajectory: piecewise quintic in x and y over shared knot times, and everything a
 //! planner, a controller or a plot evaluates on it.
 
-use super::polynomial::{Quintic, derivatives, jerk_cost};
+use super::polynomial::{Quintic, derivatives, jerk_cost, value, value_rate_acceleration};
 use super::waypoints::Point;
 use crate::error::{Domain, Error, Result};
 
@@ -197,6 +197,53 @@ impl Trajectory {
             .min(last);
         let t0 = self.knot_times.get(i).copied().unwrap_or(0.0);
         (i, t - t0)
+    }
+
+    /// [`Trajectory::locate`] starting the search at segment `hint` (any index; pass the
+    /// segment returned for an earlier time when stepping forward): a short walk instead of a
+    /// binary search. Returns exactly what `locate` returns.
+    pub fn locate_from(&self, hint: usize, t: f64) -> (usize, f64) {
+        let last = self.segments.len().saturating_sub(1);
+        let t = t.clamp(self.start_time(), self.end_time());
+        let knot = |i: usize| self.knot_times.get(i).copied().unwrap_or(f64::INFINITY);
+        let mut i = hint.min(last);
+        while i > 0 && knot(i) > t {
+            i -= 1;
+        }
+        while i < last && knot(i + 1) <= t {
+            i += 1;
+        }
+        let t0 = self.knot_times.get(i).copied().unwrap_or(0.0);
+        (i, t - t0)
+    }
+
+    /// Position at `t` with the segment search started at `hint` ([`Trajectory::locate_from`]);
+    /// returns the segment used and the position, bit-identical to `state(t).position`.
+    pub fn position_from(&self, hint: usize, t: f64) -> (usize, Point) {
+        let t = if t.is_nan() { self.start_time() } else { t };
+        let (i, tau) = self.locate_from(hint, t);
+        match self.segments.get(i) {
+            Some(s) => (i, Point::new(value(&s.x, tau), value(&s.y, tau))),
+            None => (i, Point::zeros()),
+        }
+    }
+
+    /// Position, velocity and acceleration at `t` with the segment search started at `hint`;
+    /// bit-identical to those of `state(t)`.
+    pub fn kinematics_from(&self, hint: usize, t: f64) -> (usize, [Point; 3]) {
+        let t = if t.is_nan() { self.start_time() } else { t };
+        let (i, tau) = self.locate_from(hint, t);
+        match self.segments.get(i) {
+            Some(s) => {
+                let [x, vx, ax] = value_rate_acceleration(&s.x, tau);
+                let [y, vy, ay] = value_rate_acceleration(&s.y, tau);
+                (
+                    i,
+                    [Point::new(x, y), Point::new(vx, vy), Point::new(ax, ay)],
+                )
+            }
+            None => (i, [Point::zeros(); 3]),
+        }
     }
 
     /// Position and derivatives at time `t`. Times outside the span are clamped to it: before
@@ -446,6 +493,53 @@ pub(crate) fn check_knot_times(knot_times: &[f64], expected: usize) -> Result<()
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
+
+    /// Five segments of unequal durations with arbitrary coefficients.
+    fn pieces() -> Trajectory {
+        let knots = vec![0.0, 0.7, 1.0, 2.5, 2.6, 4.0];
+        let segments = knots
+            .windows(2)
+            .enumerate()
+            .map(|(i, w)| {
+                let f = i as f64;
+                Segment {
+                    duration: w[1] - w[0],
+                    x: [f, 1.0 + f, -0.3 * f, 0.2, -0.05 * f, 0.01],
+                    y: [-f, 0.5, 0.1 * f, -0.2 * f, 0.03, -0.004 * f],
+                }
+            })
+            .collect();
+        Trajectory::new(knots, segments).unwrap()
+    }
+
+    proptest! {
+        /// The hinted lookups return exactly what `locate` and `state` return, from any hint,
+        /// at any time (outside the span too).
+        #[test]
+        fn hinted_lookups_are_bit_identical(t in -1.0f64..5.0, hint in 0usize..8) {
+            let tr = pieces();
+            prop_assert_eq!(tr.locate_from(hint, t), tr.locate(t));
+            let s = tr.state(t);
+            let (i, p) = tr.position_from(hint, t);
+            prop_assert_eq!(i, tr.locate(t).0);
+            prop_assert_eq!(p, s.position);
+            let (_, [q, v, a]) = tr.kinematics_from(hint, t);
+            prop_assert_eq!((q, v, a), (s.position, s.velocity, s.acceleration));
+        }
+    }
+
+    #[test]
+    fn hinted_lookups_at_the_knots_and_nan() {
+        let tr = pieces();
+        for &k in tr.knot_times() {
+            for hint in 0..6 {
+                assert_eq!(tr.locate_from(hint, k), tr.locate(k));
+                assert_eq!(tr.position_from(hint, k).1, tr.state(k).position);
+            }
+        }
+        assert_eq!(tr.position_from(3, f64::NAN).1, tr.state(f64::NAN).position);
+    }
 
     fn circle_arc() -> Trajectory {
         // x = cos(t), y = sin(t) approximated by one quintic Taylor segment is not a circle; use
