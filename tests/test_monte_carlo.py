@@ -11,6 +11,8 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import estop
 
@@ -163,3 +165,21 @@ def test_dask_example_equals_the_single_process_run(lane: npt.NDArray[np.float64
     ):
         mc = example.run_on(client, lane, 15.0, trials=24, seed=3, chunk=5)
     assert mc == estop.monte_carlo(lane, 15.0, trials=24, seed=3)
+
+
+@pytest.fixture(scope="module")
+def sixteen(lane: npt.NDArray[np.float64]) -> estop.MonteCarloResult:
+    return estop.monte_carlo(lane, 14.0, trials=16, seed=9)
+
+
+@settings(max_examples=15)
+@given(indices=st.lists(st.integers(0, 15), min_size=1, max_size=5))
+def test_any_subset_of_trials_equals_those_trials_of_the_full_run(
+    sixteen: estop.MonteCarloResult, indices: list[int]
+) -> None:
+    lane = estop.scenarios.lane_change()
+    part = estop.monte_carlo(lane, 14.0, trials=indices, seed=9, threads=1)
+    assert np.array_equal(part.trial, indices)
+    for name in ("max_lateral_error", "max_rear_utilization", "stop_error", "stop_time"):
+        assert np.array_equal(getattr(part, name), getattr(sixteen, name)[indices])
+    assert np.array_equal(part.parameters["c_ar"], sixteen.parameters["c_ar"][indices])

@@ -3,7 +3,8 @@
 Commands: ``plan`` (figures and a summary of the planned stops), ``simulate`` (one closed-loop
 e-stop), ``monte-carlo`` (section 4.3's campaign), ``report`` (one self-contained HTML page with
 every figure and the results beside the paper's) and ``demo`` (the plan summary and the report).
-Exit codes: 0 on success, 2 for bad arguments or input files (with a message on stderr).
+Exit codes: 0 on success, 1 if a simulated vehicle had not stopped by the timeout (a failed run),
+2 for bad arguments or input files (with a message on stderr naming the file, line or argument).
 """
 
 from __future__ import annotations
@@ -484,7 +485,7 @@ def cmd_report(args: argparse.Namespace) -> int:
         raise _UsageError(f"--trials must be at least 1, got {args.trials}")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    command = "estop " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    command = "estop " + " ".join(shlex.quote(a) for a in args.argv)
     page, rows = build_report(
         trials=args.trials,
         seed=args.seed,
@@ -509,7 +510,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``estop`` console script; returns the exit code."""
     parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(argv)
+    args.argv = argv
     try:
         code: int = args.func(args)
     except _UsageError as e:

@@ -208,12 +208,17 @@ def velocity_profile(results: Sequence[SimResult]) -> Figure:
         ax.plot(r.t, r.speed, color=color, lw=1.5, label=f"{label}: vehicle")
         details = r.plan.friction_aware
         if details is not None and details.outcome != "constant_fallback":
+            # The split is at the critical point (found on the constant plan): mark where this
+            # plan passes it.
+            p = r.plan.trajectory.sample(t).position
+            k = int(np.argmin(np.linalg.norm(p - np.asarray(details.critical_point), axis=1)))
             ax.plot(
-                details.critical_time,
-                details.transition_speed,
+                t[k],
+                float(r.plan.trajectory.speed([t[k]])[0]),
                 "o",
                 color=color,
-                label=f"split at {details.transition_speed:.1f} m/s",
+                label=f"split at x = {details.critical_point[0]:.1f} m "
+                f"({details.transition_speed:.1f} m/s)",
             )
     ax.set(xlabel="time since trigger (s)", ylabel="speed (m/s)", title="Velocity response")
     ax.legend(fontsize="small")
