@@ -11,7 +11,10 @@
 //! mass; R_w m = 620 N·m per m/s² for the MKZ.
 //!
 //! An e-stop never accelerates: the throttle is zero and only the braking part of τ is
-//! commanded, brake torque = clamp(−τ, 0, `max_brake_torque`).
+//! commanded, brake torque = clamp(−τ, 0, `max_brake_torque`). The output's `wheel_torque` is
+//! therefore the torque actually commanded, −brake torque (never positive), so that a simulator
+//! applying it and a gateway sending the brake command act alike; eq. (12)'s raw τ is kept as
+//! `demanded_torque`.
 //!
 //! # Gains (MKZ defaults, [`SpeedPidGains::mkz`])
 //!
@@ -136,7 +139,9 @@ impl Default for LongitudinalConfig {
 /// Output of one longitudinal step.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct LongitudinalCommand {
-    /// τ of eq. (12), N·m (negative when braking).
+    /// τ of eq. (12) before the brake-only limit, N·m (negative when braking).
+    pub demanded_torque: f64,
+    /// Wheel torque actually commanded, N·m: −`brake_torque` (throttle is zero in a stop).
     pub wheel_torque: f64,
     /// Brake torque, N·m, in [0, max_brake_torque].
     pub brake_torque: f64,
@@ -212,15 +217,16 @@ impl LongitudinalController {
         if !winding_up {
             self.integral = candidate;
         }
-        let wheel_torque = unintegrated + self.integral;
-        let mut brake_torque = (-wheel_torque).clamp(0.0, max);
+        let demanded_torque = unintegrated + self.integral;
+        let mut brake_torque = (-demanded_torque).clamp(0.0, max);
         let stopped = speed.abs() < self.config.standstill_speed
             && (at_end || reference_speed < self.config.standstill_speed);
         if stopped {
             brake_torque = brake_torque.max(self.config.standstill_brake_torque);
         }
         LongitudinalCommand {
-            wheel_torque,
+            demanded_torque,
+            wheel_torque: -brake_torque,
             brake_torque,
             throttle: 0.0,
             standstill: stopped,
@@ -274,6 +280,9 @@ mod tests {
         for _ in 0..1000 {
             let cmd = c.step(dt, 10.0, 0.0, 5.0, false);
             assert_eq!(cmd.brake_torque, 0.0);
+            // Eq. (12) asks for drive torque, but an e-stop never drives: nothing is commanded.
+            assert!(cmd.demanded_torque > 0.0);
+            assert_eq!(cmd.wheel_torque, 0.0);
         }
         assert!(c.integral() <= before.max(0.0) + 1e-9);
         assert!(c.integral().abs() <= SpeedPidGains::mkz().integral_limit);
@@ -284,6 +293,8 @@ mod tests {
         let mut c = LongitudinalController::new(LongitudinalConfig::mkz(), 1857.0, 0.334).unwrap();
         let cmd = c.step(0.01, 0.0, 0.0, 0.0, true);
         assert!(cmd.standstill && cmd.brake_torque == 1000.0);
+        // The hold reaches whoever applies the wheel torque.
+        assert_eq!(cmd.wheel_torque, -1000.0);
         let bad = LongitudinalConfig {
             max_brake_torque: -1.0,
             ..LongitudinalConfig::mkz()
