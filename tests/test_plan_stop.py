@@ -60,16 +60,32 @@ def test_min_jerk_peak_lateral_is_below_the_cubic_spline(
 
 
 def test_balance_condition_of_the_split(lane_change: npt.NDArray[np.float64]) -> None:
-    aware = estop.plan_stop(lane_change, 20.0, profile="friction_aware")
+    # At 15 m/s the brakes can give the paper's balance, and the split is its closed form.
+    aware = estop.plan_stop(lane_change, 15.0, profile="friction_aware")
     d = aware.friction_aware
     assert d is not None
+    assert d.outcome == "split"
     length = aware.phases[-1][0]
     u = d.transition_speed**2
     d1, d2 = d.critical_distance, length - d.critical_distance
-    assert d.first_acceleration == pytest.approx((u - 400.0) / (2 * d1), rel=1e-12)
+    assert d.first_acceleration == pytest.approx((u - 225.0) / (2 * d1), rel=1e-12)
     assert d.second_acceleration == pytest.approx(-u / (2 * d2), rel=1e-12)
     lateral = u * d.critical_curvature
     assert abs(d.first_acceleration) == pytest.approx(np.hypot(d.second_acceleration, lateral))
+
+
+def test_phases_stay_within_the_brakes(lane_change: npt.NDArray[np.float64]) -> None:
+    # At 20 m/s the balance would need more than the brake torque limit gives.
+    vehicle = estop.Vehicle.mkz()
+    aware = estop.plan_stop(lane_change, 20.0, profile="friction_aware")
+    assert aware.friction_aware is not None
+    assert aware.friction_aware.first_acceleration == pytest.approx(-vehicle.max_deceleration)
+    assert not aware.exceeds_brake_limit
+    assert min(a for _, a in aware.phases) >= -vehicle.max_deceleration * (1 + 1e-9)
+    stronger = estop.Vehicle(max_brake_torque=6000.0)
+    free = estop.plan_stop(lane_change, 20.0, profile="friction_aware", vehicle=stronger)
+    assert free.friction_aware is not None
+    assert free.friction_aware.first_acceleration < -vehicle.max_deceleration
 
 
 def test_reported_peaks_match_dense_sampling(lane_change: npt.NDArray[np.float64]) -> None:
@@ -108,6 +124,7 @@ def test_short_path_is_planned_and_flagged() -> None:
     w = np.array([[0.0, 0.0], [5.0, 0.0], [10.0, 0.0]])
     plan = estop.plan_stop(w, 20.0)
     assert plan.exceeds_friction
+    assert plan.exceeds_brake_limit
     assert plan.constant_acceleration == pytest.approx(-20.0)
 
 

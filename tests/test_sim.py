@@ -100,6 +100,7 @@ def test_friction_aware_keeps_the_front_inside_at_20_m_s(lane: Waypoints) -> Non
     assert aware.max_front_utilization < 1.0
     assert (constant.front_utilization > 1.0).any()
     assert not (aware.front_utilization > 1.0).any()
+    assert not (aware.rear_utilization > 1.0).any()
     assert aware.stop_error <= 0.5
     assert aware.fallbacks == 0
     assert aware.plan.friction_aware is not None

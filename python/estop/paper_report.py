@@ -22,7 +22,7 @@ SETTINGS_TEXT = (
     "values), and a plant with the paper's linear tyres, ideal actuators, mu = 1, brake "
     "efficiency 1 and the controller's exact parameters (RK4, 2 ms sub-steps, kinematic hand-over "
     "below 1.5 m/s, the run ends when v_x reaches 0). Utilisation is eq. (20) per axle with the "
-    "instantaneous normal load (longitudinal load transfer, CG height 0.55 m, 60 % front brake "
+    "instantaneous normal load (longitudinal load transfer, CG height 0.55 m, 70 % front brake "
     "share), sampled at every control step."
 )
 
@@ -135,8 +135,8 @@ def build_report(
         Row(
             "Peak rear utilisation, 20 m/s, constant / friction-aware",
             f"{const20.max_rear_utilization:.3f} / {aware20.max_rear_utilization:.3f}",
-            "not shown",
-            "see note",
+            "not shown (inside expected)",
+            _verdict(aware20.max_rear_utilization <= 1.0),
         ),
         Row(
             "Peak |e1| and stop error, 20 m/s friction-aware",
@@ -148,13 +148,11 @@ def build_report(
     sections.append(
         Section(
             "Friction-aware velocity planning at 20 m/s (section 4.2)",
-            "The paper's Figures 10-11 show the front tyre forces. The rear axle is also drawn: "
-            "with the plant's fixed 60/40 brake split and load transfer, the friction-aware "
-            "profile's harder first braking phase asks the unloaded rear axle for more than it "
-            "can give while braking straight (before the lane change), although the front "
-            "axle stays inside. The plan's friction check (eq. 20 on the total acceleration) "
-            "does not see the brake split; a brake-force distribution matched to the load "
-            "transfer (as EBD does) or a per-axle limit in the planner would be needed.",
+            "The paper's Figures 10-11 show the front tyre forces. The rear axle is also drawn. "
+            "The friction-aware plan balances the worse of the two axles under the plant's "
+            "70/30 brake split and longitudinal load transfer, and no phase brakes harder "
+            "than the brake system's torque limit (Vehicle.max_deceleration); at 20 m/s that "
+            "limit, not the friction circle, sets the transition speed.",
             rows=fa_rows,
             figures=[
                 (

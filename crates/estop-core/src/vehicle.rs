@@ -36,9 +36,18 @@ pub struct Vehicle {
     /// Largest road-wheel angle rate, rad/s. Default 500°/s at the steering wheel divided by the
     /// steering ratio: 0.590 rad/s.
     pub max_steering_rate: f64,
-    /// Share of the braking force carried by the front axle. Default 0.6, a typical front-biased
-    /// proportioning (the static front load share of the MKZ is b/L = 0.559).
+    /// Share of the braking force carried by the front axle. Default 0.7, the usual proportioning
+    /// of a front-engine, front-wheel-drive sedan. It must exceed the static front load share
+    /// (b/L = 0.559 for the MKZ) because braking moves load forward: the share that loads both
+    /// axles equally is (b + h |a_x|/g)/L, 0.68 at 6 m/s² and 0.73 at 8.5 m/s². With a lower
+    /// share the rear axle, unloaded by the transfer, saturates first, and a locked rear axle
+    /// is unstable.
     pub front_brake_share: f64,
+    /// Largest total brake torque the brake actuator can be commanded, N·m. Default 3250 N·m,
+    /// the range of the Dataspeed BrakeCmd torque mode. Taken as the total wheel torque it caps
+    /// the deceleration at max_brake_torque / (R_w m) = 5.2 m/s² for the MKZ, and plans never
+    /// ask for more ([`Vehicle::max_deceleration`]); verify the mapping on the vehicle.
+    pub max_brake_torque: f64,
 }
 
 impl Default for Vehicle {
@@ -64,7 +73,8 @@ impl Vehicle {
             cg_height: 0.55,
             max_steering_angle: 470.0_f64.to_radians() / steering_ratio,
             max_steering_rate: 500.0_f64.to_radians() / steering_ratio,
-            front_brake_share: 0.6,
+            front_brake_share: 0.7,
+            max_brake_torque: 3250.0,
         }
     }
 
@@ -83,6 +93,7 @@ impl Vehicle {
         positive(d, "cg_height", self.cg_height)?;
         positive(d, "max_steering_angle", self.max_steering_angle)?;
         positive(d, "max_steering_rate", self.max_steering_rate)?;
+        positive(d, "max_brake_torque", self.max_brake_torque)?;
         if !(0.0..=1.0).contains(&self.front_brake_share) {
             return Err(crate::Error::invalid(
                 d,
@@ -108,6 +119,12 @@ impl Vehicle {
         let weight = self.m * crate::GRAVITY;
         let l = self.wheelbase();
         (weight * self.b / l, weight * self.a / l)
+    }
+
+    /// Largest deceleration the brakes can be commanded to give, m/s²:
+    /// `max_brake_torque` / (R_w m), with full brake efficiency.
+    pub fn max_deceleration(&self) -> f64 {
+        self.max_brake_torque / (self.wheel_radius * self.m)
     }
 
     /// Understeer gradient K_us = (m / L)·(b / C_αf − a / C_αr), rad·s²/m: the steady-state

@@ -271,6 +271,20 @@ fn static_axle_utilization(
     Ok((u.front, u.rear))
 }
 
+/// Front and rear utilisation of a planned acceleration with the longitudinal load transfer.
+#[pyfunction]
+#[pyo3(signature = (vehicle, longitudinal, lateral, mu = 1.0))]
+fn loaded_axle_utilization(
+    vehicle: PyVehicle,
+    longitudinal: f64,
+    lateral: f64,
+    mu: f64,
+) -> PyResult<(f64, f64)> {
+    friction::check_mu(mu).py()?;
+    let u = friction::loaded_axle_utilization(&vehicle.inner, longitudinal, lateral, mu);
+    Ok((u.front, u.rear))
+}
+
 /// A piecewise-polynomial 2-D trajectory (piecewise quintic for min-jerk, cubic for the spline).
 #[pyclass(module = "estop._core", name = "Trajectory", frozen)]
 pub struct PyTrajectory {
@@ -591,6 +605,22 @@ impl PyPlan {
     fn exceeds_friction(&self) -> bool {
         self.inner.exceeds_friction()
     }
+    /// True if a braking phase needs more deceleration than the vehicle's brakes can give
+    /// (`Vehicle.max_deceleration`).
+    #[getter]
+    fn exceeds_brake_limit(&self) -> bool {
+        self.inner.exceeds_brake_limit(&self.vehicle)
+    }
+    /// Peak front-axle utilisation with the longitudinal load transfer.
+    #[getter]
+    fn peak_loaded_front_utilization(&self) -> f64 {
+        self.inner.friction.peak_axle_loaded.front
+    }
+    /// Peak rear-axle utilisation with the longitudinal load transfer.
+    #[getter]
+    fn peak_loaded_rear_utilization(&self) -> f64 {
+        self.inner.friction.peak_axle_loaded.rear
+    }
     /// Friction-aware details (None for the constant profile).
     #[getter]
     fn friction_aware(&self) -> Option<PyFrictionAware> {
@@ -600,18 +630,26 @@ impl PyPlan {
             .map(PyFrictionAware::from)
     }
 
-    /// Per-axle utilisation (front, rear) with static loads at times `t`.
+    /// Per-axle utilisation (front, rear) at times `t`, with static loads or, with
+    /// `load_transfer=True`, with the longitudinal load transfer.
+    #[pyo3(signature = (t, *, load_transfer = false))]
     fn axle_utilization<'py>(
         &self,
         py: Python<'py>,
         t: &Bound<'py, PyAny>,
+        load_transfer: bool,
     ) -> PyResult<ArrayPair<'py>> {
         let times = checked_times(t)?;
         let (front, rear): (Vec<f64>, Vec<f64>) = times
             .iter()
             .map(|&ti| {
                 let s = self.inner.trajectory.state(ti);
-                let u = friction::static_axle_utilization(
+                let axle = if load_transfer {
+                    friction::loaded_axle_utilization
+                } else {
+                    friction::static_axle_utilization
+                };
+                let u = axle(
                     &self.vehicle,
                     s.tangential_acceleration(),
                     s.lateral_acceleration(),
@@ -647,5 +685,6 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(plan_stop, m)?)?;
     m.add_function(wrap_pyfunction!(axle_utilization, m)?)?;
     m.add_function(wrap_pyfunction!(static_axle_utilization, m)?)?;
+    m.add_function(wrap_pyfunction!(loaded_axle_utilization, m)?)?;
     Ok(())
 }

@@ -24,6 +24,7 @@ impl PyVehicle {
         wheel_radius = MKZ.wheel_radius, steering_ratio = MKZ.steering_ratio,
         cg_height = MKZ.cg_height, max_steering_angle = MKZ.max_steering_angle,
         max_steering_rate = MKZ.max_steering_rate, front_brake_share = MKZ.front_brake_share,
+        max_brake_torque = MKZ.max_brake_torque,
     ))]
     // The defaults are the MKZ constants; spelled out here so that Python sees them (a test checks
     // that they equal `Vehicle.mkz()`).
@@ -31,7 +32,7 @@ impl PyVehicle {
         text_signature = "(a=1.257, b=1.593, m=1857.0, iz=4292.0, c_af=120000.0, c_ar=184600.0, \
         wheel_radius=0.334, steering_ratio=14.8, cg_height=0.55, \
         max_steering_angle=0.5542599651603614, max_steering_rate=0.5896382608088951, \
-        front_brake_share=0.6)"
+        front_brake_share=0.7, max_brake_torque=3250.0)"
     )]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -47,6 +48,7 @@ impl PyVehicle {
         max_steering_angle: f64,
         max_steering_rate: f64,
         front_brake_share: f64,
+        max_brake_torque: f64,
     ) -> PyResult<Self> {
         let inner = CoreVehicle {
             a,
@@ -61,6 +63,7 @@ impl PyVehicle {
             max_steering_angle,
             max_steering_rate,
             front_brake_share,
+            max_brake_torque,
         }
         .validated()
         .py()?;
@@ -133,6 +136,16 @@ impl PyVehicle {
     fn front_brake_share(&self) -> f64 {
         self.inner.front_brake_share
     }
+    /// Largest commandable total brake torque, N·m.
+    #[getter]
+    fn max_brake_torque(&self) -> f64 {
+        self.inner.max_brake_torque
+    }
+    /// Largest deceleration the brakes can be commanded to give, m/s².
+    #[getter]
+    fn max_deceleration(&self) -> f64 {
+        self.inner.max_deceleration()
+    }
     /// Wheelbase a + b, m.
     #[getter]
     fn wheelbase(&self) -> f64 {
@@ -170,7 +183,7 @@ impl PyVehicle {
     }
 }
 
-fn fields(v: &CoreVehicle) -> [(&'static str, f64); 12] {
+fn fields(v: &CoreVehicle) -> [(&'static str, f64); 13] {
     [
         ("a", v.a),
         ("b", v.b),
@@ -184,6 +197,7 @@ fn fields(v: &CoreVehicle) -> [(&'static str, f64); 12] {
         ("max_steering_angle", v.max_steering_angle),
         ("max_steering_rate", v.max_steering_rate),
         ("front_brake_share", v.front_brake_share),
+        ("max_brake_torque", v.max_brake_torque),
     ]
 }
 

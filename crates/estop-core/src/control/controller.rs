@@ -163,11 +163,20 @@ impl Default for ControllerConfig {
 }
 
 impl ControllerConfig {
-    /// Defaults with the curvature limit of `vehicle`.
+    /// Defaults with the curvature limit and the brake torque limit of `vehicle`.
     pub fn for_vehicle(vehicle: &Vehicle) -> Self {
+        let defaults = Self::default();
         ControllerConfig {
             reference: ReferenceConfig::for_vehicle(vehicle),
-            ..Self::default()
+            longitudinal: LongitudinalConfig {
+                max_brake_torque: vehicle.max_brake_torque,
+                standstill_brake_torque: defaults
+                    .longitudinal
+                    .standstill_brake_torque
+                    .min(vehicle.max_brake_torque),
+                ..defaults.longitudinal
+            },
+            ..defaults
         }
     }
 

@@ -72,6 +72,37 @@ pub fn static_axle_utilization(
     }
 }
 
+/// Per-axle utilisation of a planned acceleration with the longitudinal load transfer through
+/// the centre of gravity's height h: F_z,f = m (g b − h a_x)/L and F_z,r = m (g a + h a_x)/L
+/// (braking, a_x < 0, loads the front axle), forces split as in [`static_axle_utilization`].
+/// This is the quasi-steady part of what the tyres see; yaw transients add to it.
+pub fn loaded_axle_utilization(
+    vehicle: &Vehicle,
+    longitudinal: f64,
+    lateral: f64,
+    mu: f64,
+) -> AxleUtilization {
+    let l = vehicle.wheelbase();
+    let transfer = vehicle.m * vehicle.cg_height * longitudinal / l;
+    let (fz_front, fz_rear) = vehicle.static_axle_loads();
+    let fx = vehicle.m * longitudinal;
+    let fy = vehicle.m * lateral;
+    AxleUtilization {
+        front: axle_utilization(
+            vehicle.front_brake_share * fx,
+            fy * vehicle.b / l,
+            fz_front - transfer,
+            mu,
+        ),
+        rear: axle_utilization(
+            (1.0 - vehicle.front_brake_share) * fx,
+            fy * vehicle.a / l,
+            fz_rear + transfer,
+            mu,
+        ),
+    }
+}
+
 /// Peaks of a plan's acceleration demands and friction utilisation.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FrictionReport {
@@ -91,6 +122,9 @@ pub struct FrictionReport {
     pub peak_longitudinal_acceleration: f64,
     /// Peaks of each axle's utilisation with static loads (not necessarily simultaneous).
     pub peak_axle: AxleUtilization,
+    /// Peaks of each axle's utilisation with the longitudinal load transfer
+    /// ([`loaded_axle_utilization`]).
+    pub peak_axle_loaded: AxleUtilization,
 }
 
 impl FrictionReport {
@@ -103,15 +137,20 @@ impl FrictionReport {
             (_, peak_longitudinal_acceleration),
             (_, front),
             (_, rear),
+            (_, loaded_front),
+            (_, loaded_rear),
         ] = trajectory.peaks(|s| {
             let (longitudinal, lateral) = (s.tangential_acceleration(), s.lateral_acceleration());
             let axle = static_axle_utilization(vehicle, longitudinal, lateral, mu);
+            let loaded = loaded_axle_utilization(vehicle, longitudinal, lateral, mu);
             [
                 s.acceleration_magnitude(),
                 lateral.abs(),
                 longitudinal.abs(),
                 axle.front,
                 axle.rear,
+                loaded.front,
+                loaded.rear,
             ]
         });
         Ok(FrictionReport {
@@ -123,6 +162,10 @@ impl FrictionReport {
             peak_lateral_time,
             peak_longitudinal_acceleration,
             peak_axle: AxleUtilization { front, rear },
+            peak_axle_loaded: AxleUtilization {
+                front: loaded_front,
+                rear: loaded_rear,
+            },
         })
     }
 
@@ -148,6 +191,30 @@ mod tests {
         let whole = 5.0 / (0.8 * GRAVITY);
         assert!((u.front - whole).abs() < 1e-12 && (u.rear - whole).abs() < 1e-12);
         assert_eq!(axle_utilization(1.0, 0.0, 0.0, 1.0), f64::INFINITY);
+        // Without a CG height there is no transfer; braking with it loads the front axle.
+        let flat = Vehicle {
+            cg_height: 1e-9,
+            ..v
+        };
+        let l = loaded_axle_utilization(&flat, -3.0, 4.0, 0.8);
+        assert!((l.front - u.front).abs() < 1e-9 && (l.rear - u.rear).abs() < 1e-9);
+        let braking = loaded_axle_utilization(&v, -6.0, 0.0, 1.0);
+        let still = static_axle_utilization(&v, -6.0, 0.0, 1.0);
+        assert!(braking.front < still.front && braking.rear > still.rear);
+        // The front share that loads both axles equally under straight braking is
+        // (b + h |a_x| / g) / L.
+        let ax = -6.0;
+        let ideal = (v.b + v.cg_height * -ax / GRAVITY) / v.wheelbase();
+        let even = loaded_axle_utilization(
+            &Vehicle {
+                front_brake_share: ideal,
+                ..v
+            },
+            ax,
+            0.0,
+            1.0,
+        );
+        assert!((even.front - even.rear).abs() < 1e-12);
         assert!(check_mu(0.0).is_err() && check_mu(f64::NAN).is_err() && check_mu(3.0).is_err());
     }
 }

@@ -20,6 +20,7 @@
 use std::fmt;
 use std::str::FromStr;
 
+use super::friction::loaded_axle_utilization;
 use super::friction::{FrictionReport, check_mu};
 use super::min_jerk::{BoundaryConditions, MAX_ACCELERATION, Solver, min_jerk_with};
 use super::timing::{BrakingPhase, SpeedProfile};
@@ -131,6 +132,9 @@ pub enum FallbackReason {
     /// Neither the paper's split nor any searched transition speed lowered the peak (typical when
     /// the lateral demand peaks at the start or the very end of the path).
     NoImprovement,
+    /// No split is within the brakes' reach: either phase would need more than the vehicle's
+    /// `max_deceleration`.
+    BrakeLimit,
 }
 
 impl FallbackReason {
@@ -140,6 +144,9 @@ impl FallbackReason {
             FallbackReason::StraightPath => "the path has no lateral demand to balance",
             FallbackReason::NoImprovement => {
                 "no two-phase split lowered the peak acceleration of the constant plan"
+            }
+            FallbackReason::BrakeLimit => {
+                "every two-phase split would brake harder than the vehicle's maximum deceleration"
             }
         }
     }
@@ -198,13 +205,34 @@ impl StopPlan {
     pub fn exceeds_friction(&self) -> bool {
         self.friction.exceeds_friction()
     }
+
+    /// True if a phase of the braking profile needs more deceleration than `vehicle` can be
+    /// commanded to give ([`Vehicle::max_deceleration`]): the path is too short for the speed
+    /// and the vehicle will overrun the plan.
+    pub fn exceeds_brake_limit(&self, vehicle: &Vehicle) -> bool {
+        let limit = vehicle.max_deceleration() * (1.0 + 1e-9);
+        self.speed_profile
+            .phases()
+            .iter()
+            .any(|p| -p.acceleration > limit)
+    }
 }
 
 /// Fraction of the path length kept on each side of a split: a phase shorter than this cannot
 /// change the demand at the critical point and only adds a jerk spike.
 const MIN_PHASE_FRACTION: f64 = 0.02;
-/// Golden-section iterations of the transition-speed search.
-const REFINE_ITERATIONS: usize = 24;
+/// Golden-section iterations of the transition-speed search: 12 narrow the range to 0.3 % of
+/// itself (a few hundredths of a m/s), below what the tyres can tell apart.
+const REFINE_ITERATIONS: usize = 12;
+/// Lowest transition speed searched, as a fraction of the paper's balanced one.
+const REFINE_LOW: f64 = 0.5;
+/// The transition-speed search runs when the balanced split asks more than this share of the
+/// more loaded axle's friction circle (or breaks the peak-|a| invariant): below it the margin
+/// is ample and the search would cost a dozen plans for nothing.
+const REFINE_ABOVE: f64 = 0.7;
+/// Samples per segment when screening candidate plans (their peaks are broad; the plan
+/// returned gets the full [`FrictionReport`]).
+const SCREEN_SAMPLES: usize = 8;
 
 /// Plans a stop along `waypoints` from `speed` (section 3.2 and 4.2).
 ///
@@ -225,11 +253,11 @@ pub fn plan_stop(waypoints: &Waypoints, speed: f64, options: &StopOptions) -> Re
             format!("|{start_acceleration}| m/s² is above {MAX_ACCELERATION}"),
         ));
     }
-    let boundary = BoundaryConditions::stop(speed, heading, start_acceleration);
     let length = waypoints.length();
     let constant = SpeedProfile::constant_stop(speed, length)?;
     let constant_acceleration = constant.phases().first().map_or(0.0, |p| p.acceleration);
-    let solve = |profile: &SpeedProfile| -> Result<Trajectory> {
+    let solve = |profile: &SpeedProfile, start_acceleration: f64| -> Result<Trajectory> {
+        let boundary = BoundaryConditions::stop(speed, heading, start_acceleration);
         min_jerk_with(
             waypoints,
             &profile.arrival_times(waypoints)?,
@@ -237,7 +265,7 @@ pub fn plan_stop(waypoints: &Waypoints, speed: f64, options: &StopOptions) -> Re
             options.solver,
         )
     };
-    let trajectory = solve(&constant)?;
+    let trajectory = solve(&constant, start_acceleration)?;
     let friction = FrictionReport::of(&trajectory, &options.vehicle, mu)?;
     let plan = StopPlan {
         trajectory,
@@ -259,17 +287,33 @@ pub fn plan_stop(waypoints: &Waypoints, speed: f64, options: &StopOptions) -> Re
 struct Candidate {
     trajectory: Trajectory,
     profile: SpeedProfile,
+    /// Peak |a|, m/s².
     peak: f64,
+    /// Peak utilisation of the more loaded axle, with load transfer.
+    axle_peak: f64,
     transition_speed: f64,
+}
+
+impl Candidate {
+    /// What the search minimises: the worse axle's peak utilisation, among plans whose peak
+    /// |a| does not exceed the constant plan's (the invariant of the friction-aware profile).
+    fn objective(&self, constant_peak: f64) -> f64 {
+        if self.peak <= constant_peak {
+            self.axle_peak
+        } else {
+            f64::INFINITY
+        }
+    }
 }
 
 fn friction_aware(
     constant: StopPlan,
     waypoints: &Waypoints,
     vehicle: &Vehicle,
-    solve: &dyn Fn(&SpeedProfile) -> Result<Trajectory>,
+    solve: &dyn Fn(&SpeedProfile, f64) -> Result<Trajectory>,
 ) -> Result<StopPlan> {
     let v0 = constant.speed;
+    let mu = constant.friction.mu;
     let length = waypoints.length();
     let constant_peak = constant.friction.peak_acceleration;
     let critical_time = constant.friction.peak_lateral_time;
@@ -304,12 +348,13 @@ fn friction_aware(
     details.critical_distance = d1;
     let two_phase = |v_c: f64| -> Result<Candidate> {
         let u = v_c * v_c;
+        let first = (u - v0 * v0) / (2.0 * d1);
         let profile = SpeedProfile::new(
             v0,
             vec![
                 BrakingPhase {
                     end_distance: d1,
-                    acceleration: (u - v0 * v0) / (2.0 * d1),
+                    acceleration: first,
                 },
                 BrakingPhase {
                     end_distance: length,
@@ -317,39 +362,75 @@ fn friction_aware(
                 },
             ],
         )?;
-        let trajectory = solve(&profile)?;
-        let (_, peak) = trajectory.peak(|s| s.acceleration_magnitude());
+        // Eq. (14) assumes the first phase's deceleration from the trigger on; starting the
+        // trajectory at it (rather than at the current acceleration) keeps the minimum-jerk
+        // fit from overshooting it in the first metres to catch up with the knot times.
+        let trajectory = solve(&profile, first)?;
+        let [(_, peak), (_, front), (_, rear)] = trajectory.peaks_sampled(SCREEN_SAMPLES, |s| {
+            let (longitudinal, lateral) = (s.tangential_acceleration(), s.lateral_acceleration());
+            let axle = loaded_axle_utilization(vehicle, longitudinal, lateral, mu);
+            [s.acceleration_magnitude(), axle.front, axle.rear]
+        });
         Ok(Candidate {
             trajectory,
             profile,
             peak,
+            axle_peak: front.max(rear),
             transition_speed: v_c,
         })
     };
-    // The paper's balance |a₁| = √(a₂² + a_y²) with a_y = v_c² κ, in closed form.
+    // Transition speeds whose phases the brakes can deliver: the first phase may not brake
+    // harder than `max_deceleration` (v_c ≥ √(v₀² − 2 a_max d₁)), nor the second
+    // (v_c ≤ √(2 a_max d₂)).
+    let a_max = vehicle.max_deceleration();
+    let lowest = (v0 * v0 - 2.0 * a_max * d1).max(0.0).sqrt() * (1.0 + 1e-9);
+    let highest = (2.0 * a_max * d2).sqrt().min(v0) * (1.0 - 1e-9);
+    if lowest >= highest {
+        details.outcome = FrictionAwareOutcome::ConstantFallback(FallbackReason::BrakeLimit);
+        return Ok(fallback(details));
+    }
+    // The paper's balance |a₁| = √(a₂² + a_y²) with a_y = v_c² κ, in closed form, within what
+    // the brakes can do.
     let c = (1.0 / (4.0 * d2 * d2) + curvature * curvature).sqrt();
-    let balanced_speed = (v0 * v0 / (1.0 + 2.0 * d1 * c)).sqrt();
+    let balanced_speed = (v0 * v0 / (1.0 + 2.0 * d1 * c))
+        .sqrt()
+        .clamp(lowest, highest);
     let balanced = two_phase(balanced_speed)?;
     details.balanced_peak_acceleration = Some(balanced.peak);
     let balanced_phases = phase_accelerations(&balanced.profile);
-    let chosen = if balanced.peak < constant_peak {
-        Some((balanced, FrictionAwareOutcome::Split))
+    // The balance is exact only for the idealised profile; the trajectory smooths it and the
+    // axles share the force unevenly. Search the transition speed for the plan that asks least
+    // of the more loaded axle: below the balance point the first phase brakes harder, above it
+    // more gently (up to not braking harder than eq. (11) at all).
+    // The search costs a dozen plans, so it runs only where the margin matters.
+    let refined = if balanced.objective(constant_peak) > REFINE_ABOVE {
+        refine(
+            &two_phase,
+            (REFINE_LOW * balanced_speed).max(lowest),
+            highest,
+            constant_peak,
+        )
     } else {
-        // Search the transition speed over (0, v₀): below the balance point the first phase
-        // brakes harder, above the constant plan's speed it brakes more gently than eq. (11).
-        let refined = refine(&two_phase, 0.25 * balanced_speed, v0 * (1.0 - 1e-6))?;
-        refined
-            .filter(|r| r.peak < constant_peak)
-            .map(|r| (r, FrictionAwareOutcome::Refined))
+        None
     };
-    match chosen {
+    let best = [
+        (Some(balanced), FrictionAwareOutcome::Split),
+        (refined, FrictionAwareOutcome::Refined),
+    ]
+    .into_iter()
+    .filter_map(|(c, outcome)| c.map(|c| (c, outcome)))
+    .filter(|(c, _)| c.objective(constant_peak).is_finite())
+    .min_by(|(x, _), (y, _)| {
+        x.objective(constant_peak)
+            .total_cmp(&y.objective(constant_peak))
+    });
+    match best {
         Some((candidate, outcome)) => {
             details.transition_speed = candidate.transition_speed;
             (details.first_acceleration, details.second_acceleration) =
                 phase_accelerations(&candidate.profile);
             details.outcome = outcome;
-            let friction =
-                FrictionReport::of(&candidate.trajectory, vehicle, constant.friction.mu)?;
+            let friction = FrictionReport::of(&candidate.trajectory, vehicle, mu)?;
             Ok(StopPlan {
                 trajectory: candidate.trajectory,
                 speed_profile: candidate.profile,
@@ -376,23 +457,27 @@ fn phase_accelerations(profile: &SpeedProfile) -> (f64, f64) {
     )
 }
 
-/// Golden-section search of the transition speed minimising the peak acceleration over
-/// [lo, hi]. Candidates that fail to plan are skipped (treated as infinitely bad).
+/// Golden-section search over [lo, hi] of the transition speed minimising the candidates'
+/// objective. Candidates that fail to plan count as infinitely bad; None if none planned.
 fn refine(
     two_phase: &dyn Fn(f64) -> Result<Candidate>,
     lo: f64,
     hi: f64,
-) -> Result<Option<Candidate>> {
+    constant_peak: f64,
+) -> Option<Candidate> {
     const INV_PHI: f64 = 0.618_033_988_749_894_8;
     let eval = |v: f64| two_phase(v).ok();
-    let peak = |c: &Option<Candidate>| c.as_ref().map_or(f64::INFINITY, |c| c.peak);
+    let score = |c: &Option<Candidate>| {
+        c.as_ref()
+            .map_or(f64::INFINITY, |c| c.objective(constant_peak))
+    };
     let (mut lo, mut hi) = (lo, hi);
     let mut x1 = hi - INV_PHI * (hi - lo);
     let mut x2 = lo + INV_PHI * (hi - lo);
     let mut c1 = eval(x1);
     let mut c2 = eval(x2);
     for _ in 0..REFINE_ITERATIONS {
-        if peak(&c1) < peak(&c2) {
+        if score(&c1) < score(&c2) {
             hi = x2;
             x2 = x1;
             c2 = c1;
@@ -406,7 +491,7 @@ fn refine(
             c2 = eval(x2);
         }
     }
-    Ok(if peak(&c1) <= peak(&c2) { c1 } else { c2 })
+    if score(&c1) <= score(&c2) { c1 } else { c2 }
 }
 
 #[cfg(test)]
@@ -468,20 +553,49 @@ mod tests {
 
     #[test]
     fn balanced_split_satisfies_the_balance_condition() {
-        let f = plan(20.0, Profile::FrictionAware);
+        // At 15 m/s the brakes can give the balance; the split is the paper's closed form.
+        let v0 = 15.0;
+        let f = plan(v0, Profile::FrictionAware);
         let d = f.friction_aware.unwrap();
-        let v0 = 20.0;
+        assert_eq!(d.outcome, FrictionAwareOutcome::Split);
         let u = d.transition_speed.powi(2);
         let (d1, d2) = (
             d.critical_distance,
             lane_change().length() - d.critical_distance,
         );
-        if d.outcome == FrictionAwareOutcome::Split {
-            assert!((d.first_acceleration - (u - v0 * v0) / (2.0 * d1)).abs() < 1e-12);
-            assert!((d.second_acceleration + u / (2.0 * d2)).abs() < 1e-12);
-            let lateral = u * d.critical_curvature;
-            let balance = d.second_acceleration.hypot(lateral);
-            assert!((d.first_acceleration.abs() - balance).abs() < 1e-9 * balance);
+        assert!((d.first_acceleration - (u - v0 * v0) / (2.0 * d1)).abs() < 1e-12);
+        assert!((d.second_acceleration + u / (2.0 * d2)).abs() < 1e-12);
+        let lateral = u * d.critical_curvature;
+        let balance = d.second_acceleration.hypot(lateral);
+        assert!((d.first_acceleration.abs() - balance).abs() < 1e-9 * balance);
+    }
+
+    #[test]
+    fn no_phase_brakes_harder_than_the_brakes_can() {
+        // At 20 m/s the balance would need 6.1 m/s² before the turn; the MKZ's brake torque
+        // limit gives 5.2, and the plan brakes at exactly that.
+        let vehicle = Vehicle::mkz();
+        let f = plan(20.0, Profile::FrictionAware);
+        let d = f.friction_aware.unwrap();
+        assert!((d.first_acceleration + vehicle.max_deceleration()).abs() < 1e-6);
+        assert!(!f.exceeds_brake_limit(&vehicle));
+        // A path far too short for the speed is planned and flagged.
+        let short = Waypoints::from_xy(&[[0.0, 0.0], [5.0, 0.0], [10.0, 0.0]]).unwrap();
+        let p = plan_stop(&short, 20.0, &StopOptions::default()).unwrap();
+        assert!(p.exceeds_brake_limit(&vehicle) && p.exceeds_friction());
+        // Any vehicle: the friction-aware phases stay within its brakes.
+        for torque in [2000.0, 3250.0, 6000.0] {
+            let v = Vehicle {
+                max_brake_torque: torque,
+                ..Vehicle::mkz()
+            };
+            let options = StopOptions {
+                profile: Profile::FrictionAware,
+                vehicle: v,
+                ..StopOptions::default()
+            };
+            let p = plan_stop(&lane_change(), 20.0, &options).unwrap();
+            assert!(!p.exceeds_brake_limit(&v), "torque {torque}");
         }
     }
 }

@@ -318,15 +318,26 @@ impl Trajectory {
         &self,
         f: impl Fn(&TrajectoryState) -> [f64; N],
     ) -> [(f64, f64); N] {
+        self.peaks_sampled(PEAK_SAMPLES_PER_SEGMENT, f)
+    }
+
+    /// [`Trajectory::peaks`] with `samples` intervals per segment (at least 2): fewer samples
+    /// are cheaper and suit screening many candidate plans whose peaks are broad.
+    pub fn peaks_sampled<const N: usize>(
+        &self,
+        samples: usize,
+        f: impl Fn(&TrajectoryState) -> [f64; N],
+    ) -> [(f64, f64); N] {
+        let samples = samples.max(2);
         let value = |state: &TrajectoryState| {
             f(state).map(|v| if v.is_nan() { f64::NEG_INFINITY } else { v })
         };
         let mut candidates = [[Candidate::NONE; PEAK_CANDIDATES]; N];
         for (i, s) in self.segments.iter().enumerate() {
             let t0 = self.knot_times.get(i).copied().unwrap_or(0.0);
-            let h = s.duration / PEAK_SAMPLES_PER_SEGMENT as f64;
+            let h = s.duration / samples as f64;
             let mut segment_best = [Candidate::NONE; N];
-            for k in 0..=PEAK_SAMPLES_PER_SEGMENT {
+            for k in 0..=samples {
                 let tau = k as f64 * h;
                 let values = value(&segment_state(s, tau, t0));
                 for (best, v) in segment_best.iter_mut().zip(values) {
@@ -351,7 +362,7 @@ impl Trajectory {
                 else {
                     continue;
                 };
-                let h = s.duration / PEAK_SAMPLES_PER_SEGMENT as f64;
+                let h = s.duration / samples as f64;
                 let component = |tau: f64| {
                     value(&segment_state(s, tau, *t0))
                         .get(q)

@@ -89,9 +89,10 @@ fn friction_aware_profile_keeps_the_front_tyres_inside_at_20_m_s() {
     let (aware, _) = exact(20.0, Profile::FrictionAware);
     eprintln!("20 m/s constant: {constant:?}\n20 m/s friction-aware: {aware:?}");
     assert!(constant.max_front_utilization > 1.0 && constant.violated);
-    // The paper's Figures 10-11 show the front axle. (The rear axle's fixed 60/40 brake split
-    // over-brakes it in the friction-aware plan's harder first phase: see the report.)
+    // The paper's Figures 10-11 show the front axle; the plan balances both axles under the
+    // 70/30 brake split and load transfer, so the rear stays inside too.
     assert!(aware.max_front_utilization < 1.0);
+    assert!(aware.max_rear_utilization < 1.0 && !aware.violated);
     assert!(aware.stop_error <= 0.5 && aware.fallbacks == 0);
 }
 

@@ -256,12 +256,12 @@ fn load_transfer_under_braking() {
     assert_relative_eq!(f.rear.fz, fzr + moved, max_relative = 1e-12);
     assert_relative_eq!(
         f.front.fx,
-        0.6 * torque / v.wheel_radius,
+        v.front_brake_share * torque / v.wheel_radius,
         max_relative = 1e-12
     );
     assert_relative_eq!(
         f.rear.fx,
-        0.4 * torque / v.wheel_radius,
+        (1.0 - v.front_brake_share) * torque / v.wheel_radius,
         max_relative = 1e-12
     );
     assert_relative_eq!(
