@@ -1,6 +1,7 @@
 """Type stubs of the compiled extension ``estop._core`` (checked with ``mypy.stubtest``)."""
 
-from typing import TypeAlias, final
+from collections.abc import Mapping, Sequence
+from typing import Any, TypeAlias, final
 
 import numpy as np
 import numpy.typing as npt
@@ -18,6 +19,7 @@ __all__ = [
     "Plan",
     "PlanningError",
     "Plant",
+    "PlantSettings",
     "PlantState",
     "Sensors",
     "SimulationError",
@@ -33,10 +35,13 @@ __all__ = [
     "constant_acceleration",
     "cubic_spline",
     "default_lqr_weights",
+    "loaded_axle_utilization",
     "lqr_gain",
     "min_jerk",
     "path_model",
     "plan_stop",
+    "run_closed_loop",
+    "run_monte_carlo",
     "sample_plant_parameters",
     "static_axle_utilization",
     "steering_feedforward",
@@ -68,7 +73,8 @@ class Vehicle:
         cg_height: float = 0.55,
         max_steering_angle: float = 0.5542599651603614,
         max_steering_rate: float = 0.5896382608088951,
-        front_brake_share: float = 0.6,
+        front_brake_share: float = 0.7,
+        max_brake_torque: float = 3250.0,
     ) -> Vehicle: ...
     @staticmethod
     def mkz() -> Vehicle: ...
@@ -96,6 +102,10 @@ class Vehicle:
     def max_steering_rate(self) -> float: ...
     @property
     def front_brake_share(self) -> float: ...
+    @property
+    def max_brake_torque(self) -> float: ...
+    @property
+    def max_deceleration(self) -> float: ...
     @property
     def wheelbase(self) -> float: ...
     @property
@@ -201,8 +211,16 @@ class Plan:
     @property
     def exceeds_friction(self) -> bool: ...
     @property
+    def exceeds_brake_limit(self) -> bool: ...
+    @property
+    def peak_loaded_front_utilization(self) -> float: ...
+    @property
+    def peak_loaded_rear_utilization(self) -> float: ...
+    @property
     def friction_aware(self) -> FrictionAwareDetails | None: ...
-    def axle_utilization(self, t: npt.ArrayLike) -> tuple[_FloatArray, _FloatArray]: ...
+    def axle_utilization(
+        self, t: npt.ArrayLike, *, load_transfer: bool = False
+    ) -> tuple[_FloatArray, _FloatArray]: ...
 
 def constant_acceleration(speed: float, distance: float, final_speed: float = 0.0) -> float: ...
 def arrival_times(waypoints: npt.ArrayLike, speed: float, acceleration: float) -> _FloatArray: ...
@@ -229,6 +247,9 @@ def plan_stop(
     solver: str = "banded",
 ) -> Plan: ...
 def axle_utilization(fx: float, fy: float, fz: float, mu: float) -> float: ...
+def loaded_axle_utilization(
+    vehicle: Vehicle, longitudinal: float, lateral: float, mu: float = 1.0
+) -> tuple[float, float]: ...
 def static_axle_utilization(
     vehicle: Vehicle, longitudinal: float, lateral: float, mu: float = 1.0
 ) -> tuple[float, float]: ...
@@ -472,3 +493,75 @@ class LateralVelocityFilter:
     def lateral_velocity(self) -> float: ...
     @property
     def is_initialized(self) -> bool: ...
+
+@final
+class PlantSettings:
+    def __new__(
+        cls,
+        vehicle: Vehicle | None = None,
+        *,
+        mu: float | None = None,
+        brake_efficiency: float = 1.0,
+        tire: str = "linear",
+        steering_time_constant: float = 0.0,
+        steering_rate_limit: float = ...,
+        steering_delay: float = 0.0,
+        torque_time_constant: float = 0.0,
+        torque_rate_limit: float = ...,
+        torque_delay: float = 0.0,
+        max_substep: float = 0.002,
+    ) -> PlantSettings: ...
+    @staticmethod
+    def dbw(
+        vehicle: Vehicle | None = None,
+        *,
+        mu: float | None = None,
+        brake_efficiency: float = 1.0,
+        tire: str = "linear",
+    ) -> PlantSettings: ...
+    @property
+    def vehicle(self) -> Vehicle | None: ...
+    @property
+    def mu(self) -> float | None: ...
+    @property
+    def brake_efficiency(self) -> float: ...
+    @property
+    def tire(self) -> str: ...
+    @property
+    def steering(self) -> tuple[float, float, float]: ...
+    @property
+    def torque(self) -> tuple[float, float, float]: ...
+    @property
+    def max_substep(self) -> float: ...
+
+def run_closed_loop(
+    waypoints: npt.ArrayLike,
+    speed: float,
+    *,
+    profile: str = "constant",
+    mu: float = 1.0,
+    vehicle: Vehicle | None = None,
+    plant: PlantSettings | None = None,
+    seed: int = 0,
+    noise: bool | Mapping[str, float] | None = None,
+    control_rate: float = 500.0,
+    timeout: float = 10.0,
+    record_every: int = 1,
+) -> dict[str, Any]: ...
+def run_monte_carlo(
+    waypoints: npt.ArrayLike,
+    speed: float,
+    *,
+    trials: int | Sequence[int] | None = None,
+    seed: int = 0,
+    profile: str = "friction_aware",
+    mu: float = 1.0,
+    vehicle: Vehicle | None = None,
+    plant: PlantSettings | None = None,
+    noise: bool | Mapping[str, float] | None = None,
+    control_rate: float = 500.0,
+    timeout: float = 10.0,
+    traces: bool = False,
+    record_every: int = 20,
+    threads: int | None = None,
+) -> dict[str, Any]: ...
