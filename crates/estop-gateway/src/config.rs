@@ -316,6 +316,9 @@ pub struct VehicleParams {
     pub max_steering_rate: Option<f64>,
     /// Front brake share.
     pub front_brake_share: Option<f64>,
+    /// Largest total brake torque the brakes can apply, N·m: the planner's brake limit
+    /// (`Vehicle::max_deceleration`). Default: estop-core's `Vehicle` value, 3250 N·m.
+    pub max_brake_torque: Option<f64>,
 }
 
 /// `[active]`.
@@ -520,6 +523,7 @@ impl Config {
             (&mut vehicle.max_steering_angle, v.max_steering_angle),
             (&mut vehicle.max_steering_rate, v.max_steering_rate),
             (&mut vehicle.front_brake_share, v.front_brake_share),
+            (&mut vehicle.max_brake_torque, v.max_brake_torque),
         ] {
             if let Some(value) = value {
                 *slot = value;
@@ -599,6 +603,7 @@ impl Config {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use estop_core::Vehicle;
 
     fn parse(text: &str) -> Result<Config, ConfigError> {
         Config::parse(text, Path::new("test.toml"))
@@ -638,6 +643,17 @@ mod tests {
         assert_eq!(s.reset_token, 0xDEAD_BEEF);
         assert_eq!(s.vehicle.m, 2000.0);
         assert_eq!(s.plan_options.vehicle.m, 2000.0);
+        // The brake capability defaults to the Vehicle's and reaches the planner.
+        assert_eq!(
+            s.vehicle.max_brake_torque,
+            Vehicle::default().max_brake_torque
+        );
+        let s = parse("[vehicle]\nmax_brake_torque = 2800.0\n")
+            .unwrap()
+            .settings()
+            .unwrap();
+        assert_eq!(s.vehicle.max_brake_torque, 2800.0);
+        assert_eq!(s.plan_options.vehicle.max_brake_torque, 2800.0);
     }
 
     #[test]
@@ -660,6 +676,10 @@ mod tests {
         assert!(e.to_string().contains("replan.lateral_error_m"), "{e}");
         let e = parse("[vehicle]\nm = -1.0\n").unwrap_err();
         assert!(e.to_string().contains("vehicle"), "{e}");
+        for bad in ["0.0", "-5.0", "nan", "inf"] {
+            let e = parse(&format!("[vehicle]\nmax_brake_torque = {bad}\n")).unwrap_err();
+            assert!(e.to_string().contains("max_brake_torque"), "{bad}: {e}");
+        }
         let e = parse("[buses]\nautonomy = \"can0\"\nvehicle = \"can0\"\n").unwrap_err();
         assert!(e.to_string().contains("buses"), "{e}");
         let e = parse("[reset]\ntoken = -1\n").unwrap_err();
