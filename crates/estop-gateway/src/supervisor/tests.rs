@@ -838,3 +838,174 @@ proptest! {
         }
     }
 }
+
+/// A harness with the real path-tracking controller (estop-core's `Controller`), a pose at
+/// x = 0 heading +x at 13.4 m/s and a straight 70 m SafePath, planned and ready.
+fn tracking_harness() -> (Harness, PlanRequest) {
+    let s = Settings::default();
+    let tracking = crate::stop::tracking::PathTracking::from_settings(&s)
+        .unwrap()
+        .unwrap();
+    let mut h = Harness::new();
+    h.sup = Supervisor::with_tracker(s, Box::new(tracking)).unwrap();
+    send_pose(&mut h, 1, 0.0, 13.4);
+    h.wheel_speed(13.4);
+    let path: Vec<(f64, f64)> = (0..15).map(|i| (5.0 * f64::from(i), 0.0)).collect();
+    send_path(&mut h, 1, 1, &path);
+    let outs = h.advance(2 * MS);
+    let request = outs
+        .iter()
+        .find_map(|o| match o {
+            Output::Plan(r) => Some(r.clone()),
+            _ => None,
+        })
+        .unwrap();
+    run_plans(&mut h, &outs);
+    assert_eq!(h.sup.plan_source(h.now), PlanSource::SafePath);
+    (h, request)
+}
+
+fn plan_requests(outs: &[Output]) -> Vec<PlanRequest> {
+    outs.iter()
+        .filter_map(|o| match o {
+            Output::Plan(r) => Some(r.clone()),
+            _ => None,
+        })
+        .collect()
+}
+
+/// A car that follows the plan exactly asks for no replan; one that does not slow down (the
+/// brakes do nothing) does, from its actual state, on the tracker's clock, at most once per
+/// `replan.interval`, and the tracker follows the new plan (REPLANS in EstopStatus).
+#[test]
+fn the_tracking_stop_replans_from_the_actual_state_when_it_differs_materially() {
+    // On the plan: positions and speeds from the planned trajectory itself.
+    let (mut h, request) = tracking_harness();
+    let plan = request.execute().result.unwrap().trajectory;
+    h.frame(Bus::Vehicle, trigger_frame());
+    assert_eq!(h.sup.state(), State::Active);
+    let mut stamp = 2u8;
+    for _ in 0..150 {
+        let t = (h.now - request.origin).as_secs_f64();
+        let s = plan.state(t);
+        send_pose(&mut h, stamp, s.position.x, s.speed());
+        h.wheel_speed(s.speed());
+        let outs = h.advance(10 * MS);
+        assert!(plan_requests(&outs).is_empty(), "replan while on the plan");
+        stamp = stamp.wrapping_add(1);
+    }
+    assert_eq!(h.sup.replans(), 0);
+    assert_eq!(h.sup.plan_source(h.now), PlanSource::SafePath);
+
+    // Not slowing down.
+    let (mut h, request) = tracking_harness();
+    let trigger = h.now;
+    h.frame(Bus::Vehicle, trigger_frame());
+    let mut requests = Vec::new();
+    let mut stamp = 2u8;
+    while h.now < trigger + Duration::from_millis(1500) {
+        let x = 13.4 * h.now.as_secs_f64();
+        send_pose(&mut h, stamp, x, 13.4);
+        h.wheel_speed(13.4);
+        let outs = h.advance(10 * MS);
+        for r in plan_requests(&outs) {
+            requests.push((h.now, r));
+        }
+        run_plans(&mut h, &outs);
+        stamp = stamp.wrapping_add(1);
+    }
+    assert!(!requests.is_empty(), "no replan");
+    for w in requests.windows(2) {
+        assert!(w[1].0 - w[0].0 >= h.sup.settings().replan.interval);
+    }
+    let (at, first) = &requests[0];
+    // From the measured state, on the clock of the plan followed since the trigger.
+    assert!(
+        (first.points[0].x - 13.4 * at.as_secs_f64()).abs() < 0.2,
+        "{first:?}"
+    );
+    assert!((first.speed - 13.4).abs() < 0.01);
+    assert_eq!(first.origin, request.origin);
+    assert!(
+        first.options.start_acceleration < 0.0,
+        "starts braking as planned"
+    );
+    let events = h.events();
+    let requested = events
+        .iter()
+        .filter_map(|e| match e {
+            Event::ReplanRequested { speed_error, .. } => Some(*speed_error),
+            _ => None,
+        })
+        .collect::<Vec<_>>();
+    assert_eq!(requested.len(), requests.len());
+    assert!(
+        requested
+            .iter()
+            .all(|e| *e > h.sup.settings().replan.speed_error)
+    );
+    let followed = events
+        .iter()
+        .filter(|e| matches!(e, Event::Replanned { .. }))
+        .count();
+    assert_eq!(usize::from(h.sup.replans()), followed);
+    assert_eq!(followed, requests.len());
+    assert_eq!(h.sup.plan_source(h.now), PlanSource::SafePath);
+    let outs = h.advance(100 * MS);
+    let status = outs
+        .iter()
+        .find_map(|o| match o {
+            Output::Transmit {
+                bus: Bus::Autonomy,
+                frame,
+            } if EstopStatus::matches(frame) => EstopStatus::decode(frame).ok(),
+            _ => None,
+        })
+        .unwrap();
+    assert_eq!(usize::from(status.replans), followed);
+}
+
+/// The INS falls silent during the stop: once its last pose is older than
+/// `measurement_max_age` the tracker rejects the measurement, and the straight fallback takes
+/// over for good, from the deceleration being commanded (the brake does not let go).
+#[test]
+fn a_lost_pose_hands_the_tracking_stop_over_to_the_fallback() {
+    let (mut h, _) = tracking_harness();
+    h.frame(Bus::Vehicle, trigger_frame());
+    let mut stamp = 2u8;
+    for _ in 0..50 {
+        let x = 13.4 * h.now.as_secs_f64();
+        send_pose(&mut h, stamp, x, 13.0);
+        h.wheel_speed(13.0);
+        h.advance(10 * MS);
+        stamp = stamp.wrapping_add(1);
+    }
+    assert_eq!(h.sup.plan_source(h.now), PlanSource::SafePath);
+    let braking = h.sup.command().brake_torque;
+    assert!(braking > 0.0);
+    // No more poses; the wheel speed keeps coming.
+    let mut brake = Vec::new();
+    for _ in 0..40 {
+        h.wheel_speed(13.0);
+        h.advance(10 * MS);
+        brake.push(h.sup.command().brake_torque);
+    }
+    assert_eq!(h.sup.plan_source(h.now), PlanSource::FallbackTracker);
+    assert_eq!(h.sup.state(), State::Active);
+    let fallbacks = h
+        .events()
+        .into_iter()
+        .filter(|e| matches!(e, Event::TrackerFallback { .. }))
+        .count();
+    assert_eq!(fallbacks, 1);
+    // The brake never dropped below half of what the tracker was braking with.
+    assert!(
+        brake.iter().all(|b| *b >= 0.5 * braking),
+        "{braking} then {brake:?}"
+    );
+    // A pose coming back does not return to tracking.
+    let x = 13.4 * h.now.as_secs_f64();
+    send_pose(&mut h, stamp, x, 13.0);
+    h.advance(10 * MS);
+    assert_eq!(h.sup.plan_source(h.now), PlanSource::FallbackTracker);
+}
