@@ -10,7 +10,14 @@ and gyro 100 Hz; gear 20 Hz). It also plays the INS, a separate device on the au
 and SteeringCmd at 50 Hz with rolling counters, until it is told to fall silent.
 
 Watchdog checks use the server's timestamps of the frames (the time the gateway sent them),
-so a stall of this Python process does not look like a gap on the bus.
+so a stall of this Python process does not look like a gap on the bus. For the same reason
+the plant is stepped on those timestamps, not on the time this process reads the frames: a
+command takes effect at the (wall-clock) time the gateway sent it, the plant is integrated
+piecewise between commands, and the DBW's command timeout is judged at plant time. A late
+wake-up of this process then delays the reports the gateway sees, but not the actuation.
+
+`AutonomyEmulator.stream_path` also makes the autonomy stream a SafePath (5 Hz, body frame at
+the latest pose the INS sent) until it falls silent.
 """
 
 from __future__ import annotations
@@ -18,12 +25,13 @@ from __future__ import annotations
 import math
 import threading
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 from tests.sil import can_io
 from tests.sil.can_io import Frame, decode, encode, frame_id
-from tests.sil.plant import Actuation, Plant
+from tests.sil.plant import Actuation, Plant, VehicleState
 
 BRAKE, THROTTLE, STEERING, GEAR = (
     frame_id(n) for n in ("BrakeCmd", "ThrottleCmd", "SteeringCmd", "GearCmd")
@@ -95,6 +103,13 @@ class DbwEmulator(threading.Thread):
         self.other: list[Frame] = []
         self.gear = 4  # drive
         self.history: list[tuple[float, float, float, float]] = []  # t, x, y, speed
+        # (plant time = wall clock of the server's timestamps, state), one per report tick.
+        self.states: list[tuple[float, VehicleState]] = []
+        # The INS sample last sent: (stamp, x, y, heading) as encoded.
+        self.last_pose: tuple[int, float, float, float] | None = None
+        self.plant_time = 0.0
+        self._pending: list[CommandRecord] = []  # received, not yet applied (by timestamp)
+        self._applied: dict[int, CommandRecord] = {}  # the command each module acts on
         self.error: BaseException | None = None
 
     def run(self) -> None:
@@ -104,13 +119,13 @@ class DbwEmulator(threading.Thread):
             self.error = e
 
     def _module_active(self, frame_id_: int, now_wall: float) -> CommandRecord | None:
-        r = self.watchdog.last.get(frame_id_)
+        r = self._applied.get(frame_id_)
         if r is None or now_wall - r.timestamp > DBW_TIMEOUT or not enabled(r):
             return None
         return r
 
     def _actuation(self) -> Actuation:
-        now = time.time()
+        now = self.plant_time
         brake = 0.0
         if (b := self._module_active(BRAKE, now)) is not None:
             v = decode("BrakeCmd", b.data)
@@ -139,6 +154,7 @@ class DbwEmulator(threading.Thread):
                 record = CommandRecord(frame.id, frame.data, frame.timestamp)
                 self.watchdog.check(record, self.plant.state().speed > 0.0)
                 self.commands.append(record)
+                self._pending.append(record)
             elif frame.id == GEAR and not frame.extended:
                 gcmd = int(decode("GearCmd", frame.data)["GCMD"])
                 if gcmd == 1 and self.plant.state().speed < 0.05:
@@ -148,9 +164,25 @@ class DbwEmulator(threading.Thread):
             else:
                 self.other.append(frame)
 
+    def _advance(self, until: float) -> None:
+        """Integrates the plant to `until` (wall clock), applying each pending command at its
+        timestamp (a command stamped before the plant's time applies at once)."""
+        self._pending.sort(key=lambda r: r.timestamp)
+        while self._pending and self._pending[0].timestamp <= until:
+            record = self._pending.pop(0)
+            if record.timestamp > self.plant_time:
+                self.plant.step(record.timestamp - self.plant_time, self._actuation())
+                self.plant_time = record.timestamp
+            self._applied[record.id] = record
+        if until > self.plant_time:
+            self.plant.step(until - self.plant_time, self._actuation())
+            self.plant_time = until
+
     def _run(self) -> None:
         dt = 0.01
         start = time.monotonic()
+        wall_start = time.time()
+        self.plant_time = wall_start
         tick = 0
         stamp = 0
         while not self.stop_event.is_set():
@@ -163,9 +195,10 @@ class DbwEmulator(threading.Thread):
                 if remaining <= 0.0:
                     break
             with self.lock:
-                self.plant.step(dt, self._actuation())
+                self._advance(wall_start + tick * dt)
                 s = self.plant.state()
                 self.history.append((time.monotonic(), s.x, s.y, s.speed))
+                self.states.append((self.plant_time, s))
             w = s.speed / 0.334
             can_io.send(
                 self.vehicle,
@@ -188,6 +221,8 @@ class DbwEmulator(threading.Thread):
                     encode("Pose", X=round(s.x, 2), Y=round(s.y, 2), STAMP=stamp, VALID=1),
                 )
                 heading = math.atan2(math.sin(s.heading), math.cos(s.heading))
+                with self.lock:
+                    self.last_pose = (stamp, round(s.x, 2), round(s.y, 2), round(heading, 4))
                 can_io.send(
                     self.ins,
                     frame_id("PoseMotion"),
@@ -210,7 +245,7 @@ class DbwEmulator(threading.Thread):
             tick += 1
 
     def _reports(self, s: Any) -> None:
-        now = time.time()
+        now = self.plant_time
         flags = {f: 0 for f in ("OVERRIDE", "DRIVER", "FLTWDC", "FLT1", "FLT2", "FLTPWR")}
         for name, frame_name, module in (
             ("BrakeReport", "BrakeReport", BRAKE),
@@ -277,12 +312,61 @@ class AutonomyEmulator(threading.Thread):
         self.statuses: list[dict[str, Any]] = []
         self.lock = threading.Lock()
         self.error: BaseException | None = None
+        self._path: list[tuple[float, float]] | None = None
+        self._pose: Callable[[], tuple[int, float, float, float] | None] | None = None
+        self._path_seq = 0
+        self._next_path = 0.0
+        self.paths_sent = 0
 
     def run(self) -> None:
         try:
             self._run()
         except BaseException as e:
             self.error = e
+
+    def stream_path(
+        self,
+        points: Sequence[tuple[float, float]],
+        pose: Callable[[], tuple[int, float, float, float] | None],
+    ) -> None:
+        """Streams `points` (world frame) as a SafePath at 5 Hz, each time in the body frame of
+        the latest INS sample `pose()` returns ((stamp, x, y, heading) as the INS sent it),
+        until the autonomy falls silent (`sending` cleared): a dead autonomy sends no paths."""
+        with self.lock:
+            self._path = [(float(x), float(y)) for x, y in points]
+            self._pose = pose
+
+    def _path_frames(self) -> list[tuple[int, bytes]]:
+        if self._path is None or self._pose is None:
+            return []
+        pose = self._pose()
+        if pose is None:
+            return []
+        stamp, px, py, heading = pose
+        c, s = math.cos(heading), math.sin(heading)
+        seq = self._path_seq
+        self._path_seq = (seq + 1) % 256
+        frames = [
+            (
+                frame_id("SafePathHeader"),
+                encode("SafePathHeader", SEQ=seq, POINTS=len(self._path), POSE_STAMP=stamp),
+            )
+        ]
+        for i, (x, y) in enumerate(self._path):
+            dx, dy = x - px, y - py
+            frames.append(
+                (
+                    frame_id("SafePath"),
+                    encode(
+                        "SafePath",
+                        SEQ=seq,
+                        INDEX=i,
+                        X=round(c * dx + s * dy, 3),
+                        Y=round(-s * dx + c * dy, 3),
+                    ),
+                )
+            )
+        return frames
 
     def _frames(self) -> list[tuple[int, bytes]]:
         b, t, s = self.counts
@@ -333,6 +417,16 @@ class AutonomyEmulator(threading.Thread):
                         can_io.send(self.bus, fid, data)
                         with self.lock:
                             self.sent.append((time.monotonic(), fid, data))
+                    if now >= self._next_path:
+                        with self.lock:
+                            path = self._path_frames()
+                        for fid, data in path:
+                            can_io.send(self.bus, fid, data)
+                        self.paths_sent += bool(path)
+                        self._next_path = now + 0.2
+                else:
+                    with self.lock:
+                        self._path = None  # a dead autonomy sends no more paths
                 next_send += period
                 if next_send < now:
                     next_send = now + period
