@@ -59,8 +59,9 @@ pub struct ControlSettings {
 /// | (0.2, 0, 1, 0.5) | 0.023 m | 0.094 m | 0.051 m |
 ///
 /// The feed-forward does most of the tracking; the low e₁ weight keeps the loop's crossover
-/// below the actuator's bandwidth, and the ė₂ weight adds yaw damping. The supervisor's
-/// software-in-the-loop test (`tests/sil/test_gateway_sil.py`) runs this pipeline on that plant.
+/// below the actuator's bandwidth, and the ė₂ weight adds yaw damping. The gateway's
+/// software-in-the-loop test (`tests/sil/test_gateway_sil.py`) runs this pipeline on that
+/// plant through the real binary.
 pub const GATEWAY_LQR_Q: [f64; 4] = [0.3, 0.0, 1.0, 0.5];
 /// The gateway's LQR steering weight R.
 pub const GATEWAY_LQR_R: f64 = 1.0;
