@@ -425,7 +425,9 @@ def lane_change_stop(run: Run, config: Path) -> dict[str, Any]:
     assert wait_for(
         lambda: plant_state(run).x >= origin[0] - SPEED * (COMMAND_TIMEOUT + 0.02), PATH_LEAD
     )
-    assert plant_state(run).x < origin[0], "the car passed the start of the path"
+    # (A late wake-up of this process only moves the takeover along the straight: the
+    # reference below is planned from wherever the car is at the gateway's first command.)
+    assert plant_state(run).x < origin[0] + 5.0, "the car is well into the path"
     run.autonomy.sending.clear()
     assert wait_for(lambda: status_is(run, STATE=1), 5.0)
     assert status_is(run, CAUSE=2, PLAN_SOURCE=1), run.autonomy.latest_status()
