@@ -110,6 +110,9 @@ class DbwEmulator(threading.Thread):
         self.plant_time = 0.0
         self._pending: list[CommandRecord] = []  # received, not yet applied (by timestamp)
         self._applied: dict[int, CommandRecord] = {}  # the command each module acts on
+        # Longest lateness of a 10 ms report tick, s: this process could not keep up (a
+        # loaded machine), so the gateway's measurements were late too.
+        self.max_lateness = 0.0
         self.error: BaseException | None = None
 
     def run(self) -> None:
@@ -194,6 +197,7 @@ class DbwEmulator(threading.Thread):
                     self._receive(frame)
                 if remaining <= 0.0:
                     break
+            self.max_lateness = max(self.max_lateness, time.monotonic() - due)
             with self.lock:
                 self._advance(wall_start + tick * dt)
                 s = self.plant.state()
@@ -317,6 +321,10 @@ class AutonomyEmulator(threading.Thread):
         self._path_seq = 0
         self._next_path = 0.0
         self.paths_sent = 0
+        # Longest gap between two command rounds while alive, s (nominally 0.02): over the
+        # gateway's command_timeout it is a silence this process did not intend.
+        self.max_gap = 0.0
+        self._last_round: float | None = None
 
     def run(self) -> None:
         try:
@@ -413,6 +421,9 @@ class AutonomyEmulator(threading.Thread):
             now = time.monotonic()
             if now >= next_send:
                 if self.sending.is_set():
+                    if self._last_round is not None:
+                        self.max_gap = max(self.max_gap, now - self._last_round)
+                    self._last_round = now
                     for fid, data in self._frames():
                         can_io.send(self.bus, fid, data)
                         with self.lock:
@@ -425,6 +436,7 @@ class AutonomyEmulator(threading.Thread):
                         self.paths_sent += bool(path)
                         self._next_path = now + 0.2
                 else:
+                    self._last_round = None
                     with self.lock:
                         self._path = None  # a dead autonomy sends no more paths
                 next_send += period

@@ -375,25 +375,61 @@ def takeover_checks(run: Run, config: Path, until: float) -> dict[str, Any]:
     }
 
 
+# A run in which this process could not keep real time is not an experiment on the gateway:
+# the autonomy emulator fell silent unintentionally (a gap near command_timeout) or the DBW
+# emulator's reports were late. Such a run, if it fails, is repeated (at most MAX_ATTEMPTS
+# runs); a failure in a run the harness kept up with fails the test at once.
+MAX_ATTEMPTS = 4
+MAX_AUTONOMY_GAP = 0.04  # s, against command_timeout = 0.05
+MAX_DBW_LATENESS = 0.05  # s
+
+
+def harness_overload(run: Run) -> str | None:
+    """Why this run's timing is not trustworthy, or None."""
+    gap, late = run.autonomy.max_gap, run.dbw.max_lateness
+    if gap > MAX_AUTONOMY_GAP or late > MAX_DBW_LATENESS:
+        return f"harness overloaded: autonomy gap {gap:.3f} s, DBW tick {late:.3f} s late"
+    return None
+
+
 @pytest.mark.parametrize("variant", variants())
 def test_autonomy_silence_on_the_lane_change_stops_along_the_safe_path(
-    variant: str, config: Path
+    variant: str, tmp_path: Path
 ) -> None:
-    plant = EstopPlant(speed=SPEED)
-    with Gateway(command_for(variant), config) as gw:
-        dbw = DbwEmulator(gw.port, plant)
-        autonomy = AutonomyEmulator(gw.port)
-        time.sleep(0.1)
-        dbw.start()
-        autonomy.start()
-        run = Run(variant, gw, dbw, autonomy, plant)
-        try:
-            figures = lane_change_stop(run, config)
-        finally:
-            autonomy.close()
-            dbw.close()
-    assert dbw.error is None, dbw.error
-    assert autonomy.error is None, autonomy.error
+    discarded: list[str] = []
+    for attempt in range(1, MAX_ATTEMPTS + 1):
+        directory = tmp_path / f"run{attempt}"
+        directory.mkdir()
+        config = directory / "gateway.toml"
+        config.write_text(f'[log]\nlevel = "info"\ncandump = "{directory / "frames.log"}"\n')
+        plant = EstopPlant(speed=SPEED)
+        failure: AssertionError | None = None
+        with Gateway(command_for(variant), config) as gw:
+            dbw = DbwEmulator(gw.port, plant)
+            autonomy = AutonomyEmulator(gw.port)
+            time.sleep(0.1)
+            dbw.start()
+            autonomy.start()
+            run = Run(variant, gw, dbw, autonomy, plant)
+            try:
+                figures = lane_change_stop(run, config)
+            except AssertionError as e:
+                failure = e
+            finally:
+                autonomy.close()
+                dbw.close()
+        assert dbw.error is None, dbw.error
+        assert autonomy.error is None, autonomy.error
+        if failure is None:
+            break
+        overload = harness_overload(run)
+        if overload is None or attempt == MAX_ATTEMPTS:
+            raise AssertionError(
+                f"{failure} ({overload or 'harness kept up'}; discarded before: {discarded})"
+            ) from failure
+        discarded.append(f"{overload}: {str(failure).splitlines()[0]}")
+    figures["attempts"] = attempt
+    figures["discarded_runs"] = discarded
     OUT.mkdir(parents=True, exist_ok=True)
     (OUT / f"lane_change_stop_{variant}.json").write_text(json.dumps(figures, indent=2) + "\n")
 
@@ -440,7 +476,9 @@ def lane_change_stop(run: Run, config: Path) -> dict[str, Any]:
     end = time.time()
     run.autonomy.sending.clear()
     status = run.autonomy.latest_status() or {}
-    assert int(status["PLAN_SOURCE"]) == 1, "the path-tracking stop fell back"
+    assert int(status["PLAN_SOURCE"]) == 1, "the path-tracking stop fell back: " + "\n".join(
+        run.gateway.events("tracker_fallback")
+    )
     assert run.gateway.events("tracker_fallback") == []
 
     figures = takeover_checks(run, config, end)
