@@ -42,6 +42,16 @@ pub struct PoseSample {
     pub stamp: u8,
 }
 
+/// A new INS sample farther than this from the previous one carried forward to its arrival is
+/// a jump, m. The carried-forward pose drifts by far less between two samples 10-20 ms apart
+/// (speed and yaw-rate errors of a few per cent); a GNSS correction or a faulty INS moves it
+/// by metres.
+pub const POSE_JUMP_DISTANCE: f64 = 0.5;
+
+/// A new INS heading differing by more than this from the previous one carried forward is a
+/// jump, rad.
+pub const POSE_JUMP_HEADING: f64 = 0.2;
+
 /// Number of INS samples kept to resolve a SafePath's pose stamp. Far fewer than the 256
 /// stamps of the rolling counter, so an old stamp is never mistaken for a new one.
 pub const POSE_HISTORY: usize = 64;
@@ -59,6 +69,7 @@ pub struct MeasurementState {
     pending_pose: Option<Stamped<Pose>>,
     pending_motion: Option<Stamped<PoseMotion>>,
     poses: Vec<Stamped<PoseSample>>,
+    pose_jumps: u32,
 }
 
 impl MeasurementState {
@@ -75,6 +86,7 @@ impl MeasurementState {
             pending_pose: None,
             pending_motion: None,
             poses: Vec::with_capacity(POSE_HISTORY),
+            pose_jumps: 0,
         }
     }
 
@@ -142,6 +154,14 @@ impl MeasurementState {
             yaw_rate: m.value.yaw_rate,
             stamp: p.value.stamp,
         };
+        if let Some(predicted) = self.pose_at(now) {
+            let moved = (sample.position - predicted.position).norm();
+            let turned = crate::codec::pose::wrap_angle(sample.heading - predicted.heading).abs();
+            // NaN compares false: a non-finite sample counts as a jump too.
+            if !(moved <= POSE_JUMP_DISTANCE && turned <= POSE_JUMP_HEADING) {
+                self.pose_jumps = self.pose_jumps.saturating_add(1);
+            }
+        }
         self.poses.retain(|s| s.value.stamp != sample.stamp);
         if self.poses.len() >= POSE_HISTORY {
             self.poses.remove(0);
@@ -152,6 +172,14 @@ impl MeasurementState {
         });
         self.pending_pose = None;
         self.pending_motion = None;
+    }
+
+    /// How many INS samples so far were discontinuous with the one before them (farther than
+    /// [`POSE_JUMP_DISTANCE`] or [`POSE_JUMP_HEADING`] from it carried forward). The supervisor
+    /// compares the count with its value at the trigger: a jump during a path-tracking stop
+    /// hands the stop to the straight fallback.
+    pub fn pose_jumps(&self) -> u32 {
+        self.pose_jumps
     }
 
     /// The latest fresh INS sample.

@@ -155,7 +155,8 @@ pub enum Event {
     NonFiniteCommand,
     /// The path-tracking controller rejected its measurement: the straight fallback took over.
     TrackerFallback {
-        /// The rejected field ("position", "speed", …).
+        /// The rejected field ("position", "speed", …), or "pose_jump" when the INS pose jumped
+        /// during the stop.
         fault: &'static str,
     },
     /// The state differs materially from the plan: a replan was requested.
@@ -245,6 +246,8 @@ pub struct Supervisor {
     counts: [u8; 3],
     parked: bool,
     standstill_since: Option<Duration>,
+    /// The INS pose jumps counted when the stop began (see [`MeasurementState::pose_jumps`]).
+    pose_jumps_at_trigger: u32,
     next_control: Option<Duration>,
     next_command: Duration,
     next_status: Duration,
@@ -310,6 +313,7 @@ impl Supervisor {
             counts: [0; 3],
             parked: false,
             standstill_since: None,
+            pose_jumps_at_trigger: 0,
             next_control: None,
             next_command: Duration::ZERO,
             next_status: Duration::ZERO,
@@ -581,7 +585,9 @@ impl Supervisor {
                     self.path_intake(now, intake);
                 }
             }
-            (_, EstopTrigger::ID) if EstopTrigger::decode(frame).is_ok() => {
+            // Any frame with the trigger's ID triggers (dbc/estop.dbc): a short or corrupt
+            // trigger is still somebody asking for a stop.
+            (_, EstopTrigger::ID) => {
                 self.trigger(now, Cause::TriggerFrame);
             }
             (_, EstopReset::ID) => {
@@ -779,6 +785,7 @@ impl Supervisor {
         self.state = State::Active;
         self.cause = cause;
         self.standstill_since = None;
+        self.pose_jumps_at_trigger = self.meas.pose_jumps();
         self.held_steering = self
             .meas
             .steering_angle(now)
@@ -832,8 +839,13 @@ impl Supervisor {
                 let command = c.step(now, &measurement);
                 if self.source != PlanSource::SafePath {
                     command
+                } else if self.meas.pose_jumps() != self.pose_jumps_at_trigger {
+                    // The INS jumped during the stop: the pose can no longer be trusted to steer
+                    // by, so the straight stop takes over from the last command sent.
+                    let previous = self.command;
+                    self.tracker_fallback(now, &measurement, &previous, "pose_jump")
                 } else if let Status::Fallback(fault) = command.status {
-                    self.tracker_fallback(now, &measurement, &command, fault)
+                    self.tracker_fallback(now, &measurement, &command, fault.name())
                 } else {
                     self.maybe_replan(now, &measurement, &command);
                     command
@@ -884,7 +896,7 @@ impl Supervisor {
         now: Duration,
         measurement: &Measurement,
         rejected: &Command,
-        fault: estop_core::control::Fault,
+        fault: &'static str,
     ) -> Command {
         let v = &self.s.vehicle;
         let deceleration =
@@ -907,9 +919,7 @@ impl Supervisor {
         self.controller = Some(Box::new(fallback));
         self.source = PlanSource::FallbackTracker;
         self.outstanding = None;
-        self.event(Event::TrackerFallback {
-            fault: fault.name(),
-        });
+        self.event(Event::TrackerFallback { fault });
         command
     }
 

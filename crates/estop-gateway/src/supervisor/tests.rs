@@ -1009,3 +1009,88 @@ fn a_lost_pose_hands_the_tracking_stop_over_to_the_fallback() {
     h.advance(10 * MS);
     assert_eq!(h.sup.plan_source(h.now), PlanSource::FallbackTracker);
 }
+
+/// The INS pose jumps 2 m sideways during the stop and stays there (a GNSS correction or a
+/// faulty INS): the jumped pose is not steered by; the straight fallback takes over once, for
+/// good, and the brake does not let go.
+#[test]
+fn a_pose_jump_during_the_tracking_stop_hands_it_over_to_the_fallback() {
+    let send = |h: &mut Harness, stamp: u8, y: f64| {
+        let x = 13.0 * h.now.as_secs_f64();
+        let p = Pose {
+            x,
+            y,
+            stamp,
+            valid: true,
+        };
+        let m = PoseMotion {
+            heading: 0.0,
+            speed: 13.0,
+            yaw_rate: 0.0,
+            stamp,
+        };
+        h.frame(Bus::Autonomy, p.encode().unwrap());
+        h.frame(Bus::Autonomy, m.encode().unwrap());
+        h.wheel_speed(13.0);
+        h.advance(10 * MS);
+    };
+    let (mut h, _) = tracking_harness();
+    h.frame(Bus::Vehicle, trigger_frame());
+    let mut stamp = 2u8;
+    for _ in 0..50 {
+        send(&mut h, stamp, 0.0);
+        stamp = stamp.wrapping_add(1);
+    }
+    // Driving on the path: the 10 ms poses agree with the carried-forward ones.
+    assert_eq!(h.sup.plan_source(h.now), PlanSource::SafePath);
+    let braking = h.sup.command().brake_torque;
+    let steering = h.sup.command().steering_wheel_angle;
+    assert!(braking > 0.0);
+    let mut brake = Vec::new();
+    for _ in 0..100 {
+        send(&mut h, stamp, 2.0);
+        stamp = stamp.wrapping_add(1);
+        brake.push(h.sup.command().brake_torque);
+        // Straight ahead, steering held: never toward the jumped pose.
+        assert!((h.sup.command().steering_wheel_angle - steering).abs() < 1e-9);
+    }
+    assert_eq!(h.sup.plan_source(h.now), PlanSource::FallbackTracker);
+    assert_eq!(h.sup.state(), State::Active);
+    let fallbacks: Vec<_> = h
+        .events()
+        .into_iter()
+        .filter(|e| matches!(e, Event::TrackerFallback { .. }))
+        .collect();
+    assert_eq!(fallbacks, [Event::TrackerFallback { fault: "pose_jump" }]);
+    assert!(
+        brake.iter().all(|b| *b >= 0.5 * braking),
+        "{braking} then {brake:?}"
+    );
+}
+
+/// A pose jump while PASSIVE is a new pose like any other: it does not prevent tracking.
+#[test]
+fn a_pose_jump_before_the_trigger_is_not_held_against_the_stop() {
+    let (mut h, _) = tracking_harness();
+    send_pose(&mut h, 2, 3.0, 13.4);
+    h.advance(10 * MS);
+    h.frame(Bus::Vehicle, trigger_frame());
+    send_pose(&mut h, 3, 3.0 + 0.134, 13.4);
+    h.wheel_speed(13.4);
+    h.advance(10 * MS);
+    assert_eq!(h.sup.plan_source(h.now), PlanSource::SafePath);
+}
+
+/// dbc/estop.dbc: any frame with EstopTrigger's ID triggers, however short or corrupt.
+#[test]
+fn a_malformed_trigger_frame_still_triggers() {
+    for data in [&[][..], &[0xFF][..], &[0xFF; 8][..]] {
+        let mut h = Harness::new();
+        h.autonomy_commands(true);
+        h.advance(5 * MS);
+        assert!(h.sup.is_armed());
+        let frame = CanFrame::new(crate::frame::CanId::Standard(EstopTrigger::ID), data).unwrap();
+        h.frame(Bus::Autonomy, frame);
+        assert_eq!(h.sup.state(), State::Active, "{data:?}");
+    }
+}
