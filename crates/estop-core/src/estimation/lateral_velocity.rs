@@ -49,7 +49,7 @@
 //! The yaw innovation is wrapped to (−π, π] and the yaw estimate kept wrapped, so headings that
 //! cross ±π are handled.
 
-use nalgebra::{Matrix2, Matrix2x3, Matrix3, Vector2, Vector3};
+use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
 
 use crate::angle::wrap_angle;
 use crate::error::{Domain, Error, Result, positive};
@@ -276,43 +276,72 @@ impl LateralVelocityFilter {
     }
 
     /// Φ, Γ and Q_d over a substep `h` with ‖[A B] h‖₁ ≤ ½, by the series of the module
-    /// documentation.
-    fn substep(
-        &self,
-        a: &Matrix3<f64>,
-        b: &Vector3<f64>,
-        h: f64,
-    ) -> (Matrix3<f64>, Vector3<f64>, Matrix3<f64>) {
-        let ah = a * h;
-        // S = Σ (Ah)ᵏ/(k+1)!.
-        let mut term = Matrix3::identity();
-        let mut s = term;
-        for k in 1..SERIES_TERMS {
-            term = term * ah * (1.0 / (k + 1) as f64);
-            s += term;
-            if term.amax() <= SERIES_TOLERANCE * s.amax() {
-                break;
+    /// documentation, on the non-zero entries of A only (see [`Structured`]).
+    fn substep(&self, a: &Matrix3<f64>, b: &Vector3<f64>, h: f64) -> Structured {
+        let (p, q, u, w) = (a.m11, a.m12, a.m21, a.m22);
+        let (ph, qh, uh, wh) = (p * h, q * h, u * h, w * h);
+        // S = Σ (Ah)ᵏ/(k+1)!. Every term from the first on has a zero third column (so does
+        // Ah); the first is Ah/2 (the identity times Ah is Ah exactly).
+        let c1 = 1.0 / 2.0;
+        let mut t = [[ph * c1, qh * c1], [uh * c1, wh * c1], [0.0, h * c1]];
+        let mut s = [[1.0 + t[0][0], t[0][1]], [t[1][0], 1.0 + t[1][1]], t[2]];
+        let mut k = 1;
+        while !converged(&t, &s, 1.0) && k + 1 < SERIES_TERMS {
+            k += 1;
+            let c = 1.0 / (k + 1) as f64;
+            for (row, sum) in t.iter_mut().zip(s.iter_mut()) {
+                let [r0, r1] = *row;
+                *row = [(r0 * ph + r1 * uh) * c, (r0 * qh + r1 * wh) * c];
+                sum[0] += row[0];
+                sum[1] += row[1];
             }
         }
-        let phi = Matrix3::identity() + ah * s;
-        let gamma = s * b * h;
-        // Q_d = Σ hᵏ⁺¹/(k+1)! Lᵏ(Q_c), each term L(previous)·h/(k+1); L keeps symmetry.
-        let qc = Matrix3::from_diagonal(&Vector3::new(
-            self.config.lateral_acceleration_noise.powi(2),
-            self.config.yaw_acceleration_noise.powi(2),
+        // Φ = I + Ah·S (third column [0, 0, 1]), Γ = S B h (b₃ = 0).
+        let [[s00, s01], [s10, s11], [s20, s21]] = s;
+        let phi = [
+            [1.0 + (ph * s00 + qh * s10), ph * s01 + qh * s11],
+            [uh * s00 + wh * s10, 1.0 + (uh * s01 + wh * s11)],
+            [h * s10, h * s11],
+        ];
+        let gamma = [
+            (s00 * b.x + s01 * b.y) * h,
+            (s10 * b.x + s11 * b.y) * h,
+            (s20 * b.x + s21 * b.y) * h,
+        ];
+        // Q_d = Σ hᵏ⁺¹/(k+1)! Lᵏ(Q_c), each term L(previous)·h/(k+1); every term is exactly
+        // symmetric, so its upper triangle [x₀₀, x₀₁, x₀₂, x₁₁, x₁₂, x₂₂] carries it.
+        let mut x = [
+            self.config.lateral_acceleration_noise.powi(2) * h,
             0.0,
-        ));
-        let mut term = qc * h;
-        let mut qd = term;
+            0.0,
+            self.config.yaw_acceleration_noise.powi(2) * h,
+            0.0,
+            0.0,
+        ];
+        let mut qd = x;
         for k in 1..SERIES_TERMS {
-            let at = a * term;
-            term = (at + at.transpose()) * (h / (k + 1) as f64);
-            qd += term;
-            if term.amax() <= SERIES_TOLERANCE * qd.amax() {
+            let [x00, x01, x02, x11, x12, _] = x;
+            // A X, rows 0 and 1 (row 2 of A X is row 1 of X).
+            let (m00, m01, m02) = (p * x00 + q * x01, p * x01 + q * x11, p * x02 + q * x12);
+            let (m10, m11, m12) = (u * x00 + w * x01, u * x01 + w * x11, u * x02 + w * x12);
+            let (m20, m21, m22) = (x01, x11, x12);
+            let c = h / (k + 1) as f64;
+            x = [
+                (m00 + m00) * c,
+                (m01 + m10) * c,
+                (m02 + m20) * c,
+                (m11 + m11) * c,
+                (m12 + m21) * c,
+                (m22 + m22) * c,
+            ];
+            for (sum, term) in qd.iter_mut().zip(&x) {
+                *sum += term;
+            }
+            if amax(&x) <= SERIES_TOLERANCE * amax(&qd) {
                 break;
             }
         }
-        (phi, gamma, (qd + qd.transpose()) * 0.5)
+        Structured { phi, gamma, qd }
     }
 
     /// The exact discrete model over `dt` seconds at `speed` (see the module documentation).
@@ -321,6 +350,11 @@ impl LateralVelocityFilter {
         speed: f64,
         dt: f64,
     ) -> std::result::Result<Discretization, FilterFault> {
+        self.structured(speed, dt).map(|d| d.full())
+    }
+
+    /// [`Self::discretize`] in the structured form the filter steps with.
+    fn structured(&self, speed: f64, dt: f64) -> std::result::Result<Structured, FilterFault> {
         if !(speed.is_finite() && (0.0..=MAX_SPEED).contains(&speed)) {
             return Err(FilterFault::InvalidInput("speed"));
         }
@@ -343,25 +377,41 @@ impl LateralVelocityFilter {
             0
         };
         let h = dt * 0.5f64.powi(doublings);
-        let (mut phi, mut gamma, mut qd) = self.substep(&a, &b, h);
-        for _ in 0..doublings {
-            qd += phi * qd * phi.transpose();
-            gamma += phi * gamma;
-            phi *= phi;
+        let mut d = self.substep(&a, &b, h);
+        if doublings > 0 {
+            // Rare (steps longer than the control period at low speed): general products.
+            let Discretization {
+                mut phi,
+                mut gamma,
+                mut qd,
+            } = d.full();
+            for _ in 0..doublings {
+                qd += phi * qd * phi.transpose();
+                gamma += phi * gamma;
+                phi *= phi;
+            }
+            if !(phi
+                .iter()
+                .chain(gamma.iter())
+                .chain(qd.iter())
+                .all(|x| x.is_finite()))
+            {
+                return Err(FilterFault::Numerical);
+            }
+            let qd = (qd + qd.transpose()) * 0.5;
+            d = Structured {
+                phi: [[phi.m11, phi.m12], [phi.m21, phi.m22], [phi.m31, phi.m32]],
+                gamma: [gamma.x, gamma.y, gamma.z],
+                qd: [qd.m11, qd.m12, qd.m13, qd.m22, qd.m23, qd.m33],
+            };
         }
-        if !(phi
-            .iter()
-            .chain(gamma.iter())
-            .chain(qd.iter())
-            .all(|x| x.is_finite()))
-        {
+        let finite = d.phi.iter().flatten().all(|v| v.is_finite())
+            && d.gamma.iter().all(|v| v.is_finite())
+            && d.qd.iter().all(|v| v.is_finite());
+        if !finite {
             return Err(FilterFault::Numerical);
         }
-        Ok(Discretization {
-            phi,
-            gamma,
-            qd: (qd + qd.transpose()) * 0.5,
-        })
+        Ok(d)
     }
 
     /// Time update over `dt` seconds at `speed` with road-wheel angle `steering` (held over the
@@ -375,14 +425,46 @@ impl LateralVelocityFilter {
         if !steering.is_finite() {
             return Err(FilterFault::InvalidInput("steering"));
         }
-        let d = self.discretize(speed, dt)?;
-        let x = d.phi * self.x + d.gamma * steering;
-        let p = d.phi * self.p * d.phi.transpose() + d.qd;
-        if !(x.iter().all(|v| v.is_finite()) && p.iter().all(|v| v.is_finite())) {
+        let d = self.structured(speed, dt)?;
+        let [[f00, f01], [f10, f11], [f20, f21]] = d.phi;
+        let [g0, g1, g2] = d.gamma;
+        let (x0, x1, x2) = (self.x.x, self.x.y, self.x.z);
+        // x ← Φ x + Γ δ, with Φ's third column [0, 0, 1].
+        let x = [
+            (f00 * x0 + f01 * x1) + g0 * steering,
+            (f10 * x0 + f11 * x1) + g1 * steering,
+            (f20 * x0 + f21 * x1 + x2) + g2 * steering,
+        ];
+        // P ← Φ P Φᵀ + Q_d: M = Φ P (column by column), then M Φᵀ (row by row).
+        let pm = &self.p;
+        let phi_col = |p0: f64, p1: f64, p2: f64| {
+            [
+                f00 * p0 + f01 * p1,
+                f10 * p0 + f11 * p1,
+                f20 * p0 + f21 * p1 + p2,
+            ]
+        };
+        let [m00, m10, m20] = phi_col(pm.m11, pm.m21, pm.m31);
+        let [m01, m11, m21] = phi_col(pm.m12, pm.m22, pm.m32);
+        let [m02, m12, m22] = phi_col(pm.m13, pm.m23, pm.m33);
+        let [q00, q01, q02, q11, q12, q22] = d.qd;
+        let row_phi_t = |m0: f64, m1: f64, m2: f64, q0: f64, q1: f64, q2: f64| {
+            [
+                (m0 * f00 + m1 * f01) + q0,
+                (m0 * f10 + m1 * f11) + q1,
+                (m0 * f20 + m1 * f21 + m2) + q2,
+            ]
+        };
+        let p = [
+            row_phi_t(m00, m01, m02, q00, q01, q02),
+            row_phi_t(m10, m11, m12, q01, q11, q12),
+            row_phi_t(m20, m21, m22, q02, q12, q22),
+        ];
+        if !(x.iter().all(|v| v.is_finite()) && p.iter().flatten().all(|v| v.is_finite())) {
             return Err(FilterFault::Numerical);
         }
-        self.x = Vector3::new(x.x, x.y, wrap_angle(x.z));
-        self.p = (p + p.transpose()) * 0.5;
+        self.x = Vector3::new(x[0], x[1], wrap_angle(x[2]));
+        self.p = symmetric_part(&p);
         Ok(())
     }
 
@@ -399,16 +481,17 @@ impl LateralVelocityFilter {
         if !yaw_rate.is_finite() {
             return Err(FilterFault::InvalidInput("yaw_rate"));
         }
-        let r = Matrix2::from_diagonal(&Vector2::new(
+        let (r0, r1) = (
             self.config.yaw_noise.powi(2),
             self.config.yaw_rate_noise.powi(2),
-        ));
+        );
+        let r = Matrix2::from_diagonal(&Vector2::new(r0, r1));
         if !self.initialized {
             self.x = Vector3::new(0.0, yaw_rate, wrap_angle(yaw));
             self.p = Matrix3::from_diagonal(&Vector3::new(
                 self.config.initial_lateral_velocity_std.powi(2),
-                r.m22,
-                r.m11,
+                r1,
+                r0,
             ));
             self.initialized = true;
             return Ok(Innovation {
@@ -417,28 +500,70 @@ impl LateralVelocityFilter {
                 nis: 0.0,
             });
         }
-        // z = H x with H selecting ψ and ψ̇.
-        #[rustfmt::skip]
-        let h = Matrix2x3::new(
-            0.0, 0.0, 1.0,
-            0.0, 1.0, 0.0,
-        );
+        // z = H x with H = [[0, 0, 1], [0, 1, 0]] selecting ψ and ψ̇: H P Hᵀ and P Hᵀ are
+        // entries of P (columns 2 and 1).
+        let p = &self.p;
         let residual = Vector2::new(wrap_angle(yaw - self.x.z), yaw_rate - self.x.y);
-        let s = h * self.p * h.transpose() + r;
+        let s = Matrix2::new(p.m33 + r0, p.m32, p.m23, p.m22 + r1);
         let Some(s_inv) = s.try_inverse() else {
             return Err(FilterFault::Numerical);
         };
-        let k = self.p * h.transpose() * s_inv;
-        let x = self.x + k * residual;
-        // Joseph form keeps P symmetric positive semidefinite.
-        let i_kh = Matrix3::identity() - k * h;
-        let p = i_kh * self.p * i_kh.transpose() + k * r * k.transpose();
-        if !(x.iter().all(|v| v.is_finite()) && p.iter().all(|v| v.is_finite())) {
+        // K = P Hᵀ S⁻¹ (3×2), row i from P's entries (i, 2) and (i, 1).
+        let gain_row = |pi2: f64, pi1: f64| {
+            [
+                pi2 * s_inv.m11 + pi1 * s_inv.m21,
+                pi2 * s_inv.m12 + pi1 * s_inv.m22,
+            ]
+        };
+        let k = [
+            gain_row(p.m13, p.m12),
+            gain_row(p.m23, p.m22),
+            gain_row(p.m33, p.m32),
+        ];
+        let [[k00, k01], [k10, k11], [k20, k21]] = k;
+        let (e0, e1) = (residual.x, residual.y);
+        let x = [
+            self.x.x + (k00 * e0 + k01 * e1),
+            self.x.y + (k10 * e0 + k11 * e1),
+            self.x.z + (k20 * e0 + k21 * e1),
+        ];
+        // Joseph form keeps P symmetric positive semidefinite: G P Gᵀ + K R Kᵀ with
+        // G = I − K H, whose first column is [1, 0, 0]ᵀ (the zeros are written out as in
+        // I − K H so that the bits match the general product).
+        let (g01, g02) = (0.0 - k01, 0.0 - k00);
+        let (g11, g12) = (1.0 - k11, 0.0 - k10);
+        let (g21, g22) = (0.0 - k21, 1.0 - k20);
+        // M = G P, column by column (P's column j is (p0, p1, p2)).
+        let g_col = |p0: f64, p1: f64, p2: f64| {
+            [
+                (p0 + g01 * p1) + g02 * p2,
+                g11 * p1 + g12 * p2,
+                g21 * p1 + g22 * p2,
+            ]
+        };
+        let [m00, m10, m20] = g_col(p.m11, p.m21, p.m31);
+        let [m01, m11, m21] = g_col(p.m12, p.m22, p.m32);
+        let [m02, m12, m22] = g_col(p.m13, p.m23, p.m33);
+        // Row i of M Gᵀ + K R Kᵀ from row i of M and of K.
+        let joseph_row = |m0: f64, m1: f64, m2: f64, ki0: f64, ki1: f64| {
+            let (kr0, kr1) = (ki0 * r0, ki1 * r1);
+            [
+                ((m0 + m1 * g01) + m2 * g02) + (kr0 * k00 + kr1 * k01),
+                (m1 * g11 + m2 * g12) + (kr0 * k10 + kr1 * k11),
+                (m1 * g21 + m2 * g22) + (kr0 * k20 + kr1 * k21),
+            ]
+        };
+        let joseph = [
+            joseph_row(m00, m01, m02, k00, k01),
+            joseph_row(m10, m11, m12, k10, k11),
+            joseph_row(m20, m21, m22, k20, k21),
+        ];
+        if !(x.iter().all(|v| v.is_finite()) && joseph.iter().flatten().all(|v| v.is_finite())) {
             return Err(FilterFault::Numerical);
         }
-        self.x = Vector3::new(x.x, x.y, wrap_angle(x.z));
-        self.p = (p + p.transpose()) * 0.5;
-        let nis = (residual.transpose() * s_inv * residual).x;
+        self.x = Vector3::new(x[0], x[1], wrap_angle(x[2]));
+        self.p = symmetric_part(&joseph);
+        let nis = (e0 * s_inv.m11 + e1 * s_inv.m21) * e0 + (e0 * s_inv.m12 + e1 * s_inv.m22) * e1;
         Ok(Innovation {
             residual,
             covariance: s,
@@ -446,6 +571,68 @@ impl LateralVelocityFilter {
         })
     }
 }
+
+/// The discrete model by its free entries: Φ = [[φ₀₀, φ₀₁, 0], [φ₁₀, φ₁₁, 0], [φ₂₀, φ₂₁, 1]]
+/// (the yaw integrates the yaw rate and feeds back into nothing), Γ, and the upper triangle
+/// [q₀₀, q₀₁, q₀₂, q₁₁, q₁₂, q₂₂] of the symmetric Q_d. The products on it are those of the
+/// general 3×3 matrices with the terms that are exactly zero left out, in the same order, so
+/// the results are the same bits (the tests check this against the general implementation).
+#[derive(Debug, Clone, Copy)]
+struct Structured {
+    phi: [[f64; 2]; 3],
+    gamma: [f64; 3],
+    qd: [f64; 6],
+}
+
+impl Structured {
+    fn full(&self) -> Discretization {
+        let [[f00, f01], [f10, f11], [f20, f21]] = self.phi;
+        let [g0, g1, g2] = self.gamma;
+        let [q00, q01, q02, q11, q12, q22] = self.qd;
+        #[rustfmt::skip]
+        let d = Discretization {
+            phi: Matrix3::new(
+                f00, f01, 0.0,
+                f10, f11, 0.0,
+                f20, f21, 1.0,
+            ),
+            gamma: Vector3::new(g0, g1, g2),
+            qd: Matrix3::new(
+                q00, q01, q02,
+                q01, q11, q12,
+                q02, q12, q22,
+            ),
+        };
+        d
+    }
+}
+
+/// Largest |entry|.
+fn amax(values: &[f64]) -> f64 {
+    values.iter().fold(0.0, |m: f64, v| m.max(v.abs()))
+}
+
+/// The series' stopping rule on a term `t` and sum `s` of S (max-abs entries, the sum's
+/// constant third column contributing `corner`).
+fn converged(t: &[[f64; 2]; 3], s: &[[f64; 2]; 3], corner: f64) -> bool {
+    let term = amax(t.as_flattened());
+    let sum = amax(s.as_flattened()).max(corner);
+    term <= SERIES_TOLERANCE * sum
+}
+
+/// (M + Mᵀ)/2 of a row-major 3×3 array.
+fn symmetric_part(m: &[[f64; 3]; 3]) -> Matrix3<f64> {
+    Matrix3::from_fn(|i, j| {
+        let (a, b) = (
+            m.get(i).and_then(|r| r.get(j)).copied().unwrap_or(0.0),
+            m.get(j).and_then(|r| r.get(i)).copied().unwrap_or(0.0),
+        );
+        (a + b) * 0.5
+    })
+}
+
+#[cfg(test)]
+mod previous;
 
 #[cfg(test)]
 mod tests {
@@ -518,6 +705,31 @@ mod tests {
             prop_assert!(close(&d.phi, &r.phi, 1e-13), "{:?} {:?}", d.phi, r.phi);
             prop_assert!((d.gamma - r.gamma).amax() <= 1e-13 * r.gamma.amax());
             prop_assert!(close(&d.qd, &r.qd, 1e-12), "{:?} {:?}", d.qd, r.qd);
+        }
+    }
+
+    proptest! {
+        /// The structured products give the same bits as the general 3×3 implementation they
+        /// replaced ([`previous`]), for the discretisation (with and without doublings) and
+        /// for any sequence of predictions and updates.
+        #[test]
+        fn structured_filter_is_bit_identical_to_the_general_products(
+            speed in 0.0f64..100.0,
+            dt in prop_oneof![Just(0.002), 0.0f64..0.3],
+            steps in proptest::collection::vec(
+                (0.0f64..40.0, -0.5f64..0.5, -4.0f64..4.0, -1.0f64..1.0, 0.0f64..0.05),
+                1..30,
+            ),
+        ) {
+            let f = LateralVelocityFilter::new(&Vehicle::mkz(), KalmanConfig::mkz()).unwrap();
+            prop_assert_eq!(f.discretize(speed, dt), f.previous_discretize(speed, dt));
+            let (mut new, mut old) = (f, f);
+            for (v, delta, yaw, rate, step) in steps {
+                prop_assert_eq!(new.update(yaw, rate), old.previous_update(yaw, rate));
+                prop_assert_eq!(new.predict(step, v, delta), old.previous_predict(step, v, delta));
+                prop_assert_eq!(new.state(), old.state());
+                prop_assert_eq!(new.covariance(), old.covariance());
+            }
         }
     }
 
