@@ -1,0 +1,81 @@
+//! Exactly one stop plan and N control steps, for instruction counting (callgrind on x86-64,
+//! qemu on aarch64): `one_plan_one_step MODE [N]` with MODE
+//!
+//! * `setup`: the 30 waypoints only (the process's fixed cost);
+//! * `plan`: one friction-aware `plan_stop` of the 30-waypoint lane change from 15 m/s;
+//! * `measurements N`: the plan, the nominal gain schedule, a controller and N measurements
+//!   along the plan (0.2 m left of it, 500 Hz), without stepping;
+//! * `steps N`: the same, then N `Controller::step` calls on those measurements.
+//!
+//! plan − setup is one plan; (steps − measurements) / N is one control step. Prints a checksum
+//! so that nothing is optimised away.
+
+use std::hint::black_box;
+
+use estop_core::control::{Controller, ControllerConfig, GainSchedule, Measurement};
+use estop_core::planning::{Point, Profile, StopOptions, StopPlan, Waypoints, plan_stop};
+
+/// The paper's lane change resampled to `n` waypoints over the same 70 m.
+fn lane_change(n: usize) -> Result<Waypoints, estop_core::Error> {
+    let pts: Vec<Point> = (0..n)
+        .map(|i| {
+            let x = 70.0 * i as f64 / (n - 1) as f64;
+            let s = ((x - 15.0) / 25.0).clamp(0.0, 1.0);
+            let tau = std::f64::consts::TAU;
+            Point::new(x, 4.0 * (s - (tau * s).sin() / tau))
+        })
+        .collect();
+    Waypoints::new(pts)
+}
+
+fn plan(waypoints: &Waypoints) -> Result<StopPlan, estop_core::Error> {
+    let options = StopOptions {
+        profile: Profile::FrictionAware,
+        ..StopOptions::default()
+    };
+    plan_stop(black_box(waypoints), black_box(15.0), &options)
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let mut args = std::env::args().skip(1);
+    let mode = args.next().unwrap_or_else(|| "plan".into());
+    let n: usize = args.next().map(|a| a.parse()).transpose()?.unwrap_or(1000);
+    let waypoints = lane_change(30)?;
+    let mut checksum = waypoints.last().x;
+    match mode.as_str() {
+        "setup" => {}
+        "plan" => checksum += plan(&waypoints)?.trajectory.end_time(),
+        "measurements" | "steps" => {
+            let p = plan(&waypoints)?;
+            let vehicle = StopOptions::default().vehicle;
+            let mut controller = Controller::new(
+                vehicle,
+                GainSchedule::for_vehicle(&vehicle)?,
+                p.trajectory.clone(),
+                ControllerConfig::for_vehicle(&vehicle),
+            )?;
+            let measurements: Vec<Measurement> = (0..n)
+                .map(|k| {
+                    let s = p.trajectory.state(k as f64 * 0.002);
+                    Measurement {
+                        position: s.position + Point::new(0.0, 0.2),
+                        heading: s.velocity.y.atan2(s.velocity.x),
+                        yaw_rate: 0.0,
+                        speed: s.speed(),
+                        steering_angle: 0.0,
+                    }
+                })
+                .collect();
+            checksum += black_box(&measurements).len() as f64;
+            if mode == "steps" {
+                for (k, m) in measurements.iter().enumerate() {
+                    let c = controller.step(black_box(k as f64 * 0.002), black_box(m));
+                    checksum += c.steering_angle + c.wheel_torque;
+                }
+            }
+        }
+        other => return Err(format!("unknown mode {other}").into()),
+    }
+    println!("{mode} {n}: checksum {checksum}");
+    Ok(())
+}
