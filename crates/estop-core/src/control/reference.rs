@@ -369,7 +369,103 @@ impl ReferenceTracker {
 /// safeguarded Newton refines it. The samples walk the segments forward
 /// ([`Trajectory::position_from`]) and evaluate positions only: the same numbers as
 /// `trajectory.state(t).position`, at a fraction of the cost (this runs at every control step).
+///
+/// Samples that provably cannot beat the best so far are skipped: with V ≥ ‖ṙ‖ over the window
+/// ([`speed_bound`]), a sample at distance d_j bounds every later sample t by
+/// ‖r(t) − p‖ ≥ d_j − V (t − t_j), so the samples with V (t − t_j) < d_j − d_best (less a
+/// rounding margin) are farther than the best and are not evaluated. The bracket, and so the
+/// result, is exactly that of the full scan (the tests check it bit for bit).
 fn closest_in(trajectory: &Trajectory, p: &Point, t0: f64, t1: f64, samples: usize) -> f64 {
+    if t1 <= t0 {
+        return t0;
+    }
+    let h = (t1 - t0) / samples as f64;
+    let at = |k: usize| if k == samples { t1 } else { t0 + h * k as f64 };
+    // Inflated against rounding; NaN or infinite (no bound) skips nothing.
+    let speed = speed_bound(trajectory, t0, t1) * (1.0 + 1e-9);
+    let (mut best_k, mut best_d) = (0usize, f64::INFINITY);
+    let mut segment = trajectory.locate(t0).0;
+    let mut k = 0;
+    while k <= samples {
+        let t = at(k);
+        let (i, position) = trajectory.position_from(segment, t);
+        segment = i;
+        let d = (position - p).norm_squared();
+        if d < best_d {
+            best_k = k;
+            best_d = d;
+        }
+        let distance = d.sqrt();
+        let slack = distance - best_d.sqrt() - 1e-9 * (1.0 + distance + p.amax());
+        k += 1;
+        // The last sample is always evaluated (it is also the bracket's end).
+        while k < samples && speed * (at(k) - t) < slack {
+            k += 1;
+        }
+    }
+    bracket_and_refine(trajectory, p, t0, t1, samples, best_k, best_d)
+}
+
+/// An upper bound of the speed ‖ṙ‖ over [t0, t1]: per segment Σₖ k |cₖ| Tᵏ⁻¹ on each axis
+/// (the derivative's coefficients at the segment's full duration), combined as a vector norm.
+fn speed_bound(trajectory: &Trajectory, t0: f64, t1: f64) -> f64 {
+    let (first, _) = trajectory.locate(t0);
+    let (last, _) = trajectory.locate_from(first, t1);
+    let axis = |c: &Quintic, duration: f64| {
+        let mut power = 1.0;
+        let mut sum = 0.0;
+        for (k, ck) in c.iter().enumerate().skip(1) {
+            sum += k as f64 * ck.abs() * power;
+            power *= duration;
+        }
+        sum
+    };
+    trajectory
+        .segments()
+        .get(first..=last)
+        .map_or(f64::INFINITY, |segments| {
+            segments.iter().fold(0.0, |v: f64, s| {
+                // √(x² + y²) rather than hypot: a bound, inflated by the caller, at a
+                // fraction of the cost (the sums cannot overflow for a valid trajectory).
+                let (bx, by) = (axis(&s.x, s.duration), axis(&s.y, s.duration));
+                v.max((bx * bx + by * by).sqrt())
+            })
+        })
+}
+
+/// The bracket around sample `best_k` (distance² `best_d`) of a scan of [t0, t1] by `samples`,
+/// refined by [`refine`]; the refined time if it is at least as close as the sample.
+fn bracket_and_refine(
+    trajectory: &Trajectory,
+    p: &Point,
+    t0: f64,
+    t1: f64,
+    samples: usize,
+    best_k: usize,
+    best_d: f64,
+) -> f64 {
+    let h = (t1 - t0) / samples as f64;
+    let at = |k: usize| if k == samples { t1 } else { t0 + h * k as f64 };
+    let best_t = at(best_k);
+    let lo = if best_k == 0 { t0 } else { at(best_k - 1) };
+    let hi = if best_k == samples {
+        t1
+    } else {
+        at(best_k + 1)
+    };
+    let hint = trajectory.locate(lo).0;
+    let refined = refine(trajectory, p, lo, hi, best_t, hint);
+    let (_, position) = trajectory.position_from(hint, refined);
+    if (position - p).norm_squared() <= best_d {
+        refined
+    } else {
+        best_t
+    }
+}
+
+/// [`closest_in`] with every sample evaluated: the reference the pruned scan is tested against.
+#[cfg(test)]
+fn closest_in_full(trajectory: &Trajectory, p: &Point, t0: f64, t1: f64, samples: usize) -> f64 {
     if t1 <= t0 {
         return t0;
     }
@@ -386,21 +482,7 @@ fn closest_in(trajectory: &Trajectory, p: &Point, t0: f64, t1: f64, samples: usi
             best_d = d;
         }
     }
-    let best_t = at(best_k);
-    let lo = if best_k == 0 { t0 } else { at(best_k - 1) };
-    let hi = if best_k == samples {
-        t1
-    } else {
-        at(best_k + 1)
-    };
-    let hint = trajectory.locate(lo).0;
-    let refined = refine(trajectory, p, lo, hi, best_t, hint);
-    let (_, position) = trajectory.position_from(hint, refined);
-    if (position - p).norm_squared() <= best_d {
-        refined
-    } else {
-        best_t
-    }
+    bracket_and_refine(trajectory, p, t0, t1, samples, best_k, best_d)
 }
 
 /// Safeguarded Newton (bisection fallback) on g(t) = (r − p)·ṙ in [lo, hi], starting at `t`;
@@ -684,6 +766,57 @@ mod tests {
                 let (_, brute) = brute_force(&tr, &q, t0, t1, 2000);
                 prop_assert!(found <= brute + 1e-9, "step {}: found {} brute {}", k, found, brute);
                 prop_assert!(point.time >= t0);
+            }
+        }
+
+        /// The pruned scan finds exactly the full scan's time (same bits), for points on,
+        /// beside and far from random splines, windows anywhere, and the whole-span search.
+        #[test]
+        fn pruned_scan_equals_the_full_scan(
+            lengths in proptest::collection::vec(0.5f64..30.0, 1..10),
+            turns in proptest::collection::vec(-1.5f64..1.5, 10),
+            speed in 0.5f64..40.0,
+            qx in -50.0f64..150.0, qy in -80.0f64..80.0,
+            start in 0.0f64..1.0, horizon in 0.01f64..5.0,
+            samples in 2usize..200,
+            near in proptest::bool::ANY,
+        ) {
+            let tr = random_spline(&lengths, &turns, speed);
+            let t0 = tr.start_time() + start * tr.duration();
+            let t1 = (t0 + horizon).min(tr.end_time());
+            let q = if near {
+                tr.state(t0 + 0.3 * (t1 - t0)).position + Point::new(qx, qy) * 0.01
+            } else {
+                Point::new(qx, qy)
+            };
+            prop_assert_eq!(
+                closest_in(&tr, &q, t0, t1, samples).to_bits(),
+                closest_in_full(&tr, &q, t0, t1, samples).to_bits()
+            );
+            let (a, b) = (tr.start_time(), tr.end_time());
+            prop_assert_eq!(
+                closest_in(&tr, &q, a, b, samples * 4).to_bits(),
+                closest_in_full(&tr, &q, a, b, samples * 4).to_bits()
+            );
+        }
+
+        /// The speed bound holds: no two samples of a random spline are farther apart than
+        /// the bound times their time difference.
+        #[test]
+        fn speed_bound_bounds_the_motion(
+            lengths in proptest::collection::vec(0.5f64..30.0, 1..10),
+            turns in proptest::collection::vec(-1.5f64..1.5, 10),
+            speed in 0.5f64..40.0,
+        ) {
+            let tr = random_spline(&lengths, &turns, speed);
+            let v = speed_bound(&tr, tr.start_time(), tr.end_time());
+            let n = 500;
+            let dt = tr.duration() / n as f64;
+            for k in 0..n {
+                let t = tr.start_time() + dt * k as f64;
+                let step = (tr.state(t + dt).position - tr.state(t).position).norm();
+                prop_assert!(step <= v * dt * (1.0 + 1e-9), "{} > {}", step, v * dt);
+                prop_assert!(tr.state(t).speed() <= v * (1.0 + 1e-12));
             }
         }
     }
