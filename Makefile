@@ -112,3 +112,47 @@ stubtest: build ## check python/estop/_core.pyi against the extension
 clean: ## remove build products and the environment
 	cargo clean
 	rm -rf $(VENV) $(OUT) .pytest_cache .mypy_cache .ruff_cache .hypothesis
+
+# ---- Benchmarks (issue 6) ---------------------------------------------------------------------
+# `make bench` runs criterion (short measurement), the Python peers, the Monte Carlo timings, the
+# gateway on loopback, the instruction counts and the heap test, then writes BENCHMARKS.md from
+# their outputs in $(BENCH_OUT). A measurement, not a test: the figures depend on the load.
+BENCH_OUT := $(OUT)/bench
+BENCH_STAMP := $(VENV)/.requirements-bench-installed
+CRITERION_ARGS := --warm-up-time 1 --measurement-time 2 --noplot
+BENCH_THREADS ?= 2
+
+.PHONY: bench bench-env bench-deps
+
+$(BENCH_STAMP): requirements-bench.txt $(ENV_STAMP)
+	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements-bench.txt
+	touch $@
+
+bench-env: $(BENCH_STAMP) ## the benchmark peers (clarabel, cvxpy) in .venv
+
+bench-deps: cross-deps ## valgrind (and the cross toolchain) for the instruction counts (as root)
+	@command -v valgrind >/dev/null || { \
+		if [ "$$(id -u)" != 0 ]; then echo "valgrind missing (run 'make bench-deps' as root)" >&2; exit 1; fi; \
+		apt-get update -qq && apt-get install -y -qq valgrind; }
+
+bench: build bench-env bench-deps gateway ## every benchmark, then BENCHMARKS.md (about 10 minutes)
+	mkdir -p $(BENCH_OUT)
+	echo "make bench" > $(BENCH_OUT)/command.txt
+	rm -rf target/criterion
+	cargo bench --locked -p estop-core --bench planning --bench control -- $(CRITERION_ARGS)
+	$(PY) -m bench.peers_planning $(BENCH_OUT)/peers_planning.json
+	cargo build --release --locked -p estop-core --example monte_carlo_timing \
+		--example one_plan_one_step
+	target/release/examples/monte_carlo_timing 1000 $(BENCH_THREADS) \
+		| tee $(BENCH_OUT)/monte_carlo_1000.txt
+	target/release/examples/monte_carlo_timing 10000 $(BENCH_THREADS) \
+		| tee $(BENCH_OUT)/monte_carlo_10000.txt
+	$(PY) -m bench.peers_monte_carlo $(BENCH_OUT)/peers_monte_carlo.json
+	ESTOP_GATEWAY=$(CURDIR)/target/release/estop-gateway \
+		$(PY) -m bench.gateway_loopback $(BENCH_OUT)/gateway_loopback.json
+	$(CROSS_CARGO) build --release --locked --target $(CROSS_TARGET) -p estop-core \
+		--example one_plan_one_step
+	$(PY) -m bench.instructions $(BENCH_OUT)/instructions.json
+	cargo test --release --locked -p estop-core --test heap -- --nocapture \
+		| tee $(BENCH_OUT)/heap.txt
+	$(PY) -m bench.report $(BENCH_OUT) BENCHMARKS.md

@@ -1,0 +1,85 @@
+"""Instruction counts of one plan and one control step, for the Pi Zero 2 estimate.
+
+Runs `examples/one_plan_one_step` in its four modes (see its documentation) and takes
+differences: plan = `plan` − `setup`, step = (`steps N` − `measurements N`) / N.
+
+* x86-64 (the release build): valgrind's callgrind, instructions retired (Ir);
+* aarch64 (the Cortex-A53 cross build, `make`'s cross toolchain): Debian's qemu-user 7.2 is
+  built without TCG plugins (no `-plugin`, no libinsn.so), so the count is qemu's own trace:
+  `-singlestep` makes every translation block one guest instruction and `-d nochain,exec`
+  logs every block executed, so the number of trace lines is the number of guest
+  instructions executed.
+
+Writes JSON to the path given (default: stdout).
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+X86 = ROOT / "target" / "release" / "examples" / "one_plan_one_step"
+CROSS = ROOT / "target" / "cross" / "aarch64-unknown-linux-gnu" / "release"
+AARCH64 = CROSS / "examples" / "one_plan_one_step"
+STEPS = 500
+MODES = (["setup"], ["plan"], ["measurements", str(STEPS)], ["steps", str(STEPS)])
+
+
+def callgrind(args: list[str]) -> int:
+    out = subprocess.run(
+        ["valgrind", "--tool=callgrind", "--callgrind-out-file=/dev/null", str(X86), *args],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    m = re.search(r"Collected : (\d+)", out.stderr)
+    if m is None:
+        raise RuntimeError(out.stderr)
+    return int(m.group(1))
+
+
+def qemu(args: list[str]) -> int:
+    emulator = shutil.which("qemu-aarch64-static")
+    if emulator is None:
+        raise RuntimeError("qemu-aarch64-static is missing (make cross-deps)")
+    proc = subprocess.Popen(
+        [emulator, "-singlestep", "-d", "nochain,exec", str(AARCH64), *args],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
+    assert proc.stderr is not None
+    count = sum(1 for line in proc.stderr if line.startswith(b"Trace "))
+    if proc.wait() != 0:
+        raise RuntimeError(f"qemu run failed: {args}")
+    return count
+
+
+def differences(counts: list[int]) -> dict[str, float]:
+    setup, plan, measurements, steps = counts
+    return {
+        "plan": float(plan - setup),
+        "step": (steps - measurements) / STEPS,
+        "raw": counts,  # type: ignore[dict-item]
+    }
+
+
+def main() -> None:
+    out: dict[str, object] = {"steps": STEPS}
+    if shutil.which("valgrind") and X86.exists():
+        out["x86_64_callgrind"] = differences([callgrind(m) for m in MODES])
+    if AARCH64.exists():
+        out["aarch64_qemu"] = differences([qemu(m) for m in MODES])
+    text = json.dumps(out, indent=2)
+    if len(sys.argv) > 1:
+        Path(sys.argv[1]).write_text(text + "\n")
+    else:
+        print(text)
+
+
+if __name__ == "__main__":
+    main()
