@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import logging
 import random
 import statistics
 import sys
@@ -52,6 +53,7 @@ def quantiles(values: list[float]) -> dict[str, float]:
         return ordered[min(len(ordered) - 1, int(p * len(ordered)))]
 
     return {
+        "p01": q(0.01),
         "p50": statistics.median(ordered),
         "p99": q(0.99),
         "max": ordered[-1],
@@ -201,6 +203,8 @@ def stop(command: list[str], config: Path, log: Path) -> dict[str, Any]:
 
 
 def main() -> None:
+    # python-can logs every partial TCP read of the socketcand stream.
+    logging.getLogger("can").setLevel(logging.ERROR)
     command = [str(gateway_binary())]
     out: dict[str, Any] = {"binary": command[0]}
     with tempfile.TemporaryDirectory() as tmp:

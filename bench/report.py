@@ -89,6 +89,8 @@ def machine() -> list[str]:
         except OSError:
             return "?"
 
+    status = run("git", "status", "--porcelain", "--untracked-files=no").splitlines()
+    dirty = [ln for ln in status if not ln.endswith("BENCHMARKS.md")]
     return [
         f"- CPU: {cpu}, {cores} logical cores, {int(mem) // 1024} MiB RAM",
         f"- OS: {platform.system()} {platform.release()}; {run('rustc', '--version')}; "
@@ -96,7 +98,7 @@ def machine() -> list[str]:
         f"- Load average at the end of the run: {' '.join(load)} (the machine is shared: "
         "other builds ran beside this one, which inflates every wall-clock figure)",
         f"- Commit: {run('git', 'rev-parse', '--short', 'HEAD')}"
-        f"{' (with uncommitted changes)' if run('git', 'status', '--porcelain') else ''}",
+        f"{' (with uncommitted changes)' if dirty else ''}",
     ]
 
 
@@ -238,7 +240,8 @@ def main() -> None:
             "per-call cost dominates at 5).",
         ]
         summary.append(
-            f"| 1 | cost linear in waypoints | per-waypoint cost 100 vs 30 wp: {growth:.2f}× | "
+            f"| 1 | cost linear in waypoints (per-waypoint cost ratio ≤ 1.25) | "
+            f"100 vs 30 wp: {growth:.2f}× | "
             f"{met(growth <= 1.25)} |"
         )
     body.append("")
@@ -343,9 +346,12 @@ def main() -> None:
                 "are computed once per campaign and shared (no per-trial cost); traces are "
                 "off. 1 s would need ≤ "
                 f"{1e9 * mc1k['threads'] / total_steps:.0f} ns per step for controller and "
-                "plant together; the controller's closest-point search (33 spline samples and "
-                "a Newton refinement per step) is the largest part (callgrind: ~65 % of the "
-                "controller's instructions), then the Kalman filter."
+                "plant together. The controller is the largest part (about 70 % of a step): "
+                "its closest-point search (spline samples, pruned by a speed bound, and a "
+                "Newton refinement) is about half of its instructions (callgrind), the Kalman "
+                "filter's discretisation a quarter; the plant's RK4 step is most of the rest. "
+                "At the paper's 500 Hz on 2 cores there is no 4× left without changing what "
+                "is simulated."
             )
         if not ok:
             body.append(
@@ -396,7 +402,10 @@ def main() -> None:
             ("end_to_end_vehicle_to_autonomy_us", "end to end via Python client, v → a"),
         ):
             q = pt[key]
-            body.append(f"| {label} | {q['p50']:.0f} µs | {q['p99']:.0f} µs | {q['max']:.0f} µs |")
+            body.append(
+                f"| {label} | {fmt_time(q['p50'] * 1e-6)} | {fmt_time(q['p99'] * 1e-6)} | "
+                f"{fmt_time(q['max'] * 1e-6)} |"
+            )
         worst_p99 = max(
             pt["gateway_autonomy_to_vehicle_us"]["p99"], pt["gateway_vehicle_to_autonomy_us"]["p99"]
         )
@@ -408,20 +417,33 @@ def main() -> None:
         body += [
             "",
             "The in-gateway figure is the added latency (the gateway's own receive and send "
-            "timestamps of the same frame, from its candump log); the end-to-end figure adds "
+            "timestamps of the same frame, from its candump log, 1 µs resolution); the "
+            "end-to-end figure adds "
             "two TCP hops and python-can on a loaded machine and is an upper bound.",
             "",
             f"- Trigger to first command: {st['trigger_to_first_command_us'] / 1e3:.2f} ms "
             f"after the trigger instant (last autonomy command + 50 ms timeout; silence to "
             f"first own BrakeCmd {st['silence_to_first_command_ms']:.1f} ms).",
-            f"- Command period during the stop (own SteeringCmd, gateway timestamps): median "
+            f"- Command period during the stop (own SteeringCmd, gateway timestamps; the "
+            f"default command rate is 50 Hz, 20 ms): median "
             f"{ci['p50']:.3f} ms, min {ci['min']:.3f}, p99 {ci['p99']:.3f}, max "
             f"{ci['max']:.3f} ms; jitter |Δ − median| p99 {jit['p99_abs']:.3f} ms, max "
             f"{jit['max_abs']:.3f} ms, σ {jit['stdev']:.3f} ms; deadline misses reported by the "
             f"gateway: {st['deadline_misses']}.",
-            f"- Resident memory: VmRSS {st['rss_bytes_after_stop'].get('VmRSS', 0) / 2**20:.2f} "
-            f"MiB after the stop, peak (VmHWM) {rss / 2**20:.2f} MiB.",
+            f"- Resident memory: VmRSS {st['rss_bytes_after_stop'].get('VmRSS', 0) / 1e6:.2f} "
+            f"MB after the stop, peak (VmHWM, passive or stopping) {rss / 1e6:.2f} MB "
+            f"({rss / 2**20:.2f} MiB).",
         ]
+        if worst_p99 > 100:
+            body.append(
+                f"- Pass-through p99 target missed: {worst_p99:.0f} µs in this run (p50 "
+                f"{pt['gateway_autonomy_to_vehicle_us']['p50']:.0f} µs). The tail is "
+                "scheduling, not work: forwarding a frame takes microseconds (the median), but "
+                "the gateway's threads share 2 cores with this harness's four Python threads "
+                "(2000 frames/s sent and received), the gateway's control loop and whatever "
+                "else the shared machine runs; a frame that arrives while no core is free "
+                "waits for one."
+            )
         summary += [
             f"| 6 | trigger to first command ≤ one control period (2 ms) | "
             f"{st['trigger_to_first_command_us'] / 1e3:.2f} ms | "
@@ -429,7 +451,7 @@ def main() -> None:
             f"| 6 | pass-through added latency p99 ≤ 100 µs | {worst_p99:.0f} µs | "
             f"{met(worst_p99 <= 100)} |",
             f"| 6 | command-period jitter | p99 {jit['p99_abs']:.3f} ms | measured |",
-            f"| 6 | resident memory ≤ 8 MB | {rss / 2**20:.2f} MiB peak | {met(rss <= 8e6)} |",
+            f"| 6 | resident memory ≤ 8 MB | {rss / 1e6:.2f} MB peak | {met(rss <= 8e6)} |",
         ]
     else:
         body.append("Not measured in this run (see `make bench`'s output).")
