@@ -121,6 +121,9 @@ BENCH_OUT := $(OUT)/bench
 BENCH_STAMP := $(VENV)/.requirements-bench-installed
 CRITERION_ARGS := --warm-up-time 1 --measurement-time 2 --noplot
 BENCH_THREADS ?= 2
+# The peers' small dense solves run faster and steadier on one BLAS thread than with OpenBLAS
+# spinning threads over a shared 2-core machine.
+BENCH_PY := OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 $(PY)
 
 .PHONY: bench bench-env bench-deps
 
@@ -140,14 +143,14 @@ bench: build bench-env bench-deps gateway ## every benchmark, then BENCHMARKS.md
 	echo "make bench" > $(BENCH_OUT)/command.txt
 	rm -rf target/criterion
 	cargo bench --locked -p estop-core --bench planning --bench control -- $(CRITERION_ARGS)
-	$(PY) -m bench.peers_planning $(BENCH_OUT)/peers_planning.json
+	$(BENCH_PY) -m bench.peers_planning $(BENCH_OUT)/peers_planning.json
 	cargo build --release --locked -p estop-core --example monte_carlo_timing \
 		--example one_plan_one_step
 	target/release/examples/monte_carlo_timing 1000 $(BENCH_THREADS) \
 		| tee $(BENCH_OUT)/monte_carlo_1000.txt
 	target/release/examples/monte_carlo_timing 10000 $(BENCH_THREADS) \
 		| tee $(BENCH_OUT)/monte_carlo_10000.txt
-	$(PY) -m bench.peers_monte_carlo $(BENCH_OUT)/peers_monte_carlo.json
+	$(BENCH_PY) -m bench.peers_monte_carlo $(BENCH_OUT)/peers_monte_carlo.json
 	ESTOP_GATEWAY=$(CURDIR)/target/release/estop-gateway \
 		$(PY) -m bench.gateway_loopback $(BENCH_OUT)/gateway_loopback.json
 	$(CROSS_CARGO) build --release --locked --target $(CROSS_TARGET) -p estop-core \

@@ -20,6 +20,7 @@ import re
 import shutil
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -28,6 +29,42 @@ CROSS = ROOT / "target" / "cross" / "aarch64-unknown-linux-gnu" / "release"
 AARCH64 = CROSS / "examples" / "one_plan_one_step"
 STEPS = 500
 MODES = (["setup"], ["plan"], ["measurements", str(STEPS)], ["steps", str(STEPS)])
+SIZES = (5, 10, 30, 100)
+
+
+def plan_breakdown() -> dict[str, float]:
+    """Inclusive instructions of one plan's parts (callgrind, x86-64): the eq. (13) solves and
+    the friction checks of the friction-aware profile."""
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "plan.callgrind"
+        subprocess.run(
+            ["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}", str(X86), "plan"],
+            capture_output=True,
+            check=True,
+        )
+        text = subprocess.run(
+            ["callgrind_annotate", "--inclusive=yes", "--threshold=100", str(out)],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout
+    parts: dict[str, float] = {}
+    for name, pattern in (
+        ("plan_stop", "planning::stop::plan_stop"),
+        ("min_jerk", "planning::min_jerk::min_jerk_with"),
+        ("friction_report", "planning::friction::FrictionReport::of"),
+    ):
+        # Inclusive-cost lines: "1,234 (5.6%)  file:function [object]" (not the "=>" call lines).
+        counts = [
+            int(line.split()[0].replace(",", ""))
+            for line in text.splitlines()
+            if re.search(re.escape(pattern) + r"(\s|$)", line)
+            and "=>" not in line
+            and line.strip()[:1].isdigit()
+        ]
+        if counts:
+            parts[name] = float(max(counts))
+    return parts
 
 
 def callgrind(args: list[str]) -> int:
@@ -72,6 +109,11 @@ def main() -> None:
     out: dict[str, object] = {"steps": STEPS}
     if shutil.which("valgrind") and X86.exists():
         out["x86_64_callgrind"] = differences([callgrind(m) for m in MODES])
+        out["x86_64_plan_parts"] = plan_breakdown()
+        out["x86_64_min_jerk"] = {
+            str(n): float(callgrind(["min_jerk", str(n)]) - callgrind(["timing", str(n)]))
+            for n in SIZES
+        }
     if AARCH64.exists():
         out["aarch64_qemu"] = differences([qemu(m) for m in MODES])
     text = json.dumps(out, indent=2)

@@ -163,8 +163,8 @@ def main() -> None:
         "Rust figures are criterion's (short measurement: `--warm-up-time 1 --measurement-time "
         "2`): the median per call with its 95 % confidence interval and the interquartile "
         "range (IQR) of the samples. Python peers are timed in the same run by "
-        "`bench/timing.py` (median and IQR of 15 samples). A ratio is peer median / estop "
-        "median.",
+        "`bench/timing.py` (median and IQR of 15 samples), with single-threaded BLAS. A ratio is "
+        "peer median / estop median.",
         "",
         "## Summary of targets",
         "",
@@ -230,19 +230,28 @@ def main() -> None:
                 f"| 1 | ≥ 50× faster than dense numpy KKT (30 wp) | {np30 / t30:.0f}× | "
                 f"{met(np30 / t30 >= 50)} |"
             )
+    mj_insn = (insn or {}).get("x86_64_min_jerk", {})
     if 5 in banded and 100 in banded:
         growth = (banded[100] / banded[30]) / (100 / 30)
         body += [
             "",
-            f"Growth: time(100)/time(30) = {banded[100] / banded[30]:.2f} for 100/30 = 3.33 "
-            f"more waypoints (per-waypoint cost ratio {growth:.2f}; 1.0 is exactly linear); "
-            f"time(100)/time(5) = {banded[100] / banded[5]:.1f} for 20× the waypoints (a fixed "
-            "per-call cost dominates at 5).",
+            f"Growth in time: time(100)/time(30) = {banded[100] / banded[30]:.2f} for 3.33× the "
+            f"waypoints (per-waypoint cost ratio {growth:.2f}; 1.0 is exactly linear); "
+            f"time(100)/time(5) = {banded[100] / banded[5]:.1f} for 20× the waypoints.",
+        ]
+    if mj_insn:
+        counts = {int(k): v for k, v in mj_insn.items()}
+        growth_i = (counts[100] / counts[30]) / (100 / 30)
+        body += [
+            "",
+            "Growth in instructions (callgrind, one banded solve, deterministic): "
+            + ", ".join(f"{n} wp {v:,.0f}" for n, v in sorted(counts.items()))
+            + f"; per-waypoint cost ratio 100 vs 30 wp {growth_i:.2f} (a fixed per-call cost "
+            "plus a cost per waypoint: linear).",
         ]
         summary.append(
-            f"| 1 | cost linear in waypoints (per-waypoint cost ratio ≤ 1.25) | "
-            f"100 vs 30 wp: {growth:.2f}× | "
-            f"{met(growth <= 1.25)} |"
+            f"| 1 | cost linear in waypoints (per-waypoint instruction ratio 100 vs 30 wp "
+            f"≤ 1.25) | {growth_i:.2f} (time: {growth:.2f}) | {met(growth_i <= 1.25)} |"
         )
     body.append("")
 
@@ -269,6 +278,22 @@ def main() -> None:
             f"| 2 | friction-aware `plan_stop` 30 wp ≤ 300 µs | {fmt_time(f30['median'])} | "
             f"{met(f30['median'] <= 300e-6)} |"
         )
+        parts = (insn or {}).get("x86_64_plan_parts", {})
+        if parts.get("plan_stop") and parts.get("friction_report"):
+            body += [
+                "",
+                f"Where a friction-aware 30-waypoint plan's work goes (callgrind, x86-64, "
+                f"deterministic): {parts['plan_stop']:,.0f} instructions, of which the friction "
+                f"checks (`FrictionReport::of`, the sampled peak utilisation of each candidate) "
+                f"{parts['friction_report'] / parts['plan_stop']:.0%} and the eq. (13) solves "
+                f"{parts.get('min_jerk', 0) / parts['plan_stop']:.0%}."
+                + (
+                    " Target missed in this run: the median is above 300 µs on the loaded "
+                    "machine; what bounds it is the sampled friction check above, not the QP."
+                    if f30["median"] > 300e-6
+                    else ""
+                ),
+            ]
     body.append("")
 
     # 3. Riccati.

@@ -5,15 +5,21 @@
 //! * `plan`: one friction-aware `plan_stop` of the 30-waypoint lane change from 15 m/s;
 //! * `measurements N`: the plan, the nominal gain schedule, a controller and N measurements
 //!   along the plan (0.2 m left of it, 500 Hz), without stepping;
-//! * `steps N`: the same, then N `Controller::step` calls on those measurements.
+//! * `steps N`: the same, then N `Controller::step` calls on those measurements;
+//! * `timing N`: the knot times of the N-waypoint lane change (constant deceleration);
+//! * `min_jerk N`: the same, then one banded eq. (13) solve (both axes).
 //!
-//! plan − setup is one plan; (steps − measurements) / N is one control step. Prints a checksum
+//! plan − setup is one plan; (steps − measurements) / N is one control step; min_jerk − timing
+//! is one eq. (13) solve of N waypoints. Prints a checksum
 //! so that nothing is optimised away.
 
 use std::hint::black_box;
 
 use estop_core::control::{Controller, ControllerConfig, GainSchedule, Measurement};
-use estop_core::planning::{Point, Profile, StopOptions, StopPlan, Waypoints, plan_stop};
+use estop_core::planning::{
+    BoundaryConditions, Point, Profile, Solver, StopOptions, StopPlan, Waypoints, arrival_times,
+    constant_acceleration, min_jerk_with, plan_stop,
+};
 
 /// The paper's lane change resampled to `n` waypoints over the same 70 m.
 fn lane_change(n: usize) -> Result<Waypoints, estop_core::Error> {
@@ -44,6 +50,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut checksum = waypoints.last().x;
     match mode.as_str() {
         "setup" => {}
+        "timing" | "min_jerk" => {
+            let w = lane_change(n)?;
+            let a = constant_acceleration(15.0, w.length(), 0.0)?;
+            let t = arrival_times(&w, 15.0, a)?;
+            checksum += t.len() as f64;
+            if mode == "min_jerk" {
+                let bc = BoundaryConditions::stop(15.0, 0.0, 0.0);
+                let tr = min_jerk_with(black_box(&w), black_box(&t), &bc, Solver::Banded)?;
+                checksum += tr.end_time();
+            }
+        }
         "plan" => checksum += plan(&waypoints)?.trajectory.end_time(),
         "measurements" | "steps" => {
             let p = plan(&waypoints)?;
