@@ -30,7 +30,10 @@ pub fn axle_utilization(fx: f64, fy: f64, fz: f64, mu: f64) -> f64 {
     if fz <= 0.0 {
         f64::INFINITY
     } else {
-        fx.hypot(fy) / (mu * fz)
+        // √(F_x² + F_y²) directly: `hypot`'s overflow guard costs a third of a friction-aware
+        // plan, and tyre forces are nowhere near 1e154 N (an overflow would read as infinite
+        // utilisation, on the safe side).
+        (fx * fx + fy * fy).sqrt() / (mu * fz)
     }
 }
 
