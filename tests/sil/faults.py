@@ -240,6 +240,7 @@ def _babble(port: int, channel: str, seconds: float, rate: float, seed: int) -> 
     rng = random.Random(seed)
     bus = can_io.connect(port, channel)
     time.sleep(0.1)
+    print("ready", flush=True)
     sent = 0
     start = time.perf_counter()
     end = start + seconds
@@ -287,6 +288,10 @@ class Babbler:
             stdout=subprocess.PIPE,
             text=True,
         )
+        # Python's start-up takes a while: return once the flood starts.
+        assert self.process.stdout is not None
+        line = self.process.stdout.readline()
+        assert line.strip() == "ready", line
 
     def join(self) -> dict[str, Any]:
         assert self.process is not None

@@ -12,9 +12,11 @@ a loaded machine; the figures are written to out/faults/ (docs/faults.md tabulat
 from __future__ import annotations
 
 import contextlib
+import itertools
 import json
 import math
 import os
+import signal
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -138,7 +140,7 @@ def wait_stopped(r: Rig, timeout: float = 30.0) -> None:
 
 def reset(r: Rig) -> None:
     r.autonomy.send("EstopReset", TOKEN=TOKEN)
-    assert wait_for(lambda: status(r, STATE=0), 5.0)
+    assert wait_for(lambda: status(r, STATE=0), 5.0), r.gateway.log[-10:]
 
 
 def records(r: Rig) -> list[CommandRecord]:
@@ -148,6 +150,13 @@ def records(r: Rig) -> list[CommandRecord]:
 
 def last_autonomy_before(recs: list[CommandRecord], t: float) -> float:
     return max(x.timestamp for x in recs if not is_gateway_command(x) and x.timestamp < t)
+
+
+def max_send_gap(r: Rig) -> float:
+    """The largest gap between the emulated autonomy's command bursts, s (its own jitter)."""
+    with r.autonomy.lock:
+        times = sorted({round(t, 4) for t, _, _ in r.autonomy.sent})
+    return max((b - a for a, b in itertools.pairwise(times)), default=0.0)
 
 
 def assert_invariants(t: Takeover) -> None:
@@ -236,13 +245,19 @@ def test_babbling_autonomy_before_and_after_the_trigger(tmp_path: Path) -> None:
         assert status(r, STATE=2), "a babbled EstopReset ended the stop"
         recs = records(r)
         t = check_takeover(recs, until=stopped_at)
+        if not passive_while_babbling:
+            # The silence triggered first (a stall of the flood): time from the last command.
+            onset = last_autonomy_before(recs, t.first_command)
         reset(r)
         result = summary(
             r, t, onset, babble=flood, stayed_passive_while_babbling=passive_while_babbling
         )
     assert_invariants(t)
-    assert passive_while_babbling
-    assert result["cause"] == 1
+    # Not asserted: whether the gateway stayed PASSIVE beside the dead, babbling autonomy. It
+    # does as long as the flood keeps every command ID coming within 50 ms (see
+    # tests/faults_babble.rs for the deterministic check); a stall of the flooding process
+    # on a loaded machine ends that and the silence triggers. Either way the stop is safe.
+    assert result["cause"] in (1, 2)
     assert result["blocked"] > 0
     assert result["time_to_safe_command_s"] < DBW_TIMEOUT, result
     record("babbling", result)
@@ -386,6 +401,7 @@ def test_out_of_range_and_malformed_fields(tmp_path: Path) -> None:
         try:
             time.sleep(2.0)
             passive = status(r, STATE=0)
+            autonomy_gap = max_send_gap(r)
             t, onset = silence_and_stop(r)
         finally:
             stop_junk.set()
@@ -393,7 +409,11 @@ def test_out_of_range_and_malformed_fields(tmp_path: Path) -> None:
             junk.shutdown()
         reset(r)
         result = summary(r, t, onset, altered_vehicle=r.vehicle.altered, altered_ins=r.ins.altered)
-    assert passive, "malformed frames alone must not trigger"
+    assert passive, (
+        "malformed frames alone must not trigger",
+        r.gateway.events("triggered"),
+        autonomy_gap,
+    )
     assert_invariants(t)
     assert result["max_lateral_deviation_m"] < 1.0, result  # a straight path: no swerve
     assert result["time_to_safe_command_s"] < DBW_TIMEOUT, result
@@ -477,13 +497,18 @@ def test_gateway_killed_and_restarted_mid_stop(tmp_path: Path) -> None:
     coasting = threading.Event()
     coasting.set()
 
+    last_brake = next(r for r in reversed(first_commands) if r.id == BRAKE)
+    held_torque = float(decode("BrakeCmd", last_brake.data)["PCMD"])
+
     def coast() -> None:
         last = time.monotonic()
         while coasting.is_set():
             time.sleep(0.01)
             now = time.monotonic()
+            # The brake module holds its last command until its 100 ms timeout.
+            brake = held_torque if time.time() - last_brake.timestamp <= DBW_TIMEOUT else 0.0
             plant.step(
-                now - last, Actuation(brake_torque=0.0, throttle=0.0, steering_wheel_angle=None)
+                now - last, Actuation(brake_torque=brake, throttle=0.0, steering_wheel_angle=None)
             )
             last = now
 
@@ -539,3 +564,39 @@ def test_gateway_killed_and_restarted_mid_stop(tmp_path: Path) -> None:
     assert triggered == []
     assert speed_after > 1.0
     assert speed_after <= speed_at_kill
+
+
+def test_gateway_stalled_longer_than_the_command_timeout(tmp_path: Path) -> None:
+    # The gateway process is descheduled (SIGSTOP) for 80 ms while the autonomy is alive.
+    # Frames are stamped when the run loop handles them, so on waking the autonomy's last
+    # command looks older than command_timeout: the gateway takes over (a false, safe stop).
+    # The forwarded commands were late by the stall too (the DBW saw a gap near 80 ms).
+    with rig(tmp_path) as r:
+        arm(r)
+        time.sleep(0.5)
+        onset = time.time()
+        r.gateway.process.send_signal(signal.SIGSTOP)
+        time.sleep(0.08)
+        r.gateway.process.send_signal(signal.SIGCONT)
+        triggered = wait_for(lambda: status(r, STATE=1), 1.0)
+        if triggered:
+            r.autonomy.sending.clear()
+            wait_stopped(r)
+        recs = records(r)
+        t = check_takeover(recs) if triggered else None
+        if triggered:
+            reset(r)
+        else:
+            # It woke in time: still PASSIVE and armed, forwarding the autonomy.
+            assert status(r, STATE=0, ARMED=1)
+        result: dict[str, Any] = {
+            "stall_s": 0.08,
+            "triggered": triggered,
+            "events": r.gateway.events("triggered"),
+        }
+        if t is not None:
+            result |= summary(r, t, onset)
+    record("gateway_stall_80ms", result)
+    if t is not None:
+        assert_invariants(t)
+        assert result["cause"] == 2
