@@ -115,10 +115,10 @@ clean: ## remove build products and the environment
 
 # ---- Fault injection and soak (reliability: fault injection, soak) ----
 # `make test` runs the short forms: the SIL fault tests (tests/sil/test_faults.py), a 40 s
-# SIL soak (tests/sil/test_soak.py), the bus-off and babbling tests and a 300 s simulated
-# supervisor soak (crates/estop-gateway/tests/). `make soak` runs the long forms: one hour of
+# SIL soak (tests/sil/test_soak.py), the bus-off and babbling tests and a 600 s simulated
+# supervisor soak (crates/estop-gateway/tests/). `make soak` runs the long forms: ten hours of
 # simulated driving through the supervisor, then 10 minutes of the gateway binary.
-SOAK_SIM_S ?= 3600
+SOAK_SIM_S ?= 36000
 SOAK_SIL_S ?= 600
 
 .PHONY: test-faults soak
@@ -129,7 +129,7 @@ test-faults: build ## fault injection: SIL faults, bus-off, babbling, short soak
 	ESTOP_GATEWAY=$(CURDIR)/target/release/estop-gateway \
 		$(BIN)/pytest -q tests/sil/test_faults.py tests/sil/test_soak.py
 
-soak: build ## long soak: 1 h simulated driving (supervisor), 10 min of the gateway binary
+soak: build ## long soak: 10 h simulated driving (supervisor), 10 min of the gateway binary
 	ESTOP_SOAK_SIM_S=$(SOAK_SIM_S) cargo test --release --locked -p estop-gateway --test soak \
 		-- --nocapture
 	cargo build --release --locked -p estop-gateway

@@ -179,7 +179,26 @@ def truncate(n: int) -> Callable[[bytes], bytes]:
 class RobustDbw(DbwEmulator):
     """The DBW emulator, ignoring GearCmd and EstopStatus frames of the wrong length (as the
     DBW firmware ignores malformed frames) instead of failing on them: babbled and malformed
-    traffic reaches the vehicle bus while the gateway is PASSIVE."""
+    traffic reaches the vehicle bus while the gateway is PASSIVE.
+
+    It also drains its INS connection (on the autonomy channel), which the plain emulator
+    only writes: a client that never reads is, rightly, disconnected by the gateway's server
+    once its queue overflows (after a couple of minutes of traffic)."""
+
+    def run(self) -> None:
+        drain = threading.Thread(target=self._drain_ins, name="dbw-ins-drain", daemon=True)
+        drain.start()
+        try:
+            super().run()
+        finally:
+            drain.join(timeout=5)
+
+    def _drain_ins(self) -> None:
+        try:
+            while not self.stop_event.is_set():
+                self.ins.recv(0.05)
+        except Exception:
+            return  # the connection closed under us: the main thread reports what matters
 
     def _receive(self, frame: can_io.Frame) -> None:
         expected = {GEAR: 1, STATUS: 8}.get(frame.id)

@@ -144,7 +144,14 @@ def test_soak_repeated_stop_cycles(tmp_path: Path) -> None:
                         and dbw.plant.state().speed == 0.0
                     ),
                     30.0,
-                ), f"cycle {n}: no stop"
+                ), (
+                    f"cycle {n}: no stop",
+                    kind,
+                    dbw.plant.state().speed,
+                    dbw.error,
+                    monitor.latest(),
+                    gw.log[-6:],
+                )
                 stop_s = time.monotonic() - t0
                 with dbw.lock:
                     recs = [r for r in dbw.commands if r.timestamp >= t0_wall]

@@ -10,9 +10,10 @@
 //! (wall-clock deadline misses, the process's memory, the transport) is measured by the SIL
 //! soak (tests/sil/test_soak.py) on the real binary.
 //!
-//! `ESTOP_SOAK_SIM_S` sets the simulated duration (default 300 s for `make test`; `make soak`
-//! runs 3600 s). Figures are printed (run with `--nocapture`) and written to
-//! `$ESTOP_SOAK_OUT` (default out/soak/rust_soak.json).
+//! `ESTOP_SOAK_SIM_S` sets the simulated duration (default 600 s for `make test`; `make soak`
+//! runs 36 000 s, ten hours of driving, in about 20 s with the release build). Figures are
+//! printed (run with `--nocapture`) and written to `$ESTOP_SOAK_OUT` (default
+//! out/soak/rust_soak.json).
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod common;
@@ -26,7 +27,7 @@ fn sim_seconds() -> u64 {
     std::env::var("ESTOP_SOAK_SIM_S")
         .ok()
         .and_then(|s| s.parse().ok())
-        .unwrap_or(300)
+        .unwrap_or(600)
 }
 
 #[test]
@@ -75,6 +76,7 @@ fn soak_repeated_stop_cycles_keep_every_invariant() {
         max_stop_time = max_stop_time.max(w.now - t0);
         w.run(Duration::from_secs(2));
         assert!(w.car.speed.abs() < 1e-9, "cycle {cycle}: creeping");
+        w.relocate();
         w.reset(TOKEN ^ 0xFFFF);
         w.run(100 * MS);
         assert_eq!(
@@ -83,8 +85,11 @@ fn soak_repeated_stop_cycles_keep_every_invariant() {
             "cycle {cycle}: wrong token accepted"
         );
         w.reset(TOKEN);
-        w.run(MS);
-        assert_eq!(w.state(), State::Passive, "cycle {cycle}: reset refused");
+        // Handled at once, or after a stall in progress.
+        assert!(
+            w.run_until(20 * MS, |w| w.state() == State::Passive),
+            "cycle {cycle}: reset refused"
+        );
         w.assert_invariants();
         if cycle == 1 {
             rss_start = Some(rss_kib());

@@ -237,6 +237,14 @@ impl World {
         done(self)
     }
 
+    /// Moves the car back to the start of the road (between cycles, at standstill): the INS's
+    /// local frame spans ±83 km, a long soak drives further.
+    pub fn relocate(&mut self) {
+        self.car.x = 0.0;
+        self.car.y = 20.0;
+        self.car.heading = 0.0;
+    }
+
     pub fn local_trigger(&mut self) {
         self.sup
             .handle_local_trigger(self.now, LocalTrigger::Signal);
@@ -267,7 +275,8 @@ impl World {
         if lost {
             return;
         }
-        if self.now < self.stall_until {
+        // Behind the frames still queued from a stall, in order.
+        if self.now < self.stall_until || !self.queue.is_empty() {
             self.queue.push_back((bus, frame));
         } else {
             self.handle(bus, frame);
