@@ -101,7 +101,7 @@ fn soak_repeated_stop_cycles_keep_every_invariant() {
     let periods = w.now.as_micros() / w.sup.settings().control_period.as_micros();
     let report = format!(
         "{{\n  \"simulated_s\": {sim},\n  \"wall_s\": {wall:.1},\n  \"cycles\": {cycle},\n  \
-         \"stops\": {stops},\n  \"distance_km\": {km:.1},\n  \"max_trigger_to_stopped_s\": \
+         \"stops\": {stops},\n  \"distance_km\": {km:.1},\n  \"max_lateral_m\": {lat:.3},\n  \"max_trigger_to_stopped_s\": \
          {stop:.2},\n  \"frames_in\": {frames},\n  \"plans\": {plans},\n  \
          \"stalls\": {stalls},\n  \"stalled_s\": {stalled:.2},\n  \"deadline_misses\": {misses},\n  \
          \"control_periods\": {periods},\n  \"max_takeover_gap_ms\": {gap:.1},\n  \
@@ -112,6 +112,7 @@ fn soak_repeated_stop_cycles_keep_every_invariant() {
         wall = wall.elapsed().as_secs_f64(),
         stops = s.stops,
         km = s.distance / 1e3,
+        lat = s.max_lateral,
         stop = max_stop_time.as_secs_f64(),
         frames = s.frames_in,
         plans = s.plans,

@@ -33,6 +33,7 @@ use estop_gateway::codec::pose::{Pose, PoseMotion};
 use estop_gateway::codec::safe_path::{SafePathHeader, SafePathPoint};
 use estop_gateway::planning::PlanRequest;
 use estop_gateway::rules::is_dbw_command_id;
+use estop_gateway::stop::tracking::PathTracking;
 use estop_gateway::supervisor::{Event, LocalTrigger, Output, Settings, State, Supervisor};
 use estop_gateway::{Bus, CanFrame};
 
@@ -83,6 +84,8 @@ pub struct Stats {
     pub max_brake: f64,
     pub max_abs_steering_wheel: f64,
     pub distance: f64,
+    /// Largest distance from the (straight) road's centre line y = 20 m, m.
+    pub max_lateral: f64,
     pub frames_in: u64,
 }
 
@@ -176,7 +179,11 @@ impl World {
         let max_brake = settings.max_brake_torque;
         let max_steering_wheel = settings.max_steering_wheel_angle;
         World {
-            sup: Supervisor::new(settings).unwrap(),
+            // As the shell builds it: the path-tracking stop when the settings enable it.
+            sup: match PathTracking::from_settings(&settings).unwrap() {
+                Some(tracking) => Supervisor::with_tracker(settings, Box::new(tracking)).unwrap(),
+                None => Supervisor::new(settings).unwrap(),
+            },
             now: Duration::ZERO,
             car: Car {
                 x: 0.0,
@@ -243,6 +250,11 @@ impl World {
         self.car.x = 0.0;
         self.car.y = 20.0;
         self.car.heading = 0.0;
+    }
+
+    /// A frame from a device outside the world's model (faults, junk).
+    pub fn inject(&mut self, bus: Bus, frame: CanFrame) {
+        self.receive(bus, frame);
     }
 
     pub fn local_trigger(&mut self) {
@@ -511,6 +523,7 @@ impl World {
         c.x += c.speed * c.heading.cos() * dt;
         c.y += c.speed * c.heading.sin() * dt;
         self.stats.distance += c.speed * dt;
+        self.stats.max_lateral = self.stats.max_lateral.max((c.y - 20.0).abs());
     }
 
     fn drain(&mut self) {
