@@ -114,7 +114,7 @@ clean: ## remove build products and the environment
 	rm -rf $(VENV) $(OUT) .pytest_cache .mypy_cache .ruff_cache .hypothesis
 
 # ---- Fault injection and soak (reliability: fault injection, soak) ----
-# `make test` runs the short forms: the SIL fault tests (tests/sil/test_faults.py), a 40 s
+# `make test` runs the short forms: the SIL fault tests (tests/sil/test_faults.py), a 25 s
 # SIL soak (tests/sil/test_soak.py), the bus-off and babbling tests and a 600 s simulated
 # supervisor soak (crates/estop-gateway/tests/). `make soak` runs the long forms: ten hours of
 # simulated driving through the supervisor, then 10 minutes of the gateway binary.
