@@ -127,6 +127,22 @@ def test_soak_repeated_stop_cycles(tmp_path: Path) -> None:
                 else:
                     monitor.path_enabled.clear()
                 assert wait_for(lambda: monitor.latest() is not None, 10.0)
+                if (monitor.latest() or {}).get("STATE") != 0:
+                    # A takeover nobody asked for (a stall of the gateway, finding 4): let it
+                    # finish, reset, go on; it is counted from the gateway's log.
+                    autonomy.sending.clear()
+                    assert wait_for(
+                        lambda: (
+                            (monitor.latest() or {}).get("STATE") == 2
+                            and dbw.plant.state().speed == 0.0
+                        ),
+                        40.0,
+                    ), f"cycle {n}: an unrequested takeover did not stop"
+                    autonomy.send("EstopReset", TOKEN=TOKEN)
+                    assert wait_for(lambda: (monitor.latest() or {}).get("STATE") == 0, 5.0)
+                    with dbw.lock:
+                        plant.speed = SPEED
+                    autonomy.sending.set()
                 assert wait_for(
                     lambda: (
                         (monitor.latest() or {}).get("ARMED") == 1
