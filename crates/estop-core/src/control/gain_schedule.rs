@@ -236,6 +236,13 @@ mod tests {
     /// Worst relative error ‖K_interp − K‖/‖K‖ over a fine sweep, and per component relative
     /// to that component's magnitude.
     fn worst_errors(schedule: &GainSchedule, samples: usize) -> (f64, f64) {
+        worst_errors_floored(schedule, samples, 0.0)
+    }
+
+    /// As [`worst_errors`], each component's error relative to max(|kᵢ|, `floor`·‖K‖): a gain
+    /// component crossing zero (k₄ does, near 25 m/s, for some weights) has no meaningful
+    /// relative error of its own.
+    fn worst_errors_floored(schedule: &GainSchedule, samples: usize, floor: f64) -> (f64, f64) {
         let v = *schedule.vehicle();
         let (lo, hi) = (schedule.min_speed(), schedule.max_speed());
         let mut worst = (0.0f64, 0.0f64);
@@ -246,8 +253,9 @@ mod tests {
             let interp = schedule.gain(s);
             worst.0 = worst.0.max((interp - exact).norm() / exact.norm());
             for i in 0..4 {
-                if exact[i].abs() > 0.0 {
-                    worst.1 = worst.1.max(((interp[i] - exact[i]) / exact[i]).abs());
+                let scale = exact[i].abs().max(floor * exact.norm());
+                if scale > 0.0 {
+                    worst.1 = worst.1.max(((interp[i] - exact[i]) / scale).abs());
                 }
             }
         }
@@ -324,14 +332,26 @@ mod tests {
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(24))]
 
-        /// Other weights and a coarse uniform grid: still inside 1 % component-wise.
+        /// Other weights on the default grid: inside 1 % of ‖K‖, and each component inside 1 %
+        /// of itself unless it is within 1 % of ‖K‖ of zero (there, inside 1 % of ‖K‖).
         #[test]
         fn other_weights_interpolate(q1 in 0.1f64..100.0, q3 in 0.1f64..100.0, r in 0.1f64..10.0) {
             let v = Vehicle::mkz();
             let q = Matrix4::from_diagonal(&nalgebra::Vector4::new(q1, 0.0, q3, 0.0));
             let schedule = GainSchedule::new(&v, &default_speeds(), q, r).unwrap();
-            let (norm, component) = worst_errors(&schedule, 60);
+            let (norm, component) = worst_errors_floored(&schedule, 60, 1e-2);
             prop_assert!(norm < 1e-2 && component < 1e-2, "{} {}", norm, component);
         }
+    }
+
+    /// A case the property found: k₄ crosses zero near 24.8 m/s (k₄ ≈ −1e-4 against ‖K‖ ≈ 16.6),
+    /// where its own relative error is 2 % but its absolute error 2e-6.
+    #[test]
+    fn a_gain_component_crossing_zero_is_judged_against_the_gain() {
+        let v = Vehicle::mkz();
+        let q = Matrix4::from_diagonal(&nalgebra::Vector4::new(70.228, 0.0, 76.768, 0.0));
+        let schedule = GainSchedule::new(&v, &default_speeds(), q, 0.3515).unwrap();
+        let (norm, component) = worst_errors_floored(&schedule, 60, 1e-2);
+        assert!(norm < 1e-2 && component < 1e-2, "{norm} {component}");
     }
 }
