@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import math
+import os
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -17,6 +18,22 @@ from estop._core import EstopError, Vehicle
 
 class InputFileError(EstopError, ValueError):
     """A waypoint or scenario file cannot be used; the message names the file and the place."""
+
+
+def _path(path: object) -> Path:
+    """A file-system path argument: TypeError naming `path` for anything else."""
+    try:
+        return Path(os.fspath(path))  # type: ignore[call-overload]
+    except TypeError as e:
+        raise TypeError(f"`path`: {e}") from None
+
+
+def _number(table: dict[str, Any], key: str, where: str) -> float:
+    """A finite number (TOML allows nan and inf)."""
+    value = float(_require(table, key, (int, float), where))
+    if not math.isfinite(value):
+        raise InputFileError(f"{where}: '{key}' must be finite, got {value}")
+    return value
 
 
 def load_waypoints(path: str | Path) -> npt.NDArray[np.float64]:
@@ -34,7 +51,7 @@ def load_waypoints(path: str | Path) -> npt.NDArray[np.float64]:
         If the file is missing or unreadable, a line does not hold exactly two finite numbers, or
         there are fewer than two points.
     """
-    p = Path(path)
+    p = _path(path)
     try:
         text = p.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as e:
@@ -110,7 +127,7 @@ def load_scenario(path: str | Path) -> Scenario:
         For a missing file, invalid TOML, an unknown key, a value of the wrong type, or invalid
         vehicle parameters.
     """
-    p = Path(path)
+    p = _path(path)
     try:
         data = tomllib.loads(p.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError) as e:
@@ -129,7 +146,7 @@ def load_scenario(path: str | Path) -> Scenario:
         raise InputFileError(f"{where}: unknown key(s) {sorted(unknown)}")
     if "speed" not in table:
         raise InputFileError(f"{where}: 'speed' is required")
-    speed = float(_require(table, "speed", (int, float), where))
+    speed = _number(table, "speed", where)
     if ("waypoints" in table) == ("points" in table):
         raise InputFileError(f"{where}: give exactly one of 'waypoints' (CSV path) or 'points'")
     if "waypoints" in table:
@@ -143,6 +160,8 @@ def load_scenario(path: str | Path) -> Scenario:
             raise InputFileError(f"{where}: 'points' must be a list of [x, y]: {e}") from e
         if waypoints.ndim != 2 or waypoints.shape[1] != 2 or len(waypoints) < 2:
             raise InputFileError(f"{where}: 'points' must be at least two [x, y] pairs")
+        if not np.isfinite(waypoints).all():
+            raise InputFileError(f"{where}: 'points' must be finite")
     vehicle = Vehicle.mkz()
     if "vehicle" in data:
         overrides = data["vehicle"]
@@ -160,7 +179,7 @@ def load_scenario(path: str | Path) -> Scenario:
         waypoints=waypoints,
         speed=speed,
         profile=str(_require(table, "profile", str, where)) if "profile" in table else "constant",
-        mu=float(_require(table, "mu", (int, float), where)) if "mu" in table else 1.0,
+        mu=_number(table, "mu", where) if "mu" in table else 1.0,
         name=str(_require(table, "name", str, where)) if "name" in table else p.stem,
         vehicle=vehicle,
         seed=int(_require(table, "seed", int, where)) if "seed" in table else 0,

@@ -2,11 +2,35 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import numpy.typing as npt
 
+from estop._core import PlanningError
+
 #: Dry asphalt (the paper's simulations).
 DRY_ASPHALT_MU = 1.0
+#: Most waypoints a canonical scenario generates.
+MAX_POINTS = 100_000
+
+
+def _length(argument: str, value: object, *, positive: bool) -> float:
+    """A finite length in metres within ±1e6 (> 0 if `positive`), or PlanningError naming it."""
+    if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
+        raise TypeError(f"`{argument}`: expected a number, got {type(value).__name__}")
+    v = float(value)
+    if not math.isfinite(v) or abs(v) > 1e6 or (positive and v <= 0.0):
+        bound = "in (0, 1e6]" if positive else "finite and within ±1e6"
+        raise PlanningError(f"invalid `{argument}`: must be {bound} m, got {value}")
+    return v
+
+
+def _count(end: float, spacing: float) -> None:
+    if end / spacing > MAX_POINTS:
+        raise PlanningError(
+            f"invalid `spacing`: {spacing} m over {end} m gives more than {MAX_POINTS} waypoints"
+        )
 
 
 def lane_change(
@@ -31,8 +55,12 @@ def lane_change(
     ndarray, shape (n, 2)
         Waypoints in metres.
     """
-    if not (spacing > 0 and end > 0 and length > 0):
-        raise ValueError("spacing, end and length must be positive")
+    offset = _length("offset", offset, positive=False)
+    start = _length("start", start, positive=False)
+    length = _length("length", length, positive=True)
+    end = _length("end", end, positive=True)
+    spacing = _length("spacing", spacing, positive=True)
+    _count(end, spacing)
     x = np.arange(0.0, end + 0.5 * spacing, spacing)
     s = np.clip((x - start) / length, 0.0, 1.0)
     y = offset * (s - np.sin(2 * np.pi * s) / (2 * np.pi))
@@ -41,7 +69,8 @@ def lane_change(
 
 def straight(length: float = 70.0, spacing: float = 5.0) -> npt.NDArray[np.float64]:
     """A straight path along +x, waypoints every ``spacing`` metres."""
-    if not (spacing > 0 and length > 0):
-        raise ValueError("spacing and length must be positive")
+    length = _length("length", length, positive=True)
+    spacing = _length("spacing", spacing, positive=True)
+    _count(length, spacing)
     x = np.arange(0.0, length + 0.5 * spacing, spacing)
     return np.column_stack([x, np.zeros_like(x)])

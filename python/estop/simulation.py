@@ -15,6 +15,8 @@ the brake efficiency, the tyre model (``"fiala"`` saturates) or the actuators
 from __future__ import annotations
 
 import math
+import operator
+import os
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,6 +26,7 @@ import numpy as np
 import numpy.typing as npt
 
 from estop._core import (
+    EstopError,
     Plan,
     PlantSettings,
     SimulationError,
@@ -88,7 +91,7 @@ def _plant_settings(plant: PlantSettings | Mapping[str, Any] | None) -> PlantSet
     if isinstance(plant, Mapping):
         try:
             return PlantSettings(**plant)
-        except TypeError as e:
+        except (TypeError, EstopError) as e:
             raise SimulationError(f"`plant`: {e}") from e
     raise TypeError(
         f"`plant`: expected a PlantSettings, a dict of its keywords or None, "
@@ -104,6 +107,26 @@ def _noise(noise: bool | Mapping[str, float]) -> bool | dict[str, float]:
     raise TypeError(
         f"`noise`: expected a bool or a dict of standard deviations, got {type(noise).__name__}"
     )
+
+
+def _path(path: object) -> Path:
+    """A file-system path argument: TypeError naming `path` for anything else."""
+    try:
+        return Path(os.fspath(path))  # type: ignore[call-overload]
+    except TypeError as e:
+        raise TypeError(f"`path`: {e}") from None
+
+
+def _axes(ax: object) -> Axes:
+    """A new Axes for None, else `ax` if it is a matplotlib Axes (TypeError naming `ax`)."""
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+    if ax is None:
+        return Figure(figsize=(8, 3.5), layout="constrained").add_subplot()
+    if not isinstance(ax, Axes):
+        raise TypeError(f"`ax`: expected a matplotlib Axes or None, got {type(ax).__name__}")
+    return ax
 
 
 @dataclass(frozen=True)
@@ -252,19 +275,18 @@ class SimResult:
 
     def save_csv(self, path: str | Path) -> None:
         """Write the time series as CSV with a header line of the column names."""
+        path = _path(path)
         data = np.column_stack([self._columns[name] for name in COLUMNS])
         np.savetxt(path, data, delimiter=",", header=",".join(COLUMNS), comments="", fmt="%.9g")
 
     def save_npz(self, path: str | Path) -> None:
         """Write the time series as a compressed NumPy archive, one array per column."""
+        path = _path(path)
         np.savez_compressed(path, allow_pickle=False, **self._columns)
 
     def plot(self, ax: Axes | None = None) -> Axes:
         """Plot the driven path over the planned one (Figure 7's top view); returns the Axes."""
-        if ax is None:
-            from matplotlib.figure import Figure
-
-            ax = Figure(figsize=(8, 3.5), layout="constrained").add_subplot()
+        ax = _axes(ax)
         from estop.figures import draw_path
 
         draw_path(ax, self)
@@ -481,6 +503,7 @@ class MonteCarloResult:
 
     def trace(self, i: int) -> dict[str, _FloatArray]:
         """The recorded (decimated) time series of the i-th trial of this result, by column."""
+        i = _integer(i, "i")
         if self._traces is None or self._offsets is None:
             raise SimulationError("`traces`: this campaign was run without traces=True")
         if not 0 <= i < self.trials:
@@ -511,8 +534,16 @@ class MonteCarloResult:
     @classmethod
     def concatenate(cls, results: Sequence[MonteCarloResult]) -> MonteCarloResult:
         """Join chunks of one campaign (same scenario and seed) in the order given."""
+        if isinstance(results, str | bytes) or not isinstance(results, Iterable):
+            raise TypeError(
+                f"`results`: expected a sequence of MonteCarloResult, got {type(results).__name__}"
+            )
+        results = list(results)
         if not results:
             raise SimulationError("`results`: need at least one chunk")
+        wrong = [type(r).__name__ for r in results if not isinstance(r, MonteCarloResult)]
+        if wrong:
+            raise TypeError(f"`results`: expected MonteCarloResult chunks, got {wrong[0]}")
         first = results[0].scenario
         for r in results[1:]:
             if r.scenario != first:
@@ -547,10 +578,7 @@ class MonteCarloResult:
 
     def plot(self, ax: Axes | None = None) -> Axes:
         """Plot every traced trial's path over the plan (Figure 12); returns the Axes."""
-        if ax is None:
-            from matplotlib.figure import Figure
-
-            ax = Figure(figsize=(8, 3.5), layout="constrained").add_subplot()
+        ax = _axes(ax)
         from estop.figures import draw_monte_carlo_paths
 
         draw_monte_carlo_paths(ax, self)
@@ -565,15 +593,51 @@ class MonteCarloResult:
         )
 
 
+#: Most trials of one campaign (as the extension accepts per call).
+MAX_TRIALS = 10_000_000
+
+
+def _integer(value: object, argument: str) -> int:
+    """An int argument (not a bool, a float or a string): TypeError naming the argument."""
+    if isinstance(value, bool) or not hasattr(value, "__index__"):
+        raise TypeError(f"`{argument}`: expected an integer, got {type(value).__name__}")
+    return operator.index(value)
+
+
+def _trial_indices(trials: object) -> int | list[int]:
+    """`trials` as an int count or a list of indices in [0, 2**64), checked and named."""
+    if isinstance(trials, str | bytes) or not (
+        hasattr(trials, "__index__") or isinstance(trials, Iterable)
+    ):
+        raise TypeError(
+            f"`trials`: expected an int or a sequence of ints, got {type(trials).__name__}"
+        )
+    if hasattr(trials, "__index__"):
+        n = _integer(trials, "trials")
+        if not 0 <= n <= MAX_TRIALS:
+            raise SimulationError(f"`trials`: must lie in [0, {MAX_TRIALS}], got {n}")
+        return n
+    assert isinstance(trials, Iterable)
+    indices = [_integer(i, "trials") for i in trials]
+    if len(indices) > MAX_TRIALS:
+        raise SimulationError(f"`trials`: at most {MAX_TRIALS} trials per campaign")
+    bad = [i for i in indices if not 0 <= i < 2**64]
+    if bad:
+        raise SimulationError(f"`trials`: indices must lie in [0, 2**64), got {bad[0]}")
+    return indices
+
+
 def trial_chunks(trials: int | Sequence[int], size: int) -> list[list[int]]:
     """Split trial indices (``n`` for 0..n) into consecutive chunks of at most ``size``.
 
     Running each chunk through :func:`monte_carlo` (anywhere, in any order) and joining the
     results with :meth:`MonteCarloResult.concatenate` gives exactly the single-call result.
     """
+    size = _integer(size, "size")
     if size < 1:
         raise SimulationError(f"`size`: must be at least 1, got {size}")
-    indices = list(range(trials)) if isinstance(trials, int) else [int(i) for i in trials]
+    checked = _trial_indices(trials)
+    indices = list(range(checked)) if isinstance(checked, int) else checked
     return [indices[i : i + size] for i in range(0, len(indices), size)]
 
 
@@ -614,7 +678,7 @@ def monte_carlo(
     The other arguments are those of :func:`simulate`. Results are identical for a seed whatever
     ``threads`` is.
     """
-    indices: int | list[int] = trials if isinstance(trials, int) else [int(i) for i in trials]
+    indices = _trial_indices(trials)
     v = vehicle if vehicle is not None else Vehicle.mkz()
     raw = run_monte_carlo(
         waypoints,

@@ -95,43 +95,57 @@ impl Error {
     }
 }
 
-/// Checks that `value` is finite, naming `argument` otherwise.
+/// Largest magnitude of any scalar input, SI units. Nothing about a ground vehicle comes near
+/// it (stiffnesses are ~1e5 N/rad, times since an epoch ~1e9 s); a larger finite value is a
+/// units error or garbage, and letting it through only moves the failure into a solver.
+pub const MAX_MAGNITUDE: f64 = 1e12;
+
+fn absurd(domain: Domain, argument: &'static str, value: f64) -> Option<Error> {
+    (value.abs() > MAX_MAGNITUDE).then(|| {
+        Error::invalid(
+            domain,
+            argument,
+            format!("{value} is beyond ±{MAX_MAGNITUDE:e} (a units error?)"),
+        )
+    })
+}
+
+/// Checks that `value` is finite (and inside ±[`MAX_MAGNITUDE`]), naming `argument` otherwise.
 pub(crate) fn finite(domain: Domain, argument: &'static str, value: f64) -> Result<f64> {
-    if value.is_finite() {
-        Ok(value)
-    } else {
-        Err(Error::invalid(
+    if !value.is_finite() {
+        return Err(Error::invalid(
             domain,
             argument,
             format!("must be finite, got {value}"),
-        ))
+        ));
     }
+    absurd(domain, argument, value).map_or(Ok(value), Err)
 }
 
-/// Checks that `value` is finite and strictly positive, naming `argument` otherwise.
+/// Checks that `value` is finite and strictly positive (and at most [`MAX_MAGNITUDE`]), naming
+/// `argument` otherwise.
 pub(crate) fn positive(domain: Domain, argument: &'static str, value: f64) -> Result<f64> {
-    if value.is_finite() && value > 0.0 {
-        Ok(value)
-    } else {
-        Err(Error::invalid(
+    if !(value.is_finite() && value > 0.0) {
+        return Err(Error::invalid(
             domain,
             argument,
             format!("must be finite and > 0, got {value}"),
-        ))
+        ));
     }
+    absurd(domain, argument, value).map_or(Ok(value), Err)
 }
 
-/// Checks that `value` is finite and non-negative, naming `argument` otherwise.
+/// Checks that `value` is finite and non-negative (and at most [`MAX_MAGNITUDE`]), naming
+/// `argument` otherwise.
 pub(crate) fn non_negative(domain: Domain, argument: &'static str, value: f64) -> Result<f64> {
-    if value.is_finite() && value >= 0.0 {
-        Ok(value)
-    } else {
-        Err(Error::invalid(
+    if !(value.is_finite() && value >= 0.0) {
+        return Err(Error::invalid(
             domain,
             argument,
             format!("must be finite and >= 0, got {value}"),
-        ))
+        ));
     }
+    absurd(domain, argument, value).map_or(Ok(value), Err)
 }
 
 #[cfg(test)]
@@ -146,5 +160,15 @@ mod tests {
         assert!(e.to_string().contains("`speed`"), "{e}");
         assert!(finite(Domain::Vehicle, "m", f64::NAN).is_err());
         assert!(non_negative(Domain::Vehicle, "m", 0.0).is_ok());
+    }
+
+    #[test]
+    fn absurd_magnitudes_are_errors_naming_the_argument() {
+        for check in [finite, positive, non_negative] {
+            let e = check(Domain::Vehicle, "m", 1e308).unwrap_err();
+            assert!(e.to_string().contains("`m`"), "{e}");
+            assert!(check(Domain::Vehicle, "m", MAX_MAGNITUDE).is_ok());
+        }
+        assert!(finite(Domain::Vehicle, "x", -1e13).is_err());
     }
 }

@@ -13,7 +13,9 @@ use pyo3::types::PyDict;
 
 use crate::errors::{invalid, type_error};
 
-/// `numpy.asarray(obj, dtype=float64)` as an n-dimensional array.
+/// `numpy.asarray(obj, dtype=float64)` as an n-dimensional array. Complex numbers (numpy would
+/// drop their imaginary parts with a warning), strings (numpy would parse "1.5") and booleans
+/// are not real numbers: a `TypeError` naming the argument.
 fn as_float_array<'py>(
     obj: &Bound<'py, PyAny>,
     argument: &'static str,
@@ -23,6 +25,16 @@ fn as_float_array<'py>(
         return Err(type_error(argument, "expected numbers, got None"));
     }
     let np = py.import("numpy")?;
+    let kind: String = np
+        .call_method1("asarray", (obj,))
+        .and_then(|a| a.getattr("dtype")?.getattr("kind")?.extract())
+        .map_err(|e| type_error(argument, format!("expected real numbers ({e})")))?;
+    if !matches!(kind.as_str(), "f" | "i" | "u" | "O") {
+        return Err(type_error(
+            argument,
+            format!("expected real numbers, got numpy dtype kind {kind:?}"),
+        ));
+    }
     let kwargs = PyDict::new(py);
     kwargs.set_item("dtype", np.getattr("float64")?)?;
     let array = np
@@ -89,6 +101,38 @@ pub fn pair(obj: &Bound<'_, PyAny>, argument: &'static str, domain: Domain) -> P
             argument,
             format!("must be a pair (x, y), got shape {:?}", array.shape()),
         )),
+    }
+}
+
+/// An integer argument (`#[pyo3(from_py_with = …)]`): a Python int, or anything with
+/// `__index__`, as an i128. A float or a string is a `TypeError` and an int beyond ±2¹²⁷ a
+/// `SimulationError` (not an `OverflowError`); pyo3 adds the argument's name as a note and the
+/// caller range-checks the value.
+pub fn integer(obj: &Bound<'_, PyAny>) -> PyResult<i128> {
+    let py = obj.py();
+    if obj.cast::<pyo3::types::PyBool>().is_ok() {
+        return Err(pyo3::exceptions::PyTypeError::new_err(
+            "expected an integer, got a bool",
+        ));
+    }
+    match obj.extract::<i128>() {
+        Ok(v) => Ok(v),
+        Err(e) if e.is_instance_of::<pyo3::exceptions::PyOverflowError>(py) => {
+            Err(crate::errors::domain_error(
+                Domain::Simulation,
+                format!("integer {obj} is out of range"),
+            ))
+        }
+        Err(e) => Err(e),
+    }
+}
+
+/// [`integer`] or None.
+pub fn optional_integer(obj: &Bound<'_, PyAny>) -> PyResult<Option<i128>> {
+    if obj.is_none() {
+        Ok(None)
+    } else {
+        integer(obj).map(Some)
     }
 }
 

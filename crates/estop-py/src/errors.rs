@@ -139,6 +139,11 @@ pub fn invalid(domain: Domain, argument: &'static str, reason: impl Into<String>
     to_py(Error::invalid(domain, argument, reason))
 }
 
+/// The domain's invalid-argument exception with `message` as it is.
+pub fn domain_error(domain: Domain, message: String) -> PyErr {
+    Python::attach(|py| domain_class(domain).err(py, message))
+}
+
 /// A `TypeError` naming the argument.
 pub fn type_error(argument: &str, reason: impl std::fmt::Display) -> PyErr {
     PyTypeError::new_err(format!("`{argument}`: {reason}"))

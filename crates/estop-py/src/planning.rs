@@ -253,8 +253,7 @@ fn plan_stop(
 /// Eq. (20) for one axle: √(fx² + fy²) / (μ fz).
 #[pyfunction]
 fn axle_utilization(fx: f64, fy: f64, fz: f64, mu: f64) -> PyResult<f64> {
-    friction::check_mu(mu).py()?;
-    Ok(friction::axle_utilization(fx, fy, fz, mu))
+    friction::axle_utilization_checked(fx, fy, fz, mu).py()
 }
 
 /// Front and rear utilisation of a planned acceleration with static loads.
@@ -266,8 +265,8 @@ fn static_axle_utilization(
     lateral: f64,
     mu: f64,
 ) -> PyResult<(f64, f64)> {
-    friction::check_mu(mu).py()?;
-    let u = friction::static_axle_utilization(&vehicle.inner, longitudinal, lateral, mu);
+    let u = friction::static_axle_utilization_checked(&vehicle.inner, longitudinal, lateral, mu)
+        .py()?;
     Ok((u.front, u.rear))
 }
 

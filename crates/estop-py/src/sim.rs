@@ -17,7 +17,7 @@ use crate::vehicle::{PyVehicle, or_mkz};
 const D: Domain = Domain::Simulation;
 
 /// Largest number of Monte Carlo draws returned at once.
-const MAX_SAMPLES: i64 = 10_000_000;
+const MAX_SAMPLES: i128 = 10_000_000;
 
 /// The plant's state after a step.
 #[pyclass(module = "estop._core", name = "PlantState", frozen, get_all)]
@@ -238,7 +238,7 @@ impl PyPlant {
                 D,
                 "wheel_torque",
                 format!(
-                    "must have the length of steering ({}), got {}",
+                    "must have the length of `steering` ({}), got {}",
                     steering.len(),
                     torque.len()
                 ),
@@ -409,8 +409,8 @@ impl PySensors {
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
-        seed: i128,
-        trial: i128,
+        #[pyo3(from_py_with = crate::convert::integer)] seed: i128,
+        #[pyo3(from_py_with = crate::convert::integer)] trial: i128,
         position_noise: f64,
         heading_noise: f64,
         yaw_rate_noise: f64,
@@ -451,8 +451,8 @@ impl PySensors {
 #[pyo3(signature = (n, seed = 0, *, vehicle = None))]
 fn sample_plant_parameters<'py>(
     py: Python<'py>,
-    n: i64,
-    seed: i128,
+    #[pyo3(from_py_with = crate::convert::integer)] n: i128,
+    #[pyo3(from_py_with = crate::convert::integer)] seed: i128,
     vehicle: Option<PyVehicle>,
 ) -> PyResult<Bound<'py, PyDict>> {
     if !(0..=MAX_SAMPLES).contains(&n) {

@@ -11,7 +11,7 @@ use numpy::PyArray1;
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict};
 
-use crate::convert::to_array1;
+use crate::convert::{optional_integer, to_array1};
 use crate::errors::{IntoPyResult, invalid, type_error};
 use crate::planning::{PyPlan, waypoints};
 use crate::sim::index;
@@ -254,7 +254,9 @@ fn sensor_noise(noise: &Bound<'_, PyAny>) -> PyResult<SensorNoise> {
         };
         *slot = value;
     }
-    n.validate().py()?;
+    // Named as the caller spelled it: the dict is `noise`.
+    n.validate()
+        .map_err(|e| invalid(D, "noise", e.to_string()))?;
     Ok(n)
 }
 
@@ -410,7 +412,7 @@ fn plant_dict<'py>(py: Python<'py>, p: &PlantParameters) -> PyResult<Bound<'py, 
     Ok(out)
 }
 
-fn loop_settings(control_rate: f64, timeout: f64, record_every: i64) -> PyResult<LoopSettings> {
+fn loop_settings(control_rate: f64, timeout: f64, record_every: i128) -> PyResult<LoopSettings> {
     let record_every = usize::try_from(record_every)
         .ok()
         .filter(|n| *n >= 1)
@@ -445,11 +447,11 @@ fn run_closed_loop<'py>(
     mu: f64,
     vehicle: Option<PyVehicle>,
     plant: Option<PyPlantSettings>,
-    seed: i128,
+    #[pyo3(from_py_with = crate::convert::integer)] seed: i128,
     noise: Option<&Bound<'py, PyAny>>,
     control_rate: f64,
     timeout: f64,
-    record_every: i64,
+    #[pyo3(from_py_with = crate::convert::integer)] record_every: i128,
 ) -> PyResult<Bound<'py, PyDict>> {
     let seed = index(seed, "seed")?;
     let settings = loop_settings(control_rate, timeout, record_every)?;
@@ -553,7 +555,7 @@ fn run_monte_carlo<'py>(
     waypoints: &Bound<'py, PyAny>,
     speed: f64,
     trials: Option<&Bound<'py, PyAny>>,
-    seed: i128,
+    #[pyo3(from_py_with = crate::convert::integer)] seed: i128,
     profile: &str,
     mu: f64,
     vehicle: Option<PyVehicle>,
@@ -562,8 +564,8 @@ fn run_monte_carlo<'py>(
     control_rate: f64,
     timeout: f64,
     traces: bool,
-    record_every: i64,
-    threads: Option<i64>,
+    #[pyo3(from_py_with = crate::convert::integer)] record_every: i128,
+    #[pyo3(from_py_with = optional_integer)] threads: Option<i128>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let seed = index(seed, "seed")?;
     let indices = match trials {

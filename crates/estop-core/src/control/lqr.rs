@@ -123,6 +123,13 @@ fn check_q(q: &Matrix4<f64>) -> Result<()> {
     if !q.iter().all(|x| x.is_finite()) {
         return Err(Error::invalid(d, "q", "must be finite"));
     }
+    if q.iter().any(|x| x.abs() > crate::error::MAX_MAGNITUDE) {
+        return Err(Error::invalid(
+            d,
+            "q",
+            format!("entries must lie within ±{:e}", crate::error::MAX_MAGNITUDE),
+        ));
+    }
     let scale = q.norm().max(f64::MIN_POSITIVE);
     let asymmetry = (q - q.transpose()).norm();
     if asymmetry > 1e-9 * scale {
@@ -148,15 +155,7 @@ fn check_q(q: &Matrix4<f64>) -> Result<()> {
 }
 
 fn check_r(r: f64) -> Result<()> {
-    if r.is_finite() && r > 0.0 {
-        Ok(())
-    } else {
-        Err(Error::invalid(
-            Domain::Control,
-            "r",
-            format!("must be finite and > 0, got {r}"),
-        ))
-    }
+    crate::error::positive(Domain::Control, "r", r).map(|_| ())
 }
 
 /// An LQR design at one speed: the gain and the Riccati solution behind it.

@@ -372,7 +372,7 @@ impl LateralVelocityFilter {
         speed: f64,
         steering: f64,
     ) -> std::result::Result<(), FilterFault> {
-        if !steering.is_finite() {
+        if !(steering.is_finite() && steering.abs() <= crate::error::MAX_MAGNITUDE) {
             return Err(FilterFault::InvalidInput("steering"));
         }
         let d = self.discretize(speed, dt)?;
@@ -396,7 +396,7 @@ impl LateralVelocityFilter {
         if !yaw.is_finite() {
             return Err(FilterFault::InvalidInput("yaw"));
         }
-        if !yaw_rate.is_finite() {
+        if !(yaw_rate.is_finite() && yaw_rate.abs() <= crate::error::MAX_MAGNITUDE) {
             return Err(FilterFault::InvalidInput("yaw_rate"));
         }
         let r = Matrix2::from_diagonal(&Vector2::new(

@@ -6,7 +6,7 @@
 
 use super::trajectory::Trajectory;
 use crate::GRAVITY;
-use crate::error::{Domain, Error, Result, positive};
+use crate::error::{Domain, Error, Result, finite, positive};
 use crate::vehicle::Vehicle;
 
 /// Largest friction coefficient accepted (racing slicks reach about 1.7).
@@ -32,6 +32,33 @@ pub fn axle_utilization(fx: f64, fy: f64, fz: f64, mu: f64) -> f64 {
     } else {
         fx.hypot(fy) / (mu * fz)
     }
+}
+
+/// [`axle_utilization`] for caller-supplied forces: `fx`, `fy` finite, `fz` > 0, `mu` by
+/// [`check_mu`]; the error names the argument.
+pub fn axle_utilization_checked(fx: f64, fy: f64, fz: f64, mu: f64) -> Result<f64> {
+    let d = Domain::Planning;
+    finite(d, "fx", fx)?;
+    finite(d, "fy", fy)?;
+    positive(d, "fz", fz)?;
+    check_mu(mu)?;
+    Ok(axle_utilization(fx, fy, fz, mu))
+}
+
+/// [`static_axle_utilization`] for caller-supplied accelerations (finite, m/s²) and `mu`; the
+/// error names the argument.
+pub fn static_axle_utilization_checked(
+    vehicle: &Vehicle,
+    longitudinal: f64,
+    lateral: f64,
+    mu: f64,
+) -> Result<AxleUtilization> {
+    vehicle.validate()?;
+    let d = Domain::Planning;
+    finite(d, "longitudinal", longitudinal)?;
+    finite(d, "lateral", lateral)?;
+    check_mu(mu)?;
+    Ok(static_axle_utilization(vehicle, longitudinal, lateral, mu))
 }
 
 /// Utilisation of the front and rear axles' friction circles.
@@ -148,6 +175,28 @@ mod tests {
         let whole = 5.0 / (0.8 * GRAVITY);
         assert!((u.front - whole).abs() < 1e-12 && (u.rear - whole).abs() < 1e-12);
         assert_eq!(axle_utilization(1.0, 0.0, 0.0, 1.0), f64::INFINITY);
+        let arg = |r: Result<f64>| r.unwrap_err().argument();
+        assert_eq!(
+            arg(axle_utilization_checked(f64::NAN, 0.0, 1.0, 1.0)),
+            Some("fx")
+        );
+        assert_eq!(
+            arg(axle_utilization_checked(0.0, 1e300, 1.0, 1.0)),
+            Some("fy")
+        );
+        assert_eq!(
+            arg(axle_utilization_checked(0.0, 0.0, 0.0, 1.0)),
+            Some("fz")
+        );
+        assert_eq!(
+            arg(axle_utilization_checked(0.0, 0.0, 1.0, 9.0)),
+            Some("mu")
+        );
+        let v = Vehicle::mkz();
+        let e = static_axle_utilization_checked(&v, f64::INFINITY, 0.0, 1.0).unwrap_err();
+        assert_eq!(e.argument(), Some("longitudinal"));
+        let e = static_axle_utilization_checked(&v, 0.0, f64::NAN, 1.0).unwrap_err();
+        assert_eq!(e.argument(), Some("lateral"));
         assert!(check_mu(0.0).is_err() && check_mu(f64::NAN).is_err() && check_mu(3.0).is_err());
     }
 }

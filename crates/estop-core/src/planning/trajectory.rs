@@ -475,6 +475,10 @@ pub(crate) fn check_knot_times(knot_times: &[f64], expected: usize) -> Result<()
     if let Some((i, t)) = knot_times.iter().enumerate().find(|(_, t)| !t.is_finite()) {
         return invalid(format!("knot time {i} is not finite: {t}"));
     }
+    let limit = crate::error::MAX_MAGNITUDE;
+    if let Some((i, t)) = knot_times.iter().enumerate().find(|(_, t)| t.abs() > limit) {
+        return invalid(format!("knot time {i} = {t} s is beyond ±{limit:e} s"));
+    }
     for (i, w) in knot_times.windows(2).enumerate() {
         if let [a, b] = w {
             // A segment shorter than a microsecond is a timing error, and would make the QP

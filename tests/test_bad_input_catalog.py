@@ -1,0 +1,1330 @@
+"""The catalogue of bad inputs for every public Python entry point, and the worker that runs it.
+
+Every public callable of ``estop`` (the names of ``estop.__all__``, the public methods and
+constructors of its classes, the functions of ``estop.scenarios`` and ``estop.inputs``, and the
+``estop`` command line) has an :class:`Entry`: a valid call and the kind of each argument. Each
+kind expands into bad values (NaN, ±inf, absurd magnitudes, wrong types, shapes and dtypes,
+empty, duplicate and non-monotone arrays, lists and scalars where arrays are expected), each an
+expectation:
+
+* ``reject``: a typed error (an ``estop.EstopError`` subclass, or ``TypeError`` for a wrong type)
+  whose message names the argument;
+* ``accept``: a valid spelling of a valid value (a list for an array): must succeed;
+* ``either``: succeed, or a typed error naming the argument.
+
+A Rust panic (``pyo3_runtime.PanicException``) or any other exception is a failure. The cases run
+in worker processes (``python -m tests.test_bad_input_catalog``) so that a crash fails its case
+instead of killing the test runner; ``tests/test_bad_input.py`` drives them and checks that every
+public name has an entry. Huge inputs (10^6 waypoints, samples or steps) each run alone in a
+process with a 3 GiB address-space limit, so an unbounded allocation fails too.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import inspect
+import io
+import json
+import math
+import os
+import re
+import resource
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+
+import estop
+import estop.cli
+import estop.inputs
+import estop.scenarios
+
+W = estop.scenarios.lane_change()
+N = len(W)
+T = np.linspace(0.0, 6.0, N)
+HUGE = 1_000_000
+#: Address-space limit of an isolated (huge-input) case.
+MEMORY_LIMIT = 3 * 2**30
+
+
+# --------------------------------------------------------------------------------------------
+# Cases.
+
+
+@dataclass(frozen=True)
+class Case:
+    """One call with one bad (or oddly spelled) argument."""
+
+    label: str
+    value: Any
+    expect: str  # "reject", "accept" or "either"
+    isolated: bool = False  # run alone, memory-limited (huge inputs)
+
+
+def _reals(*, bounded: bool = True, positive: bool = False) -> list[Case]:
+    cases = [
+        Case("nan", math.nan, "reject"),
+        Case("inf", math.inf, "reject"),
+        Case("-inf", -math.inf, "reject"),
+        Case("numpy nan", np.float64("nan"), "reject"),
+        Case("str", "1.0", "reject"),
+        Case("None", None, "reject"),
+        Case("list", [1.0], "reject"),
+        Case("array", np.ones(2), "reject"),
+        Case("complex", 1 + 1j, "reject"),
+        Case("1e308", 1e308, "reject" if bounded else "either"),
+        Case("-1e308", -1e308, "reject" if bounded or positive else "either"),
+        Case("numpy scalar", None, "accept"),  # the valid value as a numpy float64
+    ]
+    if positive:
+        cases += [Case("zero", 0.0, "reject"), Case("negative", -1.0, "reject")]
+    return cases
+
+
+def _unlimited() -> list[Case]:
+    """A positive limit where +inf means "none"."""
+    return [
+        Case(c.label, c.value, "accept" if c.label == "inf" else "either")
+        if c.label in ("inf", "1e308")
+        else c
+        for c in _reals(positive=True)
+    ]
+
+
+def _optional_reals(*, bounded: bool = True, positive: bool = False) -> list[Case]:
+    return [c for c in _reals(bounded=bounded, positive=positive) if c.label != "None"] + [
+        Case("None", None, "accept")
+    ]
+
+
+def _ints(*, big: int = 10**12) -> list[Case]:
+    return [
+        Case("negative", -1, "reject"),
+        Case("2**64", 2**64, "reject"),
+        Case("2**200", 2**200, "reject"),
+        Case("absurd", big, "reject"),
+        Case("float", 1.5, "reject"),
+        Case("nan", math.nan, "reject"),
+        Case("str", "3", "reject"),
+        Case("None", None, "reject"),
+        Case("list", [1, 2], "reject"),
+    ]
+
+
+def _points(valid: np.ndarray, *, huge: bool = True) -> list[Case]:
+    n = len(valid)
+    nan = valid.copy()
+    nan[n // 2, 1] = math.nan
+    inf = valid.copy()
+    inf[n // 2, 0] = math.inf
+    dup = valid.copy()
+    dup[2] = dup[1]
+    cases = [
+        Case("nan", nan, "reject"),
+        Case("inf", inf, "reject"),
+        Case("empty", np.zeros((0, 2)), "reject"),
+        Case("one point", valid[:1], "reject"),
+        Case("duplicate", dup, "reject"),
+        Case("all duplicates", np.zeros((n, 2)), "reject"),
+        Case("(n, 3)", np.zeros((n, 3)), "reject"),
+        Case("1-D", valid[:, 0], "reject"),
+        Case("flat", valid.ravel(), "reject"),
+        Case("3-D", valid[None], "reject"),
+        Case("scalar", 3.0, "reject"),
+        Case("None", None, "reject"),
+        Case("str", "0,0;1,1", "reject"),
+        Case("strings", [["a", "b"], ["c", "d"]], "reject"),
+        Case("ragged", [[0.0, 0.0], [1.0]], "reject"),
+        Case("objects", np.array([[0.0, None], [1.0, 1.0]], dtype=object), "reject"),
+        Case("complex", valid.astype(complex) + 1j, "reject"),
+        Case("1e300", valid * 1e300, "reject"),
+        Case("list", valid.tolist(), "accept"),
+        Case("float32", valid.astype(np.float32), "accept"),
+        Case("int", np.round(valid).astype(np.int64), "either"),
+        Case("fortran order", np.asfortranarray(valid), "accept"),
+        Case("strided", np.repeat(valid, 2, axis=0)[::2], "accept"),
+        Case("reversed", valid[::-1].copy(), "either"),
+    ]
+    if huge:
+        big = np.column_stack([np.arange(HUGE) * 0.1, np.zeros(HUGE)])
+        cases.append(Case("10^6 points", big, "either", isolated=True))
+    return cases
+
+
+def _knot_times(valid: np.ndarray) -> list[Case]:
+    nan = valid.copy()
+    nan[3] = math.nan
+    dup = valid.copy()
+    dup[3] = dup[2]
+    return [
+        Case("nan", nan, "reject"),
+        Case("inf", np.where(np.arange(len(valid)) == 4, math.inf, valid), "reject"),
+        Case("empty", np.zeros(0), "reject"),
+        Case("short", valid[:-1], "reject"),
+        Case("long", np.append(valid, valid[-1] + 1), "reject"),
+        Case("decreasing", valid[::-1].copy(), "reject"),
+        Case("duplicate", dup, "reject"),
+        Case("2-D", valid.reshape(1, -1), "reject"),
+        Case("scalar", 1.0, "reject"),
+        Case("None", None, "reject"),
+        Case("strings", ["a"] * len(valid), "reject"),
+        Case("1e300", valid * 1e300, "reject"),
+        Case("list", valid.tolist(), "accept"),
+    ]
+
+
+def _sample_times() -> list[Case]:
+    return [
+        Case("nan", [0.0, math.nan], "reject"),
+        Case("inf", [0.0, math.inf], "reject"),
+        Case("2-D", np.zeros((2, 2)), "reject"),
+        Case("None", None, "reject"),
+        Case("str", "0.5", "reject"),
+        Case("strings", ["a", "b"], "reject"),
+        Case("complex", [1j], "reject"),
+        Case("empty", [], "either"),
+        Case("scalar", 0.5, "either"),
+        Case("list", [0.0, 1.0], "accept"),
+        Case("unsorted", [2.0, 0.0, 1.0, 1.0], "accept"),
+        Case("outside", [-1e9, 1e9], "either"),
+        Case("1e308", [1e308], "either"),
+        Case("10^6 times", np.linspace(0.0, 5.0, HUGE), "either", isolated=True),
+    ]
+
+
+def _series(n: int) -> list[Case]:
+    return [
+        Case("nan", np.where(np.arange(n) == 1, math.nan, 0.0), "reject"),
+        Case("inf", np.where(np.arange(n) == 1, math.inf, 0.0), "reject"),
+        Case("2-D", np.zeros((n, 2)), "reject"),
+        Case("None", None, "reject"),
+        Case("str", "left", "reject"),
+        Case("wrong length", np.zeros(n + 1), "reject"),
+        Case("1e308", np.full(n, 1e308), "either"),
+        Case("list", [0.0] * n, "accept"),
+    ]
+
+
+def _pairs(*, optional: bool = False, bounded: bool = True) -> list[Case]:
+    cases = [
+        Case("nan", (math.nan, 0.0), "reject"),
+        Case("inf", (0.0, math.inf), "reject"),
+        Case("three", (1.0, 2.0, 3.0), "reject"),
+        Case("one", (1.0,), "reject"),
+        Case("2-D", np.zeros((2, 2)), "reject"),
+        Case("scalar", 1.0, "reject"),
+        Case("str", "ab", "reject"),
+        Case("strings", ("a", "b"), "reject"),
+        Case("1e308", (1e308, 0.0), "reject" if bounded else "either"),
+        Case("list", [1.0, 0.0], "accept"),
+        Case("array", np.array([1.0, 0.0]), "accept"),
+    ]
+    cases.append(Case("None", None, "accept" if optional else "reject"))
+    return cases
+
+
+def _vector(n: int) -> list[Case]:
+    return [
+        Case("nan", np.where(np.arange(n) == 0, math.nan, 0.1), "reject"),
+        Case("inf", np.where(np.arange(n) == 0, math.inf, 0.1), "reject"),
+        Case("short", np.zeros(n - 1), "reject"),
+        Case("long", np.zeros(n + 1), "reject"),
+        Case("2-D", np.zeros((n, n)), "reject"),
+        Case("scalar", 1.0, "reject"),
+        Case("None", None, "reject"),
+        Case("strings", ["a"] * n, "reject"),
+        Case("list", [0.0] * n, "accept"),
+    ]
+
+
+def _matrix(r: int, c: int, *, optional: bool = False, valid: Any = None) -> list[Case]:
+    ok = np.eye(r, c) if valid is None else np.asarray(valid, dtype=float)
+    nan = ok.copy()
+    nan[0, 0] = math.nan
+    inf = ok.copy()
+    inf[-1, -1] = math.inf
+    cases = [
+        Case("nan", nan, "reject"),
+        Case("inf", inf, "reject"),
+        Case("wrong shape", np.eye(r + 1), "reject"),
+        Case("1-D", np.ones(r * c + 1), "reject"),
+        Case("strings", [["a"] * c] * r, "reject"),
+        Case("list", ok.tolist(), "accept"),
+        Case("1e308", ok * 1e308, "either"),
+    ]
+    cases.append(Case("None", None, "accept" if optional else "reject"))
+    return cases
+
+
+def _choices(valid: str) -> list[Case]:
+    return [
+        Case("unknown", "bogus", "reject"),
+        Case("empty", "", "reject"),
+        Case("None", None, "reject"),
+        Case("int", 3, "reject"),
+        Case("bytes", valid.encode(), "reject"),
+        Case("upper case", valid.upper(), "either"),
+        Case("padded", f" {valid} ", "either"),
+    ]
+
+
+def _objects(kind: str, *, optional: bool) -> list[Case]:
+    cases = [
+        Case("str", kind, "reject"),
+        Case("int", 3, "reject"),
+        Case("dict", {}, "reject"),
+        Case("list", [1.0], "reject"),
+        Case("object", object(), "reject"),
+    ]
+    if not optional:
+        cases.append(Case("None", None, "reject"))
+    return cases
+
+
+def _bools() -> list[Case]:
+    return [
+        Case("str", "yes", "reject"),
+        Case("int", 2, "either"),
+        Case("None", None, "either"),
+        Case("list", [True], "reject"),
+    ]
+
+
+def _noise() -> list[Case]:
+    return [
+        Case("str", "yes", "reject"),
+        Case("int", 3, "reject"),
+        Case("unknown key", {"wind": 1.0}, "reject"),
+        Case("nan", {"heading": math.nan}, "reject"),
+        Case("negative", {"heading": -1.0}, "reject"),
+        Case("inf", {"yaw_rate": math.inf}, "reject"),
+        Case("str value", {"heading": "a lot"}, "reject"),
+        Case("dict", {"heading": 0.001}, "accept"),
+    ]
+
+
+def _plant_mappings() -> list[Case]:
+    return [
+        Case("str", "dbw", "reject"),
+        Case("int", 3, "reject"),
+        Case("unknown key", {"wind": 1.0}, "reject"),
+        Case("bad mu", {"mu": math.nan}, "reject"),
+        Case("bad tire", {"tire": "slick"}, "reject"),
+        Case("bad delay", {"steering_delay": -1.0}, "reject"),
+        Case("dict", {"mu": 0.9}, "accept"),
+        Case("None", None, "accept"),
+    ]
+
+
+def _trials() -> list[Case]:
+    return [
+        Case("negative", -1, "reject"),
+        Case("absurd", 10**12, "reject"),
+        Case("2**64", 2**64, "reject"),
+        Case("float", 1.5, "reject"),
+        Case("str", "3", "reject"),
+        Case("None", None, "reject"),
+        Case("negative index", [0, -1], "reject"),
+        Case("huge index", [2**64], "reject"),
+        Case("float index", [0.5], "either"),
+        Case("duplicate indices", [1, 1], "either"),
+        Case("unsorted indices", [3, 1], "accept"),
+        Case("empty", [], "either"),
+    ]
+
+
+def _paths(kind: str) -> list[Case]:
+    d = Path(tempfile.gettempdir()) / f"estop-bad-input-{os.getpid()}"
+    return [
+        Case("missing", d / "missing.file", "reject"),
+        Case("directory", "DIRECTORY", "reject"),
+        Case("empty file", "FILE:", "reject"),
+        Case("binary", "FILE:\x00\xff\xfe garbage \x00", "reject"),
+        Case(
+            "nan",
+            "FILE:0,0\nnan,1\n"
+            if kind == "csv"
+            else "[scenario]\nspeed = nan\npoints = [[0,0],[1,1]]\n",
+            "reject",
+        ),
+        Case(
+            "inf",
+            "FILE:0,0\n1,inf\n"
+            if kind == "csv"
+            else "[scenario]\nspeed = inf\npoints = [[0,0],[1,1]]\n",
+            "reject",
+        ),
+        Case(
+            "wrong shape",
+            "FILE:0,0,0\n1,1,1\n"
+            if kind == "csv"
+            else "FILE:[scenario]\nspeed = 10.0\npoints = [[0,0,0],[1,1,1]]\n",
+            "reject",
+        ),
+        Case(
+            "duplicates",
+            "FILE:0,0\n0,0\n0,0\n"
+            if kind == "csv"
+            else "FILE:[scenario]\nspeed = 10.0\npoints = [[0,0],[0,0],[0,0]]\n",
+            "either",
+        ),
+        Case("None", None, "reject"),
+        Case("int", 3, "reject"),
+    ]
+
+
+# --------------------------------------------------------------------------------------------
+# Entries.
+
+
+@dataclass(frozen=True)
+class Arg:
+    """One argument: its valid value and its bad values."""
+
+    valid: Any
+    cases: list[Case]
+    #: Other spellings of the argument's name that an error may use (a field of it, say).
+    aliases: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class Entry:
+    """A public callable: how to reach it and its arguments."""
+
+    name: str
+    target: Callable[[], Callable[..., Any]]
+    args: dict[str, Arg] = field(default_factory=dict)
+    #: A hand-written check of a successful result (e.g. "no NaN out").
+    check: Callable[[Any], str | None] | None = None
+    #: Pass arguments positionally (in order) instead of by keyword.
+    positional: bool = False
+
+    def cases(self) -> Iterator[tuple[str, str, Case]]:
+        for arg, spec in self.args.items():
+            for case in spec.cases:
+                yield f"{self.name}:{arg}:{case.label}", arg, case
+        # Every entry: an unknown keyword and too many arguments are TypeErrors.
+        if self.name == "cli.main":
+            return
+        if not self.positional:
+            yield f"{self.name}:*:unknown keyword", "*", Case("unknown keyword", None, "reject")
+        yield f"{self.name}:*:extra positional", "*", Case("extra positional", None, "reject")
+
+    def call(self, arg: str, case: Case) -> Any:
+        kwargs = {k: v.valid for k, v in self.args.items()}
+        fn = self.target()
+        if arg == "*":
+            if case.label == "unknown keyword":
+                return fn(**kwargs, no_such_argument=1.0)
+            return fn(*kwargs.values(), *([object()] * 30))
+        value = case.value
+        if case.label == "numpy scalar":
+            value = np.float64(1.0 if kwargs[arg] is None else kwargs[arg])
+        kwargs[arg] = _materialize(value)
+        _LAST_VALUE[:] = [kwargs[arg]]
+        if self.positional:
+            return fn(*kwargs.values())
+        return fn(**kwargs)
+
+
+#: The value of the last call's mutated argument (a file's path, say).
+_LAST_VALUE: list[Any] = []
+_TMP = Path(tempfile.gettempdir()) / f"estop-bad-input-{os.getpid()}"
+
+
+def _materialize(value: Any) -> Any:
+    """File-content cases become files; "DIRECTORY" a directory."""
+    if isinstance(value, str) and value == "DIRECTORY":
+        _TMP.mkdir(parents=True, exist_ok=True)
+        return _TMP
+    if isinstance(value, str) and value.startswith("FILE:"):
+        _TMP.mkdir(parents=True, exist_ok=True)
+        path = _TMP / f"case-{abs(hash(value))}.txt"
+        path.write_bytes(value[5:].encode("utf-8", "surrogateescape"))
+        return path
+    if isinstance(value, str) and value.startswith("[scenario]"):
+        _TMP.mkdir(parents=True, exist_ok=True)
+        path = _TMP / f"case-{abs(hash(value))}.toml"
+        path.write_text(value)
+        return path
+    return value
+
+
+def _finite(result: Any) -> str | None:
+    """Fails a result that carries NaN or infinity (a bad input that slipped through)."""
+    values: list[float] = []
+    if isinstance(result, float | int):
+        values = [float(result)]
+    elif isinstance(result, np.ndarray):
+        values = result.astype(float).ravel().tolist()
+    elif isinstance(result, tuple):
+        for r in result:
+            message = _finite(r)
+            if message:
+                return message
+    if any(not math.isfinite(v) for v in values):
+        return f"returned a non-finite value {result!r}"
+    return None
+
+
+def _command_safe(result: Any) -> str | None:
+    """A controller step returns a finite command; from invalid measurements, a fallback."""
+    values = [result.steering_angle, result.wheel_torque, result.brake_torque, result.throttle]
+    if not all(math.isfinite(v) for v in values):
+        return f"non-finite command {values}"
+    return None
+
+
+def _plan() -> estop.Plan:
+    return estop.plan_stop(W, 15.0)
+
+
+def _plant() -> estop.Plant:
+    return estop.Plant(speed=10.0)
+
+
+def _filter() -> estop.LateralVelocityFilter:
+    f = estop.LateralVelocityFilter()
+    f.update(0.0, 0.0)
+    return f
+
+
+_SIM: list[estop.SimResult] = []
+_MC: list[estop.MonteCarloResult] = []
+
+
+def _sim() -> estop.SimResult:
+    if not _SIM:
+        _SIM.append(estop.simulate(W, 10.0, noise=False, record_every=50))
+    return _SIM[0]
+
+
+def _mc() -> estop.MonteCarloResult:
+    if not _MC:
+        _MC.append(estop.monte_carlo(W, 10.0, trials=2, seed=1, traces=True, record_every=50))
+    return _MC[0]
+
+
+V = estop.Vehicle.mkz()
+REAL = Arg(1.0, _reals())
+SPEED = Arg(15.0, _reals(positive=True))
+VEHICLE = Arg(V, _objects("mkz", optional=False))
+OPT_VEHICLE = Arg(None, _objects("mkz", optional=True))
+
+
+def _vehicle_args() -> dict[str, Arg]:
+    non_negative = {"cg_height", "front_brake_share"}
+    return {
+        name: Arg(value, _reals(positive=name not in non_negative)) for name, value in V.as_dict()
+    }
+
+
+def _plant_args(*, with_state: bool) -> dict[str, Arg]:
+    args: dict[str, Arg] = {"vehicle": OPT_VEHICLE}
+    if with_state:
+        args |= {
+            "speed": Arg(10.0, _reals()),
+            "position": Arg((0.0, 0.0), _pairs(optional=True)),
+            "heading": Arg(0.0, _reals()),
+            "lateral_velocity": Arg(0.0, _reals()),
+            "yaw_rate": Arg(0.0, _reals()),
+            "mu": Arg(1.0, _reals(positive=True)),
+        }
+    else:
+        args["mu"] = Arg(None, _optional_reals(positive=True))
+    args |= {
+        "brake_efficiency": Arg(1.0, _reals(positive=True)),
+        "tire": Arg("linear", _choices("linear")),
+        "steering_time_constant": Arg(0.0, _reals()),
+        "steering_rate_limit": Arg(1.0, _unlimited()),
+        "steering_delay": Arg(0.0, _reals()),
+        "torque_time_constant": Arg(0.0, _reals()),
+        "torque_rate_limit": Arg(1e5, _unlimited()),
+        "torque_delay": Arg(0.0, _reals()),
+        "max_substep": Arg(0.002, _reals(positive=True)),
+    }
+    if with_state:
+        args |= {
+            "kinematic_speed": Arg(0.5, _reals(positive=True)),
+            "dynamic_speed": Arg(1.5, _reals(positive=True)),
+        }
+    return args
+
+
+def _scenario_args(*, monte_carlo: bool) -> dict[str, Arg]:
+    args = {
+        "waypoints": Arg(W, _points(W)),
+        "speed": Arg(10.0, _reals(positive=True)),
+        "profile": Arg("constant", _choices("constant")),
+        "mu": Arg(1.0, _reals(positive=True)),
+        "vehicle": OPT_VEHICLE,
+        "plant": Arg(None, _plant_mappings()),
+        "seed": Arg(0, _ints(big=2**64)),
+        "noise": Arg(False, _noise()),
+        "control_rate": Arg(500.0, _reals(positive=True)),
+        "timeout": Arg(5.0, _reals(positive=True)),
+        "record_every": Arg(
+            50, [Case(c.label, c.value, "either") if c.label == "absurd" else c for c in _ints()]
+        ),
+    }
+    if monte_carlo:
+        args["seed"] = Arg(0, [c for c in _ints(big=2**64) if c.label != "absurd"])
+        args |= {
+            "trials": Arg(2, _trials()),
+            "traces": Arg(False, _bools()),
+            "threads": Arg(1, [c for c in _ints(big=10**6) if c.label != "None"]),
+        }
+    return args
+
+
+def _cli(argv: list[str]) -> Case:
+    return Case(" ".join(argv), argv, "reject")
+
+
+CLI_CASES = [
+    _cli(["simulate", "--speed", "nan", "--out", "OUT"]),
+    _cli(["simulate", "--speed", "inf", "--out", "OUT"]),
+    _cli(["simulate", "--speed", "-3", "--out", "OUT"]),
+    _cli(["simulate", "--speed", "1e308", "--out", "OUT"]),
+    _cli(["simulate", "--speed", "fast", "--out", "OUT"]),
+    _cli(["simulate", "--speed", "10", "--mu", "nan", "--out", "OUT"]),
+    _cli(["simulate", "--speed", "10", "--mu", "0", "--out", "OUT"]),
+    _cli(["simulate", "--speed", "10", "--seed", "-1", "--out", "OUT"]),
+    _cli(["simulate", "--speed", "10", "--profile", "wild", "--out", "OUT"]),
+    _cli(["simulate", "--speed", "10", "--waypoints", "/nonexistent.csv", "--out", "OUT"]),
+    _cli(["simulate", "--speed", "10", "--scenario", "/nonexistent.toml", "--out", "OUT"]),
+    _cli(["simulate", "--out", "OUT"]),
+    _cli(["monte-carlo", "--speed", "10", "--trials", "-5", "--out", "OUT"]),
+    _cli(["monte-carlo", "--speed", "10", "--trials", "1000000000000", "--out", "OUT"]),
+    _cli(["monte-carlo", "--speed", "10", "--trials", "2", "--chunk", "0", "--out", "OUT"]),
+    _cli(["monte-carlo", "--speed", "10", "--trials", "2", "--threads", "-1", "--out", "OUT"]),
+    _cli(["monte-carlo", "--speed", "10", "--trials", "2", "--threads", "100000", "--out", "OUT"]),
+    _cli(["plan", "--speeds", "nan", "--out", "OUT"]),
+    _cli(["plan", "--speeds", "-1", "--out", "OUT"]),
+    _cli(["plan", "--mu", "inf", "--out", "OUT"]),
+    _cli(["report", "--trials", "-1", "--out", "OUT"]),
+    _cli(["frobnicate"]),
+    _cli([]),
+]
+
+
+def _run_cli(argv: list[str]) -> int:
+    out = _TMP / "cli-out"
+    argv = [str(out) if a == "OUT" else a for a in argv]
+    try:
+        return estop.cli.main(argv)
+    except SystemExit as e:
+        return int(e.code or 0)
+
+
+ENTRIES: list[Entry] = [
+    # Planning.
+    Entry(
+        "constant_acceleration",
+        lambda: estop.constant_acceleration,
+        {
+            "speed": SPEED,
+            "distance": Arg(50.0, _reals(positive=True)),
+            "final_speed": Arg(0.0, _reals()),
+        },
+        check=_finite,
+    ),
+    Entry(
+        "arrival_times",
+        lambda: estop.arrival_times,
+        {"waypoints": Arg(W, _points(W)), "speed": SPEED, "acceleration": Arg(-1.0, _reals())},
+        check=_finite,
+    ),
+    Entry(
+        "min_jerk",
+        lambda: estop.min_jerk,
+        {
+            "waypoints": Arg(W, _points(W, huge=False)),
+            "knot_times": Arg(T, _knot_times(T)),
+            "start_velocity": Arg((15.0, 0.0), _pairs()),
+            "start_acceleration": Arg(None, _pairs(optional=True)),
+            "end_velocity": Arg(None, _pairs(optional=True)),
+            "end_acceleration": Arg(None, _pairs(optional=True)),
+            "solver": Arg("banded", _choices("banded")),
+        },
+    ),
+    Entry(
+        "cubic_spline",
+        lambda: estop.cubic_spline,
+        {"waypoints": Arg(W, _points(W, huge=False)), "knot_times": Arg(T, _knot_times(T))},
+    ),
+    Entry(
+        "plan_stop",
+        lambda: estop.plan_stop,
+        {
+            "waypoints": Arg(W, _points(W)),
+            "speed": SPEED,
+            "heading": Arg(None, _optional_reals(bounded=False)),
+            "acceleration": Arg(0.0, _reals()),
+            "profile": Arg("friction_aware", _choices("friction_aware")),
+            "mu": Arg(1.0, _reals(positive=True)),
+            "vehicle": OPT_VEHICLE,
+            "solver": Arg("banded", _choices("banded")),
+        },
+    ),
+    Entry(
+        "axle_utilization",
+        lambda: estop.axle_utilization,
+        {
+            "fx": Arg(1000.0, _reals()),
+            "fy": Arg(1000.0, _reals()),
+            "fz": Arg(8000.0, _reals(positive=True)),
+            "mu": Arg(1.0, _reals(positive=True)),
+        },
+        check=_finite,
+    ),
+    Entry(
+        "static_axle_utilization",
+        lambda: estop.static_axle_utilization,
+        {
+            "vehicle": VEHICLE,
+            "longitudinal": Arg(-3.0, _reals()),
+            "lateral": Arg(2.0, _reals()),
+            "mu": Arg(1.0, _reals(positive=True)),
+        },
+        check=_finite,
+    ),
+    Entry(
+        "Trajectory.sample", lambda: _plan().trajectory.sample, {"t": Arg([0.0], _sample_times())}
+    ),
+    Entry(
+        "Trajectory.lateral_acceleration",
+        lambda: _plan().trajectory.lateral_acceleration,
+        {"t": Arg([0.0], _sample_times())},
+        check=_finite,
+    ),
+    Entry(
+        "Trajectory.tangential_acceleration",
+        lambda: _plan().trajectory.tangential_acceleration,
+        {"t": Arg([0.0], _sample_times())},
+        check=_finite,
+    ),
+    Entry(
+        "Trajectory.curvature",
+        lambda: _plan().trajectory.curvature,
+        {"t": Arg([0.0], _sample_times())},
+        check=_finite,
+    ),
+    Entry(
+        "Trajectory.speed",
+        lambda: _plan().trajectory.speed,
+        {"t": Arg([0.0], _sample_times())},
+        check=_finite,
+    ),
+    Entry(
+        "Trajectory.arc_length",
+        lambda: _plan().trajectory.arc_length,
+        {"t": Arg([0.0], _sample_times())},
+        check=_finite,
+    ),
+    Entry(
+        "Plan.axle_utilization",
+        lambda: _plan().axle_utilization,
+        {"t": Arg([0.0], _sample_times())},
+        check=_finite,
+    ),
+    # Vehicle.
+    Entry("Vehicle", lambda: estop.Vehicle, _vehicle_args()),
+    Entry("Vehicle.mkz", lambda: estop.Vehicle.mkz),
+    Entry("Vehicle.as_dict", lambda: V.as_dict),
+    # Control.
+    Entry(
+        "path_model",
+        lambda: estop.path_model,
+        {"vehicle": VEHICLE, "speed": SPEED},
+        check=_finite,
+    ),
+    Entry(
+        "lqr_gain",
+        lambda: estop.lqr_gain,
+        {
+            "vehicle": VEHICLE,
+            "speed": SPEED,
+            "q": Arg(None, _matrix(4, 4, optional=True)),
+            "r": Arg(None, _matrix(1, 1, optional=True)),
+        },
+        check=_finite,
+    ),
+    Entry(
+        "steering_feedforward",
+        lambda: estop.steering_feedforward,
+        {
+            "vehicle": VEHICLE,
+            "speed": Arg(
+                15.0,
+                [
+                    Case(c.label, c.value, "accept") if c.label == "zero" else c
+                    for c in _reals(positive=True)
+                ],
+            ),
+            "curvature": Arg(0.01, _reals()),
+            "k3": Arg(0.5, _reals()),
+        },
+        check=_finite,
+    ),
+    Entry("default_lqr_weights", lambda: estop.default_lqr_weights),
+    Entry(
+        "GainSchedule",
+        lambda: estop.GainSchedule,
+        {
+            "vehicle": OPT_VEHICLE,
+            "speeds": Arg(
+                None,
+                [
+                    *(
+                        c
+                        for c in _knot_times(np.linspace(1.0, 30.0, 8))
+                        if c.label not in ("short", "long", "None")
+                    ),
+                    Case("None", None, "accept"),
+                    Case("negative", [-1.0, 1.0], "reject"),
+                ],
+            ),
+            "q": Arg(None, _matrix(4, 4, optional=True)),
+            "r": Arg(None, _matrix(1, 1, optional=True)),
+        },
+    ),
+    Entry(
+        "GainSchedule.gain",
+        lambda: estop.GainSchedule().gain,
+        {
+            "speed": Arg(
+                10.0,
+                [
+                    Case(c.label, c.value, "either") if c.label in ("inf", "-inf") else c
+                    for c in _reals(bounded=False)
+                ],
+            )
+        },
+        check=_finite,
+    ),
+    Entry(
+        "Controller",
+        lambda: estop.Controller,
+        {
+            "trajectory": Arg(_plan(), _objects("plan", optional=False)),
+            "vehicle": OPT_VEHICLE,
+            "schedule": Arg(None, _objects("schedule", optional=True)),
+            "kp": Arg(None, _optional_reals()),
+            "ki": Arg(None, _optional_reals()),
+            "kd": Arg(None, _optional_reals()),
+            "fallback_deceleration": Arg(None, _optional_reals(positive=True)),
+            "steering_hold_speed": Arg(None, _optional_reals()),
+            "use_filtered_heading": Arg(True, _bools()),
+        },
+    ),
+    Entry(
+        "Controller.step",
+        lambda: estop.Controller(_plan()).step,
+        {
+            # Measurements are sensor readings: an invalid one gives a safe fallback command,
+            # never an exception mid-stop; the time is the caller's and must be valid.
+            "t": Arg(
+                0.0,
+                [
+                    Case(c.label, c.value, "either")
+                    if c.label in ("nan", "inf", "-inf", "numpy nan", "1e308", "-1e308")
+                    else c
+                    for c in _reals()
+                ],
+            ),
+            "position": Arg(
+                (0.0, 0.0),
+                [
+                    *(
+                        c
+                        if c.label in ("three", "one", "2-D", "scalar", "str", "strings", "None")
+                        else Case(c.label, c.value, "either")
+                        for c in _pairs()
+                    )
+                ],
+            ),
+            "heading": Arg(
+                0.0,
+                [
+                    Case(
+                        c.label,
+                        c.value,
+                        "either"
+                        if c.expect == "reject"
+                        and c.label in ("nan", "inf", "-inf", "numpy nan", "1e308", "-1e308")
+                        else c.expect,
+                    )
+                    for c in _reals()
+                ],
+            ),
+            "yaw_rate": Arg(
+                0.0,
+                [
+                    Case(
+                        c.label,
+                        c.value,
+                        "either"
+                        if c.label in ("nan", "inf", "-inf", "numpy nan", "1e308", "-1e308")
+                        else c.expect,
+                    )
+                    for c in _reals()
+                ],
+            ),
+            "speed": Arg(
+                15.0,
+                [
+                    Case(
+                        c.label,
+                        c.value,
+                        "either"
+                        if c.label in ("nan", "inf", "-inf", "numpy nan", "1e308", "-1e308")
+                        else c.expect,
+                    )
+                    for c in _reals()
+                ],
+            ),
+            "steering_angle": Arg(
+                0.0,
+                [
+                    Case(
+                        c.label,
+                        c.value,
+                        "either"
+                        if c.label in ("nan", "inf", "-inf", "numpy nan", "1e308", "-1e308")
+                        else c.expect,
+                    )
+                    for c in _reals()
+                ],
+            ),
+        },
+        check=_command_safe,
+    ),
+    Entry(
+        "Controller.replace_trajectory",
+        lambda: estop.Controller(_plan()).replace_trajectory,
+        {"trajectory": Arg(_plan(), _objects("plan", optional=False))},
+    ),
+    # Estimation.
+    Entry(
+        "LateralVelocityFilter",
+        lambda: estop.LateralVelocityFilter,
+        {
+            "vehicle": OPT_VEHICLE,
+            "lateral_acceleration_noise": Arg(0.5, _reals(positive=True)),
+            "yaw_acceleration_noise": Arg(0.2, _reals(positive=True)),
+            "yaw_noise": Arg(0.004, _reals(positive=True)),
+            "yaw_rate_noise": Arg(0.000192, _reals(positive=True)),
+            "min_model_speed": Arg(1.0, _reals(positive=True)),
+            "initial_lateral_velocity_std": Arg(0.5, _reals(positive=True)),
+        },
+    ),
+    Entry(
+        "LateralVelocityFilter.predict",
+        lambda: _filter().predict,
+        {
+            "dt": Arg(
+                0.002,
+                [
+                    Case(c.label, c.value, "either") if c.label == "zero" else c
+                    for c in _reals(positive=True)
+                ],
+            ),
+            "speed": Arg(10.0, _reals()),
+            "steering_angle": Arg(0.0, _reals()),
+        },
+    ),
+    Entry(
+        "LateralVelocityFilter.update",
+        lambda: _filter().update,
+        {"yaw": Arg(0.0, _reals(bounded=False)), "yaw_rate": Arg(0.0, _reals())},
+        check=_finite,
+    ),
+    Entry(
+        "LateralVelocityFilter.reset",
+        lambda: _filter().reset,
+        {
+            "state": Arg(np.zeros(3), _vector(3)),
+            "covariance": Arg(
+                np.eye(3),
+                [
+                    *_matrix(3, 3),
+                    Case("not symmetric", [[1, 2, 0], [0, 1, 0], [0, 0, 1]], "reject"),
+                    Case("negative", -np.eye(3), "reject"),
+                ],
+            ),
+        },
+    ),
+    Entry(
+        "LateralVelocityFilter.discretize",
+        lambda: _filter().discretize,
+        {
+            "speed": Arg(10.0, _reals()),
+            "dt": Arg(
+                0.002,
+                [
+                    Case(c.label, c.value, "either") if c.label == "zero" else c
+                    for c in _reals(positive=True)
+                ],
+            ),
+        },
+        check=_finite,
+    ),
+    Entry(
+        "LateralVelocityFilter.continuous_model",
+        lambda: _filter().continuous_model,
+        # The model holds its speed inside [min_model_speed, 100] m/s (documented clamp).
+        {
+            "speed": Arg(
+                10.0,
+                [
+                    Case(c.label, c.value, "either") if c.label in ("1e308", "-1e308") else c
+                    for c in _reals()
+                ],
+            )
+        },
+        check=_finite,
+    ),
+    # Plant and sensors.
+    Entry("Plant", lambda: estop.Plant, _plant_args(with_state=True)),
+    Entry(
+        "Plant.step",
+        lambda: _plant().step,
+        {
+            "dt": Arg(0.002, _reals(positive=True)),
+            "steering": Arg(0.0, _reals(), aliases=("steering_angle",)),
+            "wheel_torque": Arg(0.0, _reals()),
+        },
+    ),
+    Entry(
+        "Plant.run",
+        lambda: _plant().run,
+        {
+            "dt": Arg(0.002, _reals(positive=True)),
+            "steering": Arg(
+                np.zeros(4),
+                [*_series(4), Case("10^6 steps", np.zeros(HUGE), "either", isolated=True)],
+                aliases=("steering_angle",),
+            ),
+            "wheel_torque": Arg(np.zeros(4), _series(4)),
+        },
+    ),
+    Entry(
+        "Sensors",
+        lambda: estop.Sensors,
+        {
+            "seed": Arg(0, _ints(big=2**64)),
+            "trial": Arg(0, _ints(big=2**64)),
+            "position_noise": Arg(0.0, _reals()),
+            "heading_noise": Arg(0.004, _reals()),
+            "yaw_rate_noise": Arg(0.000192, _reals()),
+            "speed_noise": Arg(0.0, _reals()),
+            "steering_noise": Arg(0.0, _reals()),
+        },
+    ),
+    Entry(
+        "Sensors.measure",
+        lambda: estop.Sensors(0).measure,
+        {"plant": Arg(estop.Plant(speed=5.0), _objects("plant", optional=False))},
+    ),
+    Entry(
+        "sample_plant_parameters",
+        lambda: estop.sample_plant_parameters,
+        {"n": Arg(3, _ints(big=10**12)), "seed": Arg(0, _ints(big=2**64)), "vehicle": OPT_VEHICLE},
+    ),
+    Entry("PlantSettings", lambda: estop.PlantSettings, _plant_args(with_state=False)),
+    Entry(
+        "PlantSettings.dbw",
+        lambda: estop.PlantSettings.dbw,
+        {
+            "vehicle": OPT_VEHICLE,
+            "mu": Arg(None, _optional_reals(positive=True)),
+            "brake_efficiency": Arg(1.0, _reals(positive=True)),
+            "tire": Arg("linear", _choices("linear")),
+        },
+    ),
+    Entry(
+        "ControlCommand.as_dict",
+        lambda: estop.Controller(_plan()).step(0.0, (0, 0), 0, 0, 15, 0).as_dict,
+    ),
+    # Simulation.
+    Entry("simulate", lambda: estop.simulate, _scenario_args(monte_carlo=False)),
+    Entry("monte_carlo", lambda: estop.monte_carlo, _scenario_args(monte_carlo=True)),
+    Entry(
+        "trial_chunks",
+        lambda: estop.trial_chunks,
+        # A chunk larger than the campaign is one chunk.
+        {
+            "trials": Arg(10, _trials()),
+            "size": Arg(
+                3,
+                [
+                    Case(c.label, c.value, "either")
+                    if c.label in ("2**64", "2**200", "absurd")
+                    else c
+                    for c in _ints()
+                ],
+            ),
+        },
+    ),
+    Entry("SimResult.columns", lambda: _sim().columns),
+    Entry(
+        "SimResult.save_csv",
+        lambda: _sim().save_csv,
+        {
+            "path": Arg(
+                _TMP / "sim.csv",
+                [
+                    *_objects("/", optional=False)[1:],
+                    Case("missing dir", "/nonexistent/dir/x.csv", "reject"),
+                ],
+            )
+        },
+    ),
+    Entry(
+        "SimResult.save_npz",
+        lambda: _sim().save_npz,
+        {
+            "path": Arg(
+                _TMP / "sim.npz",
+                [
+                    *_objects("/", optional=False)[1:],
+                    Case("missing dir", "/nonexistent/dir/x.npz", "reject"),
+                ],
+            )
+        },
+    ),
+    Entry(
+        "SimResult.plot", lambda: _sim().plot, {"ax": Arg(None, _objects("axes", optional=True))}
+    ),
+    Entry(
+        "MonteCarloResult.trace",
+        lambda: _mc().trace,
+        {"i": Arg(0, [*_ints(), Case("too big", 2, "reject")])},
+    ),
+    Entry("MonteCarloResult.traces", lambda: _mc().traces),
+    Entry("MonteCarloResult.summary", lambda: _mc().summary),
+    Entry(
+        "MonteCarloResult.concatenate",
+        lambda: estop.MonteCarloResult.concatenate,
+        {
+            "results": Arg(
+                [_mc()],
+                [
+                    Case("empty", [], "reject"),
+                    Case("None", None, "reject"),
+                    Case("not results", [1, 2], "reject"),
+                    Case("str", "abc", "reject"),
+                    Case("mixed", [_mc(), None], "reject"),
+                ],
+            )
+        },
+    ),
+    Entry(
+        "MonteCarloResult.plot",
+        lambda: _mc().plot,
+        {"ax": Arg(None, _objects("axes", optional=True))},
+    ),
+    # Scenarios, input files, the command line.
+    Entry(
+        "scenarios.lane_change",
+        lambda: estop.scenarios.lane_change,
+        {
+            "offset": Arg(4.0, _reals()),
+            "start": Arg(15.0, _reals()),
+            "length": Arg(25.0, _reals(positive=True)),
+            "end": Arg(70.0, _reals(positive=True)),
+            "spacing": Arg(5.0, [*_reals(positive=True), Case("tiny", 1e-9, "reject")]),
+        },
+    ),
+    Entry(
+        "scenarios.straight",
+        lambda: estop.scenarios.straight,
+        {
+            "length": Arg(70.0, _reals(positive=True)),
+            "spacing": Arg(5.0, [*_reals(positive=True), Case("tiny", 1e-9, "reject")]),
+        },
+    ),
+    Entry(
+        "inputs.load_waypoints",
+        lambda: estop.inputs.load_waypoints,
+        {"path": Arg(None, _paths("csv"))},
+    ),
+    Entry(
+        "inputs.load_scenario",
+        lambda: estop.inputs.load_scenario,
+        {"path": Arg(None, _paths("toml"))},
+    ),
+    Entry("cli.main", lambda: _run_cli, {"argv": Arg([], CLI_CASES)}, positional=True),
+]
+
+#: Public classes whose constructor is internal (results built by the package itself) or that
+#: carry no input at all; each is checked to be one of these.
+RESULT_CLASSES = {
+    "AxleForces",
+    "ControlCommand",
+    "FrictionAwareDetails",
+    "MonteCarloResult",
+    "Plan",
+    "PlantState",
+    "SimResult",
+    "TireForces",
+    "Trajectory",
+    "TrajectorySample",
+}
+
+
+def public_names() -> list[str]:
+    """Every public callable that takes input, as ``name`` or ``Class.method``."""
+    names: list[str] = []
+
+    def functions(prefix: str, module: ModuleType) -> None:
+        for n in getattr(module, "__all__", None) or [
+            k for k in vars(module) if not k.startswith("_")
+        ]:
+            obj = getattr(module, n)
+            if inspect.isfunction(obj) and obj.__module__ == module.__name__:
+                names.append(prefix + n)
+
+    for n in estop.__all__:
+        obj = getattr(estop, n)
+        if isinstance(obj, type) and issubclass(obj, BaseException):
+            continue
+        if isinstance(obj, type):
+            if n not in RESULT_CLASSES:
+                names.append(n)
+            for m, raw in vars(obj).items():
+                if m.startswith("_"):
+                    continue
+                if isinstance(raw, property) or type(raw).__name__ == "getset_descriptor":
+                    continue
+                if callable(raw) or isinstance(raw, staticmethod | classmethod):
+                    names.append(f"{n}.{m}")
+        elif callable(obj):
+            names.append(n)
+    functions("scenarios.", estop.scenarios)
+    functions("inputs.", estop.inputs)
+    names.append("cli.main")
+    return sorted(set(names))
+
+
+# --------------------------------------------------------------------------------------------
+# Running cases.
+
+_PANIC = "PanicException"
+#: A case id that aborts the worker.
+ABORT = "__abort__"
+
+
+def run_case(entry: Entry, arg: str, case: Case) -> dict[str, Any]:
+    """Runs one case and describes what happened (never raises)."""
+    start = time.perf_counter()
+    stderr = io.StringIO()
+    try:
+        with contextlib.redirect_stderr(stderr), contextlib.redirect_stdout(io.StringIO()):
+            result = entry.call(arg, case)
+    except BaseException as e:  # a panic is a BaseException
+        names = [c.__name__ for c in type(e).__mro__]
+        # pyo3 names a badly typed argument in a note ("while processing 'speed'").
+        notes = getattr(e, "__notes__", [])
+        return {
+            "outcome": "raised",
+            "type": type(e).__name__,
+            "mro": names,
+            "message": " ".join([str(e), *map(str, notes)]),
+            "path": str(_LAST_VALUE[0])
+            if _LAST_VALUE and isinstance(_LAST_VALUE[0], Path | str)
+            else None,
+            "seconds": time.perf_counter() - start,
+        }
+    problem = entry.check(result) if entry.check is not None else None
+    out = {
+        "outcome": "returned",
+        "seconds": time.perf_counter() - start,
+        "problem": problem,
+        "stderr": stderr.getvalue()[-2000:],
+    }
+    if entry.name == "cli.main":
+        out["exit_code"] = result
+    return out
+
+
+def all_cases() -> list[tuple[str, Entry, str, Case]]:
+    out = []
+    for entry in ENTRIES:
+        for case_id, arg, case in entry.cases():
+            out.append((case_id, entry, arg, case))
+    return out
+
+
+def judge(entry_name: str, arg: str, case: Case, result: dict[str, Any]) -> str | None:
+    """None if the outcome meets the case's expectation, else why not."""
+    entry = next(e for e in ENTRIES if e.name == entry_name)
+    if result["outcome"] == "crashed":
+        return f"crashed: {result['message']}"
+    if entry_name == "cli.main":
+        code = result.get("exit_code")
+        if result["outcome"] == "raised":
+            return f"the CLI raised {result['type']}: {result['message']}"
+        if code != 2:
+            return f"exit code {code}, expected 2"
+        if "Traceback" in result.get("stderr", ""):
+            return "printed a traceback"
+        if "error" not in result.get("stderr", ""):
+            return "no error message on stderr"
+        return None
+    if result["outcome"] == "returned":
+        if case.expect == "reject":
+            return f"accepted a bad value ({case.label})"
+        if result.get("problem"):
+            return str(result["problem"])
+        return None
+    if _PANIC in result["mro"]:
+        return f"Rust panic surfaced: {result['message']}"
+    if case.expect == "accept":
+        return f"rejected a valid spelling: {result['type']}: {result['message']}"
+    typed = "EstopError" in result["mro"] or result["type"] == "TypeError"
+    # A file that cannot be written is the OS's error, naming the file.
+    typed = typed or (arg == "path" and "OSError" in result["mro"])
+    if not typed:
+        return f"untyped error {result['type']}: {result['message']}"
+    if arg == "*":
+        return (
+            None if result["type"] == "TypeError" else f"expected TypeError, got {result['type']}"
+        )
+    names = (arg, *entry.args[arg].aliases)
+    message = result["message"]
+    if arg == "path" and result.get("path") and result["path"] in message:
+        return None  # the message names the file itself
+    if not any(re.search(rf"[`'\"]{re.escape(n)}[`'\"\[.]", message) for n in names):
+        return f"the message does not name `{arg}`: {result['type']}: {message}"
+    return None
+
+
+def worker(ids: list[str]) -> None:
+    """Runs the cases `ids` in order, one JSON line when each starts and when it ends."""
+    known = {case_id: (entry, arg, case) for case_id, entry, arg, case in all_cases()}
+    for case_id in ids:
+        print(json.dumps({"start": case_id}), flush=True)
+        if case_id == ABORT:
+            os.abort()  # the crash path of the driver, tested for real
+        if case_id not in known:
+            print(json.dumps({"id": case_id, "outcome": "unknown"}), flush=True)
+            continue
+        entry, arg, case = known[case_id]
+        if case.isolated:
+            resource.setrlimit(resource.RLIMIT_AS, (MEMORY_LIMIT, MEMORY_LIMIT))
+        result = run_case(entry, arg, case)
+        result["id"] = case_id
+        result["maxrss_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        print(json.dumps(result), flush=True)
+
+
+if __name__ == "__main__":
+    worker(json.loads(sys.stdin.read()))
