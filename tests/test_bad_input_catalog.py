@@ -696,6 +696,17 @@ ENTRIES: list[Entry] = [
         check=_finite,
     ),
     Entry(
+        "loaded_axle_utilization",
+        lambda: estop.loaded_axle_utilization,
+        {
+            "vehicle": VEHICLE,
+            "longitudinal": Arg(-3.0, _reals()),
+            "lateral": Arg(2.0, _reals()),
+            "mu": Arg(1.0, _reals(positive=True)),
+        },
+        check=_finite,
+    ),
+    Entry(
         "Trajectory.sample", lambda: _plan().trajectory.sample, {"t": Arg([0.0], _sample_times())}
     ),
     Entry(
@@ -731,7 +742,12 @@ ENTRIES: list[Entry] = [
     Entry(
         "Plan.axle_utilization",
         lambda: _plan().axle_utilization,
-        {"t": Arg([0.0], _sample_times())},
+        {
+            "t": Arg([0.0], _sample_times()),
+            "load_transfer": Arg(
+                False, [Case("str", "yes", "reject"), Case("list", [True], "reject")]
+            ),
+        },
         check=_finite,
     ),
     # Vehicle.
