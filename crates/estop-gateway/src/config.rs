@@ -345,6 +345,14 @@ pub enum ConfigError {
         /// toml's message (with line and column).
         message: String,
     },
+    /// Someone other than its owner (or root) could change the file.
+    #[error("{path}: {reason}")]
+    Permissions {
+        /// The file.
+        path: PathBuf,
+        /// The mode or owner that makes it unsafe.
+        reason: String,
+    },
     /// A value is outside its domain.
     #[error("{path}: {source}")]
     Invalid {
@@ -377,6 +385,27 @@ fn period(field: &'static str, hz: f64) -> Result<Duration, SettingsError> {
     }
 }
 
+/// The configuration decides what the gateway forwards and who may reset it (the reset token):
+/// a file that someone other than its owner can write hands that to them. Rejects a file
+/// writable by group or others (`mode & 0o022`), and one owned by anyone but `user` (the
+/// gateway's effective uid) or root (who can write every file anyway).
+pub fn check_permissions(path: &Path, mode: u32, owner: u32, user: u32) -> Result<(), ConfigError> {
+    let reason = if mode & 0o022 != 0 {
+        format!(
+            "mode {:03o} lets group or others write it; chmod go-w",
+            mode & 0o777
+        )
+    } else if owner != user && owner != 0 {
+        format!("owned by uid {owner}, not by the gateway's user (uid {user}) or root")
+    } else {
+        return Ok(());
+    };
+    Err(ConfigError::Permissions {
+        path: path.to_owned(),
+        reason,
+    })
+}
+
 impl Config {
     /// Parses TOML text (`path` names the file in errors).
     pub fn parse(text: &str, path: &Path) -> Result<Config, ConfigError> {
@@ -397,12 +426,23 @@ impl Config {
         Ok(config)
     }
 
-    /// Reads and checks a file.
+    /// Reads and checks a file, which only its owner may be able to write
+    /// ([`check_permissions`]).
     pub fn load(path: &Path) -> Result<Config, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+        use std::io::Read;
+        use std::os::unix::fs::MetadataExt;
+        let io = |source| ConfigError::Io {
             path: path.to_owned(),
             source,
-        })?;
+        };
+        // Mode and owner of the file actually opened (not of whatever the path names later).
+        let mut file = std::fs::File::open(path).map_err(io)?;
+        let meta = file.metadata().map_err(io)?;
+        // `/proc/self` belongs to the process's effective user.
+        let user = std::fs::metadata("/proc/self").map_err(io)?.uid();
+        check_permissions(path, meta.mode(), meta.uid(), user)?;
+        let mut text = String::new();
+        file.read_to_string(&mut text).map_err(io)?;
         Self::parse(&text, path)
     }
 
