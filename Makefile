@@ -112,3 +112,37 @@ stubtest: build ## check python/estop/_core.pyi against the extension
 clean: ## remove build products and the environment
 	cargo clean
 	rm -rf $(VENV) $(OUT) .pytest_cache .mypy_cache .ruff_cache .hypothesis
+
+# ---- Reliability: fuzzing (RELIABILITY.md) ---------------------------------------------------
+# The fuzz targets are proptest properties in crates/*/tests/fuzz_*.rs; `make test` runs each
+# as a short smoke (cargo test). `make fuzz` runs each for FUZZ_CASES executions (default 10^6)
+# in a release build, one after another, printing each one's wall time, then the hypothesis
+# boundary tests with the thorough profile.
+FUZZ_CASES ?= 1000000
+FUZZ_TARGETS := \
+	estop-gateway:fuzz_frames:fuzz_decode_every_message \
+	estop-gateway:fuzz_frames:fuzz_encode_every_message \
+	estop-gateway:fuzz_frames:fuzz_socketcand_protocol \
+	estop-gateway:fuzz_supervisor:fuzz_supervisor \
+	estop-gateway:fuzz_config:fuzz_config_mutations \
+	estop-gateway:fuzz_config:fuzz_config_bytes \
+	estop-core:fuzz_plan_stop:fuzz_plan_stop
+
+.PHONY: fuzz fuzz-rust fuzz-python
+
+fuzz: fuzz-rust fuzz-python ## every fuzz target for FUZZ_CASES (10^6) executions + hypothesis
+	@echo "== make fuzz: all targets passed"
+
+fuzz-rust: ## the Rust fuzz targets, FUZZ_CASES executions each (release build)
+	cargo test --release --locked --no-run -p estop-gateway -p estop-core \
+		--test fuzz_frames --test fuzz_supervisor --test fuzz_config --test fuzz_plan_stop
+	for t in $(FUZZ_TARGETS); do \
+		IFS=: read -r pkg file name <<< "$$t"; \
+		start=$$(date +%s.%N); \
+		ESTOP_FUZZ_CASES=$(FUZZ_CASES) cargo test --release --locked -q -p $$pkg --test $$file \
+			-- --exact $$name; \
+		echo "== fuzz $$name: $(FUZZ_CASES) executions in $$(echo "$$(date +%s.%N) - $$start" | bc) s"; \
+	done
+
+fuzz-python: build ## hypothesis at the Python boundary, thorough profile (1000 examples each)
+	HYPOTHESIS_PROFILE=thorough $(BIN)/pytest -q -p no:cacheprovider tests/test_fuzz_boundary.py
