@@ -134,8 +134,10 @@ fuzz: fuzz-rust fuzz-python ## every fuzz target for FUZZ_CASES (10^6) execution
 	@echo "== make fuzz: all targets passed"
 
 fuzz-rust: ## the Rust fuzz targets, FUZZ_CASES executions each (release build)
-	cargo test --release --locked --no-run -p estop-gateway -p estop-core \
-		--test fuzz_frames --test fuzz_supervisor --test fuzz_config --test fuzz_plan_stop
+	@# Built per package, as the runs below build them (one package's features, not two's).
+	cargo test --release --locked --no-run -p estop-gateway \
+		--test fuzz_frames --test fuzz_supervisor --test fuzz_config
+	cargo test --release --locked --no-run -p estop-core --test fuzz_plan_stop
 	for t in $(FUZZ_TARGETS); do \
 		IFS=: read -r pkg file name <<< "$$t"; \
 		start=$$(date +%s.%N); \
