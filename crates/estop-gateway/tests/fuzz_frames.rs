@@ -32,21 +32,22 @@ fn frame_for(i: usize) -> impl Strategy<Value = CanFrame> {
 /// A registry index and a frame for it: random bytes, or a valid message with random bits
 /// flipped (so that most signals decode and the range checks are exercised).
 fn indexed_frame() -> impl Strategy<Value = (usize, CanFrame)> {
-    let mutated = (common::message_frame(), any::<u64>(), 0u32..4).prop_filter_map(
-        "a registry message",
-        |(f, bits, flips)| {
-            let i = REGISTRY
-                .iter()
-                .position(|c| Some(c.id) == f.standard_data_id())?;
-            let mut word = u64::from_le_bytes(f.payload());
-            for k in 0..flips {
-                word ^= 1 << (bits.rotate_left(16 * k) % (8 * u64::from(f.dlc()).max(1)));
-            }
-            let bytes = word.to_le_bytes();
-            let frame = CanFrame::new(f.id(), bytes.get(..usize::from(f.dlc()))?).ok()?;
-            Some((i, frame))
-        },
-    );
+    let mutated = (common::message_frame(), any::<u64>(), 0u32..4).prop_map(|(f, bits, flips)| {
+        // A registry message's index (a raw fallback frame goes to entry 0, which refuses it).
+        let i = REGISTRY
+            .iter()
+            .position(|c| Some(c.id) == f.standard_data_id())
+            .unwrap_or(0);
+        let mut word = u64::from_le_bytes(f.payload());
+        for k in 0..flips {
+            word ^= 1 << (bits.rotate_left(16 * k) % (8 * u64::from(f.dlc()).max(1)));
+        }
+        let bytes = word.to_le_bytes();
+        let flipped = bytes
+            .get(..usize::from(f.dlc()))
+            .and_then(|data| CanFrame::new(f.id(), data).ok());
+        (i, flipped.unwrap_or(f))
+    });
     prop_oneof![
         1 => (0..REGISTRY.len()).prop_flat_map(|i| (Just(i), frame_for(i))),
         1 => mutated,

@@ -26,6 +26,9 @@ pub fn config(smoke: u32) -> Config {
         cases: cases(smoke),
         failure_persistence: Some(Box::new(FileFailurePersistence::WithSource("regressions"))),
         max_shrink_iters: 4096,
+        // The generators filter little; at 10^6 executions the default 65 536 would still trip.
+        max_local_rejects: u32::MAX,
+        max_global_rejects: u32::MAX,
         ..Config::default()
     }
 }
