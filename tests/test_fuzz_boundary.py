@@ -13,7 +13,7 @@ import math
 from typing import Any
 
 import numpy as np
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
@@ -71,6 +71,15 @@ def _judge(call: Any, arguments: tuple[str, ...]) -> Any:
     acceleration=st.one_of(st.just(0.0), weird_floats),
     profile=st.sampled_from(["constant", "friction_aware", "", "CONSTANT", "wild"]),
     mu=st.one_of(st.just(1.0), weird_floats),
+)
+# Found by this test: a tiny positive speed made the planner name the internal `knot_times`.
+@example(
+    waypoints=np.array([[0.0, 0.0], [1.0, 0.0]]),
+    speed=3.7285040072816443e-112,
+    heading=None,
+    acceleration=0.0,
+    profile="constant",
+    mu=1.0,
 )
 def test_plan_stop_any_input_plans_or_names_the_argument(
     waypoints: Any, speed: Any, heading: Any, acceleration: Any, profile: str, mu: Any

@@ -81,9 +81,25 @@ fn a_million_waypoints_is_a_clear_error_at_once() {
 fn plan_stop_names_every_bad_argument() {
     let w = lane();
     let ok = StopOptions::default();
-    for speed in [NAN, INF, -INF, 0.0, -1.0, HUGE] {
+    // 1e-112 m/s: positive and finite, but the stop would take 1e114 s (found by hypothesis at
+    // the Python boundary, where the error named the internal `knot_times`).
+    for speed in [
+        NAN,
+        INF,
+        -INF,
+        0.0,
+        -1.0,
+        HUGE,
+        3.728_504_007_281_644_3e-112,
+        1e-5,
+    ] {
         names(plan_stop(&w, speed, &ok), "speed");
     }
+    let fa = StopOptions {
+        profile: estop_core::planning::Profile::FrictionAware,
+        ..ok
+    };
+    names(plan_stop(&w, 1e-9, &fa), "speed");
     for heading in [NAN, INF, HUGE] {
         let o = StopOptions {
             heading: Some(heading),

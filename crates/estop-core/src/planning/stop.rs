@@ -234,6 +234,9 @@ const REFINE_ABOVE: f64 = 0.7;
 /// returned gets the full [`FrictionReport`]).
 const SCREEN_SAMPLES: usize = 8;
 
+/// Longest stop planned, s (11.6 days: nothing real comes near it).
+pub const MAX_STOP_DURATION: f64 = 1e6;
+
 /// Plans a stop along `waypoints` from `speed` (section 3.2 and 4.2).
 ///
 /// A path too short for the speed is planned and flagged, not rejected: the plan's
@@ -255,6 +258,19 @@ pub fn plan_stop(waypoints: &Waypoints, speed: f64, options: &StopOptions) -> Re
     }
     let length = waypoints.length();
     let constant = SpeedProfile::constant_stop(speed, length)?;
+    // Eq. (11)'s stop lasts 2 L / v. A speed so low that it outlasts any drive is a units
+    // error; named here, not later as an internal knot time out of range.
+    let duration = 2.0 * length / speed;
+    if duration > MAX_STOP_DURATION {
+        return Err(Error::invalid(
+            Domain::Planning,
+            "speed",
+            format!(
+                "{speed:e} m/s is too low for a {length:.3} m path: the stop would take {duration:.3e} s \
+                 (at most {MAX_STOP_DURATION:e} s)"
+            ),
+        ));
+    }
     let constant_acceleration = constant.phases().first().map_or(0.0, |p| p.acceleration);
     let solve = |profile: &SpeedProfile, start_acceleration: f64| -> Result<Trajectory> {
         let boundary = BoundaryConditions::stop(speed, heading, start_acceleration);
