@@ -17,6 +17,10 @@ settings.register_profile(
 )
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
+# The gateway refuses a configuration file that group or others can write; the configs the
+# tests write must not be, even under a umask of 002 (common with per-user groups).
+os.umask(os.umask(0o022) | 0o022)
+
 
 @pytest.fixture(scope="session")
 def lane_change() -> npt.NDArray[np.float64]:
