@@ -21,6 +21,7 @@ process with a 3 GiB address-space limit, so an unbounded allocation fails too.
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import inspect
 import io
@@ -29,6 +30,7 @@ import math
 import os
 import re
 import resource
+import shutil
 import sys
 import tempfile
 import time
@@ -436,6 +438,8 @@ class Entry:
 #: The value of the last call's mutated argument (a file's path, say).
 _LAST_VALUE: list[Any] = []
 _TMP = Path(tempfile.gettempdir()) / f"estop-bad-input-{os.getpid()}"
+# Removed when the process exits normally (a crashed worker leaves its files behind).
+atexit.register(shutil.rmtree, _TMP, ignore_errors=True)
 
 
 def _materialize(value: Any) -> Any:
