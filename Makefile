@@ -183,3 +183,39 @@ soak: build ## long soak: 10 h simulated driving (supervisor), 10 min of the gat
 	ESTOP_GATEWAY=$(CURDIR)/target/release/estop-gateway ESTOP_SIL_SOAK_S=$(SOAK_SIL_S) \
 		$(BIN)/pytest -q tests/sil/test_soak.py
 	@echo "== make soak: figures in $(OUT)/soak/"
+
+# ---- Reliability: fuzzing (RELIABILITY.md) ---------------------------------------------------
+# The fuzz targets are proptest properties in crates/*/tests/fuzz_*.rs; `make test` runs each
+# as a short smoke (cargo test). `make fuzz` runs each for FUZZ_CASES executions (default 10^6)
+# in a release build, one after another, printing each one's wall time, then the hypothesis
+# boundary tests with the thorough profile.
+FUZZ_CASES ?= 1000000
+FUZZ_TARGETS := \
+	estop-gateway:fuzz_frames:fuzz_decode_every_message \
+	estop-gateway:fuzz_frames:fuzz_encode_every_message \
+	estop-gateway:fuzz_frames:fuzz_socketcand_protocol \
+	estop-gateway:fuzz_supervisor:fuzz_supervisor \
+	estop-gateway:fuzz_config:fuzz_config_mutations \
+	estop-gateway:fuzz_config:fuzz_config_bytes \
+	estop-core:fuzz_plan_stop:fuzz_plan_stop
+
+.PHONY: fuzz fuzz-rust fuzz-python
+
+fuzz: fuzz-rust fuzz-python ## every fuzz target for FUZZ_CASES (10^6) executions + hypothesis
+	@echo "== make fuzz: all targets passed"
+
+fuzz-rust: ## the Rust fuzz targets, FUZZ_CASES executions each (release build)
+	@# Built per package, as the runs below build them (one package's features, not two's).
+	cargo test --release --locked --no-run -p estop-gateway \
+		--test fuzz_frames --test fuzz_supervisor --test fuzz_config
+	cargo test --release --locked --no-run -p estop-core --test fuzz_plan_stop
+	for t in $(FUZZ_TARGETS); do \
+		IFS=: read -r pkg file name <<< "$$t"; \
+		start=$$(date +%s.%N); \
+		ESTOP_FUZZ_CASES=$(FUZZ_CASES) cargo test --release --locked -q -p $$pkg --test $$file \
+			-- --exact $$name; \
+		echo "== fuzz $$name: $(FUZZ_CASES) executions in $$(echo "$$(date +%s.%N) - $$start" | bc) s"; \
+	done
+
+fuzz-python: build ## hypothesis at the Python boundary, thorough profile (1000 examples each)
+	HYPOTHESIS_PROFILE=thorough $(BIN)/pytest -q -p no:cacheprovider tests/test_fuzz_boundary.py

@@ -422,7 +422,7 @@ impl LateralVelocityFilter {
         speed: f64,
         steering: f64,
     ) -> std::result::Result<(), FilterFault> {
-        if !steering.is_finite() {
+        if !(steering.is_finite() && steering.abs() <= crate::error::MAX_MAGNITUDE) {
             return Err(FilterFault::InvalidInput("steering"));
         }
         let d = self.structured(speed, dt)?;
@@ -478,7 +478,7 @@ impl LateralVelocityFilter {
         if !yaw.is_finite() {
             return Err(FilterFault::InvalidInput("yaw"));
         }
-        if !yaw_rate.is_finite() {
+        if !(yaw_rate.is_finite() && yaw_rate.abs() <= crate::error::MAX_MAGNITUDE) {
             return Err(FilterFault::InvalidInput("yaw_rate"));
         }
         let (r0, r1) = (
