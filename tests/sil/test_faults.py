@@ -6,7 +6,7 @@ invariants on what the DBW side received: no autonomy DBW command after the gate
 command, EN set on every gateway command (so it never drops while moving), IGNORE and CLEAR
 never set, COUNT continuing, no gap over the DBW's 100 ms, and the stop completed (STOPPED at
 standstill) or the fallback engaged. Timing bounds are the DBW's own limits, loose enough for
-a loaded machine; the figures are written to out/faults/ (docs/faults.md tabulates a run).
+a loaded machine; the figures are written to out/faults/ (RELIABILITY.md tabulates a run).
 """
 
 from __future__ import annotations
