@@ -208,9 +208,9 @@ def test_soak_repeated_stop_cycles(tmp_path: Path) -> None:
         log_tail = gw.log[-5:]
         triggered_events = gw.events("triggered")
     # Takeovers the test did not ask for (a stall of the gateway on this loaded machine looks
-    # like the autonomy's silence, RELIABILITY.md, fault injection finding 4) block the autonomy's frames by
-    # design: a lost frame counts only if it was sent while the gateway was PASSIVE (EstopStatus
-    # at 10 Hz, with 0.2 s either side of every takeover).
+    # like the autonomy's silence: RELIABILITY.md, fault injection, finding 4) block the
+    # autonomy's frames by design: a lost frame counts only if it was sent while the gateway
+    # was PASSIVE (EstopStatus at 10 Hz, with 0.2 s either side of every takeover).
     with monitor.lock:
         statuses = [(t, int(st["STATE"])) for t, st in monitor.statuses]
     takeovers: list[list[float]] = []
