@@ -97,11 +97,13 @@ gateway-aarch64: cross-deps ## build the gateway for the Pi Zero 2 (aarch64, Cor
 	$(CROSS_CARGO) build --release --locked --target $(CROSS_TARGET) -p estop-gateway --bins
 	@echo "built $(GATEWAY_AARCH64)"
 
-# The binary and the test harnesses in one cargo run: it shares the work (about 40 % faster
-# than two runs on two cores).
+# The binary, then the unit-test harnesses `test-aarch64` runs (the integration tests under
+# tests/ — fuzz, soak, bad input — run on x86-64 only: building them for aarch64 would only cost
+# time).
 cross-build: cross-deps
-	$(CROSS_CARGO) build --release --locked --target $(CROSS_TARGET) \
-		-p estop-gateway -p estop-core --lib --bins --tests
+	$(CROSS_CARGO) build --release --locked --target $(CROSS_TARGET) -p estop-gateway --bins
+	$(CROSS_CARGO) test --no-run --release --locked --target $(CROSS_TARGET) \
+		-p estop-gateway -p estop-core --lib --bins
 
 test-aarch64: cross-build ## the gateway's and estop-core's tests under qemu-aarch64-static
 	$(CROSS_CARGO) test --release --locked --target $(CROSS_TARGET) -p estop-gateway -p estop-core --lib --bins
