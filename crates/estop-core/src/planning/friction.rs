@@ -48,6 +48,17 @@ pub fn axle_utilization_checked(fx: f64, fy: f64, fz: f64, mu: f64) -> Result<f6
     Ok(axle_utilization(fx, fy, fz, mu))
 }
 
+/// Checks caller-supplied accelerations (finite, m/s²), `mu` and the vehicle, naming the
+/// argument.
+fn check_accelerations(vehicle: &Vehicle, longitudinal: f64, lateral: f64, mu: f64) -> Result<()> {
+    vehicle.validate()?;
+    let d = Domain::Planning;
+    finite(d, "longitudinal", longitudinal)?;
+    finite(d, "lateral", lateral)?;
+    check_mu(mu)?;
+    Ok(())
+}
+
 /// [`static_axle_utilization`] for caller-supplied accelerations (finite, m/s²) and `mu`; the
 /// error names the argument.
 pub fn static_axle_utilization_checked(
@@ -56,11 +67,7 @@ pub fn static_axle_utilization_checked(
     lateral: f64,
     mu: f64,
 ) -> Result<AxleUtilization> {
-    vehicle.validate()?;
-    let d = Domain::Planning;
-    finite(d, "longitudinal", longitudinal)?;
-    finite(d, "lateral", lateral)?;
-    check_mu(mu)?;
+    check_accelerations(vehicle, longitudinal, lateral, mu)?;
     Ok(static_axle_utilization(vehicle, longitudinal, lateral, mu))
 }
 
@@ -72,11 +79,7 @@ pub fn loaded_axle_utilization_checked(
     lateral: f64,
     mu: f64,
 ) -> Result<AxleUtilization> {
-    vehicle.validate()?;
-    let d = Domain::Planning;
-    finite(d, "longitudinal", longitudinal)?;
-    finite(d, "lateral", lateral)?;
-    check_mu(mu)?;
+    check_accelerations(vehicle, longitudinal, lateral, mu)?;
     Ok(loaded_axle_utilization(vehicle, longitudinal, lateral, mu))
 }
 
