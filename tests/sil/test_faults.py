@@ -230,7 +230,9 @@ def test_babbling_autonomy_before_and_after_the_trigger(tmp_path: Path) -> None:
         babbler.start()
         time.sleep(1.0)
         # The autonomy dies but its bus keeps babbling (DBW command IDs, EN set, wrong
-        # counters): the gateway cannot tell it from life, so silence does not trigger.
+        # counters). The autonomy's COUNT was rolling, so commands that break it are no sign of
+        # life: the babble reads as silence (already while the autonomy lives, its counters
+        # broken by the flood — the DBW's watchdog would refuse them too).
         r.autonomy.sending.clear()
         time.sleep(1.5)
         passive_while_babbling = status(r, STATE=0) and r.gateway.events("triggered") == []
@@ -253,11 +255,10 @@ def test_babbling_autonomy_before_and_after_the_trigger(tmp_path: Path) -> None:
             r, t, onset, babble=flood, stayed_passive_while_babbling=passive_while_babbling
         )
     assert_invariants(t)
-    # Not asserted: whether the gateway stayed PASSIVE beside the dead, babbling autonomy. It
-    # does as long as the flood keeps every command ID coming within 50 ms (see
-    # tests/faults_babble.rs for the deterministic check); a stall of the flooding process
-    # on a loaded machine ends that and the silence triggers. Either way the stop is safe.
-    assert result["cause"] in (1, 2)
+    # The babble did not hide the autonomy's death (tests/faults_babble.rs: the deterministic
+    # check on a simulated clock).
+    assert not passive_while_babbling, result
+    assert result["cause"] == 2
     assert result["blocked"] > 0
     assert result["time_to_safe_command_s"] < DBW_TIMEOUT, result
     record("babbling", result)

@@ -18,24 +18,27 @@ use estop_gateway::supervisor::{Settings, State};
 use estop_gateway::{Bus, CanFrame};
 
 #[test]
-fn a_dead_autonomy_that_babbles_commands_is_not_silent_and_cannot_disturb_a_stop() {
+fn a_dead_autonomy_that_babbles_commands_is_silent_and_cannot_disturb_the_stop() {
     let mut w = World::new(Settings::default());
     assert!(w.run_until(Duration::from_secs(5), |w| w.sup.is_armed()));
     // The autonomy dies; its bus keeps babbling valid-looking commands with wrong counters.
-    // The supervisor counts every decodable command as a sign of life (COUNT is not
-    // checked), so silence never triggers: a limitation — the DBW's own counter watchdog and
-    // the explicit triggers (EstopTrigger, SIGUSR1, GPIO) remain.
+    // Its COUNT was rolling, so commands that break it are no sign of life: the babble is
+    // silence, and the stop begins within the timeout (plus the rare babbled frame whose
+    // random COUNT happens to follow the last one).
     w.babble = Some(Dice::new(0xBAB));
     w.autonomy_alive = false;
-    w.run(Duration::from_secs(2));
-    assert_eq!(w.state(), State::Passive);
-    // A remote e-stop amid the babble.
-    w.trigger_frame();
-    assert_eq!(w.state(), State::Active);
-    assert_eq!(w.sup.cause(), Cause::TriggerFrame);
+    let died = w.now;
+    assert!(w.run_until(Duration::from_secs(2), |w| w.state() == State::Active));
+    let reaction = w.now - died;
+    println!("babbling dead autonomy: stop after {reaction:?}");
+    assert!(reaction < Duration::from_millis(500), "{reaction:?}");
+    assert_eq!(w.sup.cause(), Cause::CommandTimeout);
     let commands_before = w.stats.gateway_commands;
     // The babble goes on through the whole stop; none of it reaches the DBW, the gateway's
-    // commands keep their cadence and counters.
+    // commands keep their cadence and counters, a remote e-stop amid it changes nothing.
+    w.run(Duration::from_millis(300));
+    w.trigger_frame();
+    assert_eq!(w.sup.cause(), Cause::CommandTimeout);
     assert!(w.run_until(Duration::from_secs(20), |w| w.state() == State::Stopped));
     w.run(Duration::from_secs(1));
     assert!(w.stats.gateway_commands > commands_before);

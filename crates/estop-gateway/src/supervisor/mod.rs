@@ -206,9 +206,13 @@ const WATCHED: [u16; 3] = [BrakeCmd::ID, ThrottleCmd::ID, SteeringCmd::ID];
 /// The last forwarded command of one ID.
 #[derive(Debug, Clone, Copy, Default)]
 struct Watch {
+    /// When the last sign of life of this ID arrived.
     seen: Option<Duration>,
+    /// The last forwarded COUNT (whatever it was: the takeover continues from it).
     count: Option<u8>,
     enabled: bool,
+    /// The autonomy's COUNT has been seen rolling (+1 per frame) on this ID.
+    counting: bool,
 }
 
 /// How long a planning job may stay unanswered before another is issued.
@@ -614,11 +618,18 @@ impl Supervisor {
         };
         let slot = WATCHED.iter().position(|&w| w == id);
         if let Some(w) = slot.and_then(|i| self.watches.get_mut(i)) {
-            *w = Watch {
-                seen: Some(now),
-                count: frame.data().get(COUNT_BYTE).copied(),
-                enabled,
-            };
+            let count = frame.data().get(COUNT_BYTE).copied();
+            let follows = matches!((w.count, count), (Some(p), Some(c)) if c == p.wrapping_add(1));
+            // Once the autonomy's COUNT is seen rolling, a command that breaks it (a frozen
+            // counter, or a babbling controller's random ones) is no sign of life: the DBW's
+            // counter watchdog refuses such commands too. An autonomy that never rolls its
+            // counter (COUNT is optional) is judged by its frames alone.
+            w.counting |= follows;
+            if follows || !w.counting {
+                w.seen = Some(now);
+            }
+            w.count = count;
+            w.enabled = enabled;
         }
         let all_seen = self.watches.iter().all(|w| w.seen.is_some());
         let any_enabled = self.watches.iter().any(|w| w.enabled);

@@ -1094,3 +1094,49 @@ fn a_malformed_trigger_frame_still_triggers() {
         assert_eq!(h.sup.state(), State::Active, "{data:?}");
     }
 }
+
+/// COUNT is optional: an autonomy that never rolls it is alive while its commands come.
+#[test]
+fn an_autonomy_without_rolling_counters_is_judged_by_its_frames() {
+    let mut h = Harness::new();
+    for _ in 0..100 {
+        h.counts = [0; 3];
+        h.autonomy_commands(true);
+        h.advance(20 * MS);
+    }
+    assert!(h.sup.is_armed());
+    assert_eq!(h.sup.state(), State::Passive);
+}
+
+/// Once the counter rolls, a frozen counter (a hung controller retransmitting its last frame)
+/// is silence: the stop begins one command timeout after the last frame that rolled it.
+#[test]
+fn a_frozen_counter_is_silence() {
+    let mut h = Harness::new();
+    for _ in 0..10 {
+        h.autonomy_commands(true);
+        h.advance(20 * MS);
+    }
+    assert!(h.sup.is_armed());
+    // The first frame below still rolls the counter; the ones after it repeat it.
+    let last_rolled = h.now;
+    let frozen = h.counts;
+    for _ in 0..10 {
+        h.counts = frozen;
+        h.autonomy_commands(true);
+        h.advance(10 * MS);
+        if h.sup.state() == State::Active {
+            break;
+        }
+    }
+    assert_eq!(h.sup.state(), State::Active);
+    assert_eq!(h.sup.cause(), Cause::CommandTimeout);
+    let timeout = h.sup.settings().command_timeout;
+    let triggered = h
+        .outputs
+        .iter()
+        .find(|(_, o)| matches!(o, Output::Event(Event::Triggered { .. })))
+        .map(|(t, _)| *t)
+        .unwrap();
+    assert!(triggered >= last_rolled + timeout && triggered <= last_rolled + timeout + 20 * MS);
+}
