@@ -82,9 +82,12 @@ class Rig:
     ins: FaultyBus  # what the INS sends
 
 
-def write_config(directory: Path, name: str = "gateway") -> Path:
+def write_config(directory: Path, name: str = "gateway", resume_file: Path | None = None) -> Path:
     path = directory / f"{name}.toml"
-    path.write_text(f'[log]\nlevel = "info"\ncandump = "{directory / (name + ".log")}"\n')
+    text = f'[log]\nlevel = "info"\ncandump = "{directory / (name + ".log")}"\n'
+    if resume_file is not None:
+        text += f'[stop]\nresume_file = "{resume_file}"\n'
+    path.write_text(text)
     return path
 
 
@@ -473,7 +476,8 @@ def test_dbw_module_reports_override_or_timeout_during_the_stop(tmp_path: Path, 
 
 def test_gateway_killed_and_restarted_mid_stop(tmp_path: Path) -> None:
     plant = KinematicPlant(speed=SPEED, y=Y0)
-    first = Gateway([str(gateway_binary())], write_config(tmp_path, "first"))
+    marker = tmp_path / "stop-in-progress"
+    first = Gateway([str(gateway_binary())], write_config(tmp_path, "first", marker))
     try:
         dbw = RobustDbw(first.port, plant)
         autonomy = MarkedAutonomy(first.port)
@@ -491,6 +495,7 @@ def test_gateway_killed_and_restarted_mid_stop(tmp_path: Path) -> None:
         first.process.kill()  # SIGKILL: no clean-up of any kind
         first.process.wait(timeout=10)
         first_commands = list(dbw.commands)
+        marked = marker.exists()
     finally:
         first.close()
         for th, buses in (
@@ -526,7 +531,7 @@ def test_gateway_killed_and_restarted_mid_stop(tmp_path: Path) -> None:
     coaster = threading.Thread(target=coast, daemon=True)
     coaster.start()
     restart = time.monotonic()
-    with Gateway([str(gateway_binary())], write_config(tmp_path, "second")) as second:
+    with Gateway([str(gateway_binary())], write_config(tmp_path, "second", marker)) as second:
         startup_s = time.monotonic() - restart
         coasting.clear()
         coaster.join(timeout=5)
@@ -564,17 +569,24 @@ def test_gateway_killed_and_restarted_mid_stop(tmp_path: Path) -> None:
         "restarted_armed": sorted({int(s["ARMED"]) for s in statuses}),
         "restarted_commands_on_vehicle_bus": len(seen),
         "restarted_triggered_events": len(triggered),
+        "restarted_causes": sorted({int(s["CAUSE"]) for s in statuses}),
+        "marker_left_by_the_killed_gateway": marked,
     }
     record("kill_restart_mid_stop", result)
-    # The restarted gateway knows nothing of the stop: PASSIVE, never armed beside a silent
-    # autonomy, it sends no command, and the car keeps coasting.
+    # The killed gateway left its stop marker; the restarted one finds it and finishes the
+    # stop at once (cause RESUMED, the straight fallback) although the autonomy is silent and
+    # it never armed: its commands reach the DBW with EN set and the car slows down.
+    assert marked
     assert statuses, "the restarted gateway sent no EstopStatus"
-    assert result["restarted_states"] == [0]
+    assert 1 in result["restarted_states"], result
+    assert 0 not in result["restarted_states"], result
+    assert result["restarted_causes"] == [5], result
     assert result["restarted_armed"] == [0]
-    assert seen == []
-    assert triggered == []
-    assert speed_after > 1.0
-    assert speed_after <= speed_at_kill
+    assert seen
+    assert all(is_gateway_command(r) for r in seen)
+    assert len(triggered) == 1, triggered
+    assert "cause=resumed" in triggered[0], triggered
+    assert speed_after < speed_at_restart - 3.0, result
 
 
 def test_gateway_stalled_longer_than_the_command_timeout(tmp_path: Path) -> None:

@@ -159,6 +159,9 @@ pub struct Stop {
     pub steering_rate_limit_raw: u8,
     /// Request Park once STOPPED.
     pub park_when_stopped: bool,
+    /// The marker file of a stop under way (see [`crate::resume`]): a restarted gateway that
+    /// finds it resumes the stop. Empty disables resuming.
+    pub resume_file: String,
 }
 
 impl Default for Stop {
@@ -173,6 +176,7 @@ impl Default for Stop {
             max_steering_wheel_rate_rad_s: s.max_steering_wheel_rate,
             steering_rate_limit_raw: s.steering_rate_limit,
             park_when_stopped: s.park_when_stopped,
+            resume_file: String::new(),
         }
     }
 }

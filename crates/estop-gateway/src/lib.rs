@@ -17,6 +17,7 @@ pub mod io;
 pub mod log;
 pub mod measurement;
 pub mod planning;
+pub mod resume;
 pub mod rules;
 pub mod safe_path;
 pub mod shell;

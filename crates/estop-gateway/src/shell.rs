@@ -25,6 +25,7 @@ use crate::io::socketcand::{ServerSettings, Socketcand};
 use crate::io::{Input, Transport};
 use crate::log::{self, Level};
 use crate::planning::PlanRequest;
+use crate::resume::StopMarker;
 use crate::stop::tracking::PathTracking;
 use crate::supervisor::{Event, LocalTrigger, Output, Supervisor};
 
@@ -129,6 +130,17 @@ pub fn run(config: &Config, choice: &TransportChoice) -> Result<(), ShellError> 
         let path = PathBuf::from(&config.log.candump);
         Some(CandumpLog::open(&path).map_err(|source| ShellError::Candump { path, source })?)
     };
+    let marker = StopMarker::new(&config.stop.resume_file);
+    if marker.present() {
+        // The previous process died during a stop: finish it (see `crate::resume`).
+        log::emit(
+            now(),
+            Level::Warn,
+            "resuming_stop",
+            &[("marker", &config.stop.resume_file)],
+        );
+        supervisor.handle_local_trigger(now(), LocalTrigger::Resume);
+    }
     let planner = spawn_planner(inputs.clone()).map_err(ShellError::Setup)?;
     if !config.trigger.gpio_path.is_empty() {
         spawn_gpio(config, inputs.clone(), start).map_err(ShellError::Setup)?;
@@ -192,7 +204,10 @@ pub fn run(config: &Config, choice: &TransportChoice) -> Result<(), ShellError> 
                 Output::Plan(request) => {
                     let _ = planner.send(request);
                 }
-                Output::Event(event) => log_event(t, &supervisor, &event),
+                Output::Event(event) => {
+                    record_stop(t, &marker, &event);
+                    log_event(t, &supervisor, &event);
+                }
             }
         }
     }
@@ -225,6 +240,23 @@ fn handle_input(supervisor: &mut Supervisor, now: Duration, input: Input) {
             "bus_problem",
             &[("bus", &bus), ("description", &description)],
         ),
+    }
+}
+
+/// Keeps the stop marker in step with the supervisor: set when a stop begins, cleared on reset.
+fn record_stop(t: Duration, marker: &StopMarker, event: &Event) {
+    let result = match event {
+        Event::Triggered { cause, .. } => marker.set(cause.name()),
+        Event::Reset => marker.clear(),
+        _ => return,
+    };
+    if let (Err(e), Some(path)) = (result, marker.path()) {
+        log::emit(
+            t,
+            Level::Warn,
+            "stop_marker_failed",
+            &[("marker", &path.display()), ("error", &e)],
+        );
     }
 }
 

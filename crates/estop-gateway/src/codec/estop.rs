@@ -142,6 +142,8 @@ pub enum Cause {
     LocalSignal,
     /// The GPIO trigger input.
     Gpio,
+    /// A stop interrupted by a restart of the gateway, resumed at start-up.
+    Resumed,
 }
 
 impl Cause {
@@ -152,6 +154,7 @@ impl Cause {
             2 => Self::CommandTimeout,
             3 => Self::LocalSignal,
             4 => Self::Gpio,
+            5 => Self::Resumed,
             _ => return None,
         })
     }
@@ -163,6 +166,7 @@ impl Cause {
             Self::CommandTimeout => 2,
             Self::LocalSignal => 3,
             Self::Gpio => 4,
+            Self::Resumed => 5,
         }
     }
 
@@ -174,6 +178,7 @@ impl Cause {
             Self::CommandTimeout => "command_timeout",
             Self::LocalSignal => "local_signal",
             Self::Gpio => "gpio",
+            Self::Resumed => "resumed",
         }
     }
 }
@@ -276,7 +281,7 @@ impl Message for EstopStatus {
         Signal::uint("STATE", 0, 2, 0.0, 2.0),
         Signal::flag("ARMED", 2),
         Signal::flag("PLAN_READY", 3),
-        Signal::uint("CAUSE", 4, 4, 0.0, 4.0),
+        Signal::uint("CAUSE", 4, 4, 0.0, 5.0),
         Signal::uint("PLAN_SOURCE", 8, 4, 0.0, 6.0),
         Signal::uint("DEADLINE_MISSES", 16, 16, 0.0, 65_535.0),
         Signal::uint("BLOCKED", 32, 16, 0.0, 65_535.0),
@@ -317,6 +322,36 @@ impl Message for EstopStatus {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Every cause and plan source the supervisor can report fits the status frame (a value
+    /// outside a signal's range would make the heartbeat fail to encode).
+    #[test]
+    fn every_cause_and_plan_source_encodes() {
+        let causes = (0..=u8::MAX)
+            .filter_map(Cause::from_raw)
+            .collect::<Vec<_>>();
+        let sources = (0..=u8::MAX)
+            .filter_map(PlanSource::from_raw)
+            .collect::<Vec<_>>();
+        assert_eq!(causes.len(), 6);
+        assert_eq!(sources.len(), 7);
+        for cause in causes {
+            for plan_source in sources.iter().copied() {
+                let s = EstopStatus {
+                    state: StateCode::Active,
+                    armed: false,
+                    plan_ready: false,
+                    cause,
+                    plan_source,
+                    deadline_misses: 0,
+                    blocked: 0,
+                    replans: 0,
+                    counter: 0,
+                };
+                assert_eq!(EstopStatus::decode(&s.encode().unwrap()).unwrap(), s);
+            }
+        }
+    }
 
     #[test]
     fn status_round_trips() {

@@ -90,6 +90,8 @@ pub enum LocalTrigger {
     Signal,
     /// The GPIO trigger input.
     Gpio,
+    /// A stop that a restart of the gateway interrupted (see [`crate::resume`]).
+    Resume,
 }
 
 /// Why an EstopReset was not accepted.
@@ -461,13 +463,14 @@ impl Supervisor {
         }
     }
 
-    /// A local trigger (SIGUSR1 or GPIO).
+    /// A local trigger (SIGUSR1, GPIO, or a stop resumed after a restart).
     pub fn handle_local_trigger(&mut self, now: Duration, input: LocalTrigger) {
         self.trigger(
             now,
             match input {
                 LocalTrigger::Signal => Cause::LocalSignal,
                 LocalTrigger::Gpio => Cause::Gpio,
+                LocalTrigger::Resume => Cause::Resumed,
             },
         );
     }

@@ -1140,3 +1140,36 @@ fn a_frozen_counter_is_silence() {
         .unwrap();
     assert!(triggered >= last_rolled + timeout && triggered <= last_rolled + timeout + 20 * MS);
 }
+
+/// A stop interrupted by a restart (see `crate::resume`) resumes at once, unarmed and
+/// without a plan: the straight fallback, cause Resumed, until a reset.
+#[test]
+fn a_resumed_stop_is_the_fallback_and_ends_like_any_other() {
+    let mut h = Harness::new();
+    assert!(!h.sup.is_armed());
+    h.sup.handle_local_trigger(h.now, LocalTrigger::Resume);
+    assert_eq!(h.sup.state(), State::Active);
+    assert_eq!(h.sup.cause(), Cause::Resumed);
+    assert_eq!(h.sup.plan_source(h.now), PlanSource::FallbackNoPath);
+    // Commands go out at once, with EN, before any report has arrived.
+    let outs = h.drain();
+    let brake: Vec<_> = outs
+        .iter()
+        .filter_map(|o| match o {
+            Output::Transmit {
+                bus: Bus::Vehicle,
+                frame,
+            } if BrakeCmd::matches(frame) => BrakeCmd::decode(frame).ok(),
+            _ => None,
+        })
+        .collect();
+    assert!(!brake.is_empty() && brake.iter().all(|b| b.enable));
+    // The car slows to a standstill; the stop is then held until a reset as usual.
+    let mut v = 11.6f64;
+    while h.sup.state() == State::Active && h.now < Duration::from_secs(10) {
+        h.wheel_speed(v);
+        h.advance(10 * MS);
+        v = (v - 0.06).max(0.0);
+    }
+    assert_eq!(h.sup.state(), State::Stopped);
+}
