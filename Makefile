@@ -115,7 +115,7 @@ clean: ## remove build products and the environment
 	cargo clean
 	rm -rf $(VENV) $(OUT) .pytest_cache .mypy_cache .ruff_cache .hypothesis
 
-# ---- Benchmarks (issue 6) ---------------------------------------------------------------------
+# ---- Benchmarks -------------------------------------------------------------------------------
 # `make bench` runs criterion (short measurement), the Python peers, the Monte Carlo timings, the
 # gateway on loopback, the instruction counts and the heap test, then writes BENCHMARKS.md from
 # their outputs in $(BENCH_OUT). A measurement, not a test: the figures depend on the load.

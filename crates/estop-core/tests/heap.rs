@@ -43,7 +43,7 @@ fn friction_aware() -> StopOptions {
     }
 }
 
-/// Target of issue 6: one 30-waypoint friction-aware plan peaks at ≤ 256 KB of heap.
+/// Budget: one 30-waypoint friction-aware plan peaks at ≤ 256 KB of heap.
 const PLAN_HEAP_BUDGET: usize = 256 * 1024;
 
 #[test]
