@@ -558,6 +558,7 @@ def test_gateway_killed_and_restarted_mid_stop(tmp_path: Path) -> None:
     assert dbw2.error is None
     assert monitor2.error is None
     last_before_kill = max(r.timestamp for r in first_commands)
+    states = sorted({int(s["STATE"]) for s in statuses})
     result = {
         "speed_at_kill_mps": speed_at_kill,
         "last_command_before_kill_s": last_before_kill - killed_at,
@@ -565,7 +566,7 @@ def test_gateway_killed_and_restarted_mid_stop(tmp_path: Path) -> None:
         "speed_at_restart_mps": speed_at_restart,
         "speed_3s_after_restart_mps": speed_after,
         "restarted_statuses": len(statuses),
-        "restarted_states": sorted({int(s["STATE"]) for s in statuses}),
+        "restarted_states": states,
         "restarted_armed": sorted({int(s["ARMED"]) for s in statuses}),
         "restarted_commands_on_vehicle_bus": len(seen),
         "restarted_triggered_events": len(triggered),
@@ -578,8 +579,8 @@ def test_gateway_killed_and_restarted_mid_stop(tmp_path: Path) -> None:
     # it never armed: its commands reach the DBW with EN set and the car slows down.
     assert marked
     assert statuses, "the restarted gateway sent no EstopStatus"
-    assert 1 in result["restarted_states"], result
-    assert 0 not in result["restarted_states"], result
+    assert 1 in states, result
+    assert 0 not in states, result
     assert result["restarted_causes"] == [5], result
     assert result["restarted_armed"] == [0]
     assert seen
