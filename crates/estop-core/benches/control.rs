@@ -4,7 +4,6 @@
 // Benchmark set-up only (fixed, valid inputs); never part of the shipped code.
 #![allow(clippy::expect_used)]
 
-use std::f64::consts::PI;
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -12,17 +11,11 @@ use estop_core::Vehicle;
 use estop_core::control::{
     Controller, ControllerConfig, GainSchedule, LqrWeights, Measurement, lqr_gain,
 };
-use estop_core::planning::{Point, StopOptions, Trajectory, Waypoints, plan_stop};
+use estop_core::planning::{Point, StopOptions, Trajectory, plan_stop};
 
 fn lane_change() -> Trajectory {
-    let pts: Vec<Point> = (0..=14)
-        .map(|i| {
-            let x = 5.0 * f64::from(i);
-            let s = ((x - 15.0) / 25.0).clamp(0.0, 1.0);
-            Point::new(x, 4.0 * (s - (2.0 * PI * s).sin() / (2.0 * PI)))
-        })
-        .collect();
-    let w = Waypoints::new(pts).expect("waypoints");
+    let w = estop_core::scenario::lane_change(estop_core::scenario::LANE_CHANGE_WAYPOINTS)
+        .expect("waypoints");
     plan_stop(&w, 15.0, &StopOptions::default())
         .expect("plan")
         .trajectory

@@ -15,15 +15,7 @@ use estop_core::planning::{
 
 /// The paper's lane change resampled to `n` waypoints over the same 70 m.
 fn lane_change(n: usize) -> Waypoints {
-    let tau = std::f64::consts::TAU;
-    let pts: Vec<[f64; 2]> = (0..n)
-        .map(|i| {
-            let x = 70.0 * i as f64 / (n - 1) as f64;
-            let s = ((x - 15.0) / 25.0).clamp(0.0, 1.0);
-            [x, 4.0 * (s - (tau * s).sin() / tau)]
-        })
-        .collect();
-    Waypoints::from_xy(&pts).expect("valid benchmark path")
+    estop_core::scenario::lane_change(n).expect("valid benchmark path")
 }
 
 fn min_jerk(c: &mut Criterion) {

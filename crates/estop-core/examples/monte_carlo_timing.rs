@@ -6,25 +6,17 @@
 //! parts on one thread: `Controller::step`, `Plant::step`, `Plant::forces` and the sensors. A
 //! measurement, not a test: the numbers depend on the machine and its load.
 
-use std::f64::consts::PI;
 use std::hint::black_box;
 use std::time::Instant;
 
 use estop_core::control::{Controller, ControllerConfig, GainSchedule};
-use estop_core::planning::{Point, Profile, StopOptions, Waypoints};
+use estop_core::planning::{Profile, StopOptions, Waypoints};
 use estop_core::sim::{
     ClosedLoop, LoopSettings, MonteCarlo, Plant, PlantInput, PlantParameters, SensorNoise, Sensors,
 };
 
 fn lane_change() -> Option<Waypoints> {
-    let pts: Vec<Point> = (0..=14)
-        .map(|i| {
-            let x = 5.0 * i as f64;
-            let s = ((x - 15.0) / 25.0).clamp(0.0, 1.0);
-            Point::new(x, 4.0 * (s - (2.0 * PI * s).sin() / (2.0 * PI)))
-        })
-        .collect();
-    Waypoints::new(pts).ok()
+    estop_core::scenario::lane_change(estop_core::scenario::LANE_CHANGE_WAYPOINTS).ok()
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {

@@ -23,15 +23,7 @@ use estop_core::planning::{
 
 /// The paper's lane change resampled to `n` waypoints over the same 70 m.
 fn lane_change(n: usize) -> Result<Waypoints, estop_core::Error> {
-    let pts: Vec<Point> = (0..n)
-        .map(|i| {
-            let x = 70.0 * i as f64 / (n - 1) as f64;
-            let s = ((x - 15.0) / 25.0).clamp(0.0, 1.0);
-            let tau = std::f64::consts::TAU;
-            Point::new(x, 4.0 * (s - (tau * s).sin() / tau))
-        })
-        .collect();
-    Waypoints::new(pts)
+    estop_core::scenario::lane_change(n)
 }
 
 fn plan(waypoints: &Waypoints) -> Result<StopPlan, estop_core::Error> {

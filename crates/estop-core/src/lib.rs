@@ -19,6 +19,7 @@ pub mod control;
 pub mod error;
 pub mod estimation;
 pub mod planning;
+pub mod scenario;
 pub mod sim;
 pub mod vehicle;
 

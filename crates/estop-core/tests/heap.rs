@@ -25,15 +25,7 @@ fn heap_of<T>(f: impl FnOnce() -> T) -> (T, usize) {
 
 /// The paper's lane change resampled to `n` waypoints over the same 70 m.
 fn lane_change(n: usize) -> Waypoints {
-    let pts: Vec<Point> = (0..n)
-        .map(|i| {
-            let x = 70.0 * i as f64 / (n - 1) as f64;
-            let s = ((x - 15.0) / 25.0).clamp(0.0, 1.0);
-            let tau = std::f64::consts::TAU;
-            Point::new(x, 4.0 * (s - (tau * s).sin() / tau))
-        })
-        .collect();
-    Waypoints::new(pts).unwrap()
+    estop_core::scenario::lane_change(n).unwrap()
 }
 
 fn friction_aware() -> StopOptions {

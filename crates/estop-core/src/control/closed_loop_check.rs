@@ -17,14 +17,7 @@ use crate::vehicle::Vehicle;
 /// The paper's single lane change (`estop.scenarios.lane_change()`): waypoints every 5 m to
 /// x = 70 m, a 4 m offset over x ∈ [15, 40] m.
 pub(crate) fn lane_change_waypoints() -> Waypoints {
-    let pts: Vec<Point> = (0..=14)
-        .map(|i| {
-            let x = 5.0 * i as f64;
-            let s = ((x - 15.0) / 25.0).clamp(0.0, 1.0);
-            Point::new(x, 4.0 * (s - (2.0 * PI * s).sin() / (2.0 * PI)))
-        })
-        .collect();
-    Waypoints::new(pts).unwrap()
+    crate::scenario::lane_change(crate::scenario::LANE_CHANGE_WAYPOINTS).unwrap()
 }
 
 pub(crate) fn lane_change(speed: f64) -> Trajectory {

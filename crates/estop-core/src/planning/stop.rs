@@ -517,15 +517,7 @@ mod tests {
 
     /// The paper's 4 m single lane change (waypoints every 5 m from 0 to 70 m).
     pub(crate) fn lane_change() -> Waypoints {
-        let pts: Vec<[f64; 2]> = (0..15)
-            .map(|i| {
-                let x = 5.0 * i as f64;
-                let s = ((x - 15.0) / 25.0).clamp(0.0, 1.0);
-                let tau = std::f64::consts::TAU;
-                [x, 4.0 * (s - (tau * s).sin() / tau)]
-            })
-            .collect();
-        Waypoints::from_xy(&pts).unwrap()
+        crate::scenario::lane_change(crate::scenario::LANE_CHANGE_WAYPOINTS).unwrap()
     }
 
     fn plan(speed: f64, profile: Profile) -> StopPlan {

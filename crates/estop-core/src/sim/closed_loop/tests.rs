@@ -1,5 +1,3 @@
-use std::f64::consts::PI;
-
 use proptest::prelude::*;
 
 use super::*;
@@ -8,14 +6,7 @@ use crate::sim::ActuatorSettings;
 
 /// The paper's single lane change (`estop.scenarios.lane_change()`).
 pub(crate) fn lane_change() -> Waypoints {
-    let pts: Vec<Point> = (0..=14)
-        .map(|i| {
-            let x = 5.0 * i as f64;
-            let s = ((x - 15.0) / 25.0).clamp(0.0, 1.0);
-            Point::new(x, 4.0 * (s - (2.0 * PI * s).sin() / (2.0 * PI)))
-        })
-        .collect();
-    Waypoints::new(pts).unwrap()
+    crate::scenario::lane_change(crate::scenario::LANE_CHANGE_WAYPOINTS).unwrap()
 }
 
 fn closed_loop(speed: f64, profile: Profile) -> ClosedLoop {
