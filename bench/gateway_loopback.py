@@ -22,11 +22,9 @@ target/release/estop-gateway).
 from __future__ import annotations
 
 import itertools
-import json
 import logging
 import random
 import statistics
-import sys
 import tempfile
 import threading
 import time
@@ -40,6 +38,8 @@ from tests.sil.emulators import BRAKE, COMMANDS, STATUS, STEERING, AutonomyEmula
 from tests.sil.gateway import Gateway, wait_for
 from tests.sil.plant import KinematicPlant
 from tests.sil.test_gateway_sil import RESERVED, read_candump
+
+from bench.timing import write_result
 
 COMMAND_TIMEOUT = 0.05
 RATE = 1000.0  # frames/s each way
@@ -213,11 +213,7 @@ def main() -> None:
             config = Path(tmp) / f"{name}.toml"
             config.write_text(f'[log]\nlevel = "info"\ncandump = "{log}"\n')
             out[name] = run(command, config, log)
-    text = json.dumps(out, indent=2)
-    if len(sys.argv) > 1:
-        Path(sys.argv[1]).write_text(text + "\n")
-    else:
-        print(text)
+    write_result(out)
 
 
 if __name__ == "__main__":

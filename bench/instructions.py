@@ -15,13 +15,13 @@ Writes JSON to the path given (default: stdout).
 
 from __future__ import annotations
 
-import json
 import re
 import shutil
 import subprocess
-import sys
 import tempfile
 from pathlib import Path
+
+from bench.timing import write_result
 
 ROOT = Path(__file__).resolve().parents[1]
 X86 = ROOT / "target" / "release" / "examples" / "one_plan_one_step"
@@ -116,11 +116,7 @@ def main() -> None:
         }
     if AARCH64.exists():
         out["aarch64_qemu"] = differences([qemu(m) for m in MODES])
-    text = json.dumps(out, indent=2)
-    if len(sys.argv) > 1:
-        Path(sys.argv[1]).write_text(text + "\n")
-    else:
-        print(text)
+    write_result(out)
 
 
 if __name__ == "__main__":

@@ -19,16 +19,14 @@ path given (default: stdout).
 
 from __future__ import annotations
 
-import json
-import sys
 import time
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
 import estop
+from bench.timing import write_result
 
 SPEED = 15.0
 DT = 0.002
@@ -238,11 +236,7 @@ def main() -> None:
         "extrapolated_1000_trials_two_cores_s": 500 * per_trial,
         "trials_per_s_one_core": 1.0 / per_trial,
     }
-    text = json.dumps(out, indent=2)
-    if len(sys.argv) > 1:
-        Path(sys.argv[1]).write_text(text + "\n")
-    else:
-        print(text)
+    write_result(out)
 
 
 if __name__ == "__main__":

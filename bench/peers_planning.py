@@ -11,18 +11,16 @@ Writes JSON to the path given (default: stdout).
 
 from __future__ import annotations
 
-import json
-import sys
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 import scipy.linalg
 import scipy.sparse as sp
+from tests.test_min_jerk import falling, kkt_min_jerk
 
 import estop
-from bench.timing import measure
-from tests.test_min_jerk import falling, kkt_min_jerk
+from bench.timing import measure, write_result
 
 SPEED = 15.0
 SIZES = (5, 10, 30, 100)
@@ -112,7 +110,9 @@ def cvxpy_clarabel(w: npt.NDArray[np.float64], t: npt.NDArray[np.float64]) -> No
     h = 0.5 * (h + h.T)
     for axis, v0 in ((0, SPEED), (1, 0.0)):
         c = cp.Variable(h.shape[0])
-        problem = cp.Problem(cp.Minimize(cp.quad_form(c, cp.psd_wrap(h))), [a @ c == rhs(w, axis, v0)])
+        problem = cp.Problem(
+            cp.Minimize(cp.quad_form(c, cp.psd_wrap(h))), [a @ c == rhs(w, axis, v0)]
+        )
         problem.solve(solver=cp.CLARABEL)
         if problem.status != "optimal":
             raise RuntimeError(f"cvxpy: {problem.status}")
@@ -182,12 +182,7 @@ def riccati() -> dict[str, Any]:
 
 def main() -> None:
     result = {"planning": planning(), "riccati": riccati()}
-    text = json.dumps(result, indent=2)
-    if len(sys.argv) > 1:
-        with open(sys.argv[1], "w") as f:
-            f.write(text + "\n")
-    else:
-        print(text)
+    write_result(result)
 
 
 if __name__ == "__main__":

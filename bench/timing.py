@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import json
 import statistics
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
+from pathlib import Path
 from typing import Any
 
 
@@ -45,3 +48,13 @@ def measure(fn: Callable[[], object], *, samples: int = 15, min_sample_time: flo
         per_call.append((time.perf_counter() - start) / calls)
     q = statistics.quantiles(per_call, n=4)
     return Stats(statistics.median(per_call), q[0], q[2], samples, calls)
+
+
+def write_result(result: dict[str, Any]) -> None:
+    """Writes a benchmark's result as JSON to the file named by the first argument, or prints
+    it when there is none."""
+    text = json.dumps(result, indent=2)
+    if len(sys.argv) > 1:
+        Path(sys.argv[1]).write_text(text + "\n")
+    else:
+        print(text)
