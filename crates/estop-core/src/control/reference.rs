@@ -540,18 +540,9 @@ mod tests {
     use super::*;
     use crate::planning::{BoundaryConditions, StopOptions, Waypoints, min_jerk, plan_stop};
     use proptest::prelude::*;
-    use std::f64::consts::PI;
 
     fn lane_change_waypoints() -> Waypoints {
-        let pts: Vec<Point> = (0..=14)
-            .map(|i| {
-                let x = 5.0 * i as f64;
-                let s = ((x - 15.0) / 25.0).clamp(0.0, 1.0);
-                let y = 4.0 * (s - (2.0 * PI * s).sin() / (2.0 * PI));
-                Point::new(x, y)
-            })
-            .collect();
-        Waypoints::new(pts).unwrap()
+        crate::scenario::lane_change(crate::scenario::LANE_CHANGE_WAYPOINTS).unwrap()
     }
 
     fn lane_change(speed: f64) -> Trajectory {

@@ -257,14 +257,10 @@ mod tests {
     use estop_core::planning::{Point, StopOptions};
 
     fn lane_change() -> Vec<Point> {
-        (0..15)
-            .map(|i| {
-                let x = 5.0 * f64::from(i);
-                let s = ((x - 15.0) / 25.0).clamp(0.0, 1.0);
-                let tau = std::f64::consts::TAU;
-                Point::new(x, 4.0 * (s - (tau * s).sin() / tau))
-            })
-            .collect()
+        estop_core::scenario::lane_change(estop_core::scenario::LANE_CHANGE_WAYPOINTS)
+            .unwrap()
+            .points()
+            .to_vec()
     }
 
     fn plan(start: Duration, origin: Duration, from: Point, speed: f64) -> ReadyPlan {

@@ -336,15 +336,7 @@ mod tests {
     use proptest::prelude::*;
 
     fn lane_change() -> Waypoints {
-        let pts: Vec<[f64; 2]> = (0..15)
-            .map(|i| {
-                let x = 5.0 * i as f64;
-                let s = ((x - 15.0) / 25.0).clamp(0.0, 1.0);
-                let tau = std::f64::consts::TAU;
-                [x, 4.0 * (s - (tau * s).sin() / tau)]
-            })
-            .collect();
-        Waypoints::from_xy(&pts).unwrap()
+        crate::scenario::lane_change(crate::scenario::LANE_CHANGE_WAYPOINTS).unwrap()
     }
 
     fn stop_times(w: &Waypoints, v0: f64) -> Vec<f64> {
