@@ -276,7 +276,7 @@ fn scenario(
     mu: f64,
     vehicle: Option<&PyVehicle>,
     plant: Option<&PyPlantSettings>,
-    noise: &Bound<'_, PyAny>,
+    noise: Option<&Bound<'_, PyAny>>,
     settings: LoopSettings,
 ) -> PyResult<Scenario> {
     let w = waypoints(waypoints_arg)?;
@@ -292,7 +292,11 @@ fn scenario(
     let closed_loop = py
         .detach(|| ClosedLoop::new(&w, speed, &options, settings))
         .py()?;
-    let noise = sensor_noise(noise)?;
+    // `noise=None` is the paper's sensor noise, as `noise=True`.
+    let noise = match noise {
+        Some(n) => sensor_noise(n)?,
+        None => sensor_noise(PyBool::new(py, true).as_any())?,
+    };
     let plant = plant
         .cloned()
         .unwrap_or_else(PyPlantSettings::ideal)
@@ -455,8 +459,6 @@ fn run_closed_loop<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let seed = index(seed, "seed")?;
     let settings = loop_settings(control_rate, timeout, record_every)?;
-    let default_noise = PyBool::new(py, true).to_owned().into_any();
-    let noise = noise.unwrap_or(&default_noise);
     let sc = scenario(
         py,
         waypoints,
@@ -573,8 +575,6 @@ fn run_monte_carlo<'py>(
         None => (0..1000).collect(),
     };
     let settings = loop_settings(control_rate, timeout, record_every)?;
-    let default_noise = PyBool::new(py, true).to_owned().into_any();
-    let noise = noise.unwrap_or(&default_noise);
     let sc = scenario(
         py,
         waypoints,
