@@ -543,7 +543,7 @@ def _plant_args(*, with_state: bool) -> dict[str, Arg]:
     else:
         args["mu"] = Arg(None, _optional_reals(positive=True))
     args |= {
-        "brake_efficiency": Arg(1.0, _reals(positive=True)),
+        "brake_efficiency": Arg(None, _optional_reals(positive=True)),
         "tire": Arg("linear", _choices("linear")),
         "steering_time_constant": Arg(0.0, _reals()),
         "steering_rate_limit": Arg(1.0, _unlimited()),
@@ -757,6 +757,7 @@ ENTRIES: list[Entry] = [
     # Vehicle.
     Entry("Vehicle", lambda: estop.Vehicle, _vehicle_args()),
     Entry("Vehicle.mkz", lambda: estop.Vehicle.mkz),
+    Entry("Vehicle.paper", lambda: estop.Vehicle.paper),
     Entry("Vehicle.as_dict", lambda: V.as_dict),
     # Control.
     Entry(
@@ -1065,7 +1066,7 @@ ENTRIES: list[Entry] = [
         {
             "vehicle": OPT_VEHICLE,
             "mu": Arg(None, _optional_reals(positive=True)),
-            "brake_efficiency": Arg(1.0, _reals(positive=True)),
+            "brake_efficiency": Arg(None, _optional_reals(positive=True)),
             "tire": Arg("linear", _choices("linear")),
         },
     ),

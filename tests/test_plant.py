@@ -114,7 +114,9 @@ def test_braking_distance_with_a_lagging_brake() -> None:
     speed, torque, tc = 20.0, 3000.0, 0.2
     plant = estop.Plant(speed=speed, torque_time_constant=tc)
     stop(plant, -torque)
-    a = torque / (MKZ.wheel_radius * MKZ.m)
+    # The plant's brake efficiency defaults to its vehicle's (0.85 for the MKZ).
+    assert plant.brake_efficiency == MKZ.brake_efficiency == 0.85
+    a = MKZ.brake_efficiency * torque / (MKZ.wheel_radius * MKZ.m)
 
     def speed_at(t: float) -> float:
         return speed - a * (t - tc * (1.0 - math.exp(-t / tc)))

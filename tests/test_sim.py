@@ -94,8 +94,10 @@ def test_position_integrates_the_body_velocities(baseline: estop.SimResult) -> N
 
 
 def test_friction_aware_keeps_the_front_inside_at_20_m_s(lane: Waypoints) -> None:
-    constant = estop.simulate(lane, 20.0, noise=False)
-    aware = estop.simulate(lane, 20.0, profile="friction_aware", noise=False)
+    # The paper's Figures 10-11, on its design vehicle (brake efficiency 1.0).
+    paper = estop.Vehicle.paper()
+    constant = estop.simulate(lane, 20.0, noise=False, vehicle=paper)
+    aware = estop.simulate(lane, 20.0, profile="friction_aware", noise=False, vehicle=paper)
     assert constant.max_front_utilization > 1.0
     assert aware.max_front_utilization < 1.0
     assert (constant.front_utilization > 1.0).any()
@@ -206,8 +208,17 @@ def test_bad_waypoints_and_types(lane: Waypoints) -> None:
 
 @given(speed=st.floats(4.0, 20.0), seed=st.integers(0, 2**32))
 def test_any_speed_stops_near_the_end(speed: float, seed: int) -> None:
+    # The paper's speed range on its design vehicle (brake efficiency 1.0; with 0.85 the
+    # friction-aware plan reaches the turn too fast above about 19.5 m/s).
     lane = estop.scenarios.lane_change()
-    r = estop.simulate(lane, speed, profile="friction_aware", seed=seed, record_every=50)
+    r = estop.simulate(
+        lane,
+        speed,
+        profile="friction_aware",
+        seed=seed,
+        record_every=50,
+        vehicle=estop.Vehicle.paper(),
+    )
     assert not r.timed_out
     assert r.fallbacks == 0
     assert r.stop_error <= 0.5

@@ -75,9 +75,12 @@ class Vehicle:
         max_steering_rate: float = 0.5896382608088951,
         front_brake_share: float = 0.7,
         max_brake_torque: float = 3250.0,
+        brake_efficiency: float = 0.85,
     ) -> Vehicle: ...
     @staticmethod
     def mkz() -> Vehicle: ...
+    @staticmethod
+    def paper() -> Vehicle: ...
     @property
     def a(self) -> float: ...
     @property
@@ -104,6 +107,8 @@ class Vehicle:
     def front_brake_share(self) -> float: ...
     @property
     def max_brake_torque(self) -> float: ...
+    @property
+    def brake_efficiency(self) -> float: ...
     @property
     def max_deceleration(self) -> float: ...
     @property
@@ -309,7 +314,7 @@ class Plant:
         lateral_velocity: float = 0.0,
         yaw_rate: float = 0.0,
         mu: float = 1.0,
-        brake_efficiency: float = 1.0,
+        brake_efficiency: float | None = None,
         tire: str = "linear",
         steering_time_constant: float = 0.0,
         steering_rate_limit: float = ...,
@@ -501,7 +506,7 @@ class PlantSettings:
         vehicle: Vehicle | None = None,
         *,
         mu: float | None = None,
-        brake_efficiency: float = 1.0,
+        brake_efficiency: float | None = None,
         tire: str = "linear",
         steering_time_constant: float = 0.0,
         steering_rate_limit: float = ...,
@@ -516,7 +521,7 @@ class PlantSettings:
         vehicle: Vehicle | None = None,
         *,
         mu: float | None = None,
-        brake_efficiency: float = 1.0,
+        brake_efficiency: float | None = None,
         tire: str = "linear",
     ) -> PlantSettings: ...
     @property
@@ -524,7 +529,7 @@ class PlantSettings:
     @property
     def mu(self) -> float | None: ...
     @property
-    def brake_efficiency(self) -> float: ...
+    def brake_efficiency(self) -> float | None: ...
     @property
     def tire(self) -> str: ...
     @property

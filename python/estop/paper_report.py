@@ -14,6 +14,10 @@ from estop.cli import _Progress, _Setup, run_campaign
 from estop.report import Row, Section, render
 from estop.simulation import MonteCarloResult, simulate
 
+#: The paper's design vehicle (Table 3, brake efficiency 1.0): the controller's vehicle of every
+#: result that reproduces the paper.
+PAPER = Vehicle.paper()
+
 #: The settings every nominal result uses, stated in the report.
 SETTINGS_TEXT = (
     "Unless a section says otherwise: the paper's 4 m single lane change (waypoints every 5 m to "
@@ -44,7 +48,7 @@ def build_report(
 
     # Planning (section 3.2 and 4.2).
     plans = [
-        plan_stop(lane, s, profile=p)
+        plan_stop(lane, s, profile=p, vehicle=PAPER)
         for s in (13.4, 15.0, 20.0)
         for p in ("constant", "friction_aware")
     ]
@@ -75,8 +79,8 @@ def build_report(
     )
 
     # Baseline (section 4.1).
-    base = simulate(lane, 15.0, noise=False)
-    noisy = simulate(lane, 15.0, seed=seed)
+    base = simulate(lane, 15.0, noise=False, vehicle=PAPER)
+    noisy = simulate(lane, 15.0, seed=seed, vehicle=PAPER)
     base_rows = [
         Row(
             "Peak |e1|, 15 m/s, constant, exact parameters, no noise",
@@ -116,9 +120,9 @@ def build_report(
     )
 
     # Friction-aware planning at 20 m/s (section 4.2).
-    const20 = simulate(lane, 20.0, noise=False)
-    aware20 = simulate(lane, 20.0, profile="friction_aware", noise=False)
-    aware13 = simulate(lane, 13.4, profile="friction_aware", noise=False)
+    const20 = simulate(lane, 20.0, noise=False, vehicle=PAPER)
+    aware20 = simulate(lane, 20.0, profile="friction_aware", noise=False, vehicle=PAPER)
+    aware13 = simulate(lane, 13.4, profile="friction_aware", noise=False, vehicle=PAPER)
     fa_rows = [
         Row(
             "Peak front utilisation, 20 m/s, constant profile",
@@ -178,7 +182,7 @@ def build_report(
         speed=15.0,
         profile="friction_aware",
         mu=1.0,
-        vehicle=Vehicle.mkz(),
+        vehicle=PAPER,
         seed=seed,
         noise=True,
         plant=None,

@@ -45,9 +45,18 @@ pub struct Vehicle {
     pub front_brake_share: f64,
     /// Largest total brake torque the brake actuator can be commanded, N·m. Default 3250 N·m,
     /// the range of the Dataspeed BrakeCmd torque mode. Taken as the total wheel torque it caps
-    /// the deceleration at max_brake_torque / (R_w m) = 5.2 m/s² for the MKZ, and plans never
-    /// ask for more ([`Vehicle::max_deceleration`]); verify the mapping on the vehicle.
+    /// the deceleration at η · max_brake_torque / (R_w m) (4.45 m/s² for the MKZ at η = 0.85),
+    /// and plans never ask for more ([`Vehicle::max_deceleration`]); verify the mapping on the
+    /// vehicle.
     pub max_brake_torque: f64,
+    /// Brake efficiency η in (0, 1]: the fraction of a commanded brake torque that reaches the
+    /// road as braking force. Default 0.85, Table 3's simulation value: planning and control
+    /// assume the brakes deliver 15 % less than commanded, so a plan never asks for more than
+    /// the degraded brakes give and the feed-forward commands enough torque
+    /// ([`Vehicle::brake_torque_for`], [`Vehicle::deceleration_from`]). The paper's design value
+    /// is 1.0 ([`Vehicle::paper`]). In the simulator the true vehicle's η scales the torque the
+    /// plant receives; the controller's vehicle carries the η it assumes.
+    pub brake_efficiency: f64,
 }
 
 impl Default for Vehicle {
@@ -57,8 +66,8 @@ impl Default for Vehicle {
 }
 
 impl Vehicle {
-    /// The paper's Table 3 design values for the 2017 Lincoln MKZ, with the documented defaults
-    /// for everything else.
+    /// The 2017 Lincoln MKZ: the paper's Table 3 design values for the single-track model, the
+    /// documented defaults for everything else, and Table 3's simulated brake efficiency 0.85.
     pub const fn mkz() -> Self {
         let steering_ratio = 14.8;
         Vehicle {
@@ -75,11 +84,22 @@ impl Vehicle {
             max_steering_rate: 500.0_f64.to_radians() / steering_ratio,
             front_brake_share: 0.7,
             max_brake_torque: 3250.0,
+            brake_efficiency: 0.85,
         }
     }
 
-    /// Checks every parameter: all must be finite and positive, and the brake share must lie in
-    /// [0, 1]. The error names the first offending field.
+    /// The paper's design vehicle: [`Vehicle::mkz`] with Table 3's design brake efficiency 1.0,
+    /// the value the paper's controller assumes. Used where estop reproduces the paper's
+    /// figures.
+    pub const fn paper() -> Self {
+        Vehicle {
+            brake_efficiency: 1.0,
+            ..Self::mkz()
+        }
+    }
+
+    /// Checks every parameter: all must be finite and positive, the brake share must lie in
+    /// [0, 1] and the brake efficiency in (0, 1]. The error names the first offending field.
     pub fn validate(&self) -> Result<()> {
         let d = Domain::Vehicle;
         positive(d, "a", self.a)?;
@@ -94,6 +114,14 @@ impl Vehicle {
         positive(d, "max_steering_angle", self.max_steering_angle)?;
         positive(d, "max_steering_rate", self.max_steering_rate)?;
         positive(d, "max_brake_torque", self.max_brake_torque)?;
+        positive(d, "brake_efficiency", self.brake_efficiency)?;
+        if self.brake_efficiency > 1.0 {
+            return Err(crate::Error::invalid(
+                d,
+                "brake_efficiency",
+                format!("must lie in (0, 1], got {}", self.brake_efficiency),
+            ));
+        }
         if !(0.0..=1.0).contains(&self.front_brake_share) {
             return Err(crate::Error::invalid(
                 d,
@@ -122,9 +150,23 @@ impl Vehicle {
     }
 
     /// Largest deceleration the brakes can be commanded to give, m/s²:
-    /// `max_brake_torque` / (R_w m), with full brake efficiency.
+    /// η · `max_brake_torque` / (R_w m) ([`Vehicle::deceleration_from`] at the torque limit).
     pub fn max_deceleration(&self) -> f64 {
-        self.max_brake_torque / (self.wheel_radius * self.m)
+        self.deceleration_from(self.max_brake_torque)
+    }
+
+    /// Total brake torque that gives `deceleration` (m/s², positive when slowing), N·m:
+    /// τ = R_w m a / η, the feed-forward of eq. (12) with the brake efficiency. The one
+    /// deceleration-to-torque map of estop: the controller's feed-forward, the straight stop and
+    /// the hand-over between them all use it (not clamped to `max_brake_torque`).
+    pub fn brake_torque_for(&self, deceleration: f64) -> f64 {
+        self.wheel_radius * self.m * deceleration / self.brake_efficiency
+    }
+
+    /// Deceleration a total brake torque `brake_torque` (N·m) gives, m/s²: a = η τ / (R_w m),
+    /// the inverse of [`Vehicle::brake_torque_for`].
+    pub fn deceleration_from(&self, brake_torque: f64) -> f64 {
+        self.brake_efficiency * brake_torque / (self.wheel_radius * self.m)
     }
 
     /// Understeer gradient K_us = (m / L)·(b / C_αf − a / C_αr), rad·s²/m: the steady-state
@@ -176,5 +218,29 @@ mod tests {
             v.validate().unwrap_err().argument(),
             Some("front_brake_share")
         );
+        for eta in [0.0, -0.1, 1.01, f64::NAN] {
+            let v = Vehicle {
+                brake_efficiency: eta,
+                ..Vehicle::mkz()
+            };
+            assert_eq!(
+                v.validate().unwrap_err().argument(),
+                Some("brake_efficiency")
+            );
+        }
+    }
+
+    #[test]
+    fn one_brake_model_round_trips() {
+        let v = Vehicle::mkz();
+        // Closed form: 3250 N·m × 0.85 / (0.334 m × 1857 kg) = 4.454 m/s².
+        let expected = 3250.0 * 0.85 / (0.334 * 1857.0);
+        assert!((v.max_deceleration() - expected).abs() < 1e-12);
+        assert!((Vehicle::paper().max_deceleration() - expected / 0.85).abs() < 1e-12);
+        for a in [0.0, 0.5, 2.5, 4.0, 7.0] {
+            let torque = v.brake_torque_for(a);
+            assert!((torque - 0.334 * 1857.0 * a / 0.85).abs() < 1e-9);
+            assert!((v.deceleration_from(torque) - a).abs() < 1e-12);
+        }
     }
 }

@@ -193,8 +193,6 @@ pub struct Fallback {
     pub max_deceleration: f64,
     /// Speed-error gain, 1/s.
     pub speed_gain: f64,
-    /// Brake efficiency (0, 1].
-    pub brake_efficiency: f64,
 }
 
 impl Default for Fallback {
@@ -205,7 +203,6 @@ impl Default for Fallback {
             jerk: f.jerk,
             max_deceleration: f.max_deceleration,
             speed_gain: f.speed_gain,
-            brake_efficiency: f.brake_efficiency,
         }
     }
 }
@@ -323,6 +320,10 @@ pub struct VehicleParams {
     /// Largest total brake torque the brakes can apply, N·m: the planner's brake limit
     /// (`Vehicle::max_deceleration`). Default: estop-core's `Vehicle` value, 3250 N·m.
     pub max_brake_torque: Option<f64>,
+    /// Brake efficiency in (0, 1], the one braking model's η: the planner's brake limit, the
+    /// tracker's feed-forward, the fallback's torque and the hand-over between them all use
+    /// it. Default: estop-core's `Vehicle` value, 0.85.
+    pub brake_efficiency: Option<f64>,
 }
 
 /// `[active]`.
@@ -568,6 +569,7 @@ impl Config {
             (&mut vehicle.max_steering_rate, v.max_steering_rate),
             (&mut vehicle.front_brake_share, v.front_brake_share),
             (&mut vehicle.max_brake_torque, v.max_brake_torque),
+            (&mut vehicle.brake_efficiency, v.brake_efficiency),
         ] {
             if let Some(value) = value {
                 *slot = value;
@@ -610,7 +612,6 @@ impl Config {
                 jerk: f.jerk,
                 max_deceleration: f.max_deceleration,
                 speed_gain: f.speed_gain,
-                brake_efficiency: f.brake_efficiency,
             },
             vehicle,
             plan_options: estop_core::planning::StopOptions {

@@ -317,7 +317,8 @@ impl PyController {
             gains.kd = kd;
         }
         if let Some(d) = fallback_deceleration {
-            config.fallback_deceleration = d;
+            config.fallback.deceleration = d;
+            config.fallback.max_deceleration = config.fallback.max_deceleration.max(d);
         }
         if let Some(s) = steering_hold_speed {
             config.steering_hold_speed = s;

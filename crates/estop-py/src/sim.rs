@@ -147,7 +147,7 @@ impl PyPlant {
     #[new]
     #[pyo3(signature = (
         vehicle = None, *, speed = 0.0, position = None, heading = 0.0, lateral_velocity = 0.0,
-        yaw_rate = 0.0, mu = 1.0, brake_efficiency = 1.0, tire = "linear",
+        yaw_rate = 0.0, mu = 1.0, brake_efficiency = None, tire = "linear",
         steering_time_constant = 0.0, steering_rate_limit = f64::INFINITY, steering_delay = 0.0,
         torque_time_constant = 0.0, torque_rate_limit = f64::INFINITY, torque_delay = 0.0,
         max_substep = 0.002, kinematic_speed = 0.5, dynamic_speed = 1.5,
@@ -161,7 +161,7 @@ impl PyPlant {
         lateral_velocity: f64,
         yaw_rate: f64,
         mu: f64,
-        brake_efficiency: f64,
+        brake_efficiency: Option<f64>,
         tire: &str,
         steering_time_constant: f64,
         steering_rate_limit: f64,
@@ -173,10 +173,13 @@ impl PyPlant {
         kinematic_speed: f64,
         dynamic_speed: f64,
     ) -> PyResult<Self> {
+        let vehicle = or_mkz(vehicle.as_ref());
         let params = PlantParameters {
-            vehicle: or_mkz(vehicle.as_ref()),
+            vehicle: estop_core::Vehicle {
+                brake_efficiency: brake_efficiency.unwrap_or(vehicle.brake_efficiency),
+                ..vehicle
+            },
             mu,
-            brake_efficiency,
             tire: tire.parse::<TireModel>().py()?,
             steering: ActuatorSettings {
                 time_constant: steering_time_constant,
@@ -326,10 +329,10 @@ impl PyPlant {
         self.inner.parameters().mu
     }
 
-    /// Brake efficiency.
+    /// Brake efficiency of the true vehicle.
     #[getter]
     fn brake_efficiency(&self) -> f64 {
-        self.inner.parameters().brake_efficiency
+        self.inner.parameters().vehicle.brake_efficiency
     }
 
     /// Tyre model name, "linear" or "fiala".
@@ -351,7 +354,7 @@ impl PyPlant {
              speed={})",
             p.tire.name(),
             p.mu,
-            p.brake_efficiency,
+            p.vehicle.brake_efficiency,
             actuator(&p.steering),
             actuator(&p.torque),
             self.inner.state().time,
@@ -482,7 +485,7 @@ fn sample_plant_parameters<'py>(
     out.set_item("iz", column(|p| p.vehicle.iz))?;
     out.set_item("c_af", column(|p| p.vehicle.c_af))?;
     out.set_item("c_ar", column(|p| p.vehicle.c_ar))?;
-    out.set_item("brake_efficiency", column(|p| p.brake_efficiency))?;
+    out.set_item("brake_efficiency", column(|p| p.vehicle.brake_efficiency))?;
     Ok(out)
 }
 

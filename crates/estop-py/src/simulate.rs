@@ -29,7 +29,7 @@ const MAX_TRIALS: usize = 10_000_000;
 pub struct PyPlantSettings {
     vehicle: Option<estop_core::Vehicle>,
     mu: Option<f64>,
-    brake_efficiency: f64,
+    brake_efficiency: Option<f64>,
     tire: TireModel,
     steering: ActuatorSettings,
     torque: ActuatorSettings,
@@ -41,7 +41,7 @@ impl PyPlantSettings {
         PyPlantSettings {
             vehicle: None,
             mu: None,
-            brake_efficiency: 1.0,
+            brake_efficiency: None,
             tire: TireModel::Linear,
             steering: ActuatorSettings::IDEAL,
             torque: ActuatorSettings::IDEAL,
@@ -49,16 +49,20 @@ impl PyPlantSettings {
         }
     }
 
-    /// The plant's parameters, the vehicle and μ defaulting to the simulation's.
+    /// The plant's parameters, the vehicle and μ defaulting to the simulation's, the brake
+    /// efficiency to the true vehicle's.
     fn parameters(
         &self,
         vehicle: estop_core::Vehicle,
         mu: f64,
     ) -> estop_core::Result<PlantParameters> {
+        let vehicle = self.vehicle.unwrap_or(vehicle);
         let p = PlantParameters {
-            vehicle: self.vehicle.unwrap_or(vehicle),
+            vehicle: estop_core::Vehicle {
+                brake_efficiency: self.brake_efficiency.unwrap_or(vehicle.brake_efficiency),
+                ..vehicle
+            },
             mu: self.mu.unwrap_or(mu),
-            brake_efficiency: self.brake_efficiency,
             tire: self.tire,
             steering: self.steering,
             torque: self.torque,
@@ -76,7 +80,7 @@ impl PyPlantSettings {
 impl PyPlantSettings {
     #[new]
     #[pyo3(signature = (
-        vehicle = None, *, mu = None, brake_efficiency = 1.0, tire = "linear",
+        vehicle = None, *, mu = None, brake_efficiency = None, tire = "linear",
         steering_time_constant = 0.0, steering_rate_limit = f64::INFINITY, steering_delay = 0.0,
         torque_time_constant = 0.0, torque_rate_limit = f64::INFINITY, torque_delay = 0.0,
         max_substep = 0.002,
@@ -85,7 +89,7 @@ impl PyPlantSettings {
     fn new(
         vehicle: Option<PyVehicle>,
         mu: Option<f64>,
-        brake_efficiency: f64,
+        brake_efficiency: Option<f64>,
         tire: &str,
         steering_time_constant: f64,
         steering_rate_limit: f64,
@@ -121,11 +125,11 @@ impl PyPlantSettings {
     /// the vehicle's rate limit, 0.02 s delay; brake: 0.1 s lag, 0.02 s delay). Assumptions,
     /// not measurements.
     #[staticmethod]
-    #[pyo3(signature = (vehicle = None, *, mu = None, brake_efficiency = 1.0, tire = "linear"))]
+    #[pyo3(signature = (vehicle = None, *, mu = None, brake_efficiency = None, tire = "linear"))]
     fn dbw(
         vehicle: Option<PyVehicle>,
         mu: Option<f64>,
-        brake_efficiency: f64,
+        brake_efficiency: Option<f64>,
         tire: &str,
     ) -> PyResult<Self> {
         let v = or_mkz(vehicle.as_ref());
@@ -154,9 +158,9 @@ impl PyPlantSettings {
         self.mu
     }
 
-    /// Fraction of the brake torque reaching the road.
+    /// Fraction of the brake torque reaching the road (None: the true vehicle's).
     #[getter]
-    fn brake_efficiency(&self) -> f64 {
+    fn brake_efficiency(&self) -> Option<f64> {
         self.brake_efficiency
     }
 
@@ -198,7 +202,8 @@ impl PyPlantSettings {
                 "None"
             },
             self.mu.map_or("None".to_string(), |m| m.to_string()),
-            self.brake_efficiency,
+            self.brake_efficiency
+                .map_or("None".to_string(), |e| e.to_string()),
             self.tire.name(),
             a(&self.steering),
             a(&self.torque),
@@ -408,7 +413,7 @@ fn plant_dict<'py>(py: Python<'py>, p: &PlantParameters) -> PyResult<Bound<'py, 
     let out = PyDict::new(py);
     out.set_item("vehicle", PyVehicle { inner: p.vehicle })?;
     out.set_item("mu", p.mu)?;
-    out.set_item("brake_efficiency", p.brake_efficiency)?;
+    out.set_item("brake_efficiency", p.vehicle.brake_efficiency)?;
     out.set_item("tire", p.tire.name())?;
     let a = |a: &ActuatorSettings| (a.time_constant, a.rate_limit, a.delay);
     out.set_item("steering", a(&p.steering))?;
@@ -675,7 +680,10 @@ fn monte_carlo_dict<'py>(
     out.set_item("iz", column(&|r| r.plant.vehicle.iz))?;
     out.set_item("c_af", column(&|r| r.plant.vehicle.c_af))?;
     out.set_item("c_ar", column(&|r| r.plant.vehicle.c_ar))?;
-    out.set_item("brake_efficiency", column(&|r| r.plant.brake_efficiency))?;
+    out.set_item(
+        "brake_efficiency",
+        column(&|r| r.plant.vehicle.brake_efficiency),
+    )?;
     out.set_item("mu", column(&|r| r.plant.mu))?;
     out.set_item(
         "plan",

@@ -24,7 +24,7 @@ impl PyVehicle {
         wheel_radius = MKZ.wheel_radius, steering_ratio = MKZ.steering_ratio,
         cg_height = MKZ.cg_height, max_steering_angle = MKZ.max_steering_angle,
         max_steering_rate = MKZ.max_steering_rate, front_brake_share = MKZ.front_brake_share,
-        max_brake_torque = MKZ.max_brake_torque,
+        max_brake_torque = MKZ.max_brake_torque, brake_efficiency = MKZ.brake_efficiency,
     ))]
     // The defaults are the MKZ constants; spelled out here so that Python sees them (a test checks
     // that they equal `Vehicle.mkz()`).
@@ -32,7 +32,7 @@ impl PyVehicle {
         text_signature = "(a=1.257, b=1.593, m=1857.0, iz=4292.0, c_af=120000.0, c_ar=184600.0, \
         wheel_radius=0.334, steering_ratio=14.8, cg_height=0.55, \
         max_steering_angle=0.5542599651603614, max_steering_rate=0.5896382608088951, \
-        front_brake_share=0.7, max_brake_torque=3250.0)"
+        front_brake_share=0.7, max_brake_torque=3250.0, brake_efficiency=0.85)"
     )]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -49,6 +49,7 @@ impl PyVehicle {
         max_steering_rate: f64,
         front_brake_share: f64,
         max_brake_torque: f64,
+        brake_efficiency: f64,
     ) -> PyResult<Self> {
         let inner = CoreVehicle {
             a,
@@ -64,16 +65,27 @@ impl PyVehicle {
             max_steering_rate,
             front_brake_share,
             max_brake_torque,
+            brake_efficiency,
         }
         .validated()
         .py()?;
         Ok(PyVehicle { inner })
     }
 
-    /// The paper's Table 3 design values for the 2017 Lincoln MKZ.
+    /// The 2017 Lincoln MKZ: Table 3's design values, the documented defaults, and Table 3's
+    /// simulated brake efficiency 0.85 (what planning and control assume).
     #[staticmethod]
     fn mkz() -> Self {
         PyVehicle { inner: MKZ }
+    }
+
+    /// The paper's design vehicle: `Vehicle.mkz()` with Table 3's design brake efficiency 1.0,
+    /// the value the paper's controller assumes (used to reproduce the paper's figures).
+    #[staticmethod]
+    fn paper() -> Self {
+        PyVehicle {
+            inner: CoreVehicle::paper(),
+        }
     }
 
     /// CG to front axle, m.
@@ -141,7 +153,13 @@ impl PyVehicle {
     fn max_brake_torque(&self) -> f64 {
         self.inner.max_brake_torque
     }
-    /// Largest deceleration the brakes can be commanded to give, m/s².
+    /// Brake efficiency: the share of a commanded brake torque that reaches the road.
+    #[getter]
+    fn brake_efficiency(&self) -> f64 {
+        self.inner.brake_efficiency
+    }
+    /// Largest deceleration the brakes can be commanded to give, m/s² (with the brake
+    /// efficiency).
     #[getter]
     fn max_deceleration(&self) -> f64 {
         self.inner.max_deceleration()
@@ -183,7 +201,7 @@ impl PyVehicle {
     }
 }
 
-fn fields(v: &CoreVehicle) -> [(&'static str, f64); 13] {
+fn fields(v: &CoreVehicle) -> [(&'static str, f64); 14] {
     [
         ("a", v.a),
         ("b", v.b),
@@ -198,6 +216,7 @@ fn fields(v: &CoreVehicle) -> [(&'static str, f64); 13] {
         ("max_steering_rate", v.max_steering_rate),
         ("front_brake_share", v.front_brake_share),
         ("max_brake_torque", v.max_brake_torque),
+        ("brake_efficiency", v.brake_efficiency),
     ]
 }
 

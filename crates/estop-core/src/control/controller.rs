@@ -23,16 +23,26 @@
 //! A measurement with a non-finite or absurd field (position beyond 10⁷ m, |yaw rate| above
 //! `max_yaw_rate`, speed below −1 m/s or above 100 m/s, |steering angle| above 1.5 δ_max), or a
 //! time that is not finite or runs backwards, never reaches the control law. The command
-//! instead holds the last steering angle and brakes at `fallback_deceleration` (or the plan's
-//! deceleration at the last reference, if harder), with zero throttle, and
-//! [`Command::status`] says [`Status::Fallback`] with the [`Fault`]. The next valid
-//! measurement resumes normal control. Should any computed command value be non-finite (not
-//! expected for validated inputs), the same fallback is returned with [`Fault::Numerical`].
+//! instead comes from estop's one straight-stop law ([`super::straight_stop`]): the last
+//! steering angle held, the deceleration moving at the jerk limit from the one last commanded
+//! to `fallback.deceleration` (or the plan's deceleration at the last reference, if harder),
+//! zero throttle, and [`Command::status`] says [`Status::Fallback`] with the [`Fault`]. The
+//! brake never steps at the switch. The next valid measurement resumes normal control. Should
+//! any computed command value be non-finite (not expected for validated inputs), the same
+//! fallback is returned with [`Fault::Numerical`].
+//!
+//! # Brake efficiency
+//!
+//! The controller's feed-forward and its fallback convert deceleration to brake torque with the
+//! brake efficiency of the vehicle it is given ([`Vehicle::brake_torque_for`]: 0.85 for
+//! [`Vehicle::mkz`], 1.0 for the paper's design vehicle [`Vehicle::paper`]); the simulated
+//! plant applies its own true vehicle's.
 
 use super::gain_schedule::GainSchedule;
 use super::longitudinal::{LongitudinalConfig, LongitudinalController};
 use super::reference::{ReferenceConfig, ReferenceTracker, error_states};
 use super::steering::{SteeringLimiter, SteeringLimits, steering_wheel_angle};
+use super::straight_stop::{StraightStop, StraightStopSettings};
 use super::{Command, Measurement, Tracking, feedforward::steering_feedforward};
 use crate::error::{Domain, Error, Result, positive};
 use crate::estimation::{KalmanConfig, LateralVelocityFilter};
@@ -130,9 +140,9 @@ pub struct ControllerConfig {
     pub estimator: KalmanConfig,
     /// Below this speed the steering is held, m/s. Default 0.2 m/s.
     pub steering_hold_speed: f64,
-    /// Deceleration of the safe fallback, m/s². Default 2.5 m/s² (Autoware's minimal-risk
-    /// emergency stop), or the plan's, if harder.
-    pub fallback_deceleration: f64,
+    /// The straight stop of the safe fallback (default [`StraightStopSettings::default`]:
+    /// 3 m/s² at 6 m/s³); its target is the plan's deceleration when that is harder.
+    pub fallback: StraightStopSettings,
     /// Longest step used for integration and rate limits, s. Default 0.1 s: after a longer
     /// gap the steering moves at most 0.1 s worth of rate.
     pub max_step: f64,
@@ -153,7 +163,7 @@ impl Default for ControllerConfig {
             longitudinal: LongitudinalConfig::mkz(),
             estimator: KalmanConfig::mkz(),
             steering_hold_speed: 0.2,
-            fallback_deceleration: 2.5,
+            fallback: StraightStopSettings::default(),
             max_step: 0.1,
             max_yaw_rate: 3.0,
             max_lateral_error: 2.0,
@@ -187,7 +197,12 @@ impl ControllerConfig {
         self.estimator.validate()?;
         let d = Domain::Control;
         crate::error::non_negative(d, "steering_hold_speed", self.steering_hold_speed)?;
-        positive(d, "fallback_deceleration", self.fallback_deceleration)?;
+        self.fallback.validate([
+            "fallback_deceleration",
+            "fallback_jerk",
+            "fallback_max_deceleration",
+            "fallback_speed_gain",
+        ])?;
         positive(d, "max_step", self.max_step)?;
         positive(d, "max_yaw_rate", self.max_yaw_rate)?;
         positive(d, "max_lateral_error", self.max_lateral_error)?;
@@ -209,6 +224,8 @@ pub struct Controller {
     last_time: Option<f64>,
     last_position: Option<Point>,
     last_command: Command,
+    /// The straight stop while measurements are rejected (None while tracking).
+    straight_stop: Option<StraightStop>,
 }
 
 impl Controller {
@@ -231,8 +248,7 @@ impl Controller {
         }
         let tracker = ReferenceTracker::new(&trajectory, config.reference)?;
         let filter = LateralVelocityFilter::new(&vehicle, config.estimator)?;
-        let longitudinal =
-            LongitudinalController::new(config.longitudinal, vehicle.m, vehicle.wheel_radius)?;
+        let longitudinal = LongitudinalController::new(config.longitudinal, &vehicle)?;
         Ok(Controller {
             vehicle,
             schedule,
@@ -245,6 +261,7 @@ impl Controller {
             last_time: None,
             last_position: None,
             last_command: Command::default(),
+            straight_stop: None,
         })
     }
 
@@ -319,6 +336,7 @@ impl Controller {
         if !finite {
             return self.fallback(Fault::Numerical, measurement);
         }
+        self.straight_stop = None;
         self.last_position = Some(measurement.position);
         self.last_command = command;
         command
@@ -449,40 +467,66 @@ impl Controller {
         }
     }
 
-    /// The safe command: hold the steering, brake at the fallback deceleration.
+    /// The safe command: the straight stop, started at the first rejected step from the
+    /// steering and deceleration last commanded.
     fn fallback(&mut self, fault: Fault, m: &Measurement) -> Command {
-        let steering = match self.limiter.last() {
-            Some(last) => last,
-            None if m.steering_angle.is_finite() => m.steering_angle.clamp(
-                -self.vehicle.max_steering_angle,
-                self.vehicle.max_steering_angle,
-            ),
-            None => 0.0,
+        // `advance_time` has set `last_time` to `now` unless `now` is not finite.
+        let now = self.last_time.unwrap_or(0.0);
+        let speed = if fault == Fault::Speed {
+            f64::NAN
+        } else {
+            m.speed
         };
-        let steering = if steering.is_finite() { steering } else { 0.0 };
-        let planned = self
+        let mut stop = match self.straight_stop {
+            Some(stop) => stop,
+            None => self.start_straight_stop(now, speed, m.steering_angle),
+        };
+        let mut command = stop.command(
+            now,
+            speed,
+            Status::Fallback(fault),
+            self.last_command.tracking,
+        );
+        command.brake_torque = command
+            .brake_torque
+            .clamp(0.0, self.config.longitudinal.max_brake_torque);
+        command.wheel_torque = -command.brake_torque;
+        self.straight_stop = Some(stop);
+        self.last_command = command;
+        command
+    }
+
+    /// A straight stop continuing from the last command: its steering (else the measured
+    /// angle, clamped, else straight) and its deceleration, towards the fallback deceleration
+    /// or the plan's at the last reference, if harder (within what the brakes give).
+    fn start_straight_stop(&self, now: f64, speed: f64, measured_steering: f64) -> StraightStop {
+        let max_angle = self.vehicle.max_steering_angle;
+        let steering = match self.limiter.last() {
+            Some(last) if last.is_finite() => last,
+            _ if measured_steering.is_finite() => measured_steering.clamp(-max_angle, max_angle),
+            _ => 0.0,
+        };
+        let planned = -self
             .trajectory
             .state(self.tracker.time())
             .tangential_acceleration();
-        let deceleration = if planned.is_finite() {
-            self.config.fallback_deceleration.max(-planned)
+        let settings = self.config.fallback;
+        let target = if planned.is_finite() {
+            settings
+                .deceleration
+                .max(planned.min(self.vehicle.max_deceleration()))
         } else {
-            self.config.fallback_deceleration
+            settings.deceleration
         };
-        let max = self.config.longitudinal.max_brake_torque;
-        let brake_torque =
-            (self.vehicle.m * self.vehicle.wheel_radius * deceleration).clamp(0.0, max);
-        let command = Command {
-            steering_angle: steering,
-            steering_wheel_angle: steering_wheel_angle(&self.vehicle, steering),
-            wheel_torque: -brake_torque,
-            brake_torque,
-            throttle: 0.0,
-            tracking: self.last_command.tracking,
-            status: Status::Fallback(fault),
+        let settings = StraightStopSettings {
+            deceleration: target,
+            max_deceleration: settings.max_deceleration.max(target),
+            ..settings
         };
-        self.last_command = command;
-        command
+        let current = self
+            .vehicle
+            .deceleration_from(self.last_command.brake_torque);
+        StraightStop::continuing(settings, self.vehicle, now, speed, steering, current)
     }
 }
 
@@ -576,12 +620,26 @@ mod tests {
                 Fault::SteeringAngle,
             ),
         ];
+        let vehicle = Vehicle::mkz();
+        let jerk = ControllerConfig::default().fallback.jerk;
+        let mut previous = vehicle.deceleration_from(good.brake_torque);
         for (k, (m, fault)) in cases.iter().enumerate() {
             let cmd = c.step(0.01 * (k + 1) as f64, m);
             assert_eq!(cmd.status, Status::Fallback(*fault));
             assert_eq!(cmd.steering_angle, good.steering_angle, "steering held");
-            let expected = Vehicle::mkz().m * Vehicle::mkz().wheel_radius * 2.5;
-            assert!(cmd.brake_torque >= expected - 1e-9 && cmd.brake_torque.is_finite());
+            assert!(cmd.brake_torque.is_finite());
+            // The straight stop continues from the deceleration being commanded, at the jerk
+            // limit (no step at the switch).
+            let a = vehicle.deceleration_from(cmd.brake_torque);
+            assert!(
+                (a - previous).abs() <= jerk * 0.01 + 1e-9,
+                "step {k}: {previous} → {a}"
+            );
+            assert!(
+                a >= previous - 1e-12,
+                "braking more towards the fallback deceleration"
+            );
+            previous = a;
             assert_eq!(cmd.throttle, 0.0);
         }
         // Time: NaN, then backwards; then normal control resumes.

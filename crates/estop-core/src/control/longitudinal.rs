@@ -8,7 +8,10 @@
 //! acceleration and v_ref the planned speed at the closest point of the trajectory, so the
 //! reference is spatial: a vehicle ahead of its plan sees a lower planned speed and brakes
 //! harder. R_w is the vehicle's tyre rolling radius (0.334 m for the MKZ's 235/45 R18) and m its
-//! mass; R_w m = 620 N·m per m/s² for the MKZ.
+//! mass; R_w m = 620 N·m per m/s² for the MKZ. The feed-forward divides by the brake efficiency
+//! η the vehicle assumes ([`Vehicle::brake_torque_for`], the one braking model): 730 N·m per
+//! m/s² at the MKZ's η = 0.85. A plant whose true η differs leaves a speed error that the
+//! integral removes.
 //!
 //! An e-stop never accelerates: the throttle is zero and only the braking part of τ is
 //! commanded, brake torque = clamp(−τ, 0, `max_brake_torque`). The output's `wheel_torque` is
@@ -40,6 +43,7 @@
 //! automatic transmission in drive cannot creep.
 
 use crate::error::{Domain, Result, non_negative, positive};
+use crate::vehicle::Vehicle;
 
 /// Gains of eq. (12).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -155,22 +159,21 @@ pub struct LongitudinalCommand {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LongitudinalController {
     config: LongitudinalConfig,
-    /// R_w m, N·m per m/s².
-    torque_per_acceleration: f64,
+    /// The vehicle whose braking model ([`Vehicle::brake_torque_for`]) gives the feed-forward.
+    vehicle: Vehicle,
     integral: f64,
     previous_error: Option<f64>,
     derivative: f64,
 }
 
 impl LongitudinalController {
-    /// A controller for a vehicle of mass `mass` (kg) and tyre radius `wheel_radius` (m).
-    pub fn new(config: LongitudinalConfig, mass: f64, wheel_radius: f64) -> Result<Self> {
+    /// A controller for `vehicle` (its mass, tyre radius and assumed brake efficiency).
+    pub fn new(config: LongitudinalConfig, vehicle: &Vehicle) -> Result<Self> {
         config.validate()?;
-        positive(Domain::Control, "m", mass)?;
-        positive(Domain::Control, "wheel_radius", wheel_radius)?;
+        vehicle.validate()?;
         Ok(LongitudinalController {
             config,
-            torque_per_acceleration: mass * wheel_radius,
+            vehicle: *vehicle,
             integral: 0.0,
             previous_error: None,
             derivative: 0.0,
@@ -204,7 +207,8 @@ impl LongitudinalController {
             self.derivative += alpha * (raw - self.derivative);
         }
         self.previous_error = Some(error);
-        let feedforward = self.torque_per_acceleration * reference_acceleration;
+        // Eq. (12)'s R_w m a_cmd, with the brake efficiency (a_cmd < 0 when braking).
+        let feedforward = -self.vehicle.brake_torque_for(-reference_acceleration);
         let unintegrated = feedforward + g.kp * error + g.kd * self.derivative;
         let candidate =
             (self.integral + g.ki * error * dt).clamp(-g.integral_limit, g.integral_limit);
@@ -240,9 +244,11 @@ mod tests {
 
     #[test]
     fn feedforward_tracks_a_constant_deceleration() {
-        // Point mass m v̇ = −brake / R_w with the plan v_ref = 15 − 2 t: the error stays ~0.
-        let (m, rw) = (1857.0, 0.334);
-        let mut c = LongitudinalController::new(LongitudinalConfig::mkz(), m, rw).unwrap();
+        // Point mass m v̇ = −η brake / R_w with the plan v_ref = 15 − 2 t and the efficiency
+        // the controller assumes: the error stays ~0.
+        let vehicle = Vehicle::mkz();
+        let (m, rw, eta) = (vehicle.m, vehicle.wheel_radius, vehicle.brake_efficiency);
+        let mut c = LongitudinalController::new(LongitudinalConfig::mkz(), &vehicle).unwrap();
         let dt = 0.01;
         let mut v = 15.0;
         let mut worst: f64 = 0.0;
@@ -253,7 +259,7 @@ mod tests {
             let cmd = c.step(dt, v_ref, a_ref, v, v_ref == 0.0);
             assert_eq!(cmd.throttle, 0.0);
             assert!(cmd.brake_torque >= 0.0 && cmd.brake_torque <= 3250.0);
-            v = (v - cmd.brake_torque / (rw * m) * dt).max(0.0);
+            v = (v - eta * cmd.brake_torque / (rw * m) * dt).max(0.0);
             worst = worst.max((v - v_ref).abs());
         }
         assert!(worst < 0.05, "{worst}");
@@ -262,9 +268,11 @@ mod tests {
 
     #[test]
     fn integral_removes_a_brake_efficiency_error_and_does_not_wind_up() {
-        // Brakes 15 % weaker than commanded (the paper's efficiency 0.85).
-        let (m, rw) = (1857.0, 0.334);
-        let mut c = LongitudinalController::new(LongitudinalConfig::mkz(), m, rw).unwrap();
+        // Brakes 15 % weaker than the controller assumes (the paper's design efficiency 1.0,
+        // its simulated 0.85).
+        let vehicle = Vehicle::paper();
+        let (m, rw) = (vehicle.m, vehicle.wheel_radius);
+        let mut c = LongitudinalController::new(LongitudinalConfig::mkz(), &vehicle).unwrap();
         let dt = 0.01;
         let mut v = 15.0;
         for k in 0..600 {
@@ -290,7 +298,8 @@ mod tests {
 
     #[test]
     fn holds_at_standstill_and_checks_config() {
-        let mut c = LongitudinalController::new(LongitudinalConfig::mkz(), 1857.0, 0.334).unwrap();
+        let mut c =
+            LongitudinalController::new(LongitudinalConfig::mkz(), &Vehicle::mkz()).unwrap();
         let cmd = c.step(0.01, 0.0, 0.0, 0.0, true);
         assert!(cmd.standstill && cmd.brake_torque == 1000.0);
         // The hold reaches whoever applies the wheel torque.
@@ -300,7 +309,7 @@ mod tests {
             ..LongitudinalConfig::mkz()
         };
         assert_eq!(
-            LongitudinalController::new(bad, 1.0, 1.0)
+            LongitudinalController::new(bad, &Vehicle::mkz())
                 .unwrap_err()
                 .argument(),
             Some("max_brake_torque")

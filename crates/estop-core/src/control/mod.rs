@@ -12,6 +12,7 @@
 //! * [`feedforward`]: the steady-state steering of eq. (18)-(19) in curvature;
 //! * [`steering`]: angle and rate limits, steering-wheel angle;
 //! * [`longitudinal`]: eq. (12) feed-forward + PID to brake torque;
+//! * [`straight_stop`]: the jerk-limited straight stop of every fallback;
 //! * [`controller`]: the per-step controller tying them together.
 
 pub mod controller;
@@ -23,6 +24,7 @@ pub mod path_model;
 pub mod reference;
 pub mod riccati;
 pub mod steering;
+pub mod straight_stop;
 
 #[cfg(test)]
 mod closed_loop_check;
@@ -40,6 +42,7 @@ pub use reference::{
 };
 pub use riccati::{CareSolution, solve_care};
 pub use steering::{SteeringLimiter, SteeringLimits, steering_wheel_angle};
+pub use straight_stop::{StraightStop, StraightStopSettings};
 
 use crate::planning::Point;
 

@@ -591,11 +591,12 @@ mod tests {
         let short = Waypoints::from_xy(&[[0.0, 0.0], [5.0, 0.0], [10.0, 0.0]]).unwrap();
         let p = plan_stop(&short, 20.0, &StopOptions::default()).unwrap();
         assert!(p.exceeds_brake_limit(&vehicle) && p.exceeds_friction());
-        // Any vehicle: the friction-aware phases stay within its brakes.
+        // Any vehicle: the friction-aware phases stay within its brakes (2000 N·m at η = 1
+        // still stops within the lane change).
         for torque in [2000.0, 3250.0, 6000.0] {
             let v = Vehicle {
                 max_brake_torque: torque,
-                ..Vehicle::mkz()
+                ..Vehicle::paper()
             };
             let options = StopOptions {
                 profile: Profile::FrictionAware,

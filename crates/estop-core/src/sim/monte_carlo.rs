@@ -155,7 +155,7 @@ mod tests {
         // Each trial's plant is Table 3's draw for its index.
         for r in &one {
             assert_eq!(r.plant, mc.plant(r.trial).unwrap());
-            assert_eq!(r.plant.brake_efficiency, 0.85);
+            assert_eq!(r.plant.vehicle.brake_efficiency, 0.85);
         }
         // Another seed gives other plants.
         let other = campaign(8).run(&trials[..1], false).unwrap();

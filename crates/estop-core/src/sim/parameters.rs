@@ -87,13 +87,12 @@ impl Integration {
 /// The simulated vehicle: true parameters, road, tyres, actuators, integration.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PlantParameters {
-    /// The true vehicle (the controller may use another).
+    /// The true vehicle (the controller may use another). Its `brake_efficiency` is the
+    /// fraction of the commanded brake torque that reaches the road (Table 3: 1.0 in design,
+    /// 0.85 in the Monte Carlo); the controller's vehicle carries the efficiency it assumes.
     pub vehicle: Vehicle,
     /// Road friction coefficient μ (eq. 20); used by the Fiala tyre and for utilisation.
     pub mu: f64,
-    /// Fraction of the commanded brake torque that reaches the road, (0, 1] (Table 3: 1.0 in
-    /// design, 0.85 in the Monte Carlo). Applies to braking torque only.
-    pub brake_efficiency: f64,
     /// Tyre model.
     pub tire: TireModel,
     /// Road-wheel angle actuator (rad, rad/s, s).
@@ -111,14 +110,14 @@ impl Default for PlantParameters {
 }
 
 impl PlantParameters {
-    /// The paper's nominal plant for `vehicle`: μ = 1, brake efficiency 1, linear tyres, ideal
-    /// actuators (the steering still clamped to the vehicle's largest road-wheel angle) and the
-    /// default integration.
+    /// The paper's nominal plant for `vehicle` (section 4.1: the controller's exact
+    /// parameters, its brake efficiency included): μ = 1, linear tyres, ideal actuators (the
+    /// steering still clamped to the vehicle's largest road-wheel angle) and the default
+    /// integration.
     pub fn nominal(vehicle: Vehicle) -> Self {
         PlantParameters {
             vehicle,
             mu: 1.0,
-            brake_efficiency: 1.0,
             tire: TireModel::Linear,
             steering: ActuatorSettings::IDEAL,
             torque: ActuatorSettings::IDEAL,
@@ -126,24 +125,37 @@ impl PlantParameters {
         }
     }
 
+    /// The same plant with the true vehicle's brake efficiency set to `brake_efficiency`.
+    pub fn with_brake_efficiency(self, brake_efficiency: f64) -> Self {
+        PlantParameters {
+            vehicle: Vehicle {
+                brake_efficiency,
+                ..self.vehicle
+            },
+            ..self
+        }
+    }
+
     /// Checks every parameter, naming the first bad one.
     pub fn validate(&self) -> Result<()> {
-        self.vehicle.validate()?;
         let d = Domain::Simulation;
+        // The plant's own setting (a simulation error), before the rest of its vehicle.
+        let eta = self.vehicle.brake_efficiency;
+        positive(d, "brake_efficiency", eta)?;
+        if eta > 1.0 {
+            return Err(Error::invalid(
+                d,
+                "brake_efficiency",
+                format!("must lie in (0, 1], got {eta}"),
+            ));
+        }
+        self.vehicle.validate()?;
         positive(d, "mu", self.mu)?;
         if self.mu > MAX_MU {
             return Err(Error::invalid(
                 d,
                 "mu",
                 format!("{} is above {MAX_MU}, beyond any tyre on any road", self.mu),
-            ));
-        }
-        positive(d, "brake_efficiency", self.brake_efficiency)?;
-        if self.brake_efficiency > 1.0 {
-            return Err(Error::invalid(
-                d,
-                "brake_efficiency",
-                format!("must lie in (0, 1], got {}", self.brake_efficiency),
             ));
         }
         self.steering.validate([
@@ -277,11 +289,11 @@ impl Table3 {
             iz,
             c_af,
             c_ar,
+            brake_efficiency: self.brake_efficiency,
             ..nominal.vehicle
         };
         Ok(PlantParameters {
             vehicle,
-            brake_efficiency: self.brake_efficiency,
             ..*nominal
         })
     }
@@ -363,10 +375,7 @@ mod tests {
                 "mu",
             ),
             (
-                PlantParameters {
-                    brake_efficiency: 1.2,
-                    ..PlantParameters::default()
-                },
+                PlantParameters::default().with_brake_efficiency(1.2),
                 "brake_efficiency",
             ),
             (
@@ -435,7 +444,7 @@ mod tests {
             assert!((mean - g.mean).abs() < 4.0 * g.std_dev / (n as f64).sqrt());
             assert!((sd / g.std_dev - 1.0).abs() < 4.0 / (2.0 * n as f64).sqrt());
         }
-        assert!(draws.iter().all(|p| p.brake_efficiency == 0.85));
+        assert!(draws.iter().all(|p| p.vehicle.brake_efficiency == 0.85));
         assert!(draws.iter().all(|p| p.validate().is_ok()));
         // What Table 3 does not draw stays nominal.
         assert!(

@@ -275,7 +275,7 @@ impl Plant {
         let v = &params.vehicle;
         let l = v.wheelbase();
         let weight = v.m * GRAVITY;
-        let eta = params.brake_efficiency;
+        let eta = v.brake_efficiency;
         let ig = &params.integration;
         let derived = Derived {
             inv_wheelbase: 1.0 / l,

@@ -912,9 +912,9 @@ impl Supervisor {
         rejected: &Command,
         fault: &'static str,
     ) -> Command {
-        let v = &self.s.vehicle;
-        let deceleration =
-            self.command.brake_torque * self.s.fallback.brake_efficiency / (v.m * v.wheel_radius);
+        // The one braking model: the torque the tracker commanded, read back with the same
+        // efficiency the fallback will command with.
+        let deceleration = self.s.vehicle.deceleration_from(self.command.brake_torque);
         let steering = if rejected.steering_angle.is_finite() {
             rejected.steering_angle
         } else {

@@ -242,22 +242,14 @@ impl Settings {
             return Err(bad("stop.max_steering_wheel_angle", "must be ≤ 470°"));
         }
         positive("stop.max_steering_wheel_rate", self.max_steering_wheel_rate)?;
-        let f = &self.fallback;
-        positive("fallback.deceleration", f.deceleration)?;
-        positive("fallback.jerk", f.jerk)?;
-        positive("fallback.max_deceleration", f.max_deceleration)?;
-        if f.max_deceleration < f.deceleration {
-            return Err(bad(
+        self.fallback
+            .validate([
+                "fallback.deceleration",
+                "fallback.jerk",
                 "fallback.max_deceleration",
-                "must be ≥ fallback.deceleration",
-            ));
-        }
-        if !(f.speed_gain.is_finite() && f.speed_gain >= 0.0) {
-            return Err(bad("fallback.speed_gain", "must be finite and ≥ 0"));
-        }
-        if !(f.brake_efficiency > 0.0 && f.brake_efficiency <= 1.0) {
-            return Err(bad("fallback.brake_efficiency", "must be in (0, 1]"));
-        }
+                "fallback.speed_gain",
+            ])
+            .map_err(|e| bad(e.argument().unwrap_or("fallback"), e.to_string()))?;
         self.vehicle
             .validate()
             .map_err(|e| bad("vehicle", e.to_string()))?;

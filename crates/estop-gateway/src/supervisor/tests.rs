@@ -265,9 +265,7 @@ fn the_fallback_stops_the_car_then_holds_and_parks_until_reset() {
         h.wheel_speed(v);
         h.advance(2 * MS);
         let torque = h.sup.command().brake_torque;
-        v = (v - torque * s.fallback.brake_efficiency / (s.vehicle.m * s.vehicle.wheel_radius)
-            * 0.002)
-            .max(0.0);
+        v = (v - s.vehicle.deceleration_from(torque) * 0.002).max(0.0);
         if h.sup.state() == State::Stopped {
             break;
         }
@@ -985,12 +983,35 @@ fn a_lost_pose_hands_the_tracking_stop_over_to_the_fallback() {
     assert!(braking > 0.0);
     // No more poses; the wheel speed keeps coming.
     let mut brake = Vec::new();
+    let mut source = Vec::new();
     for _ in 0..40 {
         h.wheel_speed(13.0);
         h.advance(10 * MS);
         brake.push(h.sup.command().brake_torque);
+        source.push(h.sup.plan_source(h.now));
     }
     assert_eq!(h.sup.plan_source(h.now), PlanSource::FallbackTracker);
+    // One braking model: the deceleration the tracker commanded is the one the fallback
+    // continues from, so across the switch (and after it) the deceleration moves no faster
+    // than the jerk limit allows over the 10 ms between samples.
+    let s = h.sup.settings().clone();
+    let switch = source
+        .iter()
+        .position(|p| *p == PlanSource::FallbackTracker)
+        .unwrap();
+    let mut previous = s.vehicle.deceleration_from(if switch == 0 {
+        braking
+    } else {
+        brake[switch - 1]
+    });
+    for (k, torque) in brake.iter().enumerate().skip(switch) {
+        let a = s.vehicle.deceleration_from(*torque);
+        assert!(
+            (a - previous).abs() <= s.fallback.jerk * 0.010 + 1e-9,
+            "sample {k}: deceleration {previous} → {a} m/s² (switch at {switch})"
+        );
+        previous = a;
+    }
     assert_eq!(h.sup.state(), State::Active);
     let fallbacks = h
         .events()

@@ -9,9 +9,12 @@ pub(crate) fn lane_change() -> Waypoints {
     crate::scenario::lane_change(crate::scenario::LANE_CHANGE_WAYPOINTS).unwrap()
 }
 
+/// The paper's section 4 set-up: its design vehicle (brake efficiency 1.0) in the controller
+/// and, for the nominal runs, in the plant.
 fn closed_loop(speed: f64, profile: Profile) -> ClosedLoop {
     let options = StopOptions {
         profile,
+        vehicle: Vehicle::paper(),
         ..StopOptions::default()
     };
     ClosedLoop::new(&lane_change(), speed, &options, LoopSettings::default()).unwrap()
@@ -22,7 +25,7 @@ fn exact(speed: f64, profile: Profile) -> (Summary, Trace) {
     let mut trace = cl.trace_buffer();
     let s = cl
         .simulate(
-            &PlantParameters::default(),
+            &PlantParameters::nominal(Vehicle::paper()),
             SensorNoise::NONE,
             0,
             Some(&mut trace),
@@ -135,10 +138,7 @@ fn a_plant_that_cannot_stop_in_time_is_a_flagged_timeout() {
         ..LoopSettings::default()
     };
     let cl = ClosedLoop::new(&lane_change(), 15.0, &options, settings).unwrap();
-    let weak = PlantParameters {
-        brake_efficiency: 0.05,
-        ..PlantParameters::default()
-    };
+    let weak = PlantParameters::default().with_brake_efficiency(0.05);
     let s = cl.simulate(&weak, SensorNoise::NONE, 0, None).unwrap();
     assert!(s.timed_out);
     assert_eq!(s.steps, cl.max_steps());
@@ -228,12 +228,19 @@ proptest! {
     #![proptest_config(ProptestConfig::with_cases(6))]
 
     /// Any trigger speed of the paper's range stops near the path end, tracking closely, with no
-    /// fallback, whatever the noise seed.
+    /// fallback, whatever the noise seed, on the paper's design vehicle (brake efficiency 1.0:
+    /// with 0.85 the brakes reach 4.45 m/s², and above about 19.5 m/s the friction-aware plan
+    /// reaches the turn too fast for the front axle's circle).
     #[test]
     fn any_speed_stops_at_the_end(speed in 5.0f64..20.0, seed in 0u64..1000) {
-        let options = StopOptions { profile: Profile::FrictionAware, ..StopOptions::default() };
+        let options = StopOptions {
+            profile: Profile::FrictionAware,
+            vehicle: Vehicle::paper(),
+            ..StopOptions::default()
+        };
         let cl = ClosedLoop::new(&lane_change(), speed, &options, LoopSettings::default()).unwrap();
-        let s = cl.simulate(&PlantParameters::default(), SensorNoise::PAPER, seed, None).unwrap();
+        let plant = PlantParameters::nominal(Vehicle::paper());
+        let s = cl.simulate(&plant, SensorNoise::PAPER, seed, None).unwrap();
         prop_assert!(!s.timed_out && s.fallbacks == 0, "{:?}", s);
         prop_assert!(s.stop_error <= 0.5, "{:?}", s);
         prop_assert!(s.max_lateral_error <= 0.05, "{:?}", s);

@@ -100,10 +100,10 @@ fn braking_distance_is_v_squared_over_2a() {
         (0.85, -5000.0, TireModel::Fiala),
     ] {
         let params = PlantParameters {
-            brake_efficiency: eta,
             tire,
             ..PlantParameters::default()
-        };
+        }
+        .with_brake_efficiency(eta);
         let v = params.vehicle;
         let speed = 15.0;
         let (p, _) = straight_stop(params, speed, torque, DT);
@@ -157,7 +157,7 @@ fn braking_distance_with_a_lagging_brake() {
     while !p.is_stopped() {
         p.step(DT, &input).unwrap();
     }
-    let a = -torque / (v.wheel_radius * v.m);
+    let a = v.deceleration_from(-torque);
     let lag = |t: f64| t - t_c * (1.0 - (-t / t_c).exp());
     let mut t = speed / a + t_c;
     for _ in 0..50 {
@@ -197,7 +197,8 @@ fn one_locked_axle_is_solved_exactly() {
     let f = p.forces();
     let t = v.cg_height / v.wheelbase();
     let (fzf0, fzr0) = v.static_axle_loads();
-    let demand_f = 0.2 * torque / v.wheel_radius;
+    let eta = v.brake_efficiency;
+    let demand_f = 0.2 * eta * torque / v.wheel_radius;
     let fxr = -mu * (fzr0 + t * demand_f) / (1.0 + mu * t);
     assert_relative_eq!(f.front.fx, demand_f, max_relative = 1e-12);
     assert_relative_eq!(f.rear.fx, fxr, max_relative = 1e-12);
@@ -227,7 +228,7 @@ fn one_locked_axle_is_solved_exactly() {
     )
     .unwrap();
     let f = p.forces();
-    let demand_r = 0.05 * -3000.0 / v.wheel_radius;
+    let demand_r = 0.05 * eta * -3000.0 / v.wheel_radius;
     let fxf = -mu * (fzf0 - t * demand_r) / (1.0 - mu * t);
     assert_relative_eq!(f.front.fx, fxf, max_relative = 1e-12);
     assert_relative_eq!(f.rear.fx, demand_r, max_relative = 1e-12);
@@ -249,19 +250,20 @@ fn load_transfer_under_braking() {
     )
     .unwrap();
     let f = p.forces();
-    let ax = torque / (v.wheel_radius * v.m);
+    let ax = -v.deceleration_from(-torque);
+    let eta = v.brake_efficiency;
     let (fzf, fzr) = v.static_axle_loads();
     let moved = v.m * v.cg_height * ax / v.wheelbase();
     assert_relative_eq!(f.front.fz, fzf - moved, max_relative = 1e-12);
     assert_relative_eq!(f.rear.fz, fzr + moved, max_relative = 1e-12);
     assert_relative_eq!(
         f.front.fx,
-        v.front_brake_share * torque / v.wheel_radius,
+        v.front_brake_share * eta * torque / v.wheel_radius,
         max_relative = 1e-12
     );
     assert_relative_eq!(
         f.rear.fx,
-        (1.0 - v.front_brake_share) * torque / v.wheel_radius,
+        (1.0 - v.front_brake_share) * eta * torque / v.wheel_radius,
         max_relative = 1e-12
     );
     assert_relative_eq!(
@@ -631,6 +633,6 @@ fn full_lock_at_low_speed_still_brakes_to_a_stop() {
         assert!(p.state().time < 10.0, "{:?}", p.state());
     }
     // Braking alone would take v/a = 2.5 s; cornering drag only shortens it.
-    let a = 500.0 / (v.wheel_radius * v.m);
+    let a = v.deceleration_from(500.0);
     assert!(p.stop_time().unwrap() <= 2.0 / a + 1e-9);
 }
