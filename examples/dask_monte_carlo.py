@@ -1,20 +1,31 @@
-"""A Monte Carlo campaign mapped over a Dask cluster (section 4.3 beyond one machine).
+"""A Monte Carlo campaign on a Dask cluster (section 4.3 beyond one machine).
 
 Trial i of a campaign depends only on (seed, i), so a campaign splits into chunks of trial
-indices that run anywhere, in any order; joining the chunks' results in order gives exactly the
-single-process result. This example runs on a local cluster; point ``Client`` at a real scheduler
-(``Client("tcp://scheduler:8786")``) to spread a campaign over many machines, each with estop
-installed.
+indices that run anywhere, in any order; ``estop.monte_carlo(..., executor=client)`` submits the
+chunks, merges each result as it completes (the per-trial summaries, and only the worst and a
+uniform sample of the traces, so the client's memory does not grow with the traces) and gives
+exactly the single-process result. This example runs on a local cluster of worker processes:
 
     python examples/dask_monte_carlo.py --trials 1000 --chunk 100
+
+On a real cluster (every machine with ``pip install 'estop[dask]'``; the workers need the same
+estop version as the client):
+
+    dask scheduler                                  # on the scheduler host: tcp://host:8786
+    dask worker tcp://host:8786 --nthreads 1 --nworkers auto   # on every worker machine
+    estop monte-carlo --trials 1000000 --scheduler tcp://host:8786 --chunk 2000 --out out/mc
+
+A million trials of the realistic plant are about 5·10⁹ control steps (≈ 2 hours of one core
+each 1000 trials per 8 s); with 100 worker cores they take a few minutes. The client keeps
+every trial's scalar summary (41 fields, 330 MB for 10⁶ trials) and the kept traces.
 """
 
 from __future__ import annotations
 
 import argparse
 import time
+from typing import Any
 
-import numpy as np
 import numpy.typing as npt
 from distributed import Client, LocalCluster
 
@@ -30,24 +41,20 @@ def run_on(
     seed: int,
     chunk: int = 100,
     profile: str = "friction_aware",
+    **kwargs: Any,
 ) -> estop.MonteCarloResult:
-    """Run ``trials`` trials in chunks of ``chunk`` on the cluster behind ``client``."""
-    w = np.asarray(waypoints, dtype=float)
-    futures = [
-        # One thread per task: Dask already runs one task per worker thread.
-        client.submit(
-            estop.monte_carlo,
-            w,
-            speed,
-            trials=indices,
-            seed=seed,
-            profile=profile,
-            threads=1,
-            key=f"estop-mc-{seed}-{indices[0]}-{indices[-1]}",
-        )
-        for indices in estop.trial_chunks(trials, chunk)
-    ]
-    return estop.MonteCarloResult.concatenate(client.gather(futures))
+    """Run ``trials`` trials in chunks of ``chunk`` on the cluster behind ``client`` (the
+    other keywords are :func:`estop.monte_carlo`'s)."""
+    return estop.monte_carlo(
+        waypoints,
+        speed,
+        trials=trials,
+        seed=seed,
+        profile=profile,
+        executor=client,
+        chunk=chunk,
+        **kwargs,
+    )
 
 
 def main() -> None:
@@ -56,6 +63,7 @@ def main() -> None:
     parser.add_argument("--chunk", type=int, default=100)
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--plant", choices=("realistic", "paper"), default="realistic")
     args = parser.parse_args()
     waypoints = estop.scenarios.lane_change()
     with (
@@ -65,12 +73,23 @@ def main() -> None:
         Client(cluster) as client,
     ):
         start = time.perf_counter()
-        mc = run_on(client, waypoints, 15.0, trials=args.trials, seed=args.seed, chunk=args.chunk)
+        mc = run_on(
+            client,
+            waypoints,
+            15.0,
+            trials=args.trials,
+            seed=args.seed,
+            chunk=args.chunk,
+            plant=args.plant,
+        )
         wall = time.perf_counter() - start
     print(mc)
     print(f"{mc.trials} trials in {wall:.2f} s on {args.workers} workers")
-    single = estop.monte_carlo(waypoints, 15.0, trials=args.trials, seed=args.seed)
-    print("identical to one process:", mc == single)
+    start = time.perf_counter()
+    single = estop.monte_carlo(
+        waypoints, 15.0, trials=args.trials, seed=args.seed, plant=args.plant
+    )
+    print(f"one process: {time.perf_counter() - start:.2f} s; identical: {mc == single}")
 
 
 if __name__ == "__main__":

@@ -99,6 +99,11 @@ def _unlimited() -> list[Case]:
     ]
 
 
+def _optional(cases: list[Case]) -> list[Case]:
+    """The same cases with None accepted (the core's default)."""
+    return [c for c in cases if c.label != "None"] + [Case("None", None, "accept")]
+
+
 def _optional_reals(*, bounded: bool = True, positive: bool = False) -> list[Case]:
     return [c for c in _reals(bounded=bounded, positive=positive) if c.label != "None"] + [
         Case("None", None, "accept")
@@ -210,6 +215,15 @@ def _series(n: int) -> list[Case]:
         Case("wrong length", np.zeros(n + 1), "reject"),
         Case("1e308", np.full(n, 1e308), "either"),
         Case("list", [0.0] * n, "accept"),
+    ]
+
+
+def _samples() -> list[Case]:
+    """A 1-D array of finite values of any length (at least one)."""
+    return [
+        *(c for c in _series(5) if c.label not in ("wrong length", "1e308")),
+        Case("empty", [], "reject"),
+        Case("one", [3.0], "accept"),
     ]
 
 
@@ -327,17 +341,18 @@ def _plant_mappings() -> list[Case]:
 def _trials() -> list[Case]:
     return [
         Case("negative", -1, "reject"),
+        Case("zero", 0, "reject"),
         Case("absurd", 10**12, "reject"),
         Case("2**64", 2**64, "reject"),
         Case("float", 1.5, "reject"),
         Case("str", "3", "reject"),
-        Case("None", None, "reject"),
+        Case("None", None, "accept"),  # the core's default (1000 trials)
         Case("negative index", [0, -1], "reject"),
         Case("huge index", [2**64], "reject"),
         Case("float index", [0.5], "either"),
         Case("duplicate indices", [1, 1], "either"),
         Case("unsorted indices", [3, 1], "accept"),
-        Case("empty", [], "either"),
+        Case("empty", [], "reject"),
     ]
 
 
@@ -538,27 +553,50 @@ def _plant_args(*, with_state: bool) -> dict[str, Arg]:
             "heading": Arg(0.0, _reals()),
             "lateral_velocity": Arg(0.0, _reals()),
             "yaw_rate": Arg(0.0, _reals()),
-            "mu": Arg(1.0, _reals(positive=True)),
         }
-    else:
-        args["mu"] = Arg(None, _optional_reals(positive=True))
+    # Every setting of the plant is optional: None is the core's default.
     args |= {
+        "mu": Arg(None, _optional_reals(positive=True)),
         "brake_efficiency": Arg(None, _optional_reals(positive=True)),
-        "tire": Arg("linear", _choices("linear")),
-        "steering_time_constant": Arg(0.0, _reals()),
-        "steering_rate_limit": Arg(1.0, _unlimited()),
-        "steering_delay": Arg(0.0, _reals()),
-        "torque_time_constant": Arg(0.0, _reals()),
-        "torque_rate_limit": Arg(1e5, _unlimited()),
-        "torque_delay": Arg(0.0, _reals()),
-        "max_substep": Arg(0.002, _reals(positive=True)),
+        "tire": Arg("linear", _optional(_choices("linear"))),
+        "steering_time_constant": Arg(0.0, _optional_reals()),
+        "steering_rate_limit": Arg(1.0, _optional(_unlimited())),
+        "steering_delay": Arg(0.0, _optional_reals()),
+        "torque_time_constant": Arg(0.0, _optional_reals()),
+        "torque_rate_limit": Arg(1e5, _optional(_unlimited())),
+        "torque_delay": Arg(0.0, _optional_reals()),
+        "max_substep": Arg(0.002, _optional_reals(positive=True)),
     }
     if with_state:
         args |= {
-            "kinematic_speed": Arg(0.5, _reals(positive=True)),
-            "dynamic_speed": Arg(1.5, _reals(positive=True)),
+            "kinematic_speed": Arg(0.5, _optional_reals(positive=True)),
+            "dynamic_speed": Arg(1.5, _optional_reals(positive=True)),
         }
     return args
+
+
+def _campaign_plants() -> list[Case]:
+    return [
+        *_plant_mappings(),
+        Case("paper", "paper", "accept"),
+        Case("realistic", "realistic", "accept"),
+        Case("realistic plant", estop.RealisticPlant(mu_range=(0.9, 1.0)), "accept"),
+    ]
+
+
+def _ranges(*, lo: float = 0.5, hi: float = 1.0) -> list[Case]:
+    return [
+        Case("nan", (math.nan, hi), "reject"),
+        Case("inf", (lo, math.inf), "reject"),
+        Case("reversed", (hi, lo), "reject"),
+        Case("negative", (-1.0, hi), "reject"),
+        Case("1e308", (lo, 1e308), "reject"),
+        Case("three", (lo, hi, hi), "reject"),
+        Case("scalar", lo, "reject"),
+        Case("str", "ab", "reject"),
+        Case("list", [lo, hi], "accept"),
+        Case("None", None, "accept"),
+    ]
 
 
 def _scenario_args(*, monte_carlo: bool) -> dict[str, Arg]:
@@ -568,14 +606,18 @@ def _scenario_args(*, monte_carlo: bool) -> dict[str, Arg]:
         "profile": Arg("constant", _choices("constant")),
         "mu": Arg(1.0, _reals(positive=True)),
         "vehicle": OPT_VEHICLE,
-        "plant": Arg(None, _plant_mappings()),
+        "plant": Arg(None, _campaign_plants() if monte_carlo else _plant_mappings()),
         "seed": Arg(0, _ints(big=2**64)),
-        "noise": Arg(False, _noise()),
-        "control_rate": Arg(500.0, _reals(positive=True)),
-        "timeout": Arg(5.0, _reals(positive=True)),
+        "noise": Arg(False, [*_noise(), Case("None", None, "accept")]),
+        "control_rate": Arg(500.0, _optional_reals(positive=True)),
+        "timeout": Arg(5.0, _optional_reals(positive=True)),
         "record_every": Arg(
-            50, [Case(c.label, c.value, "either") if c.label == "absurd" else c for c in _ints()]
+            50,
+            _optional(
+                [Case(c.label, c.value, "either") if c.label == "absurd" else c for c in _ints()]
+            ),
         ),
+        "path_tolerance": Arg(0.3, _optional_reals(positive=True)),
     }
     if monte_carlo:
         args["seed"] = Arg(0, [c for c in _ints(big=2**64) if c.label != "absurd"])
@@ -583,7 +625,24 @@ def _scenario_args(*, monte_carlo: bool) -> dict[str, Arg]:
             "trials": Arg(2, _trials()),
             "traces": Arg(False, _bools()),
             "threads": Arg(1, [c for c in _ints(big=10**6) if c.label != "None"]),
+            "worst": Arg(1, _optional(_ints(big=10**9))),
+            "sample_traces": Arg(1, _optional(_ints(big=10**9))),
+            "chunk": Arg(
+                None,
+                [
+                    Case("zero", 0, "reject"),
+                    Case("negative", -1, "reject"),
+                    Case("float", 1.5, "reject"),
+                    Case("str", "3", "reject"),
+                    Case("huge", 2**64, "accept"),  # one chunk
+                    Case("one", 1, "accept"),
+                    Case("None", None, "accept"),
+                ],
+            ),
+            "executor": Arg(None, _objects("executor", optional=True)),
         }
+    else:
+        args["trial"] = Arg(None, _optional([c for c in _ints() if c.label != "absurd"]))
     return args
 
 
@@ -609,6 +668,16 @@ CLI_CASES = [
     _cli(["monte-carlo", "--speed", "10", "--trials", "2", "--chunk", "0", "--out", "OUT"]),
     _cli(["monte-carlo", "--speed", "10", "--trials", "2", "--threads", "-1", "--out", "OUT"]),
     _cli(["monte-carlo", "--speed", "10", "--trials", "2", "--threads", "100000", "--out", "OUT"]),
+    _cli(["monte-carlo", "--trials", "2", "--mu-range", "0", "1", "--out", "OUT"]),
+    _cli(["monte-carlo", "--trials", "2", "--mu-range", "1", "0.5", "--out", "OUT"]),
+    _cli(["monte-carlo", "--trials", "2", "--mu-range", "nan", "1", "--out", "OUT"]),
+    _cli(["monte-carlo", "--trials", "2", "--brake-efficiency-spread", "-1", "--out", "OUT"]),
+    _cli(["monte-carlo", "--trials", "2", "--speed-range", "-5", "10", "--out", "OUT"]),
+    _cli(["monte-carlo", "--trials", "2", "--worst", "-1", "--out", "OUT"]),
+    _cli(["monte-carlo", "--trials", "2", "--plant", "wet", "--out", "OUT"]),
+    _cli(["simulate", "--speed", "10", "--trial", "1", "--out", "OUT"]),
+    _cli(["simulate", "--speed", "10", "--trial", "a:b", "--out", "OUT"]),
+    _cli(["simulate", "--speed", "10", "--trial", "-1:3", "--out", "OUT"]),
     _cli(["plan", "--speeds", "nan", "--out", "OUT"]),
     _cli(["plan", "--speeds", "-1", "--out", "OUT"]),
     _cli(["plan", "--mu", "inf", "--out", "OUT"]),
@@ -1042,11 +1111,11 @@ ENTRIES: list[Entry] = [
         {
             "seed": Arg(0, _ints(big=2**64)),
             "trial": Arg(0, _ints(big=2**64)),
-            "position_noise": Arg(0.0, _reals()),
-            "heading_noise": Arg(0.004, _reals()),
-            "yaw_rate_noise": Arg(0.000192, _reals()),
-            "speed_noise": Arg(0.0, _reals()),
-            "steering_noise": Arg(0.0, _reals()),
+            "position_noise": Arg(0.0, _optional_reals()),
+            "heading_noise": Arg(0.004, _optional_reals()),
+            "yaw_rate_noise": Arg(0.000192, _optional_reals()),
+            "speed_noise": Arg(0.0, _optional_reals()),
+            "steering_noise": Arg(0.0, _optional_reals()),
         },
     ),
     Entry(
@@ -1067,9 +1136,28 @@ ENTRIES: list[Entry] = [
             "vehicle": OPT_VEHICLE,
             "mu": Arg(None, _optional_reals(positive=True)),
             "brake_efficiency": Arg(None, _optional_reals(positive=True)),
-            "tire": Arg("linear", _choices("linear")),
+            "tire": Arg("linear", _optional(_choices("linear"))),
         },
     ),
+    Entry(
+        "RealisticPlant",
+        lambda: estop.RealisticPlant,
+        {
+            "mu_range": Arg((0.8, 1.0), _ranges()),
+            "brake_efficiency": Arg(0.85, _optional_reals(positive=True)),
+            "brake_efficiency_spread": Arg(0.05, _optional_reals()),
+            "steering_time_constant_range": Arg((0.03, 0.08), _ranges(lo=0.03, hi=0.08)),
+            "steering_delay_range": Arg((0.01, 0.04), _ranges(lo=0.01, hi=0.04)),
+            "steering_rate_range": Arg((0.8, 1.0), _ranges(lo=0.8, hi=1.0)),
+            "torque_time_constant_range": Arg((0.06, 0.15), _ranges(lo=0.06, hi=0.15)),
+            "torque_delay_range": Arg((0.01, 0.04), _ranges(lo=0.01, hi=0.04)),
+            "noise_scale_range": Arg((0.5, 2.0), _ranges(lo=0.5, hi=2.0)),
+            "speed_range": Arg(None, _ranges(lo=10.0, hi=15.0)),
+            "trigger_range": Arg(None, _ranges(lo=0.0, hi=10.0)),
+            "tire": Arg("fiala", _optional(_choices("fiala"))),
+        },
+    ),
+    Entry("RealisticPlant.as_dict", lambda: estop.RealisticPlant().as_dict),
     Entry(
         "ControlCommand.as_dict",
         lambda: estop.Controller(_plan()).step(0.0, (0, 0), 0, 0, 15, 0).as_dict,
@@ -1132,6 +1220,47 @@ ENTRIES: list[Entry] = [
     Entry("MonteCarloResult.traces", lambda: _mc().traces),
     Entry("MonteCarloResult.summary", lambda: _mc().summary),
     Entry(
+        "MonteCarloResult.quantiles",
+        lambda: _mc().quantiles,
+        {
+            "metrics": Arg(
+                ["max_lateral_error"],
+                [Case("unknown", ["nope"], "reject"), Case("empty", [], "accept")],
+            ),
+            "levels": Arg(
+                [0.5],
+                [
+                    Case("zero", [0.0], "reject"),
+                    Case("above 1", [1.5], "reject"),
+                    Case("nan", [math.nan], "reject"),
+                    Case("str", ["a"], "reject"),
+                ],
+            ),
+            "confidence": Arg(0.9, [*_reals(), Case("one", 1.0, "reject")]),
+            "resamples": Arg(
+                100, [c for c in _ints(big=10**12) if c.label not in ("2**64", "2**200")]
+            ),
+            "seed": Arg(0, [c for c in _ints(big=2**64) if c.label not in ("absurd",)]),
+        },
+    ),
+    Entry(
+        "MonteCarloResult.failure_probability",
+        lambda: _mc().failure_probability,
+        {
+            "confidence": Arg(0.9, [*_reals(), Case("one", 1.0, "reject")]),
+            "lateral_limit": Arg(None, _optional_reals(positive=True)),
+            "utilization_limit": Arg(None, _optional_reals(positive=True)),
+        },
+    ),
+    Entry(
+        "MonteCarloResult.worst",
+        lambda: _mc().worst,
+        {
+            "metric": Arg("max_lateral_error", _choices("max_lateral_error")),
+            "count": Arg(1, [c for c in _ints(big=10**12) if c.label != "absurd"]),
+        },
+    ),
+    Entry(
         "MonteCarloResult.concatenate",
         lambda: estop.MonteCarloResult.concatenate,
         {
@@ -1152,24 +1281,99 @@ ENTRIES: list[Entry] = [
         lambda: _mc().plot,
         {"ax": Arg(None, _objects("axes", optional=True))},
     ),
+    # Tail statistics.
+    Entry(
+        "tails.quantile",
+        lambda: estop.tails.quantile,
+        {"values": Arg(np.arange(5.0), _samples()), "p": Arg(0.5, _reals(positive=True))},
+        check=_finite,
+    ),
+    Entry(
+        "tails.quantile_interval",
+        lambda: estop.tails.quantile_interval,
+        {
+            "values": Arg(np.arange(5.0), _samples()),
+            "p": Arg(0.5, [*_reals(positive=True), Case("above 1", 1.5, "reject")]),
+            "confidence": Arg(0.9, [*_reals(), Case("one", 1.0, "reject")]),
+            "resamples": Arg(10, [c for c in _ints(big=10**12) if c.label != "None"]),
+            "seed": Arg(0, [c for c in _ints(big=2**64) if c.label != "absurd"]),
+        },
+        check=_finite,
+    ),
+    Entry(
+        "tails.tail_table",
+        lambda: estop.tails.tail_table,
+        {
+            "values": Arg(np.arange(5.0), _samples()),
+            "levels": Arg([0.5], [Case("zero", [0.0], "reject"), Case("str", "0.5", "reject")]),
+            "confidence": Arg(0.9, [*_reals(), Case("one", 1.0, "reject")]),
+            "resamples": Arg(10, [c for c in _ints(big=10**12) if c.label != "None"]),
+            "seed": Arg(0, [c for c in _ints(big=2**64) if c.label != "absurd"]),
+        },
+    ),
+    Entry(
+        "tails.wilson_interval",
+        lambda: estop.tails.wilson_interval,
+        {
+            "failures": Arg(1, [*_ints(big=100), Case("too many", 11, "reject")]),
+            "trials": Arg(10, [*_ints(big=10**30), Case("zero", 0, "reject")]),
+            "confidence": Arg(0.9, [*_reals(), Case("one", 1.0, "reject")]),
+        },
+        check=_finite,
+    ),
+    Entry(
+        "tails.clopper_pearson_interval",
+        lambda: estop.tails.clopper_pearson_interval,
+        {
+            "failures": Arg(1, [*_ints(big=100), Case("too many", 11, "reject")]),
+            "trials": Arg(10, [*_ints(big=10**30), Case("zero", 0, "reject")]),
+            "confidence": Arg(0.9, [*_reals(), Case("one", 1.0, "reject")]),
+        },
+        check=_finite,
+    ),
+    Entry(
+        "tails.regularized_beta",
+        lambda: estop.tails.regularized_beta,
+        {
+            "x": Arg(0.5, [*_reals(), Case("above 1", 1.5, "reject")]),
+            "a": Arg(2.0, _reals(positive=True)),
+            "b": Arg(3.0, _reals(positive=True)),
+        },
+        check=_finite,
+    ),
+    Entry(
+        "tails.beta_quantile",
+        lambda: estop.tails.beta_quantile,
+        {
+            "q": Arg(0.5, [*_reals(), Case("above 1", 1.5, "reject")]),
+            "a": Arg(2.0, _reals(positive=True)),
+            "b": Arg(3.0, _reals(positive=True)),
+        },
+        check=_finite,
+    ),
+    Entry(
+        "tails.exceedance",
+        lambda: estop.tails.exceedance,
+        {"values": Arg(np.arange(5.0), _samples())},
+    ),
     # Scenarios, input files, the command line.
     Entry(
         "scenarios.lane_change",
         lambda: estop.scenarios.lane_change,
         {
-            "offset": Arg(4.0, _reals()),
-            "start": Arg(15.0, _reals()),
-            "length": Arg(25.0, _reals(positive=True)),
-            "end": Arg(70.0, _reals(positive=True)),
-            "spacing": Arg(5.0, [*_reals(positive=True), Case("tiny", 1e-9, "reject")]),
+            "offset": Arg(4.0, _optional_reals()),
+            "start": Arg(15.0, _optional_reals()),
+            "length": Arg(25.0, _optional_reals(positive=True)),
+            "end": Arg(70.0, _optional_reals(positive=True)),
+            "spacing": Arg(5.0, [*_optional_reals(positive=True), Case("tiny", 1e-9, "reject")]),
         },
     ),
     Entry(
         "scenarios.straight",
         lambda: estop.scenarios.straight,
         {
-            "length": Arg(70.0, _reals(positive=True)),
-            "spacing": Arg(5.0, [*_reals(positive=True), Case("tiny", 1e-9, "reject")]),
+            "length": Arg(70.0, _optional_reals(positive=True)),
+            "spacing": Arg(5.0, [*_optional_reals(positive=True), Case("tiny", 1e-9, "reject")]),
         },
     ),
     Entry(
@@ -1230,6 +1434,7 @@ def public_names() -> list[str]:
         elif callable(obj):
             names.append(n)
     functions("scenarios.", estop.scenarios)
+    functions("tails.", estop.tails)
     functions("inputs.", estop.inputs)
     names.append("cli.main")
     return sorted(set(names))

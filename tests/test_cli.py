@@ -3,12 +3,20 @@
 from __future__ import annotations
 
 import json
+import shlex
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from estop import cli
+
+
+def read_csv(path: Path) -> dict[str, np.ndarray]:
+    """A CSV the CLI wrote: headers ``name [unit]``, one column per name."""
+    names = [h.split(" [")[0] for h in path.read_text().splitlines()[0].split(",")]
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    return dict(zip(names, data.T, strict=True))
 
 
 def test_demo_writes_the_plan_summary_and_the_report(
@@ -25,7 +33,7 @@ def test_demo_writes_the_plan_summary_and_the_report(
     assert exceeding == {(20.0, "constant")}
     page = (tmp_path / "report.html").read_text(encoding="utf-8")
     # One self-contained page: every figure embedded, nothing fetched.
-    assert page.count("data:image/png;base64,") == 11
+    assert page.count("data:image/png;base64,") == 12
     assert 'src="http' not in page
     assert "<script" not in page
     for fig in ("Figure 5", "Figure 7", "Figure 8", "Figure 10", "Figure 11", "Figure 12"):
@@ -55,7 +63,9 @@ def test_simulate_writes_figures_summary_and_time_series(tmp_path: Path) -> None
     assert summary["settings"]["profile"] == "constant"
     assert not summary["settings"]["noise"]
     assert summary["results"]["max_lateral_error_m"] <= 0.02
-    data = np.genfromtxt(out / "timeseries.csv", delimiter=",", names=True)
+    header = (out / "timeseries.csv").read_text().splitlines()[0].split(",")
+    assert header[:5] == ["t [s]", "x [m]", "y [m]", "heading [rad]", "vx [m/s]"]
+    data = read_csv(out / "timeseries.csv")
     assert data["t"][0] == 0.0
     assert data["vx"][-1] == 0.0
     assert np.abs(data["lateral_error"]).max() == pytest.approx(
@@ -90,15 +100,17 @@ def test_simulate_from_files_and_options(tmp_path: Path) -> None:
 
 def test_monte_carlo_writes_trials_and_figures(tmp_path: Path) -> None:
     out = tmp_path / "mc"
-    args = ["monte-carlo", "--trials", "7", "--seed", "1", "--chunk", "3", "--out", str(out)]
+    args = ["monte-carlo", "--trials", "7", "--seed", "1", "--chunk", "3", "--plant", "paper"]
+    args += ["--out", str(out)]
     assert cli.main(args) == 0
     for name in (
         "fig12_monte_carlo_paths.png",
         "fig13_monte_carlo_lateral_errors.png",
         "fig14_monte_carlo_tire_forces.png",
+        "exceedance.png",
     ):
         assert (out / name).stat().st_size > 0
-    trials = np.genfromtxt(out / "trials.csv", delimiter=",", names=True)
+    trials = read_csv(out / "trials.csv")
     assert np.array_equal(trials["trial"], np.arange(7))
     assert (trials["brake_efficiency"] == 0.85).all()
     s = json.loads((out / "summary.json").read_text())["results"]
@@ -108,15 +120,85 @@ def test_monte_carlo_writes_trials_and_figures(tmp_path: Path) -> None:
     # Chunked or not, the same trials (the CLI's chunks are one campaign).
     out2 = tmp_path / "mc2"
     assert cli.main([*args[:-2], "--chunk", "100", "--no-figures", "--out", str(out2)]) == 0
-    again = np.genfromtxt(out2 / "trials.csv", delimiter=",", names=True)
-    assert np.array_equal(again, trials)
+    again = read_csv(out2 / "trials.csv")
+    assert again.keys() == trials.keys()
+    assert all(np.array_equal(again[k], trials[k]) for k in trials)
+
+
+def test_the_realistic_campaign_reports_tails_and_re_runnable_worst_trials(
+    tmp_path: Path,
+) -> None:
+    out = tmp_path / "real"
+    args = ["monte-carlo", "--trials", "12", "--seed", "3", "--speed", "13.4", "--mu-range"]
+    args += ["0.85", "1.0", "--sample-traces", "4", "--chunk", "5", "--out", str(out)]
+    # Today's LQR loses some of these stops (a timeout is exit code 1).
+    assert cli.main(args) in (0, 1)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["settings"]["plant"] == "realistic"
+    assert summary["settings"]["realistic"]["mu_range"] == [0.85, 1.0]
+    q = summary["quantiles"]["max_lateral_error"]
+    assert set(q) == {"unit", "p50", "p90", "p99", "p99.9", "max"}
+    assert q["p50"]["low"] <= q["p50"]["value"] <= q["p50"]["high"]
+    f = summary["failure_probability"]
+    assert f["trials"] == 12
+    assert f["clopper_pearson"][0] <= f["estimate"] <= f["clopper_pearson"][1]
+    trials = read_csv(out / "trials.csv")
+    assert ((trials["mu"] >= 0.85) & (trials["mu"] <= 1.0)).all()
+    worst = summary["worst_trials"][0]
+    assert worst["max_lateral_error_m"] == trials["max_lateral_error"].max()
+    # Its command re-runs it alone, to the same numbers.
+    argv = shlex.split(worst["command"])
+    assert argv[:4] == ["estop", "simulate", "--trial", worst["trial"]]
+    argv[argv.index("--out") + 1] = str(tmp_path / "alone")
+    assert cli.main(argv[1:]) in (0, 1)
+    alone = json.loads((tmp_path / "alone" / "summary.json").read_text())
+    assert alone["trial"] == worst["trial"]
+    assert alone["results"]["max_lateral_error_m"] == worst["max_lateral_error_m"]
+    assert alone["drawn"]["mu"] == worst["drawn"]["mu"]
+    series = read_csv(tmp_path / "alone" / "timeseries.csv")
+    assert np.abs(series["lateral_error"]).max() == pytest.approx(
+        worst["max_lateral_error_m"], rel=1e-8
+    )
+
+
+def test_an_unreachable_scheduler_fails_fast_and_writes_nothing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    pytest.importorskip("distributed")
+    import socket
+    import time
+
+    with socket.socket() as s:  # a port nothing listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    out = tmp_path / "never"
+    start = time.perf_counter()
+    code = cli.main(
+        [
+            "monte-carlo",
+            "--trials",
+            "4",
+            "--scheduler",
+            f"tcp://127.0.0.1:{port}",
+            "--scheduler-timeout",
+            "2",
+            "--out",
+            str(out),
+        ]
+    )
+    assert code == 2
+    assert time.perf_counter() - start < 30
+    err = capsys.readouterr().err
+    assert "`scheduler`" in err
+    assert f"127.0.0.1:{port}" in err
+    assert not out.exists()
 
 
 def test_progress_bar_only_on_a_terminal(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    args = ["monte-carlo", "--trials", "2", "--no-figures", "--out", str(tmp_path)]
-    assert cli.main(args) == 0
+    args = ["monte-carlo", "--trials", "2", "--no-figures", "--plant", "paper"]
+    assert cli.main([*args, "--out", str(tmp_path)]) == 0
     assert "[" not in capsys.readouterr().err  # not a terminal here
     shown: list[str] = []
 
@@ -179,11 +261,21 @@ def test_bad_arguments_exit_with_two(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert "`mu`" in capsys.readouterr().err
     assert cli.main(["monte-carlo", "--trials", "0", "--out", str(tmp_path)]) == 2
     assert "--trials" in capsys.readouterr().err
+    assert cli.main(["simulate", "--speed", "10", "--profile", "x", "--out", str(tmp_path)]) == 2
+    assert "`profile`" in capsys.readouterr().err
+    mixed = ["monte-carlo", "--trials", "2", "--actuators", "dbw", "--out", str(tmp_path)]
+    assert cli.main(mixed) == 2
+    assert "--plant paper" in capsys.readouterr().err
+    mixed = ["monte-carlo", "--plant", "paper", "--mu-range", "0.5", "1", "--out", str(tmp_path)]
+    assert cli.main(mixed) == 2
+    assert "--plant realistic" in capsys.readouterr().err
+    bad = ["monte-carlo", "--trials", "2", "--mu-range", "0", "1", "--out", str(tmp_path)]
+    assert cli.main(bad) == 2
+    assert "`mu_range`" in capsys.readouterr().err
     out = str(tmp_path)
     for argv in (
         ["fly"],
         ["simulate", "--speed", "10"],
-        ["simulate", "--speed", "10", "--profile", "x", "--out", out],
         ["simulate", "--speed", "10", "--waypoints", "a.csv", "--scenario", "b.toml", "--out", out],
     ):
         with pytest.raises(SystemExit) as info:

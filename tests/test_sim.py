@@ -155,8 +155,12 @@ def test_decimation_and_files(lane: Waypoints, tmp_path: Path) -> None:
     assert np.array_equal(sparse.t[:-1], full.t[:-1:10])
     assert sparse.max_lateral_error == full.max_lateral_error
     sparse.save_csv(tmp_path / "s.csv")
-    data = np.genfromtxt(tmp_path / "s.csv", delimiter=",", names=True)
-    assert np.allclose(data["lateral_error"], sparse.lateral_error, rtol=1e-8, atol=1e-12)
+    lines = (tmp_path / "s.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    assert header == [f"{n} [{u}]" if u else n for n, u in estop._core.TRACE_COLUMNS]
+    data = np.loadtxt(tmp_path / "s.csv", delimiter=",", skiprows=1)
+    column = header.index("lateral_error [m]")
+    assert np.allclose(data[:, column], sparse.lateral_error, rtol=1e-8, atol=1e-12)
     sparse.save_npz(tmp_path / "s.npz")
     with np.load(tmp_path / "s.npz") as z:
         assert np.array_equal(z["front_fy"], sparse.front.fy)

@@ -16,12 +16,16 @@ Quick start::
     print(result.max_lateral_error, result.stop_error)
     mc = estop.monte_carlo(waypoints, 15.0, trials=1000, seed=1)   # section 4.3
     print(mc.max_lateral_error.max(), mc.violations)
+    real = estop.monte_carlo(waypoints, 15.0, trials=10_000, plant="realistic")
+    print(real.failure_probability(), real.quantiles()["max_lateral_error"]["p99"])
 
 Units are SI throughout; angles are radians, counter-clockwise positive.
 """
 
-from estop import scenarios
+from estop import scenarios, tails
 from estop._core import (
+    DEFAULTS,
+    GRAVITY,
     AxleForces,
     ControlCommand,
     ControlError,
@@ -36,6 +40,7 @@ from estop._core import (
     Plant,
     PlantSettings,
     PlantState,
+    RealisticPlant,
     Sensors,
     SimulationError,
     SolverError,
@@ -68,6 +73,8 @@ from estop.simulation import (
 )
 
 __all__ = [
+    "DEFAULTS",
+    "GRAVITY",
     "AxleForces",
     "ControlCommand",
     "ControlError",
@@ -83,6 +90,7 @@ __all__ = [
     "Plant",
     "PlantSettings",
     "PlantState",
+    "RealisticPlant",
     "Sensors",
     "SimResult",
     "SimulationError",
@@ -109,5 +117,6 @@ __all__ = [
     "simulate",
     "static_axle_utilization",
     "steering_feedforward",
+    "tails",
     "trial_chunks",
 ]

@@ -7,6 +7,12 @@ import numpy as np
 import numpy.typing as npt
 
 __all__ = [
+    "DEFAULTS",
+    "GRAVITY",
+    "PLANT_COLUMNS",
+    "STATUS_NAMES",
+    "TRACE_COLUMNS",
+    "TRIAL_FIELDS",
     "AxleForces",
     "ControlCommand",
     "ControlError",
@@ -21,6 +27,7 @@ __all__ = [
     "Plant",
     "PlantSettings",
     "PlantState",
+    "RealisticPlant",
     "Sensors",
     "SimulationError",
     "SolverError",
@@ -35,6 +42,7 @@ __all__ = [
     "constant_acceleration",
     "cubic_spline",
     "default_lqr_weights",
+    "lane_change",
     "loaded_axle_utilization",
     "lqr_gain",
     "min_jerk",
@@ -42,11 +50,27 @@ __all__ = [
     "plan_stop",
     "run_closed_loop",
     "run_monte_carlo",
+    "run_trial",
     "sample_plant_parameters",
     "static_axle_utilization",
     "steering_feedforward",
+    "straight",
 ]
 __version__: str
+
+#: (name, unit) of every trace column, in order.
+TRACE_COLUMNS: tuple[tuple[str, str], ...]
+#: (name, unit) of every column of ``Plant.run``, in order.
+PLANT_COLUMNS: tuple[tuple[str, str], ...]
+#: (name, unit, kind, description) of every per-trial field of a campaign, in order; kind is
+#: "float", "uint" or "bool".
+TRIAL_FIELDS: tuple[tuple[str, str, str, str], ...]
+#: Controller statuses in the order of their codes (the ``status`` column).
+STATUS_NAMES: tuple[str, ...]
+#: Standard gravity, m/s².
+GRAVITY: float
+#: The core's default of every simulation setting (an argument left at None takes it).
+DEFAULTS: dict[str, Any]
 
 _FloatArray: TypeAlias = npt.NDArray[np.float64]
 
@@ -313,18 +337,18 @@ class Plant:
         heading: float = 0.0,
         lateral_velocity: float = 0.0,
         yaw_rate: float = 0.0,
-        mu: float = 1.0,
+        mu: float | None = None,
         brake_efficiency: float | None = None,
-        tire: str = "linear",
-        steering_time_constant: float = 0.0,
-        steering_rate_limit: float = ...,
-        steering_delay: float = 0.0,
-        torque_time_constant: float = 0.0,
-        torque_rate_limit: float = ...,
-        torque_delay: float = 0.0,
-        max_substep: float = 0.002,
-        kinematic_speed: float = 0.5,
-        dynamic_speed: float = 1.5,
+        tire: str | None = None,
+        steering_time_constant: float | None = None,
+        steering_rate_limit: float | None = None,
+        steering_delay: float | None = None,
+        torque_time_constant: float | None = None,
+        torque_rate_limit: float | None = None,
+        torque_delay: float | None = None,
+        max_substep: float | None = None,
+        kinematic_speed: float | None = None,
+        dynamic_speed: float | None = None,
     ) -> Plant: ...
     def step(self, dt: float, steering: float, wheel_torque: float) -> PlantState: ...
     def run(
@@ -354,11 +378,11 @@ class Sensors:
         seed: int = 0,
         *,
         trial: int = 0,
-        position_noise: float = 0.0,
-        heading_noise: float = 0.004,
-        yaw_rate_noise: float = 0.000192,
-        speed_noise: float = 0.0,
-        steering_noise: float = 0.0,
+        position_noise: float | None = None,
+        heading_noise: float | None = None,
+        yaw_rate_noise: float | None = None,
+        speed_noise: float | None = None,
+        steering_noise: float | None = None,
     ) -> Sensors: ...
     def measure(self, plant: Plant) -> dict[str, float]: ...
 
@@ -507,14 +531,14 @@ class PlantSettings:
         *,
         mu: float | None = None,
         brake_efficiency: float | None = None,
-        tire: str = "linear",
-        steering_time_constant: float = 0.0,
-        steering_rate_limit: float = ...,
-        steering_delay: float = 0.0,
-        torque_time_constant: float = 0.0,
-        torque_rate_limit: float = ...,
-        torque_delay: float = 0.0,
-        max_substep: float = 0.002,
+        tire: str | None = None,
+        steering_time_constant: float | None = None,
+        steering_rate_limit: float | None = None,
+        steering_delay: float | None = None,
+        torque_time_constant: float | None = None,
+        torque_rate_limit: float | None = None,
+        torque_delay: float | None = None,
+        max_substep: float | None = None,
     ) -> PlantSettings: ...
     @staticmethod
     def dbw(
@@ -522,7 +546,7 @@ class PlantSettings:
         *,
         mu: float | None = None,
         brake_efficiency: float | None = None,
-        tire: str = "linear",
+        tire: str | None = None,
     ) -> PlantSettings: ...
     @property
     def vehicle(self) -> Vehicle | None: ...
@@ -538,6 +562,34 @@ class PlantSettings:
     def torque(self) -> tuple[float, float, float]: ...
     @property
     def max_substep(self) -> float: ...
+    def __getnewargs_ex__(self) -> tuple[tuple[Vehicle | None], dict[str, Any]]: ...
+
+_Pair: TypeAlias = Sequence[float]
+
+@final
+class RealisticPlant:
+    def __new__(
+        cls,
+        *,
+        mu_range: _Pair | None = None,
+        brake_efficiency: float | None = None,
+        brake_efficiency_spread: float | None = None,
+        steering_time_constant_range: _Pair | None = None,
+        steering_delay_range: _Pair | None = None,
+        steering_rate_range: _Pair | None = None,
+        torque_time_constant_range: _Pair | None = None,
+        torque_delay_range: _Pair | None = None,
+        noise_scale_range: _Pair | None = None,
+        speed_range: _Pair | None = None,
+        trigger_range: _Pair | None = None,
+        tire: str | None = None,
+    ) -> RealisticPlant: ...
+    def as_dict(self) -> dict[str, Any]: ...
+    def __getnewargs_ex__(self) -> tuple[tuple[()], dict[str, Any]]: ...
+    def __eq__(self, value: object, /) -> bool: ...
+    def __ne__(self, value: object, /) -> bool: ...
+
+_CampaignPlant: TypeAlias = str | PlantSettings | RealisticPlant | None
 
 def run_closed_loop(
     waypoints: npt.ArrayLike,
@@ -549,9 +601,10 @@ def run_closed_loop(
     plant: PlantSettings | None = None,
     seed: int = 0,
     noise: bool | Mapping[str, float] | None = None,
-    control_rate: float = 500.0,
-    timeout: float = 10.0,
-    record_every: int = 1,
+    control_rate: float | None = None,
+    timeout: float | None = None,
+    record_every: int | None = None,
+    path_tolerance: float | None = None,
 ) -> dict[str, Any]: ...
 def run_monte_carlo(
     waypoints: npt.ArrayLike,
@@ -562,11 +615,38 @@ def run_monte_carlo(
     profile: str = "friction_aware",
     mu: float = 1.0,
     vehicle: Vehicle | None = None,
-    plant: PlantSettings | None = None,
+    plant: _CampaignPlant = None,
     noise: bool | Mapping[str, float] | None = None,
-    control_rate: float = 500.0,
-    timeout: float = 10.0,
+    control_rate: float | None = None,
+    timeout: float | None = None,
     traces: bool = False,
-    record_every: int = 20,
+    record_every: int | None = None,
     threads: int | None = None,
+    worst: int | None = None,
+    sample_traces: int | None = None,
+    path_tolerance: float | None = None,
 ) -> dict[str, Any]: ...
+def run_trial(
+    waypoints: npt.ArrayLike,
+    speed: float,
+    *,
+    trial: int,
+    seed: int = 0,
+    profile: str = "friction_aware",
+    mu: float = 1.0,
+    vehicle: Vehicle | None = None,
+    plant: _CampaignPlant = None,
+    noise: bool | Mapping[str, float] | None = None,
+    control_rate: float | None = None,
+    timeout: float | None = None,
+    record_every: int | None = None,
+    path_tolerance: float | None = None,
+) -> dict[str, Any]: ...
+def lane_change(
+    offset: float | None = None,
+    start: float | None = None,
+    length: float | None = None,
+    end: float | None = None,
+    spacing: float | None = None,
+) -> _FloatArray: ...
+def straight(length: float | None = None, spacing: float | None = None) -> _FloatArray: ...

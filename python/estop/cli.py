@@ -14,23 +14,24 @@ import json
 import shlex
 import sys
 import time
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 
-from estop import figures, scenarios
-from estop._core import EstopError, PlantSettings, Vehicle, plan_stop
+from estop import executor, figures, scenarios
+from estop._core import DEFAULTS, EstopError, PlantSettings, RealisticPlant, Vehicle, plan_stop
+from estop.campaign import Progress, Setup, run_campaign, tail_summary
 from estop.inputs import load_scenario, load_waypoints
 from estop.simulation import (
+    FIELD_UNITS,
+    TRIAL_FIELDS,
     MonteCarloResult,
+    PlantArgument,
     SimResult,
-    monte_carlo,
+    header,
     simulate,
-    trial_chunks,
 )
 
 #: The paper's speeds: the live test (30 mph), the simulation, and the high-speed case.
@@ -111,22 +112,57 @@ def cmd_plan(args: argparse.Namespace) -> int:
 # --- Scenario arguments shared by simulate and monte-carlo ---------------------------------------
 
 
-@dataclass(frozen=True)
-class _Setup:
-    """The resolved scenario of a command line."""
+#: The resolved scenario of a command line (kept under its former name).
+_Setup = Setup
 
-    name: str
-    waypoints: npt.NDArray[np.float64]
-    speed: float
-    profile: str
-    mu: float
-    vehicle: Vehicle
-    seed: int
-    noise: bool
-    plant: PlantSettings | None
+#: Seconds to wait for a Dask scheduler before giving up.
+SCHEDULER_TIMEOUT = 10.0
 
 
-def _plant(args: argparse.Namespace, vehicle: Vehicle) -> PlantSettings | None:
+def _realistic(args: argparse.Namespace) -> RealisticPlant:
+    """The realistic plant of the campaign arguments (None: the core's defaults)."""
+
+    def pair(name: str) -> tuple[float, float] | None:
+        value = getattr(args, name, None)
+        return None if value is None else (float(value[0]), float(value[1]))
+
+    return RealisticPlant(
+        mu_range=pair("mu_range"),
+        brake_efficiency_spread=getattr(args, "brake_efficiency_spread", None),
+        speed_range=pair("speed_range"),
+        trigger_range=pair("trigger_range"),
+    )
+
+
+def _plant_kind(args: argparse.Namespace) -> str:
+    """ "paper" or "realistic": `--plant`, else realistic for a campaign (and for `simulate
+    --trial`, which re-runs one of its trials), paper for a single `simulate`."""
+    kind: str | None = getattr(args, "plant", None)
+    if kind is not None:
+        return kind
+    if args.command == "monte-carlo" or getattr(args, "trial", None) is not None:
+        return "realistic"
+    return "paper"
+
+
+def _plant(args: argparse.Namespace, vehicle: Vehicle) -> PlantArgument:
+    kind = _plant_kind(args)
+    if kind == "realistic":
+        if args.actuators != "ideal" or args.tire is not None:
+            raise _UsageError(
+                "--actuators and --tire describe the paper's nominal plant; the realistic plant "
+                "draws its own (use --plant paper to set them)"
+            )
+        if args.command == "simulate" and getattr(args, "trial", None) is None:
+            return "realistic"
+        return _realistic(args)
+    ranges = ("mu_range", "speed_range", "trigger_range", "brake_efficiency_spread")
+    given = [r for r in ranges if getattr(args, r, None) is not None]
+    if given:
+        raise _UsageError(
+            f"--{given[0].replace('_', '-')} describes the realistic plant's draws "
+            "(use --plant realistic)"
+        )
     tire = args.tire or "linear"
     if args.actuators == "dbw":
         return PlantSettings.dbw(vehicle, tire=tire)
@@ -135,9 +171,7 @@ def _plant(args: argparse.Namespace, vehicle: Vehicle) -> PlantSettings | None:
     return None
 
 
-def _setup(
-    args: argparse.Namespace, *, default_profile: str, default_speed: float | None
-) -> _Setup:
+def _setup(args: argparse.Namespace, *, default_profile: str, default_speed: float | None) -> Setup:
     name = "lane change"
     waypoints = scenarios.lane_change()
     speed, profile, mu, seed, noise = default_speed, default_profile, 1.0, 0, True
@@ -159,9 +193,12 @@ def _setup(
         mu = args.mu
     if args.seed is not None:
         seed = args.seed
+    trial = getattr(args, "trial", None)
+    if trial is not None:
+        seed = trial[0]
     if args.no_noise:
         noise = False
-    return _Setup(
+    return Setup(
         name=name,
         waypoints=waypoints,
         speed=float(speed),
@@ -178,6 +215,13 @@ class _UsageError(Exception):
     """A command line that cannot be run; reported like argparse's errors (exit code 2)."""
 
 
+def _range(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+
+
 def _add_scenario_arguments(p: argparse.ArgumentParser, *, profile: str) -> None:
     where = p.add_mutually_exclusive_group()
     where.add_argument("--waypoints", metavar="CSV", help="waypoints, one 'x,y' per line")
@@ -185,8 +229,8 @@ def _add_scenario_arguments(p: argparse.ArgumentParser, *, profile: str) -> None
     p.add_argument("--speed", type=float, help="speed at the trigger, m/s")
     p.add_argument(
         "--profile",
-        choices=("constant", "friction-aware", "friction_aware"),
-        help=f"braking profile (default: {profile.replace('_', '-')}, or the scenario's)",
+        help=f"braking profile: constant, friction-aware, ... as estop.plan_stop accepts "
+        f"(default: {profile.replace('_', '-')}, or the scenario's)",
     )
     p.add_argument("--mu", type=float, help="road friction coefficient (default 1.0)")
     p.add_argument("--seed", type=int, help="noise (and Monte Carlo) seed (default 0)")
@@ -195,29 +239,93 @@ def _add_scenario_arguments(p: argparse.ArgumentParser, *, profile: str) -> None
         "--actuators",
         choices=("ideal", "dbw"),
         default="ideal",
-        help="ideal (the paper's simulations, default) or the documented drive-by-wire estimates",
+        help="the paper's plant: ideal (its simulations, default) or the documented "
+        "drive-by-wire estimates",
     )
-    p.add_argument("--tire", choices=("linear", "fiala"), help="tyre model (default linear)")
+    p.add_argument("--tire", choices=("linear", "fiala"), help="the paper's plant: tyre model")
+    p.add_argument(
+        "--plant",
+        choices=("realistic", "paper"),
+        help="realistic: Fiala tyres, drive-by-wire actuators, brakes, road and sensors drawn "
+        "per trial (estop.RealisticPlant); paper: Table 3 only (section 4.3). Default: "
+        "realistic for monte-carlo and simulate --trial, paper for simulate",
+    )
+    p.add_argument(
+        "--mu-range",
+        nargs=2,
+        type=_range,
+        metavar=("LO", "HI"),
+        help=f"realistic plant: road friction drawn in [LO, HI] within (0, 2] (default "
+        f"{DEFAULTS['mu_range'][0]:g} {DEFAULTS['mu_range'][1]:g}; the plan uses --mu)",
+    )
+    p.add_argument(
+        "--speed-range",
+        nargs=2,
+        type=_range,
+        metavar=("LO", "HI"),
+        help="realistic plant: entry speed drawn in [LO, HI] m/s (default: --speed)",
+    )
+    p.add_argument(
+        "--trigger-range",
+        nargs=2,
+        type=_range,
+        metavar=("LO", "HI"),
+        help="realistic plant: trigger point drawn LO to HI m along the path (default: its start)",
+    )
+    p.add_argument(
+        "--brake-efficiency-spread",
+        type=float,
+        metavar="S",
+        help=f"realistic plant: brake efficiency drawn in {DEFAULTS['brake_efficiency']:g} ± S "
+        f"(default {DEFAULTS['brake_efficiency_spread']:g})",
+    )
     p.add_argument("--out", required=True, help="output directory")
 
 
-def _describe(setup: _Setup) -> dict[str, Any]:
+def _trial_id(text: str) -> tuple[int, int]:
+    """SEED:INDEX of a campaign's trial."""
+    seed, sep, index = text.partition(":")
+    try:
+        if not sep:
+            raise ValueError
+        s, i = int(seed), int(index)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected SEED:INDEX (two integers), got {text!r}"
+        ) from None
+    if s < 0 or i < 0:
+        raise argparse.ArgumentTypeError(f"SEED and INDEX must be >= 0, got {text!r}")
+    return s, i
+
+
+def _describe(setup: Setup) -> dict[str, Any]:
     plant = setup.plant
-    return {
+    out: dict[str, Any] = {
         "scenario": setup.name,
         "speed": setup.speed,
         "profile": setup.profile,
         "mu": setup.mu,
         "seed": setup.seed,
         "noise": setup.noise,
-        "tire": plant.tire if plant else "linear",
-        "steering_actuator": plant.steering if plant else (0.0, float("inf"), 0.0),
-        "torque_actuator": plant.torque if plant else (0.0, float("inf"), 0.0),
         "waypoints": len(setup.waypoints),
     }
+    if isinstance(plant, RealisticPlant):
+        out["plant"] = "realistic"
+        out["realistic"] = plant.as_dict()
+    elif plant == "realistic":
+        nominal = PlantSettings.dbw(setup.vehicle, tire="fiala")
+        out |= {"plant": "realistic (nominal)", "tire": nominal.tire}
+        out |= {"steering_actuator": nominal.steering, "torque_actuator": nominal.torque}
+    else:
+        settings = plant if isinstance(plant, PlantSettings) else None
+        out["plant"] = "paper"
+        out["tire"] = settings.tire if settings else "linear"
+        out["steering_actuator"] = settings.steering if settings else (0.0, float("inf"), 0.0)
+        out["torque_actuator"] = settings.torque if settings else (0.0, float("inf"), 0.0)
+    return out
 
 
-def _run_simulation(setup: _Setup) -> SimResult:
+def _run_simulation(setup: Setup, trial: int | None = None) -> SimResult:
     return simulate(
         setup.waypoints,
         setup.speed,
@@ -227,6 +335,7 @@ def _run_simulation(setup: _Setup) -> SimResult:
         plant=setup.plant,
         seed=setup.seed,
         noise=setup.noise,
+        trial=trial,
     )
 
 
@@ -248,8 +357,10 @@ def _sim_summary(result: SimResult) -> dict[str, Any]:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     """One closed-loop e-stop: figures, a summary and the time series."""
-    setup = _setup(args, default_profile="constant", default_speed=None)
-    result = _run_simulation(setup)
+    default_profile = "friction_aware" if args.trial is not None else "constant"
+    setup = _setup(args, default_profile=default_profile, default_speed=None)
+    trial = None if args.trial is None else args.trial[1]
+    result = _run_simulation(setup, trial)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     written = {
@@ -265,11 +376,16 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         result.save_csv(series)
     else:
         result.save_npz(series)
-    summary = {"settings": _describe(setup), "results": _sim_summary(result)}
+    summary: dict[str, Any] = {"settings": _describe(setup), "results": _sim_summary(result)}
+    if trial is not None:
+        summary["trial"] = f"{setup.seed}:{trial}"
+        summary["drawn"] = {k: result.summary[k] for k in _DRAWN}
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     r = summary["results"]
+    which = "" if trial is None else f" (trial {setup.seed}:{trial})"
     text = (
-        f"e-stop '{setup.name}' at {setup.speed:g} m/s, {setup.profile} profile, mu {setup.mu:g}\n"
+        f"e-stop '{setup.name}'{which} at {result.speed_at_trigger:g} m/s, {setup.profile} "
+        f"profile, mu {setup.mu:g}\n"
         f"  peak |e1|          {100 * r['max_lateral_error_m']:.2f} cm\n"
         f"  stop error         {r['stop_error_m']:.3f} m after {r['stop_time_s']:.2f} s\n"
         f"  peak utilisation   front {r['max_front_utilization']:.3f}, "
@@ -285,150 +401,117 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 # --- Monte Carlo ---------------------------------------------------------------------------------
 
+#: The per-trial fields that say what a trial drew, listed with a re-run trial.
+_DRAWN = tuple(TRIAL_FIELDS[TRIAL_FIELDS.index("steps") + 1 : TRIAL_FIELDS.index("sample_key")])
 
-class _Progress:
-    """A one-line progress bar on a terminal; silent elsewhere."""
-
-    def __init__(self, total: int, stream: TextIO, enabled: bool):
-        self.total, self.stream, self.enabled = total, stream, enabled
-        self.start = time.perf_counter()
-
-    def update(self, done: int) -> None:
-        if not self.enabled:
-            return
-        width = 30
-        filled = int(width * done / max(self.total, 1))
-        elapsed = time.perf_counter() - self.start
-        eta = elapsed / done * (self.total - done) if done else 0.0
-        self.stream.write(
-            f"\rmonte-carlo [{'#' * filled}{'.' * (width - filled)}] {done}/{self.total} "
-            f"{elapsed:5.1f} s (eta {eta:4.1f} s)"
-        )
-        self.stream.flush()
-
-    def close(self) -> None:
-        if self.enabled:
-            self.stream.write("\n")
-            self.stream.flush()
-
-
-def run_campaign(
-    setup: _Setup,
-    trials: int,
-    *,
-    traces: bool,
-    chunk: int = 100,
-    threads: int | None = None,
-    progress: Callable[[int], None] | None = None,
-) -> MonteCarloResult:
-    """Run a campaign in chunks (results are identical to one call), reporting progress."""
-    parts: list[MonteCarloResult] = []
-    done = 0
-    for indices in trial_chunks(trials, chunk) or [[]]:
-        parts.append(
-            monte_carlo(
-                setup.waypoints,
-                setup.speed,
-                trials=indices,
-                seed=setup.seed,
-                profile=setup.profile,
-                mu=setup.mu,
-                vehicle=setup.vehicle,
-                plant=setup.plant,
-                noise=setup.noise,
-                traces=traces,
-                threads=threads,
-            )
-        )
-        done += len(indices)
-        if progress is not None:
-            progress(done)
-    return MonteCarloResult.concatenate(parts)
+#: Former names, now in estop.campaign.
+_Progress = Progress
 
 
 def _show_progress(args: argparse.Namespace) -> bool:
     return not args.no_progress and sys.stderr.isatty() and sys.stdout.isatty()
 
 
-def _mc_summary(mc: MonteCarloResult, wall: float) -> dict[str, Any]:
-    s: dict[str, Any] = dict(mc.summary())
-    s["wall_time_s"] = wall
-    return s
-
-
 def _write_trials(mc: MonteCarloResult, path: Path) -> None:
-    names = (
-        "trial",
-        "max_lateral_error",
-        "max_front_utilization",
-        "max_rear_utilization",
-        "stop_error",
-        "stop_time",
-        "violated",
-        "timed_out",
-        "fallbacks",
+    """Every per-trial field, one row per trial, headers with units."""
+    data = np.column_stack([np.asarray(getattr(mc, k), dtype=float) for k in TRIAL_FIELDS])
+    names = ",".join(header(k, FIELD_UNITS[k]) for k in TRIAL_FIELDS)
+    np.savetxt(path, data, delimiter=",", header=names, comments="", fmt="%.17g")
+
+
+def _rerun_command(args: argparse.Namespace, setup: Setup, trial: str) -> str:
+    """The `estop simulate --trial` line that re-runs one trial of this campaign alone."""
+    argv = ["estop", "simulate", "--trial", trial, "--speed", f"{setup.speed!r}"]
+    argv += ["--profile", setup.profile, "--mu", f"{setup.mu!r}", "--plant", _plant_kind(args)]
+    for name in ("waypoints", "scenario"):
+        if getattr(args, name) is not None:
+            argv += [f"--{name}", str(getattr(args, name))]
+    for name in ("mu_range", "speed_range", "trigger_range"):
+        value = getattr(args, name)
+        if value is not None:
+            argv += [f"--{name.replace('_', '-')}", *(f"{v!r}" for v in value)]
+    if args.brake_efficiency_spread is not None:
+        argv += ["--brake-efficiency-spread", f"{args.brake_efficiency_spread!r}"]
+    if args.actuators != "ideal":
+        argv += ["--actuators", args.actuators]
+    if args.tire is not None:
+        argv += ["--tire", args.tire]
+    if not setup.noise:
+        argv.append("--no-noise")
+    return " ".join(
+        shlex.quote(a) for a in [*argv, "--out", f"out/trial-{trial.replace(':', '-')}"]
     )
-    columns = [
-        mc.trial,
-        mc.max_lateral_error,
-        mc.max_front_utilization,
-        mc.max_rear_utilization,
-        mc.stop_error,
-        mc.stop_time,
-        mc.violated.astype(int),
-        mc.timed_out.astype(int),
-        mc.fallbacks,
-    ]
-    params = [mc.parameters[k] for k in ("a", "b", "m", "iz", "c_af", "c_ar", "brake_efficiency")]
-    data = np.column_stack([*(np.asarray(c, dtype=float) for c in columns), *params])
-    header = ",".join((*names, "a", "b", "m", "iz", "c_af", "c_ar", "brake_efficiency"))
-    np.savetxt(path, data, delimiter=",", header=header, comments="", fmt="%.9g")
 
 
 def cmd_monte_carlo(args: argparse.Namespace) -> int:
-    """Section 4.3's campaign: per-trial results, Figures 12-14 and a summary."""
+    """Section 4.3's campaign: per-trial results, tail statistics, Figures 12-14, the
+    exceedance curve and a summary. Nothing is written unless the whole campaign ran."""
     if args.trials < 1:
         raise _UsageError(f"--trials must be at least 1, got {args.trials}")
     setup = _setup(args, default_profile="friction_aware", default_speed=15.0)
-    bar = _Progress(args.trials, sys.stderr, _show_progress(args))
+    client = None
+    if args.scheduler is not None:
+        client = executor.connect(args.scheduler, timeout=args.scheduler_timeout)
+    bar = Progress(args.trials, sys.stderr, _show_progress(args))
     start = time.perf_counter()
-    mc = run_campaign(
-        setup,
-        args.trials,
-        traces=not args.no_figures,
-        chunk=args.chunk,
-        threads=args.threads,
-        progress=bar.update,
-    )
+    try:
+        mc = run_campaign(
+            setup,
+            args.trials,
+            traces=False,
+            chunk=args.chunk,
+            threads=args.threads,
+            progress=bar.update,
+            executor=client,
+            worst=args.worst,
+            sample_traces=0 if args.no_figures else args.sample_traces,
+        )
+    finally:
+        if client is not None:
+            client.close()
     wall = time.perf_counter() - start
     bar.close()
+    report = tail_summary(mc, wall)
+    for row in report["worst_trials"]:
+        row["command"] = _rerun_command(args, setup, row["trial"])
+    figs = {}
+    if not args.no_figures:
+        limit = mc.scenario.path_tolerance
+        figs = {
+            "fig12_monte_carlo_paths.png": figures.monte_carlo_paths(mc),
+            "fig13_monte_carlo_lateral_errors.png": figures.monte_carlo_lateral_errors(mc),
+            "fig14_monte_carlo_tire_forces.png": figures.monte_carlo_tire_forces(mc),
+            "exceedance.png": figures.exceedance([(mc.scenario.draws, mc)], limit=limit),
+        }
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     written = ["trials.csv", "summary.json", "summary.txt"]
     _write_trials(mc, out / "trials.csv")
-    if not args.no_figures:
-        for name, fig in {
-            "fig12_monte_carlo_paths.png": figures.monte_carlo_paths(mc),
-            "fig13_monte_carlo_lateral_errors.png": figures.monte_carlo_lateral_errors(mc),
-            "fig14_monte_carlo_tire_forces.png": figures.monte_carlo_tire_forces(mc),
-        }.items():
-            fig.savefig(out / name, dpi=DPI)
-            written.append(name)
-    s = _mc_summary(mc, wall)
+    for name, fig in figs.items():
+        fig.savefig(out / name, dpi=DPI)
+        written.append(name)
     (out / "summary.json").write_text(
-        json.dumps({"settings": _describe(setup), "results": s}, indent=2) + "\n"
+        json.dumps({"settings": _describe(setup), **report}, indent=2) + "\n"
     )
+    s = report["results"]
+    f = report["failure_probability"]
+    q = report["quantiles"]["max_lateral_error"]
     text = (
         f"Monte Carlo: {s['trials']} trials, '{setup.name}' at {setup.speed:g} m/s, "
-        f"{setup.profile}, seed {setup.seed}\n"
-        f"  worst |e1|               {100 * s['worst_lateral_error']:.2f} cm "
-        f"(mean of peaks {100 * s['mean_lateral_error']:.2f} cm)\n"
+        f"{setup.profile}, {s['plant']} plant, seed {setup.seed}\n"
+        f"  peak |e1|                p50 {100 * q['p50']['value']:.2f}, p99 "
+        f"{100 * q['p99']['value']:.2f}, max {100 * q['max']['value']:.2f} cm\n"
+        f"  failed stops             {f['failures']} of {f['trials']}: "
+        f"{f['estimate']:.3g} (95 % Clopper-Pearson {f['clopper_pearson'][0]:.3g}-"
+        f"{f['clopper_pearson'][1]:.3g})\n"
         f"  worst utilisation        front {s['worst_front_utilization']:.3f}, "
         f"rear {s['worst_rear_utilization']:.3f}\n"
         f"  trials outside a circle  {s['violations']}\n"
         f"  worst stop error         {s['worst_stop_error']:.3f} m; timeouts {s['timeouts']}\n"
         f"  wall time                {wall:.2f} s\n"
     )
+    if report["worst_trials"]:
+        text += f"  re-run the worst alone:  {report['worst_trials'][0]['command']}\n"
     (out / "summary.txt").write_text(text)
     sys.stdout.write(text)
     sys.stdout.write(f"wrote {', '.join(written)} to {out}\n")
@@ -450,15 +533,46 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("simulate", help="simulate one e-stop in closed loop")
     _add_scenario_arguments(s, profile="constant")
     s.add_argument("--format", choices=("csv", "npz"), default="csv", help="time-series file")
+    s.add_argument(
+        "--trial",
+        type=_trial_id,
+        metavar="SEED:INDEX",
+        help="re-run trial INDEX of the Monte Carlo campaign seeded SEED alone (the same "
+        "campaign arguments as monte-carlo; its summary.json lists the worst trials' lines)",
+    )
     s.set_defaults(func=cmd_simulate)
 
     m = sub.add_parser("monte-carlo", help="the Monte Carlo robustness campaign (section 4.3)")
     _add_scenario_arguments(m, profile="friction_aware")
-    m.add_argument("--trials", type=int, default=1000)
+    m.add_argument("--trials", type=int, default=int(DEFAULTS["trials"]))
     m.add_argument("--chunk", type=int, default=100, help="trials per call (progress updates)")
     m.add_argument("--threads", type=int, help="worker threads (default: all cores)")
     m.add_argument("--no-progress", action="store_true", help="never show a progress bar")
     m.add_argument("--no-figures", action="store_true", help="summaries only, no traces")
+    m.add_argument(
+        "--worst",
+        type=int,
+        help=f"traces kept of the worst trials (default {DEFAULTS['worst']})",
+    )
+    m.add_argument(
+        "--sample-traces",
+        type=int,
+        help=f"traces kept of a uniform sample for the figures (default "
+        f"{DEFAULTS['sample_traces']})",
+    )
+    m.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="run on the Dask cluster behind this scheduler (tcp://host:8786; needs "
+        "estop[dask] and estop on every worker)",
+    )
+    m.add_argument(
+        "--scheduler-timeout",
+        type=float,
+        default=SCHEDULER_TIMEOUT,
+        metavar="S",
+        help=f"seconds to wait for the scheduler (default {SCHEDULER_TIMEOUT:g})",
+    )
     m.set_defaults(func=cmd_monte_carlo)
 
     r = sub.add_parser("report", help="one self-contained HTML report of every result")

@@ -13,7 +13,8 @@ import numpy as np
 import numpy.typing as npt
 from matplotlib.figure import Figure
 
-from estop._core import Plan, Trajectory, cubic_spline, plan_stop
+from estop import tails
+from estop._core import GRAVITY, Plan, Trajectory, cubic_spline, plan_stop
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -22,6 +23,17 @@ if TYPE_CHECKING:
 
 #: Samples per second used to draw trajectories.
 SAMPLE_RATE = 200.0
+
+
+def axes(ax: object = None) -> Axes:
+    """A new Axes for None, else `ax` if it is a matplotlib Axes (TypeError naming `ax`)."""
+    from matplotlib.axes import Axes
+
+    if ax is None:
+        return Figure(figsize=(8, 3.5), layout="constrained").add_subplot()
+    if not isinstance(ax, Axes):
+        raise TypeError(f"`ax`: expected a matplotlib Axes or None, got {type(ax).__name__}")
+    return ax
 
 
 def _times(trajectory: Trajectory) -> npt.NDArray[np.float64]:
@@ -54,7 +66,7 @@ def min_jerk_vs_cubic(
             bottom.plot(t, trajectory.lateral_acceleration(t), style, label=label)
         top.plot(w[:, 0], w[:, 1], "k.", label="waypoints")
         top.set(title=f"{speed:g} m/s", xlabel="x (m)", ylabel="y (m)")
-        g = 9.80665 * mu
+        g = GRAVITY * mu
         bottom.axhline(g, color="r", lw=0.8, ls=":", label=r"$\mu g$")
         bottom.axhline(-g, color="r", lw=0.8, ls=":")
         bottom.set(xlabel="time (s)", ylabel="lateral acceleration (m/s²)")
@@ -73,7 +85,7 @@ def speed_profiles(plans: Sequence[Plan]) -> Figure:
         label = f"{plan.speed:g} m/s {plan.profile}"
         ax_v.plot(t, plan.trajectory.speed(t), label=label)
         acc = np.linalg.norm(plan.trajectory.sample(t).acceleration, axis=1)
-        ax_a.plot(t, acc / (9.80665 * plan.mu), label=label)
+        ax_a.plot(t, acc / (GRAVITY * plan.mu), label=label)
     ax_a.axhline(1.0, color="r", lw=0.8, ls=":", label="friction limit")
     ax_v.set(ylabel="speed (m/s)", title="Planned speed")
     ax_a.set(xlabel="time (s)", ylabel=r"$|a| / \mu g$", title="Friction utilisation (eq. 20)")
@@ -83,8 +95,6 @@ def speed_profiles(plans: Sequence[Plan]) -> Figure:
 
 
 # --- Closed-loop figures (section 4) -------------------------------------------------------------
-
-_G = 9.80665
 
 
 def _planned(plan: Plan) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
@@ -231,6 +241,12 @@ def _segments(
     return [np.column_stack([tr[xkey] * xscale, tr[ykey] * yscale]) for tr in mc.traces()]
 
 
+def _shown(mc: MonteCarloResult) -> str:
+    """How many of the campaign's runs the traced layers show."""
+    n = len(mc.traced)
+    return f"{mc.trials} runs" if n == mc.trials else f"{n} of {mc.trials} runs traced"
+
+
 def draw_monte_carlo_paths(ax: Axes, mc: MonteCarloResult) -> None:
     """Every trial's path (one LineCollection) over the plan (onto ``ax``)."""
     from matplotlib.collections import LineCollection
@@ -252,7 +268,7 @@ def monte_carlo_paths(mc: MonteCarloResult) -> Figure:
     fig = Figure(figsize=(9, 4), layout="constrained")
     ax = fig.add_subplot()
     draw_monte_carlo_paths(ax, mc)
-    ax.set_title(f"Monte Carlo path tracking ({mc.trials} runs, {mc.scenario.speed:g} m/s)")
+    ax.set_title(f"Monte Carlo path tracking ({_shown(mc)}, {mc.scenario.speed:g} m/s)")
     return fig
 
 
@@ -280,7 +296,7 @@ def monte_carlo_lateral_errors(mc: MonteCarloResult) -> Figure:
     right.axvline(10.0, color="k", ls=":", lw=1.0, label="paper's worst ≈ 10 cm")
     right.set(xlabel="peak |$e_1$| (cm)", ylabel="runs", title="Peak per run")
     right.legend(fontsize="small")
-    fig.suptitle(f"Monte Carlo lateral errors ({mc.trials} runs)")
+    fig.suptitle(f"Monte Carlo lateral errors ({_shown(mc)}; histogram of all {mc.trials})")
     return fig
 
 
@@ -294,16 +310,12 @@ def monte_carlo_tire_forces(mc: MonteCarloResult) -> Figure:
     from matplotlib.collections import LineCollection
 
     fig = Figure(figsize=(11, 9), layout="constrained")
-    axes = fig.subplots(2, 2)
+    axes_ = fig.subplots(2, 2)
     params = mc.parameters
-    length = params["a"] + params["b"]
-    static = {
-        "front": params["m"] * _G * params["b"] / length,
-        "rear": params["m"] * _G * params["a"] / length,
-    }
+    traced_mu = params["mu"][mc.traced]
     for row, axle in enumerate(("front", "rear")):
-        raw_ax, unit_ax = axes[row]
-        radii = params["mu"] * static[axle]
+        raw_ax, unit_ax = axes_[row]
+        radii = params["mu"] * getattr(mc, f"{axle}_static_load")
         circles = [_circle(float(r), 73) for r in radii]
         raw_ax.add_collection(LineCollection(circles, colors="0.5", linewidths=0.4, alpha=0.25))
         worst = mc.max_front_utilization if axle == "front" else mc.max_rear_utilization
@@ -317,7 +329,7 @@ def monte_carlo_tire_forces(mc: MonteCarloResult) -> Figure:
                 )
             )
             unit = []
-            for mu, tr in zip(params["mu"], mc.traces(), strict=True):
+            for mu, tr in zip(traced_mu, mc.traces(), strict=True):
                 scale = mu * np.maximum(tr[f"{axle}_fz"], 1e-9)
                 unit.append(np.column_stack([tr[f"{axle}_fy"] / scale, tr[f"{axle}_fx"] / scale]))
             unit_ax.add_collection(LineCollection(unit, colors="C0", linewidths=0.4, alpha=0.2))
@@ -339,7 +351,41 @@ def monte_carlo_tire_forces(mc: MonteCarloResult) -> Figure:
         unit_ax.set_aspect("equal", adjustable="box")
         raw_ax.set_aspect("equal", adjustable="datalim")
         unit_ax.legend(fontsize="small", loc="lower left")
-    fig.suptitle(f"Monte Carlo tyre forces ({mc.trials} runs, paper Figure 14)")
+    fig.suptitle(f"Monte Carlo tyre forces ({_shown(mc)}, paper Figure 14)")
+    return fig
+
+
+def exceedance(
+    campaigns: Sequence[tuple[str, MonteCarloResult]],
+    metric: str = "max_lateral_error",
+    *,
+    limit: float | None = None,
+    scale: float = 100.0,
+    unit: str = "cm",
+) -> Figure:
+    """The exceedance curve P(metric ≥ x) of each labelled campaign on a logarithmic axis,
+    down to 1/n, with each campaign's worst trial and the failure limit marked.
+
+    ``scale`` and ``unit`` convert the metric for the axis (default: peak |e1| in cm).
+    """
+    fig = Figure(figsize=(9, 5), layout="constrained")
+    ax = fig.add_subplot()
+    for i, (label, mc) in enumerate(campaigns):
+        x, p = tails.exceedance(getattr(mc, metric))
+        ax.step(scale * x, p, where="post", color=f"C{i}", label=f"{label} ({mc.trials} runs)")
+        ax.plot(scale * x[-1], p[-1], "o", color=f"C{i}", ms=4)
+    if limit is not None:
+        ax.axvline(
+            scale * limit, color="r", ls=":", lw=1.2, label=f"limit {scale * limit:g} {unit}"
+        )
+    ax.set_yscale("log")
+    ax.set(
+        xlabel=f"{metric.replace('_', ' ')} ({unit})",
+        ylabel="P(value ≥ x)",
+        title="Exceedance: the probability that a stop does at least this badly",
+    )
+    ax.grid(True, which="both", lw=0.3, alpha=0.5)
+    ax.legend(fontsize="small")
     return fig
 
 

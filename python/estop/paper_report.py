@@ -10,7 +10,7 @@ from typing import Any
 
 from estop import figures, scenarios
 from estop._core import PlantSettings, Vehicle, plan_stop
-from estop.cli import _Progress, _Setup, run_campaign
+from estop.campaign import Progress, Setup, run_campaign
 from estop.report import Row, Section, render
 from estop.simulation import MonteCarloResult, simulate
 
@@ -176,7 +176,7 @@ def build_report(
     )
 
     # Monte Carlo (section 4.3).
-    setup = _Setup(
+    setup = Setup(
         name="lane change",
         waypoints=lane,
         speed=15.0,
@@ -187,10 +187,24 @@ def build_report(
         noise=True,
         plant=None,
     )
-    bar = _Progress(trials, sys.stderr, progress)
+    bar = Progress(trials, sys.stderr, progress)
     start = time.perf_counter()
     mc: MonteCarloResult = run_campaign(setup, trials, traces=True, progress=bar.update)
     wall = time.perf_counter() - start
+    bar.close()
+    realistic_setup = Setup(
+        name="lane change",
+        waypoints=lane,
+        speed=15.0,
+        profile="friction_aware",
+        mu=1.0,
+        vehicle=Vehicle.mkz(),
+        seed=seed,
+        noise=True,
+        plant="realistic",
+    )
+    bar = Progress(trials, sys.stderr, progress)
+    realistic: MonteCarloResult = run_campaign(realistic_setup, trials, progress=bar.update)
     bar.close()
     s = mc.summary()
     cores = os.cpu_count() or 1
@@ -241,6 +255,8 @@ def build_report(
             ],
         )
     )
+
+    sections.append(_tail_section(mc, realistic))
 
     # Actuator bandwidth and the live test (section 5).
     dbw = PlantSettings.dbw()
@@ -314,6 +330,61 @@ def build_report(
         for r in sec.rows
     ]
     return page, rows
+
+
+def _interval(row: dict[str, float], scale: float, unit: str) -> str:
+    return (
+        f"{scale * row['value']:.3g} {unit} [{scale * row['low']:.3g}, {scale * row['high']:.3g}]"
+    )
+
+
+def _tail_section(paper: MonteCarloResult, realistic: MonteCarloResult) -> Section:
+    """The same stop on both plants: failure probability, tail quantiles, exceedance."""
+    rows = []
+    failures = [
+        (name, mc.failure_probability())
+        for name, mc in (("paper", paper), ("realistic", realistic))
+    ]
+    for name, f in failures:
+        lo, hi = f["clopper_pearson"]
+        rows.append(
+            Row(
+                f"Failed stops, {name} plant (off the path by more than "
+                f"{100 * f['criteria']['lateral_limit_m']:g} cm, an axle at its circle, or "
+                "a timeout)",
+                f"{f['failures']} of {f['trials']}: {f['estimate']:.3g} "
+                f"(95 % CI {lo:.3g}-{hi:.3g})",
+                "—",
+                "",
+            )
+        )
+    units = {"max_lateral_error": (100.0, "cm"), "stop_error": (1.0, "m")}
+    units |= {"max_utilization": (1.0, ""), "time_off_path": (1.0, "s")}
+    tables = {name: mc.quantiles() for name, mc in (("paper", paper), ("realistic", realistic))}
+    for metric, (scale, unit) in units.items():
+        for level in ("p50", "p99", "p99.9", "max"):
+            cells = " / ".join(
+                _interval(tables[name][metric][level], scale, unit) for name in tables
+            )
+            rows.append(Row(f"{metric} {level} (paper / realistic plant)", cells, "—", ""))
+    limit = realistic.scenario.path_tolerance
+    return Section(
+        "Tail statistics on both plants (the same stop at 15 m/s)",
+        f"The paper's campaign above (Table 3 draws, linear tyres, ideal actuators) beside the "
+        f"realistic plant's ({realistic.trials} trials, seed {realistic.scenario.seed}, the "
+        "MKZ controller with its brake efficiency 0.85): Fiala tyres, drive-by-wire actuator "
+        "lags, delays and rate limits, brake efficiency 0.85 ± 0.05, road friction 0.8-1.0 "
+        "and the sensor noise scaled 0.5-2× per trial (estop.RealisticPlant). Quantiles are "
+        "of each trial's peak over every 500 Hz step, with 95 % bootstrap intervals in "
+        "brackets; the failure probability has its exact (Clopper-Pearson) interval.",
+        rows=rows,
+        figures=[
+            (
+                "Exceedance of the peak lateral error on both plants (log scale)",
+                figures.exceedance([("paper", paper), ("realistic", realistic)], limit=limit),
+            )
+        ],
+    )
 
 
 __all__ = ["SETTINGS_TEXT", "build_report"]

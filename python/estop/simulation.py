@@ -1,15 +1,23 @@
 """Closed-loop simulation and Monte Carlo of an e-stop (section 4 of the specification paper).
 
 :func:`simulate` runs one e-stop: triggered at t = 0 at the first waypoint, heading along the
-path at ``speed``, planned once (:func:`estop.plan_stop`), tracked by the LQR path controller at
+path at ``speed``, planned once (:func:`estop.plan_stop`), tracked by the path controller at
 500 Hz on the simulated vehicle (:class:`estop.Plant`) through seeded sensors until the vehicle
-stops. :func:`monte_carlo` repeats it on plants drawn from Table 3 (section 4.3).
+stops. :func:`monte_carlo` repeats it on plants drawn from Table 3 (section 4.3), or from the
+realistic plant (:class:`estop.RealisticPlant`: Fiala tyres, drive-by-wire actuators, a
+range of roads, brakes and sensors), and reports tail statistics
+(:meth:`MonteCarloResult.quantiles`, :meth:`MonteCarloResult.failure_probability`).
 
 The plant defaults are the paper's simulation: linear tyres, ideal actuators, the controller's
-exact parameters, brake efficiency 1 (0.85 in the Monte Carlo), μ as given. ``plant=`` takes a
-:class:`estop.PlantSettings` (or a dict of its keywords) to change the true vehicle, the road's μ,
-the brake efficiency, the tyre model (``"fiala"`` saturates) or the actuators
+exact parameters, μ as given (brake efficiency 0.85 in the Monte Carlo). ``plant=`` takes a
+:class:`estop.PlantSettings` (or a dict of its keywords) to change the true vehicle, the road's
+μ, the brake efficiency, the tyre model (``"fiala"`` saturates) or the actuators
 (:meth:`estop.PlantSettings.dbw` gives the documented drive-by-wire estimates).
+
+What a run reports is defined once in the core and exported: the trace columns
+(:data:`COLUMNS`, units in :data:`COLUMN_UNITS`), the per-trial fields (:data:`TRIAL_FIELDS`,
+:data:`FIELD_UNITS`) and the defaults of every setting (``estop.DEFAULTS``; an argument left at
+None takes the core's default).
 """
 
 from __future__ import annotations
@@ -17,7 +25,7 @@ from __future__ import annotations
 import math
 import operator
 import os
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -25,15 +33,19 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import numpy.typing as npt
 
+from estop import _core, tails
+from estop import executor as _executor
 from estop._core import (
     EstopError,
     Plan,
     PlantSettings,
+    RealisticPlant,
     SimulationError,
     Vehicle,
     plan_stop,
     run_closed_loop,
     run_monte_carlo,
+    run_trial,
 )
 
 if TYPE_CHECKING:
@@ -41,48 +53,33 @@ if TYPE_CHECKING:
 
 _FloatArray = npt.NDArray[np.float64]
 
+#: Unit of each trace column (SI; "1" for a ratio, "" for a code), in order.
+COLUMN_UNITS: dict[str, str] = dict(_core.TRACE_COLUMNS)
 #: Columns of :meth:`SimResult.columns` (and of the CSV/NPZ files the CLI writes), in order.
-COLUMNS = (
-    "t",
-    "x",
-    "y",
-    "heading",
-    "vx",
-    "vy",
-    "yaw_rate",
-    "steering",
-    "steering_rate",
-    "wheel_torque",
-    "lateral_error",
-    "heading_error",
-    "reference_time",
-    "reference_x",
-    "reference_y",
-    "reference_heading",
-    "reference_curvature",
-    "reference_speed",
-    "e1",
-    "e1_rate",
-    "e2",
-    "e2_rate",
-    "feedforward",
-    "lateral_velocity_estimate",
-    "steering_command",
-    "steering_wheel_angle",
-    "wheel_torque_command",
-    "brake_torque",
-    "status",
-    "front_fx",
-    "front_fy",
-    "front_fz",
-    "front_utilization",
-    "front_slip_angle",
-    "rear_fx",
-    "rear_fy",
-    "rear_fz",
-    "rear_utilization",
-    "rear_slip_angle",
-)
+COLUMNS: tuple[str, ...] = tuple(COLUMN_UNITS)
+#: Unit of each per-trial field of a :class:`MonteCarloResult`, in order.
+FIELD_UNITS: dict[str, str] = {name: unit for name, unit, _, _ in _core.TRIAL_FIELDS}
+#: Per-trial arrays of a :class:`MonteCarloResult`, in order.
+TRIAL_FIELDS: tuple[str, ...] = tuple(FIELD_UNITS)
+#: What each per-trial field says.
+FIELD_DESCRIPTIONS: dict[str, str] = {name: text for name, _, _, text in _core.TRIAL_FIELDS}
+_KINDS = {"float": np.float64, "uint": np.uint64, "bool": np.bool_}
+_FIELD_TYPES = {name: _KINDS[kind] for name, _, kind, _ in _core.TRIAL_FIELDS}
+#: The fields that say what a trial drew (its plant, sensors, speed and trigger point): those
+#: after the summary's ``steps`` up to the ``sample_key``.
+PARAMETERS: tuple[str, ...] = TRIAL_FIELDS[
+    TRIAL_FIELDS.index("steps") + 1 : TRIAL_FIELDS.index("sample_key")
+]
+#: The metrics of a campaign's tail table: peak |e1|, stop error, worst-axle utilisation, time
+#: off the path.
+TAIL_METRICS = ("max_lateral_error", "stop_error", "max_utilization", "time_off_path")
+#: Most trials of one campaign (as the core accepts per call).
+MAX_TRIALS: int = int(_core.DEFAULTS["max_trials"])
+
+
+def header(name: str, unit: str) -> str:
+    """A CSV column header with its unit: ``name [unit]`` (the name alone without one)."""
+    return f"{name} [{unit}]" if unit else name
 
 
 def _plant_settings(plant: PlantSettings | Mapping[str, Any] | None) -> PlantSettings | None:
@@ -99,8 +96,19 @@ def _plant_settings(plant: PlantSettings | Mapping[str, Any] | None) -> PlantSet
     )
 
 
-def _noise(noise: bool | Mapping[str, float]) -> bool | dict[str, float]:
-    if isinstance(noise, bool):
+#: What a ``plant=`` argument may be.
+PlantArgument = str | PlantSettings | RealisticPlant | Mapping[str, Any] | None
+
+
+def _campaign_plant(plant: PlantArgument) -> str | PlantSettings | RealisticPlant | None:
+    """A campaign's ``plant=``: "paper", "realistic", a RealisticPlant, or a nominal plant."""
+    if isinstance(plant, str | RealisticPlant):
+        return plant
+    return _plant_settings(plant)
+
+
+def _noise(noise: bool | Mapping[str, float] | None) -> bool | dict[str, float] | None:
+    if noise is None or isinstance(noise, bool):
         return noise
     if isinstance(noise, Mapping):
         return dict(noise)
@@ -117,18 +125,6 @@ def _path(path: object) -> Path:
         raise TypeError(f"`path`: {e}") from None
 
 
-def _axes(ax: object) -> Axes:
-    """A new Axes for None, else `ax` if it is a matplotlib Axes (TypeError naming `ax`)."""
-    from matplotlib.axes import Axes
-    from matplotlib.figure import Figure
-
-    if ax is None:
-        return Figure(figsize=(8, 3.5), layout="constrained").add_subplot()
-    if not isinstance(ax, Axes):
-        raise TypeError(f"`ax`: expected a matplotlib Axes or None, got {type(ax).__name__}")
-    return ax
-
-
 @dataclass(frozen=True)
 class AxleTrace:
     """Forces on one axle over a run (N, wheel frame) and its utilisation (eq. 20)."""
@@ -140,33 +136,33 @@ class AxleTrace:
     slip_angle: _FloatArray
 
 
+def _axle(columns: Mapping[str, _FloatArray], axle: str) -> AxleTrace:
+    return AxleTrace(**{name: columns[f"{axle}_{name}"] for name in AxleTrace.__dataclass_fields__})
+
+
 class SimResult:
     """One simulated e-stop: time series (one row per recorded control step, plus the state at
     rest) and a summary.
 
+    Every trace column (:data:`COLUMNS`: ``t``, ``x``, ``heading``, ``lateral_error``,
+    ``front_utilization``, …) is an attribute, an array in SI units (:data:`COLUMN_UNITS`),
+    and every per-trial field of the summary (:data:`TRIAL_FIELDS`: ``max_lateral_error``,
+    ``stop_error``, ``time_off_path``, the plant it ran on, …) is an attribute too. Views:
+
     Attributes
     ----------
-    t : ndarray
-        Time since the trigger, s.
-    position : ndarray, shape (n, 2)
-        True position of the centre of gravity, m.
-    heading, speed, lateral_velocity, yaw_rate : ndarray
-        True ψ (rad), v_x (m/s), v_y (m/s), ψ̇ (rad/s).
-    lateral_error, heading_error : ndarray
-        True e1 (m, positive left of the path) and e2 = ψ - ψ_des (rad) about the controller's
-        reference point.
-    steering, steering_command : ndarray
-        Actual and commanded road-wheel angle, rad.
-    wheel_torque, wheel_torque_command, brake_torque : ndarray
-        Actual and commanded total wheel torque (N·m, negative braking), commanded brake torque.
-    reference_position, reference_heading, reference_curvature, reference_speed : ndarray
-        The closest point on the plan, ψ_des, κ and the planned speed there.
-    e1, e1_rate, e2, e2_rate : ndarray
-        The controller's own error states (from its measurements and estimates).
+    position, reference_position : ndarray, shape (n, 2)
+        True position of the centre of gravity and the closest point on the plan, m.
+    speed, lateral_velocity : ndarray
+        True v_x and v_y, m/s (the ``vx`` and ``vy`` columns).
     front, rear : AxleTrace
-        Per-axle forces; ``front_utilization`` and ``rear_utilization`` are their eq. (20).
+        Per-axle forces and eq. (20) utilisation.
     status : ndarray of str
         Controller status at each step.
+    stop_position : ndarray, shape (2,)
+        Where the vehicle came to rest, m.
+    summary : dict
+        The per-trial fields of this run.
     plan : Plan
         The planned stop.
     """
@@ -184,100 +180,37 @@ class SimResult:
         self.summary: dict[str, Any] = dict(raw["summary"])
         self.end = np.asarray(raw["end"], dtype=float)
         names: list[str] = list(raw["status_names"])
-        self.t = c["t"]
         self.position = np.column_stack([c["x"], c["y"]])
-        self.heading = c["heading"]
         self.speed = c["vx"]
         self.lateral_velocity = c["vy"]
-        self.yaw_rate = c["yaw_rate"]
-        self.steering = c["steering"]
-        self.steering_rate = c["steering_rate"]
-        self.steering_command = c["steering_command"]
-        self.steering_wheel_angle = c["steering_wheel_angle"]
-        self.wheel_torque = c["wheel_torque"]
-        self.wheel_torque_command = c["wheel_torque_command"]
-        self.brake_torque = c["brake_torque"]
-        self.lateral_error = c["lateral_error"]
-        self.heading_error = c["heading_error"]
-        self.reference_time = c["reference_time"]
         self.reference_position = np.column_stack([c["reference_x"], c["reference_y"]])
-        self.reference_heading = c["reference_heading"]
-        self.reference_curvature = c["reference_curvature"]
-        self.reference_speed = c["reference_speed"]
-        self.e1 = c["e1"]
-        self.e1_rate = c["e1_rate"]
-        self.e2 = c["e2"]
-        self.e2_rate = c["e2_rate"]
-        self.feedforward = c["feedforward"]
-        self.lateral_velocity_estimate = c["lateral_velocity_estimate"]
         self.status = np.array([names[int(k)] for k in c["status"]])
-        self.front = AxleTrace(
-            c["front_fx"],
-            c["front_fy"],
-            c["front_fz"],
-            c["front_utilization"],
-            c["front_slip_angle"],
-        )
-        self.rear = AxleTrace(
-            c["rear_fx"], c["rear_fy"], c["rear_fz"], c["rear_utilization"], c["rear_slip_angle"]
-        )
-        self.front_utilization = self.front.utilization
-        self.rear_utilization = self.rear.utilization
+        self.front = _axle(c, "front")
+        self.rear = _axle(c, "rear")
+        self.stop_position = np.asarray(self.summary["stop_position"], dtype=float)
 
-    @property
-    def stop_position(self) -> _FloatArray:
-        """Where the vehicle came to rest, m."""
-        return np.asarray(self.summary["stop_position"], dtype=float)
+    def __getattr__(self, name: str) -> Any:
+        if not name.startswith("_"):
+            if name in COLUMNS:
+                return self._columns[name]
+            if name in self.summary:
+                return self.summary[name]
+        raise AttributeError(f"'SimResult' object has no attribute {name!r}")
 
-    @property
-    def stop_error(self) -> float:
-        """Distance from the stop position to the path's last waypoint, m."""
-        return float(self.summary["stop_error"])
-
-    @property
-    def stop_time(self) -> float:
-        """When the vehicle came to rest, s."""
-        return float(self.summary["stop_time"])
-
-    @property
-    def max_lateral_error(self) -> float:
-        """Peak |true lateral error| over every control step, m."""
-        return float(self.summary["max_lateral_error"])
-
-    @property
-    def max_front_utilization(self) -> float:
-        """Peak front-axle utilisation over every control step."""
-        return float(self.summary["max_front_utilization"])
-
-    @property
-    def max_rear_utilization(self) -> float:
-        """Peak rear-axle utilisation over every control step."""
-        return float(self.summary["max_rear_utilization"])
-
-    @property
-    def violated(self) -> bool:
-        """True if either axle's utilisation exceeded 1 at some control step."""
-        return bool(self.summary["violated"])
-
-    @property
-    def timed_out(self) -> bool:
-        """True if the vehicle had not stopped by the timeout (a failed run)."""
-        return bool(self.summary["timed_out"])
-
-    @property
-    def fallbacks(self) -> int:
-        """Control steps that returned the controller's safe fallback command."""
-        return int(self.summary["fallbacks"])
+    def __dir__(self) -> list[str]:
+        return sorted({*super().__dir__(), *COLUMNS, *self.summary})
 
     def columns(self) -> dict[str, _FloatArray]:
         """Every time series as named 1-D arrays (the names of :data:`COLUMNS`)."""
         return dict(self._columns)
 
     def save_csv(self, path: str | Path) -> None:
-        """Write the time series as CSV with a header line of the column names."""
+        """Write the time series as CSV with a header line of the column names and their units
+        (``t [s]``, ``x [m]``, …)."""
         path = _path(path)
         data = np.column_stack([self._columns[name] for name in COLUMNS])
-        np.savetxt(path, data, delimiter=",", header=",".join(COLUMNS), comments="", fmt="%.9g")
+        names = ",".join(header(n, COLUMN_UNITS[n]) for n in COLUMNS)
+        np.savetxt(path, data, delimiter=",", header=names, comments="", fmt="%.9g")
 
     def save_npz(self, path: str | Path) -> None:
         """Write the time series as a compressed NumPy archive, one array per column."""
@@ -286,18 +219,19 @@ class SimResult:
 
     def plot(self, ax: Axes | None = None) -> Axes:
         """Plot the driven path over the planned one (Figure 7's top view); returns the Axes."""
-        ax = _axes(ax)
-        from estop.figures import draw_path
+        from estop.figures import axes, draw_path
 
-        draw_path(ax, self)
-        return ax
+        target = axes(ax)
+        draw_path(target, self)
+        return target
 
     def __repr__(self) -> str:
+        s = self.summary
         return (
             f"SimResult(speed={self.speed_at_trigger:g}, profile={self.profile!r}, "
-            f"samples={len(self.t)}, max_lateral_error={self.max_lateral_error:.4f}, "
-            f"stop_error={self.stop_error:.3f}, max_front_utilization="
-            f"{self.max_front_utilization:.3f}, violated={self.violated})"
+            f"samples={len(self._columns['t'])}, max_lateral_error="
+            f"{s['max_lateral_error']:.4f}, stop_error={s['stop_error']:.3f}, "
+            f"max_front_utilization={s['max_front_utilization']:.3f}, violated={s['violated']})"
         )
 
 
@@ -308,12 +242,14 @@ def simulate(
     profile: str = "constant",
     mu: float = 1.0,
     vehicle: Vehicle | None = None,
-    plant: PlantSettings | Mapping[str, Any] | None = None,
+    plant: PlantArgument = None,
     seed: int = 0,
-    noise: bool | Mapping[str, float] = True,
-    control_rate: float = 500.0,
-    timeout: float = 10.0,
-    record_every: int = 1,
+    noise: bool | Mapping[str, float] | None = None,
+    control_rate: float | None = None,
+    timeout: float | None = None,
+    record_every: int | None = None,
+    path_tolerance: float | None = None,
+    trial: int | None = None,
 ) -> SimResult:
     """Simulate one e-stop in closed loop.
 
@@ -323,27 +259,34 @@ def simulate(
         The safe path, m. The vehicle starts at the first waypoint heading along the path.
     speed : float
         Speed at the trigger, m/s.
-    profile : {"constant", "friction_aware"}
-        Braking profile of the plan.
+    profile : str
+        Braking profile of the plan ("constant", "friction_aware", …, as
+        :func:`estop.plan_stop` accepts).
     mu : float
         Road friction for the plan and (unless ``plant`` says otherwise) the plant.
     vehicle : Vehicle, optional
         The controller's and planner's vehicle (default MKZ); also the true vehicle unless
         ``plant`` gives one.
-    plant : PlantSettings or dict, optional
-        The true plant (default: the paper's: linear tyres, ideal actuators, exact parameters).
+    plant : PlantSettings, dict, "paper", "realistic" or RealisticPlant, optional
+        The true plant: the paper's (None or "paper": linear tyres, ideal actuators, exact
+        parameters), a PlantSettings (or a dict of its keywords), or "realistic" (the nominal
+        realistic plant: Fiala tyres and :meth:`PlantSettings.dbw` actuators). With ``trial``
+        it is the campaign's plant, as :func:`monte_carlo` takes it.
     seed : int
-        Seed of the sensor noise.
-    noise : bool or dict
-        True: the paper's noise (σ_ψ = 0.004 rad, σ_ψ̇ = 0.000192 rad/s); False: exact
+        Seed of the sensor noise (and, with ``trial``, of the campaign).
+    noise : bool or dict, optional
+        None or True: the paper's noise (σ_ψ = 0.004 rad, σ_ψ̇ = 0.000192 rad/s); False: exact
         measurements; or a dict of standard deviations (``position``, ``heading``,
         ``yaw_rate``, ``speed``, ``steering_angle``).
-    control_rate : float
-        Controller rate, Hz.
-    timeout : float
-        A vehicle still moving this long after the plan's end is a failed run, s.
-    record_every : int
-        Record every n-th control step (the summary always uses every step).
+    control_rate, timeout, record_every, path_tolerance : optional
+        Controller rate (Hz), how long after the plan's end a moving vehicle is a failed run
+        (s), record every n-th control step, and the |e1| beyond which the vehicle is off the
+        path (m); None takes ``estop.DEFAULTS``.
+    trial : int, optional
+        Run trial ``trial`` of the campaign :func:`monte_carlo` would run with these arguments
+        (its drawn plant, noise, speed and trigger point) alone, with its full trace: the
+        summary equals that trial's fields in the campaign. ``estop simulate --trial
+        SEED:INDEX`` does this.
 
     Raises
     ------
@@ -352,52 +295,66 @@ def simulate(
     SimulationError
         For bad plant, noise or loop settings; the message names the argument.
     """
+    if trial is not None:
+        raw = run_trial(
+            waypoints,
+            speed,
+            trial=_integer(trial, "trial"),
+            seed=seed,
+            profile=profile,
+            mu=mu,
+            vehicle=vehicle,
+            plant=_campaign_plant(plant),
+            noise=_noise(noise),
+            control_rate=control_rate,
+            timeout=timeout,
+            record_every=record_every,
+            path_tolerance=path_tolerance,
+        )
+        summary = raw["summary"]
+        return SimResult(
+            raw,
+            speed=float(summary["speed"]),
+            profile=profile.replace("-", "_"),
+            mu=mu,
+        )
+    if isinstance(plant, RealisticPlant):
+        raise SimulationError(
+            "invalid `plant`: a RealisticPlant describes a campaign's draws; give `trial=` to "
+            'run one of its trials, or plant="realistic" for its nominal plant'
+        )
+    if plant == "realistic":
+        settings: PlantSettings | None = PlantSettings.dbw(vehicle, tire="fiala")
+    elif plant == "paper":
+        settings = None
+    elif isinstance(plant, str):
+        raise SimulationError(
+            f'invalid `plant`: unknown plant {plant!r}; expected "paper", "realistic", a '
+            "PlantSettings or a dict of its keywords"
+        )
+    else:
+        settings = _plant_settings(plant)
     raw = run_closed_loop(
         waypoints,
         speed,
         profile=profile,
         mu=mu,
         vehicle=vehicle,
-        plant=_plant_settings(plant),
+        plant=settings,
         seed=seed,
         noise=_noise(noise),
         control_rate=control_rate,
         timeout=timeout,
         record_every=record_every,
+        path_tolerance=path_tolerance,
     )
     return SimResult(raw, speed=speed, profile=profile.replace("-", "_"), mu=mu)
 
 
-#: Per-trial arrays of a :class:`MonteCarloResult`.
-TRIAL_FIELDS = (
-    "trial",
-    "max_lateral_error",
-    "max_heading_error",
-    "max_front_utilization",
-    "max_rear_utilization",
-    "max_steering_angle",
-    "stop_error",
-    "stop_time",
-    "stop_x",
-    "stop_y",
-    "violated",
-    "timed_out",
-    "fallbacks",
-    "steps",
-    "a",
-    "b",
-    "m",
-    "iz",
-    "c_af",
-    "c_ar",
-    "brake_efficiency",
-    "mu",
-)
-
-
 @dataclass(frozen=True, eq=False)
 class Campaign:
-    """What a Monte Carlo campaign simulates (enough to plan it again), and its seed."""
+    """What a Monte Carlo campaign simulates (enough to plan it again and to run any of its
+    trials alone), its seed, and which traces it keeps."""
 
     waypoints: _FloatArray
     speed: float
@@ -408,38 +365,195 @@ class Campaign:
     #: The nominal plant (true vehicle, μ, tyres, actuators) and the sensor noise.
     plant: Mapping[str, Any] = field(default_factory=dict)
     noise: Mapping[str, float] = field(default_factory=dict)
+    #: "paper" (Table 3 draws) or "realistic", and the realistic plant's ranges.
+    draws: str = "paper"
+    realistic: Mapping[str, Any] | None = None
+    #: The |e1| beyond which a vehicle is off the path, m.
+    path_tolerance: float = 0.3
+    #: Loop settings and the traces kept: every trial, or the worst and a sample.
+    control_rate: float | None = None
+    timeout: float | None = None
+    record_every: int | None = None
+    all_traces: bool = False
+    worst: int = 0
+    sample_traces: int = 0
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Campaign):
             return NotImplemented
+        same = all(
+            getattr(self, k) == getattr(other, k)
+            for k in (
+                "speed",
+                "profile",
+                "mu",
+                "seed",
+                "vehicle",
+                "draws",
+                "path_tolerance",
+                "control_rate",
+                "timeout",
+                "record_every",
+                "all_traces",
+                "worst",
+                "sample_traces",
+            )
+        )
         return (
-            self.speed == other.speed
-            and self.profile == other.profile
-            and self.mu == other.mu
-            and self.seed == other.seed
-            and self.vehicle == other.vehicle
+            same
             and dict(self.plant) == dict(other.plant)
             and dict(self.noise) == dict(other.noise)
+            and (self.realistic is None) == (other.realistic is None)
+            and dict(self.realistic or {}) == dict(other.realistic or {})
             and np.array_equal(self.waypoints, other.waypoints)
         )
 
     __hash__ = None  # type: ignore[assignment]
 
+    def plant_argument(self) -> str | RealisticPlant | PlantSettings | None:
+        """The ``plant=`` argument that gives this campaign's draws again."""
+        if self.draws == "realistic":
+            return RealisticPlant(**dict(self.realistic or {}))
+        p = dict(self.plant)
+        steering, torque = p["steering"], p["torque"]
+        return PlantSettings(
+            p["vehicle"],
+            mu=p["mu"],
+            brake_efficiency=p["brake_efficiency"],
+            tire=p["tire"],
+            steering_time_constant=steering[0],
+            steering_rate_limit=steering[1],
+            steering_delay=steering[2],
+            torque_time_constant=torque[0],
+            torque_rate_limit=torque[1],
+            torque_delay=torque[2],
+        )
+
+    def rerun(self, trial: int, *, record_every: int | None = None) -> SimResult:
+        """Trial ``trial`` of this campaign alone, with its full trace (every control step
+        unless ``record_every`` says otherwise)."""
+        return simulate(
+            self.waypoints,
+            self.speed,
+            profile=self.profile,
+            mu=self.mu,
+            vehicle=self.vehicle,
+            plant=self.plant_argument(),
+            seed=self.seed,
+            noise=dict(self.noise),
+            control_rate=self.control_rate,
+            timeout=self.timeout,
+            record_every=record_every,
+            path_tolerance=self.path_tolerance,
+            trial=trial,
+        )
+
+
+def _kept_positions(
+    fields: Mapping[str, npt.NDArray[Any]], candidates: npt.NDArray[np.int64], scenario: Campaign
+) -> npt.NDArray[np.int64]:
+    """The positions among `candidates` whose traces a campaign keeps: all of them with
+    ``all_traces``, else the ``worst`` by peak |e1| (ties: trial, then position) and the
+    ``sample_traces`` smallest sample keys (ties likewise), the core's rule."""
+    if scenario.all_traces or len(candidates) == 0:
+        return candidates
+    e1 = fields["max_lateral_error"][candidates]
+    trial = fields["trial"][candidates]
+    key = fields["sample_key"][candidates]
+    worst = candidates[np.lexsort((candidates, trial, -e1))][: scenario.worst]
+    sample = candidates[np.lexsort((candidates, trial, key))][: scenario.sample_traces]
+    return np.union1d(worst, sample).astype(np.int64)
+
+
+class _Merge:
+    """Joins chunks of one campaign, in any order, into its result: fields by chunk index,
+    traces pruned after each chunk to what the whole campaign keeps (so memory stays bounded by
+    the kept traces, whatever the number of chunks)."""
+
+    def __init__(self, sizes: Sequence[int]):
+        self.offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+        self.parts: list[dict[str, npt.NDArray[Any]] | None] = [None] * len(sizes)
+        self.scenario: Campaign | None = None
+        self.kept: dict[int, dict[str, npt.NDArray[Any]]] = {}
+        # Per kept position: (peak |e1|, trial, sample key), the rule's keys.
+        self.keys: dict[int, tuple[float, int, int]] = {}
+
+    def add(self, index: int, part: MonteCarloResult) -> None:
+        if self.scenario is None:
+            self.scenario = part.scenario
+        elif part.scenario != self.scenario:
+            raise SimulationError("`results`: chunks come from different campaigns")
+        self.parts[index] = part._fields
+        base = int(self.offsets[index])
+        f = part._fields
+        for k, local in enumerate(part._traced):
+            position = base + int(local)
+            self.kept[position] = part._trace_at(k)
+            self.keys[position] = (
+                float(f["max_lateral_error"][local]),
+                int(f["trial"][local]),
+                int(f["sample_key"][local]),
+            )
+        self._prune()
+
+    def _prune(self) -> None:
+        assert self.scenario is not None
+        positions = np.array(sorted(self.kept), dtype=np.int64)
+        if len(positions) == 0:
+            return
+        keys = [self.keys[int(p)] for p in positions]
+        fields = {
+            "max_lateral_error": np.array([k[0] for k in keys]),
+            "trial": np.array([k[1] for k in keys], dtype=np.uint64),
+            "sample_key": np.array([k[2] for k in keys], dtype=np.uint64),
+        }
+        local = np.arange(len(positions), dtype=np.int64)
+        keep = set(positions[_kept_positions(fields, local, self.scenario)].tolist())
+        for p in [p for p in self.kept if p not in keep]:
+            del self.kept[p]
+            del self.keys[p]
+
+    def result(self) -> MonteCarloResult:
+        if self.scenario is None or any(p is None for p in self.parts):
+            raise SimulationError("`results`: a chunk of the campaign is missing")
+        parts = [p for p in self.parts if p is not None]
+        fields = {name: np.concatenate([p[name] for p in parts]) for name in TRIAL_FIELDS}
+        traced = np.array(sorted(self.kept), dtype=np.int64)
+        traces = {
+            name: np.concatenate([self.kept[int(p)][name] for p in traced])
+            if len(traced)
+            else np.zeros(0)
+            for name in COLUMNS
+        }
+        lengths = [len(self.kept[int(p)]["t"]) for p in traced]
+        offsets = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64)
+        return MonteCarloResult(fields, self.scenario, traces, offsets, traced)
+
 
 class MonteCarloResult:
-    """A Monte Carlo campaign (section 4.3): per-trial summaries, drawn parameters and optional
-    decimated traces.
+    """A Monte Carlo campaign (section 4.3): per-trial summaries, drawn parameters, the traces
+    of the worst trials and of a uniform sample (or of every trial with ``traces=True``), and
+    tail statistics.
+
+    Every per-trial field (:data:`TRIAL_FIELDS`) is an attribute, one array entry per trial in
+    the order run: ``trial`` (indices: trial i's plant and noise depend only on the seed and
+    i), ``max_lateral_error`` (peak |e1|, m), ``max_front_utilization``,
+    ``max_rear_utilization``, ``max_utilization`` (eq. 20), ``stop_error`` (m),
+    ``time_off_path`` (s), ``failed`` (left the path, reached a friction circle or timed out),
+    ``violated`` (a utilisation above 1), what each trial drew (``a`` … ``mu``,
+    ``steering_delay``, ``heading_noise``, ``speed``, ``trigger``, …; see
+    :data:`FIELD_UNITS`), and ``sample_key`` (what picks the sampled traces).
 
     Attributes
     ----------
-    trial : ndarray of int
-        Trial indices (trial i's plant and noise depend only on the seed and i).
-    max_lateral_error, max_front_utilization, max_rear_utilization, stop_error : ndarray
-        Per-trial peak |e1| (m), peak axle utilisations, distance of the stop from the path end.
-    violated : ndarray of bool
-        Trials in which a utilisation exceeded 1; :attr:`violations` counts them.
+    scenario : Campaign
+        What was simulated (:meth:`Campaign.rerun` runs any trial alone).
     parameters : dict of ndarray
-        Each trial's drawn a, b, m, iz, c_af, c_ar and its brake efficiency and μ.
+        The drawn fields (:data:`PARAMETERS`).
+    stop_position : ndarray, shape (n, 2)
+        Where each trial came to rest, m.
+    traced : ndarray of int
+        Positions (in this result) of the trials whose traces were kept.
     """
 
     def __init__(
@@ -447,48 +561,54 @@ class MonteCarloResult:
         fields: Mapping[str, npt.NDArray[Any]],
         scenario: Campaign,
         traces: Mapping[str, _FloatArray] | None = None,
-        offsets: npt.NDArray[np.uint64] | None = None,
+        offsets: npt.ArrayLike | None = None,
+        traced: npt.ArrayLike | None = None,
     ):
-        self._fields = {name: np.asarray(fields[name]) for name in TRIAL_FIELDS}
+        self._fields: dict[str, npt.NDArray[Any]] = {
+            name: np.asarray(fields[name], dtype=_FIELD_TYPES[name]) for name in TRIAL_FIELDS
+        }
         self.scenario = scenario
-        self._traces = None if traces is None else {k: np.asarray(v) for k, v in traces.items()}
-        self._offsets = None if offsets is None else np.asarray(offsets, dtype=np.int64)
+        self._traced = np.asarray([] if traced is None else traced, dtype=np.int64)
+        self._traces = {
+            k: np.asarray(v) for k, v in (traces or {k: np.zeros(0) for k in COLUMNS}).items()
+        }
+        self._offsets = np.asarray([0] if offsets is None else offsets, dtype=np.int64)
         self._plan: Plan | None = None
         f = self._fields
-        self.trial: npt.NDArray[np.uint64] = f["trial"]
-        self.max_lateral_error: _FloatArray = f["max_lateral_error"]
-        self.max_heading_error: _FloatArray = f["max_heading_error"]
-        self.max_front_utilization: _FloatArray = f["max_front_utilization"]
-        self.max_rear_utilization: _FloatArray = f["max_rear_utilization"]
-        self.max_steering_angle: _FloatArray = f["max_steering_angle"]
-        self.stop_error: _FloatArray = f["stop_error"]
-        self.stop_time: _FloatArray = f["stop_time"]
         self.stop_position: _FloatArray = np.column_stack([f["stop_x"], f["stop_y"]])
-        self.violated: npt.NDArray[np.bool_] = f["violated"]
-        self.timed_out: npt.NDArray[np.bool_] = f["timed_out"]
-        self.fallbacks: npt.NDArray[np.uint64] = f["fallbacks"]
-        self.steps: npt.NDArray[np.uint64] = f["steps"]
-        self.parameters: dict[str, _FloatArray] = {
-            k: f[k] for k in ("a", "b", "m", "iz", "c_af", "c_ar", "brake_efficiency", "mu")
-        }
+        self.parameters: dict[str, npt.NDArray[Any]] = {k: f[k] for k in PARAMETERS}
+
+    def __getattr__(self, name: str) -> Any:
+        if not name.startswith("_") and name in TRIAL_FIELDS:
+            return self._fields[name]
+        raise AttributeError(f"'MonteCarloResult' object has no attribute {name!r}")
+
+    def __dir__(self) -> list[str]:
+        return sorted({*super().__dir__(), *TRIAL_FIELDS})
 
     @classmethod
     def _from_raw(cls, raw: Mapping[str, Any], scenario: Campaign) -> MonteCarloResult:
-        return cls(raw, scenario, raw.get("trace"), raw.get("offsets"))
+        return cls(raw["fields"], scenario, raw["trace"], raw["offsets"], raw["traced"])
 
     @property
     def violations(self) -> int:
         """Number of trials in which a tyre left its friction circle (utilisation > 1)."""
-        return int(np.count_nonzero(self.violated))
+        return int(np.count_nonzero(self._fields["violated"]))
+
+    @property
+    def failures(self) -> int:
+        """Number of failed trials (the ``failed`` field)."""
+        return int(np.count_nonzero(self._fields["failed"]))
 
     @property
     def trials(self) -> int:
         """Number of trials."""
-        return len(self.trial)
+        return len(self._fields["trial"])
 
     @property
     def plan(self) -> Plan:
-        """The planned stop every trial tracks (re-planned on demand; deterministic)."""
+        """The planned stop of the campaign's speed and path (re-planned on demand;
+        deterministic). Trials that draw another speed or trigger point plan their own."""
         if self._plan is None:
             s = self.scenario
             self._plan = plan_stop(
@@ -498,42 +618,161 @@ class MonteCarloResult:
 
     @property
     def has_traces(self) -> bool:
-        """True if the campaign recorded traces."""
-        return self._traces is not None
+        """True if any trace was kept."""
+        return len(self._traced) > 0
+
+    @property
+    def traced(self) -> npt.NDArray[np.int64]:
+        """Positions of the trials whose traces were kept, in order."""
+        return self._traced.copy()
+
+    def _trace_at(self, k: int) -> dict[str, _FloatArray]:
+        lo, hi = int(self._offsets[k]), int(self._offsets[k + 1])
+        return {name: v[lo:hi].copy() for name, v in self._traces.items()}
 
     def trace(self, i: int) -> dict[str, _FloatArray]:
-        """The recorded (decimated) time series of the i-th trial of this result, by column."""
+        """The recorded (decimated) time series of the i-th trial of this result, by column
+        (a kept trace: every trial's with ``traces=True``, else the worst and the sample's)."""
         i = _integer(i, "i")
-        if self._traces is None or self._offsets is None:
-            raise SimulationError("`traces`: this campaign was run without traces=True")
         if not 0 <= i < self.trials:
             raise SimulationError(f"`i`: must lie in [0, {self.trials}), got {i}")
-        lo, hi = int(self._offsets[i]), int(self._offsets[i + 1])
-        return {k: v[lo:hi] for k, v in self._traces.items()}
+        k = int(np.searchsorted(self._traced, i))
+        if k >= len(self._traced) or self._traced[k] != i:
+            if not self.has_traces:
+                raise SimulationError("`traces`: this campaign was run without traces")
+            raise SimulationError(
+                f"`i`: trial {int(self._fields['trial'][i])} kept no trace (only the worst "
+                f"{self.scenario.worst} and a sample of {self.scenario.sample_traces}; "
+                "traces=True keeps all, Campaign.rerun runs one alone)"
+            )
+        return self._trace_at(k)
 
     def traces(self) -> Iterable[dict[str, _FloatArray]]:
-        """Every trial's trace, in order."""
-        return (self.trace(i) for i in range(self.trials))
+        """Every kept trace, in the order of :attr:`traced`."""
+        return (self._trace_at(k) for k in range(len(self._traced)))
+
+    def worst(self, metric: str = "max_lateral_error", count: int = 10) -> npt.NDArray[np.int64]:
+        """Positions of the ``count`` trials with the largest ``metric`` (ties: by trial)."""
+        values = self._metric(metric)
+        order = np.lexsort((self._fields["trial"], -values))
+        return order[: tails.count(count, "count")].astype(np.int64)
+
+    def _metric(self, metric: str) -> _FloatArray:
+        if not isinstance(metric, str) or metric not in TRIAL_FIELDS:
+            raise SimulationError(
+                f"invalid `metric`: unknown field {metric!r}; expected one of {TRIAL_FIELDS}"
+            )
+        return self._fields[metric].astype(float)
+
+    def quantiles(
+        self,
+        metrics: Sequence[str] = TAIL_METRICS,
+        *,
+        levels: Sequence[float] = tails.LEVELS,
+        confidence: float = tails.CONFIDENCE,
+        resamples: int = tails.RESAMPLES,
+        seed: int = 0,
+    ) -> dict[str, dict[str, Any]]:
+        """Each metric's quantiles (p50, p90, p99, p99.9) and maximum, each with its
+        percentile-bootstrap interval (:func:`estop.tails.tail_table`):
+        ``{metric: {"unit": …, "p50": {"value", "low", "high"}, …, "max": {…}}}``."""
+        if isinstance(metrics, str | bytes) or not isinstance(metrics, Sequence):
+            raise TypeError("`metrics`: expected a sequence of field names")
+        unknown = [m for m in metrics if m not in TRIAL_FIELDS]
+        if unknown:
+            raise SimulationError(
+                f"invalid `metrics`: unknown field {unknown[0]!r}; expected names of TRIAL_FIELDS"
+            )
+        levels = tails.check_levels(levels)
+        tails.wilson_interval(0, 1, confidence)  # checks `confidence`
+        out: dict[str, dict[str, Any]] = {}
+        for metric in metrics:
+            table: dict[str, Any] = {"unit": FIELD_UNITS.get(metric, "")}
+            table |= tails.tail_table(
+                self._metric(metric),
+                levels=levels,
+                confidence=confidence,
+                resamples=resamples,
+                seed=seed,
+            )
+            out[metric] = table
+        return out
+
+    def failure_probability(
+        self,
+        *,
+        confidence: float = tails.CONFIDENCE,
+        lateral_limit: float | None = None,
+        utilization_limit: float | None = None,
+    ) -> dict[str, Any]:
+        """The probability that a stop fails, with its Wilson and Clopper-Pearson intervals.
+
+        A trial fails when it leaves the path (peak |e1| above ``lateral_limit``, by default
+        the campaign's ``path_tolerance``), an axle reaches its friction circle (peak
+        utilisation at or above ``utilization_limit``, by default ``estop.DEFAULTS
+        ["utilization_limit"]``: 1 less rounding, where the Fiala tyre saturates) or it is still
+        moving at the timeout; with both limits at their defaults this is the ``failed`` field.
+        """
+        default_util = float(_core.DEFAULTS["utilization_limit"])
+        lat = (
+            self.scenario.path_tolerance
+            if lateral_limit is None
+            else tails.limit(lateral_limit, "lateral_limit")
+        )
+        util = (
+            default_util
+            if utilization_limit is None
+            else tails.limit(utilization_limit, "utilization_limit")
+        )
+        f = self._fields
+        if lateral_limit is None and utilization_limit is None:
+            failed = f["failed"]
+        else:
+            failed = (
+                (f["max_lateral_error"] > lat) | (f["max_utilization"] >= util) | f["timed_out"]
+            )
+        k, n = int(np.count_nonzero(failed)), self.trials
+        return {
+            "failures": k,
+            "trials": n,
+            "estimate": k / n if n else math.nan,
+            "confidence": confidence,
+            "wilson": list(tails.wilson_interval(k, n, confidence)),
+            "clopper_pearson": list(tails.clopper_pearson_interval(k, n, confidence)),
+            "criteria": {
+                "lateral_limit_m": lat,
+                "utilization_limit": util,
+                "timed_out": True,
+            },
+            "off_path": int(np.count_nonzero(f["max_lateral_error"] > lat)),
+            "at_friction_limit": int(np.count_nonzero(f["max_utilization"] >= util)),
+            "timed_out": int(np.count_nonzero(f["timed_out"])),
+        }
 
     def summary(self) -> dict[str, float | int]:
-        """Campaign-level numbers: worst |e1|, worst utilisations, violations, stop errors."""
+        """Campaign-level numbers: worst |e1|, worst utilisations, violations, failures, stop
+        errors."""
+        f = self._fields
         n = self.trials
         return {
             "trials": n,
-            "worst_lateral_error": float(self.max_lateral_error.max(initial=0.0)),
-            "mean_lateral_error": float(self.max_lateral_error.mean()) if n else math.nan,
-            "worst_front_utilization": float(self.max_front_utilization.max(initial=0.0)),
-            "worst_rear_utilization": float(self.max_rear_utilization.max(initial=0.0)),
+            "worst_lateral_error": float(f["max_lateral_error"].max(initial=0.0)),
+            "mean_lateral_error": float(f["max_lateral_error"].mean()) if n else math.nan,
+            "worst_front_utilization": float(f["max_front_utilization"].max(initial=0.0)),
+            "worst_rear_utilization": float(f["max_rear_utilization"].max(initial=0.0)),
             "violations": self.violations,
-            "front_violations": int(np.count_nonzero(self.max_front_utilization > 1.0)),
-            "worst_stop_error": float(self.stop_error.max(initial=0.0)),
-            "timeouts": int(np.count_nonzero(self.timed_out)),
-            "fallbacks": int(self.fallbacks.sum()),
+            "front_violations": int(np.count_nonzero(f["max_front_utilization"] > 1.0)),
+            "failures": self.failures,
+            "worst_stop_error": float(f["stop_error"].max(initial=0.0)),
+            "worst_time_off_path": float(f["time_off_path"].max(initial=0.0)),
+            "timeouts": int(np.count_nonzero(f["timed_out"])),
+            "fallbacks": int(f["fallbacks"].sum()),
         }
 
     @classmethod
     def concatenate(cls, results: Sequence[MonteCarloResult]) -> MonteCarloResult:
-        """Join chunks of one campaign (same scenario and seed) in the order given."""
+        """Join chunks of one campaign (same scenario and seed) in the order given; the kept
+        traces are those the whole campaign keeps."""
         if isinstance(results, str | bytes) or not isinstance(results, Iterable):
             raise TypeError(
                 f"`results`: expected a sequence of MonteCarloResult, got {type(results).__name__}"
@@ -544,30 +783,22 @@ class MonteCarloResult:
         wrong = [type(r).__name__ for r in results if not isinstance(r, MonteCarloResult)]
         if wrong:
             raise TypeError(f"`results`: expected MonteCarloResult chunks, got {wrong[0]}")
-        first = results[0].scenario
-        for r in results[1:]:
-            if r.scenario != first:
-                raise SimulationError("`results`: chunks come from different campaigns")
-        fields = {name: np.concatenate([r._fields[name] for r in results]) for name in TRIAL_FIELDS}
-        if all(r._traces is not None and r._offsets is not None for r in results):
-            traces = {
-                k: np.concatenate([r._traces[k] for r in results if r._traces is not None])
-                for k in COLUMNS
-            }
-            parts = [np.zeros(1, dtype=np.int64)]
-            base = 0
-            for r in results:
-                assert r._offsets is not None
-                parts.append(r._offsets[1:] + base)
-                base += int(r._offsets[-1])
-            return cls(fields, first, traces, np.concatenate(parts).astype(np.uint64))
-        return cls(fields, first)
+        merge = _Merge([r.trials for r in results])
+        for i, r in enumerate(results):
+            merge.add(i, r)
+        return merge.result()
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, MonteCarloResult):
             return NotImplemented
         same_fields = all(np.array_equal(self._fields[k], other._fields[k]) for k in TRIAL_FIELDS)
-        return same_fields and self.scenario == other.scenario
+        return (
+            same_fields
+            and self.scenario == other.scenario
+            and np.array_equal(self._traced, other._traced)
+            and np.array_equal(self._offsets, other._offsets)
+            and all(np.array_equal(self._traces[k], other._traces[k]) for k in COLUMNS)
+        )
 
     __hash__ = None  # type: ignore[assignment]
 
@@ -576,25 +807,25 @@ class MonteCarloResult:
         state["_plan"] = None  # the plan is recomputed on demand (not picklable)
         return state
 
-    def plot(self, ax: Axes | None = None) -> Axes:
-        """Plot every traced trial's path over the plan (Figure 12); returns the Axes."""
-        ax = _axes(ax)
-        from estop.figures import draw_monte_carlo_paths
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
 
-        draw_monte_carlo_paths(ax, self)
-        return ax
+    def plot(self, ax: Axes | None = None) -> Axes:
+        """Plot every kept trace's path over the plan (Figure 12); returns the Axes."""
+        from estop.figures import axes, draw_monte_carlo_paths
+
+        target = axes(ax)
+        draw_monte_carlo_paths(target, self)
+        return target
 
     def __repr__(self) -> str:
         s = self.summary()
         return (
             f"MonteCarloResult(trials={s['trials']}, speed={self.scenario.speed:g}, "
-            f"profile={self.scenario.profile!r}, worst_lateral_error="
-            f"{s['worst_lateral_error']:.4f}, violations={s['violations']})"
+            f"profile={self.scenario.profile!r}, plant={self.scenario.draws!r}, "
+            f"worst_lateral_error={s['worst_lateral_error']:.4f}, failures={s['failures']}, "
+            f"violations={s['violations']})"
         )
-
-
-#: Most trials of one campaign (as the extension accepts per call).
-MAX_TRIALS = 10_000_000
 
 
 def _integer(value: object, argument: str) -> int:
@@ -605,7 +836,8 @@ def _integer(value: object, argument: str) -> int:
 
 
 def _trial_indices(trials: object) -> int | list[int]:
-    """`trials` as an int count or a list of indices in [0, 2**64), checked and named."""
+    """`trials` as an int count in [1, MAX_TRIALS] or a non-empty list of indices in
+    [0, 2**64), checked and named."""
     if isinstance(trials, str | bytes) or not (
         hasattr(trials, "__index__") or isinstance(trials, Iterable)
     ):
@@ -614,88 +846,119 @@ def _trial_indices(trials: object) -> int | list[int]:
         )
     if hasattr(trials, "__index__"):
         n = _integer(trials, "trials")
-        if not 0 <= n <= MAX_TRIALS:
-            raise SimulationError(f"`trials`: must lie in [0, {MAX_TRIALS}], got {n}")
+        if not 1 <= n <= MAX_TRIALS:
+            raise SimulationError(f"invalid `trials`: must lie in [1, {MAX_TRIALS}], got {n}")
         return n
     assert isinstance(trials, Iterable)
     indices = [_integer(i, "trials") for i in trials]
-    if len(indices) > MAX_TRIALS:
-        raise SimulationError(f"`trials`: at most {MAX_TRIALS} trials per campaign")
+    if not 1 <= len(indices) <= MAX_TRIALS:
+        raise SimulationError(
+            f"invalid `trials`: between 1 and {MAX_TRIALS} trials per campaign, got {len(indices)}"
+        )
     bad = [i for i in indices if not 0 <= i < 2**64]
     if bad:
-        raise SimulationError(f"`trials`: indices must lie in [0, 2**64), got {bad[0]}")
+        raise SimulationError(f"invalid `trials`: indices must lie in [0, 2**64), got {bad[0]}")
     return indices
 
 
-def trial_chunks(trials: int | Sequence[int], size: int) -> list[list[int]]:
-    """Split trial indices (``n`` for 0..n) into consecutive chunks of at most ``size``.
+def trial_chunks(trials: int | Sequence[int] | None, size: int) -> list[list[int]]:
+    """Split trial indices (``n`` for 0..n; None for the default campaign's) into consecutive
+    chunks of at most ``size``.
 
     Running each chunk through :func:`monte_carlo` (anywhere, in any order) and joining the
     results with :meth:`MonteCarloResult.concatenate` gives exactly the single-call result.
     """
     size = _integer(size, "size")
     if size < 1:
-        raise SimulationError(f"`size`: must be at least 1, got {size}")
-    checked = _trial_indices(trials)
+        raise SimulationError(f"invalid `size`: must be at least 1, got {size}")
+    checked = _trial_indices(trials if trials is not None else int(_core.DEFAULTS["trials"]))
     indices = list(range(checked)) if isinstance(checked, int) else checked
     return [indices[i : i + size] for i in range(0, len(indices), size)]
+
+
+def _run_chunk(spec: Mapping[str, Any]) -> MonteCarloResult:
+    """One chunk of a campaign (what an executor runs): :func:`monte_carlo` of `spec`."""
+    return monte_carlo(**spec)
 
 
 def monte_carlo(
     waypoints: npt.ArrayLike,
     speed: float,
     *,
-    trials: int | Sequence[int] = 1000,
+    trials: int | Sequence[int] | None = None,
     seed: int = 0,
     profile: str = "friction_aware",
     mu: float = 1.0,
     vehicle: Vehicle | None = None,
-    plant: PlantSettings | Mapping[str, Any] | None = None,
-    noise: bool | Mapping[str, float] = True,
+    plant: PlantArgument = None,
+    noise: bool | Mapping[str, float] | None = None,
     traces: bool = False,
-    record_every: int = 20,
+    record_every: int | None = None,
     threads: int | None = None,
-    control_rate: float = 500.0,
-    timeout: float = 10.0,
+    control_rate: float | None = None,
+    timeout: float | None = None,
+    worst: int | None = None,
+    sample_traces: int | None = None,
+    path_tolerance: float | None = None,
+    executor: Any = None,
+    chunk: int | None = None,
+    progress: Callable[[int], None] | None = None,
 ) -> MonteCarloResult:
-    """Section 4.3's Monte Carlo: the e-stop of :func:`simulate` on plants drawn from Table 3.
+    """Section 4.3's Monte Carlo: the e-stop of :func:`simulate` on drawn plants.
 
-    Each trial draws a, b, m, I_z, C_αf, C_αr from Table 3's Gaussians around the true vehicle
-    and uses brake efficiency 0.85; the controller and the plan keep the nominal ``vehicle``.
-    Trials run in parallel (``threads``, default all cores) with the GIL released.
+    With ``plant`` None, "paper" or a :class:`PlantSettings` each trial draws a, b, m, I_z,
+    C_αf, C_αr from Table 3's Gaussians around the true vehicle and uses brake efficiency 0.85
+    (the paper's campaign); with "realistic" or a :class:`RealisticPlant` it also draws the
+    tyre, the road's μ, the brake efficiency, the drive-by-wire actuators' lags, delays and
+    rate limits and the sensor noise, and optionally the entry speed and trigger point. The
+    controller and the plan keep the nominal ``vehicle``.
 
     Parameters
     ----------
-    trials : int or sequence of int
-        ``n`` runs trials 0..n-1; a sequence runs exactly those indices (for chunked or
-        distributed campaigns: see :func:`trial_chunks` and
-        :meth:`MonteCarloResult.concatenate`).
+    trials : int or sequence of int, optional
+        ``n`` (1 ≤ n ≤ ``MAX_TRIALS``) runs trials 0..n-1; a sequence runs exactly those
+        indices (for chunked or distributed campaigns: see :func:`trial_chunks` and
+        :meth:`MonteCarloResult.concatenate`). None: ``estop.DEFAULTS["trials"]``.
     seed : int
         Campaign seed. Trial i's plant and noise depend only on (seed, i).
     traces : bool
-        Also record each trial's time series, every ``record_every``-th control step.
+        Keep every trial's time series (every ``record_every``-th control step). Otherwise
+        only the ``worst`` trials by peak |e1| and a uniform sample of ``sample_traces`` keep
+        theirs (memory bounded whatever the number of trials).
+    executor : dask.distributed.Client or concurrent.futures.Executor, optional
+        Run the campaign in chunks of ``chunk`` trials on it (one thread per chunk unless
+        ``threads`` says otherwise); the result is identical to the single-process run.
+    chunk : int, optional
+        Trials per call (with ``executor``, per task; default: the trials over 4 tasks per
+        worker, at most 1000). Without an executor, chunks run one after another, calling
+        ``progress(done)`` after each.
 
-    The other arguments are those of :func:`simulate`. Results are identical for a seed whatever
-    ``threads`` is.
+    The other arguments are those of :func:`simulate`; None takes ``estop.DEFAULTS``. Results
+    are identical for a seed whatever ``threads``, ``chunk`` or ``executor`` is.
     """
-    indices = _trial_indices(trials)
+    indices = _trial_indices(trials if trials is not None else int(_core.DEFAULTS["trials"]))
     v = vehicle if vehicle is not None else Vehicle.mkz()
-    raw = run_monte_carlo(
-        waypoints,
-        speed,
-        trials=indices,
-        seed=seed,
-        profile=profile,
-        mu=mu,
-        vehicle=v,
-        plant=_plant_settings(plant),
-        noise=_noise(noise),
-        control_rate=control_rate,
-        timeout=timeout,
-        traces=traces,
-        record_every=record_every,
-        threads=threads,
-    )
+    campaign_plant = _campaign_plant(plant)
+    spec: dict[str, Any] = {
+        "seed": seed,
+        "profile": profile,
+        "mu": mu,
+        "vehicle": v,
+        "plant": campaign_plant,
+        "noise": _noise(noise),
+        "traces": traces,
+        "record_every": record_every,
+        "threads": threads,
+        "control_rate": control_rate,
+        "timeout": timeout,
+        "worst": worst,
+        "sample_traces": sample_traces,
+        "path_tolerance": path_tolerance,
+    }
+    if executor is not None or chunk is not None:
+        return _chunked(waypoints, speed, indices, spec, executor, chunk, progress)
+    raw = run_monte_carlo(waypoints, speed, trials=indices, **spec)
+    d = _core.DEFAULTS
     scenario = Campaign(
         waypoints=np.asarray(waypoints, dtype=float),
         speed=float(speed),
@@ -705,5 +968,89 @@ def monte_carlo(
         seed=int(seed),
         plant=dict(raw["nominal_plant"]),
         noise=dict(raw["noise"]),
+        draws=str(raw["draws"]),
+        realistic=None if raw["realistic"] is None else dict(raw["realistic"]),
+        path_tolerance=float(raw["path_tolerance"]),
+        control_rate=control_rate,
+        timeout=timeout,
+        record_every=record_every,
+        all_traces=bool(traces),
+        worst=int(d["worst"] if worst is None else worst),
+        sample_traces=int(d["sample_traces"] if sample_traces is None else sample_traces),
     )
-    return MonteCarloResult._from_raw(raw, scenario)
+    result = MonteCarloResult._from_raw(raw, scenario)
+    if progress is not None:
+        progress(result.trials)
+    return result
+
+
+def _chunked(
+    waypoints: npt.ArrayLike,
+    speed: float,
+    indices: int | list[int],
+    spec: dict[str, Any],
+    executor: Any,
+    chunk: int | None,
+    progress: Callable[[int], None] | None,
+) -> MonteCarloResult:
+    """A campaign in chunks, one after another or on `executor`, merged as they complete."""
+    if executor is not None:
+        _executor.check(executor)
+    n = indices if isinstance(indices, int) else len(indices)
+    if chunk is None:
+        workers = _workers(executor)
+        chunk = max(1, min(1000, math.ceil(n / (4 * workers))))
+    size = _integer(chunk, "chunk")
+    if size < 1:
+        raise SimulationError(f"invalid `chunk`: must be at least 1, got {size}")
+    chunks = trial_chunks(indices, size)
+    w = np.asarray(waypoints, dtype=float)
+    specs = [{"waypoints": w, "speed": speed, "trials": c, **spec} for c in chunks]
+    merge = _Merge([len(c) for c in chunks])
+    done = 0
+    if executor is None:
+        pairs: Iterable[tuple[int, MonteCarloResult]] = (
+            (i, _run_chunk(s)) for i, s in enumerate(specs)
+        )
+    else:
+        if spec["threads"] is None:
+            for s in specs:
+                s["threads"] = 1
+        pairs = _executor.completed(
+            executor, _run_chunk, specs, name=f"estop-mc-{spec['seed']}-{os.getpid()}"
+        )
+    for i, part in pairs:
+        merge.add(i, part)
+        done += part.trials
+        if progress is not None:
+            progress(done)
+    return merge.result()
+
+
+def _workers(executor: Any) -> int:
+    """Worker threads behind `executor` (1 without one)."""
+    if executor is None:
+        return 1
+    if _executor.is_dask(executor):
+        try:
+            return max(1, int(sum(executor.nthreads().values())))
+        except (AttributeError, TypeError, OSError):
+            return 1
+    return max(1, int(getattr(executor, "_max_workers", 1) or 1))
+
+
+__all__ = [
+    "COLUMNS",
+    "COLUMN_UNITS",
+    "FIELD_UNITS",
+    "PARAMETERS",
+    "TAIL_METRICS",
+    "TRIAL_FIELDS",
+    "Campaign",
+    "MonteCarloResult",
+    "SimResult",
+    "header",
+    "monte_carlo",
+    "simulate",
+    "trial_chunks",
+]

@@ -357,3 +357,132 @@ fn the_closed_loop_and_monte_carlo_name_bad_settings() {
     let mut sensors = estop_core::sim::Sensors::seeded(SensorNoise::default(), 0, 0).unwrap();
     names(cl.run(&bad_vehicle, &mut sensors, None), "c_af");
 }
+
+#[test]
+fn campaigns_name_bad_draws_selections_and_tolerances() {
+    use estop_core::sim::{Draws, Interval, Realistic, Selection};
+    let w = lane();
+    let o = StopOptions::default();
+    for path_tolerance in [NAN, 0.0, -1.0, INF, 1e3] {
+        let s = LoopSettings {
+            path_tolerance,
+            ..LoopSettings::default()
+        };
+        names(ClosedLoop::new(&w, 15.0, &o, s), "path_tolerance");
+    }
+    let cl = ClosedLoop::new(&w, 15.0, &o, LoopSettings::default()).unwrap();
+    let mc = MonteCarlo::new(cl, PlantParameters::default(), SensorNoise::default(), 0).unwrap();
+    let base = Realistic::default();
+    let cases: [(Realistic, &str); 7] = [
+        (
+            Realistic {
+                mu: Interval::new(NAN, 1.0),
+                ..base
+            },
+            "mu_range",
+        ),
+        (
+            Realistic {
+                mu: Interval::new(0.5, INF),
+                ..base
+            },
+            "mu_range",
+        ),
+        (
+            Realistic {
+                brake_efficiency_spread: NAN,
+                ..base
+            },
+            "brake_efficiency_spread",
+        ),
+        (
+            Realistic {
+                brake_efficiency: HUGE,
+                ..base
+            },
+            "brake_efficiency",
+        ),
+        (
+            Realistic {
+                torque_delay: Interval::new(-1.0, 0.0),
+                ..base
+            },
+            "torque_delay_range",
+        ),
+        (
+            Realistic {
+                speed: Some(Interval::new(10.0, HUGE)),
+                ..base
+            },
+            "speed_range",
+        ),
+        (
+            Realistic {
+                trigger: Some(Interval::new(NAN, 1.0)),
+                ..base
+            },
+            "trigger_range",
+        ),
+    ];
+    for (r, name) in cases {
+        names(mc.clone().with_draws(Draws::Realistic(r)), name);
+    }
+    // A trigger beyond the path is an error of the trial naming `trigger_range`.
+    let far = Realistic {
+        trigger: Some(Interval::new(500.0, 600.0)),
+        ..base
+    };
+    let mc = mc.with_draws(Draws::Realistic(far)).unwrap();
+    names(mc.trial(0, false), "trigger_range");
+    let too_many = Selection {
+        worst: usize::MAX,
+        ..Selection::NONE
+    };
+    names(mc.run_selected(&[0], too_many), "worst");
+}
+
+#[test]
+fn scenarios_name_bad_lengths() {
+    use estop_core::scenario::{LaneChange, straight};
+    for (bad, name) in [
+        (
+            LaneChange {
+                offset: NAN,
+                ..LaneChange::default()
+            },
+            "offset",
+        ),
+        (
+            LaneChange {
+                start: INF,
+                ..LaneChange::default()
+            },
+            "start",
+        ),
+        (
+            LaneChange {
+                length: -1.0,
+                ..LaneChange::default()
+            },
+            "length",
+        ),
+        (
+            LaneChange {
+                end: HUGE,
+                ..LaneChange::default()
+            },
+            "end",
+        ),
+        (
+            LaneChange {
+                spacing: 1e-12,
+                ..LaneChange::default()
+            },
+            "spacing",
+        ),
+    ] {
+        names(bad.waypoints(), name);
+    }
+    names(straight(NAN, 5.0), "length");
+    names(straight(70.0, 0.0), "spacing");
+}

@@ -6,13 +6,15 @@
 
 use pyo3::prelude::*;
 
+mod closed_loop;
 mod control;
 mod convert;
 mod errors;
 mod estimation;
+mod monte_carlo;
 mod planning;
-mod sim;
-mod simulate;
+mod plant;
+mod schema;
 mod vehicle;
 
 /// The extension module; its name matches `[lib] name` and `module-name = "estop._core"`.
@@ -22,8 +24,10 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     errors::register(m)?;
     vehicle::register(m)?;
     planning::register(m)?;
-    sim::register(m)?;
-    simulate::register(m)?;
+    plant::register(m)?;
+    closed_loop::register(m)?;
+    monte_carlo::register(m)?;
+    schema::register(m)?;
     control::register(m)?;
     estimation::register(m)?;
     Ok(())

@@ -54,6 +54,9 @@ pub const MIN_CONTROL_RATE: f64 = 10.0;
 /// Longest timeout accepted, s.
 pub const MAX_TIMEOUT: f64 = 600.0;
 
+/// Largest path tolerance accepted, m.
+pub const MAX_PATH_TOLERANCE: f64 = 100.0;
+
 /// Extra seconds beyond the plan's end for which a trace buffer is pre-sized.
 const TRACE_MARGIN: f64 = 3.0;
 
@@ -68,6 +71,10 @@ pub struct LoopSettings {
     /// Record every n-th control step in a trace (1: every step); the last state is always
     /// recorded. Only used when a trace is asked for. Default 1.
     pub record_every: usize,
+    /// A true |e₁| above this is off the path, m: [`Summary::time_off_path`] counts the time
+    /// spent so. Default 0.3 m (half the margin of a 3.5 m lane to a 1.9 m wide car, less
+    /// what the sensors and the map leave).
+    pub path_tolerance: f64,
 }
 
 impl Default for LoopSettings {
@@ -76,6 +83,7 @@ impl Default for LoopSettings {
             control_rate: 500.0,
             timeout: 10.0,
             record_every: 1,
+            path_tolerance: 0.3,
         }
     }
 }
@@ -105,6 +113,17 @@ impl LoopSettings {
         }
         if self.record_every == 0 {
             return Err(Error::invalid(d, "record_every", "must be at least 1"));
+        }
+        positive(d, "path_tolerance", self.path_tolerance)?;
+        if self.path_tolerance > MAX_PATH_TOLERANCE {
+            return Err(Error::invalid(
+                d,
+                "path_tolerance",
+                format!(
+                    "must be at most {MAX_PATH_TOLERANCE} m, got {}",
+                    self.path_tolerance
+                ),
+            ));
         }
         Ok(())
     }
@@ -173,11 +192,18 @@ pub struct Summary {
     pub fallbacks: usize,
     /// True if the vehicle was still moving at the timeout: a failed run.
     pub timed_out: bool,
+    /// Time with the true |e₁| above the loop's `path_tolerance`, s (control steps × Δt).
+    pub time_off_path: f64,
     /// Control steps taken.
     pub steps: usize,
 }
 
 impl Summary {
+    /// The larger of the two axles' peak utilisations.
+    pub fn max_utilization(&self) -> f64 {
+        self.max_front_utilization.max(self.max_rear_utilization)
+    }
+
     fn start(position: Point) -> Self {
         Summary {
             max_lateral_error: 0.0,
@@ -191,11 +217,13 @@ impl Summary {
             violated: false,
             fallbacks: 0,
             timed_out: false,
+            time_off_path: 0.0,
             steps: 0,
         }
     }
 
-    fn add(&mut self, sample: &Sample) {
+    /// Adds one control instant; returns whether the vehicle was off the path then.
+    fn add(&mut self, sample: &Sample, tolerance: f64) -> bool {
         self.max_lateral_error = self.max_lateral_error.max(sample.lateral_error.abs());
         self.max_heading_error = self.max_heading_error.max(sample.heading_error.abs());
         let (front, rear) = (
@@ -211,6 +239,7 @@ impl Summary {
         if sample.command.status.is_fallback() {
             self.fallbacks += 1;
         }
+        sample.lateral_error.abs() > tolerance
     }
 }
 
@@ -234,6 +263,9 @@ pub struct ClosedLoop {
     settings: LoopSettings,
     start: Point,
     end: Point,
+    /// The path and the planning options, kept to plan the same stop from another speed or
+    /// trigger point ([`ClosedLoop::replanned`]); None when built from a given plan.
+    planning: Option<(Waypoints, StopOptions)>,
 }
 
 impl ClosedLoop {
@@ -245,18 +277,58 @@ impl ClosedLoop {
         options: &StopOptions,
         settings: LoopSettings,
     ) -> Result<Self> {
+        let controller = ControllerConfig::for_vehicle(&options.vehicle);
+        Self::with_controller(waypoints, speed, options, controller, settings)
+    }
+
+    /// [`ClosedLoop::new`] with the controller settings `controller` (its law, gains and
+    /// limits) instead of the vehicle's defaults.
+    pub fn with_controller(
+        waypoints: &Waypoints,
+        speed: f64,
+        options: &StopOptions,
+        controller: ControllerConfig,
+        settings: LoopSettings,
+    ) -> Result<Self> {
         settings.validate()?;
         let plan = plan_stop(waypoints, speed, options)?;
         let schedule = GainSchedule::for_vehicle(&options.vehicle)?;
-        let controller = ControllerConfig::for_vehicle(&options.vehicle);
-        Self::from_parts(
+        let mut closed_loop = Self::from_parts(
             plan,
             options.vehicle,
             schedule,
             controller,
             waypoints,
             settings,
-        )
+        )?;
+        closed_loop.planning = Some((waypoints.clone(), *options));
+        Ok(closed_loop)
+    }
+
+    /// The same stop planned from `speed` with the trigger `trigger` metres along the path
+    /// (0: its first waypoint), sharing the controller's vehicle, gains and settings. A loop
+    /// built by [`ClosedLoop::from_parts`] has no path to plan on: its error names `speed`.
+    pub fn replanned(&self, speed: f64, trigger: f64) -> Result<Self> {
+        let Some((waypoints, options)) = &self.planning else {
+            return Err(Error::invalid(
+                Domain::Simulation,
+                "speed",
+                "this e-stop was built from a given plan and cannot be planned again",
+            ));
+        };
+        let path = if trigger == 0.0 {
+            waypoints.clone()
+        } else {
+            super::draws::path_from(waypoints, trigger)?
+        };
+        let plan = plan_stop(&path, speed, options)?;
+        Ok(ClosedLoop {
+            plan,
+            start: path.first(),
+            end: path.last(),
+            planning: self.planning.clone(),
+            ..self.clone()
+        })
     }
 
     /// An e-stop from a given plan, controller vehicle, schedule and settings; the vehicle
@@ -280,6 +352,7 @@ impl ClosedLoop {
             settings,
             start: waypoints.first(),
             end: waypoints.last(),
+            planning: None,
         })
     }
 
@@ -296,6 +369,16 @@ impl ClosedLoop {
     /// The loop settings.
     pub fn settings(&self) -> &LoopSettings {
         &self.settings
+    }
+
+    /// The controller's settings.
+    pub fn controller(&self) -> &ControllerConfig {
+        &self.controller
+    }
+
+    /// The gain schedule the controller uses.
+    pub fn schedule(&self) -> &GainSchedule {
+        &self.schedule
     }
 
     /// The path's last waypoint (where the vehicle should stop).
@@ -347,6 +430,8 @@ impl ClosedLoop {
         let mut tracking = Tracking::default();
         let mut command = Command::default();
         let mut k = 0usize;
+        let mut off_path = 0usize;
+        let tolerance = self.settings.path_tolerance;
         while !plant.is_stopped() {
             if k >= max_steps {
                 summary.timed_out = true;
@@ -368,7 +453,9 @@ impl ClosedLoop {
                 lateral_error,
                 heading_error,
             };
-            summary.add(&sample);
+            if summary.add(&sample, tolerance) {
+                off_path += 1;
+            }
             if let Some(t) = trace.as_deref_mut()
                 && k.is_multiple_of(every)
             {
@@ -379,6 +466,7 @@ impl ClosedLoop {
         }
         let last = *plant.state();
         summary.steps = k;
+        summary.time_off_path = off_path as f64 * dt;
         summary.stop_position = last.position;
         summary.stop_error = (last.position - self.end).norm();
         summary.stop_time = plant.stop_time().unwrap_or(k as f64 * dt);

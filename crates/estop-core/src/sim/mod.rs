@@ -7,20 +7,27 @@
 //! * [`actuator`]: delayed, rate-limited first-order lags for steering and wheel torque.
 //! * [`sensors`]: seeded measurement noise (section 4.3).
 //! * [`parameters`]: the true plant's parameters and the Table 3 draws.
+//! * [`draws`]: what else a trial draws: the realistic plant (tyre, road, brakes, actuators,
+//!   sensors, entry speed, trigger point).
 //! * [`closed_loop`]: one e-stop, planned and tracked by the controller until the plant stops.
-//! * [`monte_carlo`]: section 4.3's campaign over Table 3 plants, parallel and deterministic.
+//! * [`monte_carlo`]: section 4.3's campaign over Table 3 plants, parallel and deterministic,
+//!   keeping the worst and a uniform sample of the traces.
+//! * [`schema`]: the trace columns, per-trial fields and status codes, with units.
 
 pub mod actuator;
 pub mod closed_loop;
+pub mod draws;
 pub mod monte_carlo;
 pub mod parameters;
 pub mod plant;
+pub mod schema;
 pub mod sensors;
 pub mod tire;
 
 pub use actuator::ActuatorSettings;
 pub use closed_loop::{ClosedLoop, LoopSettings, Sample, Summary, Trace};
-pub use monte_carlo::{MonteCarlo, TrialResult};
+pub use draws::{Draws, Interval, Realistic, TrialDraw};
+pub use monte_carlo::{MonteCarlo, Selection, TrialResult};
 pub use parameters::{Gaussian, Integration, PlantParameters, Stream, Table3, trial_rng};
 pub use plant::{AxleForces, Plant, PlantInput, PlantState, TireForces};
 pub use sensors::{SensorNoise, Sensors};

@@ -327,6 +327,9 @@ pub enum Stream {
     Parameters,
     /// The trial's sensor noise.
     Sensors,
+    /// Whether the trial's trace is in a campaign's uniform sample
+    /// ([`super::monte_carlo::MonteCarlo::sample_key`]).
+    Selection,
 }
 
 /// The random generator of `trial`'s `stream` for a campaign `seed`: ChaCha8 keyed by the seed,
@@ -340,6 +343,7 @@ pub fn trial_rng(seed: u64, trial: u64, stream: Stream) -> ChaCha8Rng {
     let offset: u128 = match stream {
         Stream::Parameters => 0,
         Stream::Sensors => 1 << 64,
+        Stream::Selection => 2 << 64,
     };
     rng.set_word_pos(offset);
     rng

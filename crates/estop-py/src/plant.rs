@@ -1,7 +1,10 @@
-//! Simulation: `estop.Plant`, `estop.Sensors`, `estop.sample_plant_parameters`.
+//! The simulated vehicle and its sensors: `estop.Plant`, `estop.Sensors` and the Table 3 draws
+//! of `estop.sample_plant_parameters`. Every default is the core's (`PlantParameters::default`,
+//! `ActuatorSettings::IDEAL`, `Integration::default`, `SensorNoise::default`).
 
 use estop_core::Domain;
 use estop_core::planning::Point;
+use estop_core::sim::schema::PLANT_COLUMNS;
 use estop_core::sim::{
     ActuatorSettings, AxleForces, Integration, Plant, PlantInput, PlantParameters, PlantState,
     SensorNoise, Sensors, Stream, Table3, TireForces, TireModel, trial_rng,
@@ -147,10 +150,10 @@ impl PyPlant {
     #[new]
     #[pyo3(signature = (
         vehicle = None, *, speed = 0.0, position = None, heading = 0.0, lateral_velocity = 0.0,
-        yaw_rate = 0.0, mu = 1.0, brake_efficiency = None, tire = "linear",
-        steering_time_constant = 0.0, steering_rate_limit = f64::INFINITY, steering_delay = 0.0,
-        torque_time_constant = 0.0, torque_rate_limit = f64::INFINITY, torque_delay = 0.0,
-        max_substep = 0.002, kinematic_speed = 0.5, dynamic_speed = 1.5,
+        yaw_rate = 0.0, mu = None, brake_efficiency = None, tire = None,
+        steering_time_constant = None, steering_rate_limit = None, steering_delay = None,
+        torque_time_constant = None, torque_rate_limit = None, torque_delay = None,
+        max_substep = None, kinematic_speed = None, dynamic_speed = None,
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -160,42 +163,45 @@ impl PyPlant {
         heading: f64,
         lateral_velocity: f64,
         yaw_rate: f64,
-        mu: f64,
+        mu: Option<f64>,
         brake_efficiency: Option<f64>,
-        tire: &str,
-        steering_time_constant: f64,
-        steering_rate_limit: f64,
-        steering_delay: f64,
-        torque_time_constant: f64,
-        torque_rate_limit: f64,
-        torque_delay: f64,
-        max_substep: f64,
-        kinematic_speed: f64,
-        dynamic_speed: f64,
+        tire: Option<&str>,
+        steering_time_constant: Option<f64>,
+        steering_rate_limit: Option<f64>,
+        steering_delay: Option<f64>,
+        torque_time_constant: Option<f64>,
+        torque_rate_limit: Option<f64>,
+        torque_delay: Option<f64>,
+        max_substep: Option<f64>,
+        kinematic_speed: Option<f64>,
+        dynamic_speed: Option<f64>,
     ) -> PyResult<Self> {
         let vehicle = or_mkz(vehicle.as_ref());
+        let defaults = PlantParameters::nominal(vehicle);
+        let ideal = ActuatorSettings::IDEAL;
+        let integration = Integration::default();
         let params = PlantParameters {
             vehicle: estop_core::Vehicle {
                 brake_efficiency: brake_efficiency.unwrap_or(vehicle.brake_efficiency),
                 ..vehicle
             },
-            mu,
-            tire: tire.parse::<TireModel>().py()?,
+            mu: mu.unwrap_or(defaults.mu),
+            tire: tire_model(tire)?,
             steering: ActuatorSettings {
-                time_constant: steering_time_constant,
-                rate_limit: steering_rate_limit,
-                delay: steering_delay,
+                time_constant: steering_time_constant.unwrap_or(ideal.time_constant),
+                rate_limit: steering_rate_limit.unwrap_or(ideal.rate_limit),
+                delay: steering_delay.unwrap_or(ideal.delay),
             },
             torque: ActuatorSettings {
-                time_constant: torque_time_constant,
-                rate_limit: torque_rate_limit,
-                delay: torque_delay,
+                time_constant: torque_time_constant.unwrap_or(ideal.time_constant),
+                rate_limit: torque_rate_limit.unwrap_or(ideal.rate_limit),
+                delay: torque_delay.unwrap_or(ideal.delay),
             },
             integration: Integration {
-                max_substep,
-                kinematic_speed,
-                dynamic_speed,
-                ..Integration::default()
+                max_substep: max_substep.unwrap_or(integration.max_substep),
+                kinematic_speed: kinematic_speed.unwrap_or(integration.kinematic_speed),
+                dynamic_speed: dynamic_speed.unwrap_or(integration.dynamic_speed),
+                ..integration
             },
         };
         let position = match position {
@@ -223,10 +229,8 @@ impl PyPlant {
     }
 
     /// Steps through the commands `steering[k]`, `wheel_torque[k]` (equal lengths) with step
-    /// `dt` and returns a dict of arrays, one row per step (the state after it): `t`, `x`, `y`,
-    /// `heading`, `vx`, `vy`, `yaw_rate`, `steering_angle`, `wheel_torque`, `stopped` (0/1),
-    /// and the forces `front_fx`, `front_fy`, `front_fz`, `front_utilization` and the same for
-    /// `rear_`. Releases the GIL.
+    /// `dt` and returns a dict of arrays, one row per step (the state after it and the tyre
+    /// forces there), keyed by `PLANT_COLUMNS`. Releases the GIL.
     fn run<'py>(
         &mut self,
         py: Python<'py>,
@@ -249,44 +253,24 @@ impl PyPlant {
         }
         let plant = &mut self.inner;
         let columns = py.detach(|| -> estop_core::Result<Vec<Vec<f64>>> {
-            let mut columns = vec![Vec::with_capacity(steering.len()); RUN_COLUMNS.len()];
+            let mut columns = vec![Vec::with_capacity(steering.len()); PLANT_COLUMNS.len()];
             for (&s, &q) in steering.iter().zip(&torque) {
                 let input = PlantInput {
                     steering_angle: s,
                     wheel_torque: q,
                 };
                 let state = *plant.step(dt, &input)?;
-                let f = plant.forces();
-                let row = [
-                    state.time,
-                    state.position.x,
-                    state.position.y,
-                    state.heading,
-                    state.vx,
-                    state.vy,
-                    state.yaw_rate,
-                    state.steering_angle,
-                    state.wheel_torque,
-                    if state.stopped { 1.0 } else { 0.0 },
-                    f.front.fx,
-                    f.front.fy,
-                    f.front.fz,
-                    f.front.utilization,
-                    f.rear.fx,
-                    f.rear.fy,
-                    f.rear.fz,
-                    f.rear.utilization,
-                ];
-                for (column, value) in columns.iter_mut().zip(row) {
-                    column.push(value);
+                let forces = plant.forces();
+                for (column, spec) in columns.iter_mut().zip(PLANT_COLUMNS) {
+                    column.push((spec.read)(&state, &forces));
                 }
             }
             Ok(columns)
         });
         let columns = columns.py()?;
         let out = PyDict::new(py);
-        for (name, column) in RUN_COLUMNS.iter().zip(&columns) {
-            out.set_item(*name, to_array1(py, column))?;
+        for (spec, column) in PLANT_COLUMNS.iter().zip(&columns) {
+            out.set_item(spec.name, to_array1(py, column))?;
         }
         Ok(out)
     }
@@ -363,33 +347,16 @@ impl PyPlant {
     }
 }
 
-/// Column names of `Plant.run`.
-const RUN_COLUMNS: [&str; 18] = [
-    "t",
-    "x",
-    "y",
-    "heading",
-    "vx",
-    "vy",
-    "yaw_rate",
-    "steering_angle",
-    "wheel_torque",
-    "stopped",
-    "front_fx",
-    "front_fy",
-    "front_fz",
-    "front_utilization",
-    "rear_fx",
-    "rear_fy",
-    "rear_fz",
-    "rear_utilization",
-];
-
-/// Seeded sensors with Gaussian noise. Defaults are the paper's (section 4.3): heading
-/// σ = 0.004 rad, yaw rate σ = 0.000192 rad/s, the rest exact.
+/// Seeded sensors with Gaussian noise. Defaults are the paper's (section 4.3,
+/// `SensorNoise::default`): heading σ = 0.004 rad, yaw rate σ = 0.000192 rad/s, the rest exact.
 #[pyclass(module = "estop._core", name = "Sensors")]
 pub struct PySensors {
     inner: Sensors,
+}
+
+/// A tyre-model argument: None is the core's default (the paper's linear tyre).
+pub fn tire_model(tire: Option<&str>) -> PyResult<TireModel> {
+    tire.map_or(Ok(TireModel::default()), |t| t.parse::<TireModel>().py())
 }
 
 /// A non-negative integer argument that fits in u64, as a simulation error otherwise.
@@ -407,25 +374,26 @@ pub fn index(value: i128, argument: &'static str) -> PyResult<u64> {
 impl PySensors {
     #[new]
     #[pyo3(signature = (
-        seed = 0, *, trial = 0, position_noise = 0.0, heading_noise = 0.004,
-        yaw_rate_noise = 0.000192, speed_noise = 0.0, steering_noise = 0.0,
+        seed = 0, *, trial = 0, position_noise = None, heading_noise = None,
+        yaw_rate_noise = None, speed_noise = None, steering_noise = None,
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         #[pyo3(from_py_with = crate::convert::integer)] seed: i128,
         #[pyo3(from_py_with = crate::convert::integer)] trial: i128,
-        position_noise: f64,
-        heading_noise: f64,
-        yaw_rate_noise: f64,
-        speed_noise: f64,
-        steering_noise: f64,
+        position_noise: Option<f64>,
+        heading_noise: Option<f64>,
+        yaw_rate_noise: Option<f64>,
+        speed_noise: Option<f64>,
+        steering_noise: Option<f64>,
     ) -> PyResult<Self> {
+        let d = SensorNoise::default();
         let noise = SensorNoise {
-            position: position_noise,
-            heading: heading_noise,
-            yaw_rate: yaw_rate_noise,
-            speed: speed_noise,
-            steering_angle: steering_noise,
+            position: position_noise.unwrap_or(d.position),
+            heading: heading_noise.unwrap_or(d.heading),
+            yaw_rate: yaw_rate_noise.unwrap_or(d.yaw_rate),
+            speed: speed_noise.unwrap_or(d.speed),
+            steering_angle: steering_noise.unwrap_or(d.steering_angle),
         };
         let inner = Sensors::seeded(noise, index(seed, "seed")?, index(trial, "trial")?).py()?;
         Ok(PySensors { inner })
