@@ -194,7 +194,7 @@ def test_the_realistic_plant_draws_its_documented_ranges(
     assert ((mc.mu >= lo) & (mc.mu <= hi)).all()
     eta, spread = d["brake_efficiency"], d["brake_efficiency_spread"]
     assert (np.abs(mc.brake_efficiency - eta) <= spread + 1e-12).all()
-    assert ((mc.steering_delay >= 0.01) & (mc.steering_delay <= 0.04)).all()
+    assert ((mc.steering_delay >= 0.01) & (mc.steering_delay <= 0.03)).all()
     # The vehicle is Table 3's draw of the same trial (the paper campaign's).
     paper = estop.sample_plant_parameters(24, 4)
     for k in ("a", "b", "m", "iz", "c_af", "c_ar"):

@@ -372,9 +372,11 @@ def _tail_section(paper: MonteCarloResult, realistic: MonteCarloResult) -> Secti
         "Tail statistics on both plants (the same stop at 15 m/s)",
         f"The paper's campaign above (Table 3 draws, linear tyres, ideal actuators) beside the "
         f"realistic plant's ({realistic.trials} trials, seed {realistic.scenario.seed}, the "
-        "MKZ controller with its brake efficiency 0.85): Fiala tyres, drive-by-wire actuator "
-        "lags, delays and rate limits, brake efficiency 0.85 ± 0.05, road friction 0.8-1.0 "
-        "and the sensor noise scaled 0.5-2× per trial (estop.RealisticPlant). Quantiles are "
+        "MKZ controller with its brake efficiency 0.85): Fiala tyres, drive-by-wire actuators "
+        "around PlantSettings.dbw() (steering lag 0.05 ± 0.02 s, delay 0.02 ± 0.01 s, rate "
+        "limit 80-100 % of the vehicle's; brake lag 0.10 ± 0.04 s, delay 0.02 ± 0.01 s), "
+        "brake efficiency 0.85 ± 0.05, road friction 0.8-1.0 and the sensor noise scaled "
+        "0.5-2× per trial (estop.RealisticPlant). Quantiles are "
         "of each trial's peak over every 500 Hz step, with 95 % bootstrap intervals in "
         "brackets; the failure probability has its exact (Clopper-Pearson) interval.",
         rows=rows,

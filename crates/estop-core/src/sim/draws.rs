@@ -17,18 +17,20 @@
 //! | tyre | Fiala (saturating, friction circle) | — |
 //! | μ | [0.8, 1.0] (dry asphalt) | the planner's μ (the plan does not know the road's) |
 //! | brake efficiency η | 0.85 ± 0.05 | Table 3's 0.85; the controller assumes its vehicle's |
-//! | steering lag T | [0.03, 0.08] s | `ActuatorSettings::dbw_steering`: 0.05 s |
-//! | steering delay | [0.01, 0.04] s | 0.02 s (one 50 Hz command period; up to two) |
+//! | steering lag T | 0.05 ± 0.02 s | `ActuatorSettings::dbw_steering`: 0.05 s |
+//! | steering delay | 0.02 ± 0.01 s | 0.02 s (one 50 Hz command period) |
 //! | steering rate limit | [0.8, 1.0] × the vehicle's | the vehicle's `max_steering_rate` |
-//! | brake lag T | [0.06, 0.15] s | `ActuatorSettings::DBW_BRAKE`: 0.1 s |
-//! | brake delay | [0.01, 0.04] s | 0.02 s |
+//! | brake lag T | 0.10 ± 0.04 s | `ActuatorSettings::DBW_BRAKE`: 0.1 s |
+//! | brake delay | 0.02 ± 0.01 s | 0.02 s |
 //! | each sensor σ | [0.5, 2] × the campaign's | the paper's σ_ψ, σ_ψ̇ (the rest exact) |
 //! | entry speed | the campaign's (optionally an interval) | — |
 //! | trigger point | the path's start (optionally an interval of arc length) | — |
 //!
-//! These ranges are assumptions about a drive-by-wire car like the MKZ, as the nominal DBW
-//! estimates are: identify the actuators on the vehicle before trusting a study that depends
-//! on them.
+//! The actuator ranges are the documented estimates ± a spread (the rate limit only downwards:
+//! the vehicle's is the most its steering gives). These ranges are assumptions about a
+//! drive-by-wire car like the MKZ, as the nominal DBW estimates are: identify the actuators on
+//! the vehicle before trusting a study that depends on them. Today's LQR (the core's default
+//! weights) is sensitive to the steering delay above the nominal 20 ms: the campaign shows it.
 //!
 //! # Reproducibility
 //!
@@ -135,16 +137,16 @@ pub struct Realistic {
     /// Half-width of η's interval (default 0.05): η ∈ [0.80, 0.90]; the interval must stay in
     /// (0, 1].
     pub brake_efficiency_spread: f64,
-    /// Steering first-order lag T, s (default [0.03, 0.08]).
+    /// Steering first-order lag T, s (default [0.03, 0.07]).
     pub steering_time_constant: Interval,
-    /// Steering delay, s (default [0.01, 0.04]).
+    /// Steering delay, s (default [0.01, 0.03]).
     pub steering_delay: Interval,
     /// Steering rate limit as a fraction of the vehicle's `max_steering_rate` (default
     /// [0.8, 1.0]).
     pub steering_rate_factor: Interval,
-    /// Brake (wheel-torque) lag T, s (default [0.06, 0.15]).
+    /// Brake (wheel-torque) lag T, s (default [0.06, 0.14]).
     pub torque_time_constant: Interval,
-    /// Brake delay, s (default [0.01, 0.04]).
+    /// Brake delay, s (default [0.01, 0.03]).
     pub torque_delay: Interval,
     /// Scale of each sensor σ against the campaign's noise (default [0.5, 2.0]).
     pub noise_scale: Interval,
@@ -162,11 +164,11 @@ impl Default for Realistic {
             mu: Interval::new(0.8, 1.0),
             brake_efficiency: 0.85,
             brake_efficiency_spread: 0.05,
-            steering_time_constant: Interval::new(0.03, 0.08),
-            steering_delay: Interval::new(0.01, 0.04),
+            steering_time_constant: Interval::new(0.03, 0.07),
+            steering_delay: Interval::new(0.01, 0.03),
             steering_rate_factor: Interval::new(0.8, 1.0),
-            torque_time_constant: Interval::new(0.06, 0.15),
-            torque_delay: Interval::new(0.01, 0.04),
+            torque_time_constant: Interval::new(0.06, 0.14),
+            torque_delay: Interval::new(0.01, 0.03),
             noise_scale: Interval::new(0.5, 2.0),
             speed: None,
             trigger: None,
