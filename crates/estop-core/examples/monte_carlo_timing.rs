@@ -1,18 +1,23 @@
 //! Wall time of section 4.3's Monte Carlo on this machine:
-//! `cargo run --release -p estop-core --example monte_carlo_timing [trials] [threads]`.
+//! `cargo run --release -p estop-core --example monte_carlo_timing [trials] [threads] [plant]
+//! [speed]` with `plant` "paper" (default: Table 3 draws, the paper's design vehicle in the
+//! controller) or "realistic" (the MKZ controller on the realistic plant's draws).
 //!
-//! Runs the paper's campaign (15 m/s, friction-aware, Table 3 plants, the paper's sensor noise,
-//! no traces) on a rayon pool of `threads` (default: all cores), then times one nominal run's
-//! parts on one thread: `Controller::step`, `Plant::step`, `Plant::forces` and the sensors. A
-//! measurement, not a test: the numbers depend on the machine and its load.
+//! Runs the campaign (friction-aware, the paper's sensor noise, seed 1, no traces) on a rayon
+//! pool of `threads` (default: all cores) and prints its wall time, its statistics and a hash
+//! of every trial's summary (to compare the numbers of two builds bit for bit), then times one
+//! nominal run's parts on one thread: `Controller::step`, `Plant::step`, `Plant::forces` and
+//! the sensors. A measurement, not a test: the times depend on the machine and its load.
 
 use std::hint::black_box;
 use std::time::Instant;
 
+use estop_core::Vehicle;
 use estop_core::control::{Controller, ControllerConfig, GainSchedule};
 use estop_core::planning::{Profile, StopOptions, Waypoints};
 use estop_core::sim::{
-    ClosedLoop, LoopSettings, MonteCarlo, Plant, PlantInput, PlantParameters, SensorNoise, Sensors,
+    ClosedLoop, Draws, LoopSettings, MonteCarlo, Plant, PlantInput, PlantParameters, Realistic,
+    SensorNoise, Sensors,
 };
 
 fn lane_change() -> Option<Waypoints> {
@@ -23,20 +28,24 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut args = std::env::args().skip(1);
     let trials: u64 = args.next().map(|a| a.parse()).transpose()?.unwrap_or(1000);
     let threads: usize = args.next().map(|a| a.parse()).transpose()?.unwrap_or(0);
+    let plant = args.next().unwrap_or_else(|| "paper".into());
+    let speed: f64 = args.next().map(|a| a.parse()).transpose()?.unwrap_or(15.0);
+    let (vehicle, draws) = match plant.as_str() {
+        "paper" => (Vehicle::paper(), Draws::Table3),
+        "realistic" => (Vehicle::mkz(), Draws::Realistic(Realistic::default())),
+        other => return Err(format!("unknown plant {other:?}").into()),
+    };
     let waypoints = lane_change().ok_or("waypoints")?;
     let options = StopOptions {
         profile: Profile::FrictionAware,
+        vehicle,
         ..StopOptions::default()
     };
     let start = Instant::now();
-    let cl = ClosedLoop::new(&waypoints, 15.0, &options, LoopSettings::default())?;
+    let cl = ClosedLoop::new(&waypoints, speed, &options, LoopSettings::default())?;
     let setup = start.elapsed().as_secs_f64();
-    let mc = MonteCarlo::new(
-        cl.clone(),
-        PlantParameters::default(),
-        SensorNoise::PAPER,
-        1,
-    )?;
+    let nominal = PlantParameters::nominal(vehicle);
+    let mc = MonteCarlo::new(cl.clone(), nominal, SensorNoise::PAPER, 1)?.with_draws(draws)?;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()?;
@@ -50,6 +59,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .map(|r| r.summary.max_lateral_error)
         .fold(0.0, f64::max);
     let violations = results.iter().filter(|r| r.summary.violated).count();
+    let failures = results.iter().filter(|r| r.failed).count();
     println!(
         "{trials} trials on {} threads: {wall:.3} s wall ({:.2} µs per control step per core; \
          plan + gain schedule {:.1} ms); worst |e1| {:.4} m, {violations} violations",
@@ -58,9 +68,33 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         setup * 1e3,
         worst,
     );
+    // Statistics and a hash of every trial's summary, to compare two builds' numbers.
+    let mut hash: u64 = 0;
+    let (mut e1, mut util, mut stop) = (0.0, 0.0f64, 0.0f64);
+    for r in &results {
+        let s = &r.summary;
+        for v in [
+            s.max_lateral_error,
+            s.max_heading_error,
+            s.max_front_utilization,
+            s.max_rear_utilization,
+            s.stop_error,
+            s.stop_time,
+        ] {
+            hash = hash.rotate_left(7) ^ v.to_bits();
+        }
+        e1 += s.max_lateral_error;
+        util = util.max(s.max_utilization());
+        stop = stop.max(s.stop_error);
+    }
+    println!(
+        "{plant} plant at {speed} m/s: mean peak |e1| {:.9} m, worst utilisation {util:.9}, \
+         worst stop error {stop:.9} m, {failures} failures, {steps} steps, hash {hash:016x}",
+        e1 / trials.max(1) as f64,
+    );
 
     // Parts of one nominal run, on one thread.
-    let params = PlantParameters::default();
+    let params = nominal;
     let reps = 20;
     let (mut t_ctrl, mut t_plant, mut t_forces, mut t_sense, mut n) = (0.0, 0.0, 0.0, 0.0, 0);
     for rep in 0..reps {
@@ -68,7 +102,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             *cl.vehicle(),
             GainSchedule::for_vehicle(cl.vehicle())?,
             cl.plan().trajectory.clone(),
-            ControllerConfig::default(),
+            ControllerConfig::for_vehicle(cl.vehicle()),
         )?;
         let mut plant = Plant::new(params, &cl.initial_state())?;
         let mut sensors = Sensors::seeded(SensorNoise::PAPER, rep, 0)?;

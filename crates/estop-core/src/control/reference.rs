@@ -31,7 +31,7 @@
 
 use crate::angle::wrap_angle;
 use crate::error::{Domain, Error, Result};
-use crate::planning::polynomial::Quintic;
+use crate::planning::polynomial::{Quintic, value_rate_acceleration};
 use crate::planning::trajectory::{Segment, cross};
 use crate::planning::{Point, Trajectory};
 use crate::vehicle::Vehicle;
@@ -43,6 +43,12 @@ type Quartic = [f64; 5];
 const VANISHING: f64 = 1e-9;
 /// Newton iterations at most when refining the closest point.
 const NEWTON_ITERATIONS: usize = 30;
+/// A tracker scans its whole window at least once every this many updates (20 ms at 500 Hz);
+/// in between it follows the closest point it had (see [`ReferenceTracker::update`]).
+const SCAN_EVERY: u32 = 10;
+/// Below this planned speed at the previous closest point the distance is too flat in time to
+/// follow its minimum by Newton's method (the end of a stop): the tracker scans, m/s.
+const FOLLOW_SPEED: f64 = 0.5;
 
 /// Settings of the closest-point search.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -186,78 +192,136 @@ fn binomial(n: usize, k: usize) -> f64 {
     (0..k).fold(1.0, |acc, i| acc * (n - i) as f64 / (i + 1) as f64)
 }
 
-/// Tangent and curvature at local time `tau` of a segment, robust where the velocity vanishes
-/// at a segment end (see the module documentation). None when the segment is stationary.
-fn segment_geometry(s: &Segment, tau: f64, max_curvature: f64) -> Option<(Point, f64)> {
-    let vx = velocity_coefficients(&s.x);
-    let vy = velocity_coefficients(&s.y);
-    let duration = s.duration;
-    let mut scale = 0.0f64;
-    let mut power = 1.0;
-    for (cx, cy) in vx.iter().zip(vy.iter()) {
-        scale = scale.max(cx.abs().max(cy.abs()) * power);
-        power *= duration;
-    }
-    if scale <= 0.0 || !scale.is_finite() {
-        return None;
-    }
-    let near_end = tau > 0.5 * duration;
-    // Expansion about the nearer end, in σ ≥ 0 (σ = T − τ at the end, σ = τ at the start).
-    let (sigma, dx, dy, sign) = if near_end {
-        let mut dx = taylor_shift(&vx, duration);
-        let mut dy = taylor_shift(&vy, duration);
-        for (k, (x, y)) in dx.iter_mut().zip(dy.iter_mut()).enumerate() {
+/// One end's expansion of a segment's velocity (see the module documentation): the Taylor
+/// coefficients about that end in σ ≥ 0 (σ = T − τ at the end, σ = τ at the start), whether
+/// the velocity vanishes there and the order of its zero.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Expansion {
+    dx: Quartic,
+    dy: Quartic,
+    /// −1 at the end (σ runs backwards), +1 at the start.
+    sign: f64,
+    /// The velocity vanishes at this end.
+    vanishing: bool,
+    /// The first coefficient that does not vanish (None: all do).
+    order: Option<usize>,
+}
+
+/// What the tangent and curvature of a segment need that does not depend on the time in it:
+/// its velocity polynomials, their scale and both ends' expansions.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Geometry {
+    vx: Quartic,
+    vy: Quartic,
+    duration: f64,
+    scale: f64,
+    start: Expansion,
+    end: Expansion,
+}
+
+impl Geometry {
+    /// The geometry of `s`; None when the segment is stationary.
+    fn of(s: &Segment) -> Option<Self> {
+        let vx = velocity_coefficients(&s.x);
+        let vy = velocity_coefficients(&s.y);
+        let duration = s.duration;
+        let mut scale = 0.0f64;
+        let mut power = 1.0;
+        for (cx, cy) in vx.iter().zip(vy.iter()) {
+            scale = scale.max(cx.abs().max(cy.abs()) * power);
+            power *= duration;
+        }
+        if scale <= 0.0 || !scale.is_finite() {
+            return None;
+        }
+        let negligible = |k: usize, x: f64, y: f64| {
+            x.abs().max(y.abs()) * duration.powi(k as i32) <= VANISHING * scale
+        };
+        let expansion = |dx: Quartic, dy: Quartic, sign: f64| {
+            let vanishing = dx
+                .first()
+                .zip(dy.first())
+                .is_some_and(|(&x, &y)| negligible(0, x, y));
+            let order = (1..5).find(|&k| match (dx.get(k), dy.get(k)) {
+                (Some(&x), Some(&y)) => !negligible(k, x, y),
+                _ => false,
+            });
+            Expansion {
+                dx,
+                dy,
+                sign,
+                vanishing,
+                order,
+            }
+        };
+        let mut ex = taylor_shift(&vx, duration);
+        let mut ey = taylor_shift(&vy, duration);
+        for (k, (x, y)) in ex.iter_mut().zip(ey.iter_mut()).enumerate() {
             if k % 2 == 1 {
                 *x = -*x;
                 *y = -*y;
             }
         }
-        ((duration - tau).max(0.0), dx, dy, -1.0)
-    } else {
-        (tau.max(0.0), vx, vy, 1.0)
-    };
-    let negligible = |k: usize, x: f64, y: f64| {
-        x.abs().max(y.abs()) * duration.powi(k as i32) <= VANISHING * scale
-    };
-    let vanishing_at_end = dx
-        .first()
-        .zip(dy.first())
-        .is_some_and(|(&x, &y)| negligible(0, x, y));
-    if !vanishing_at_end {
-        // Eq. (16)-(17) directly: the velocity is bounded away from zero near this end.
-        let v = Point::new(horner(&vx, tau), horner(&vy, tau));
-        let a = Point::new(horner_derivative(&vx, tau), horner_derivative(&vy, tau));
-        let speed = v.norm();
-        if speed <= VANISHING * scale {
+        Some(Geometry {
+            vx,
+            vy,
+            duration,
+            scale,
+            start: expansion(vx, vy, 1.0),
+            end: expansion(ex, ey, -1.0),
+        })
+    }
+
+    /// Tangent and curvature at local time `tau`; None where the tangent cannot be formed.
+    fn at(&self, tau: f64, max_curvature: f64) -> Option<(Point, f64)> {
+        let near_end = tau > 0.5 * self.duration;
+        // Expansion about the nearer end.
+        let (sigma, e) = if near_end {
+            ((self.duration - tau).max(0.0), &self.end)
+        } else {
+            (tau.max(0.0), &self.start)
+        };
+        if !e.vanishing {
+            // Eq. (16)-(17) directly: the velocity is bounded away from zero near this end.
+            let v = Point::new(horner(&self.vx, tau), horner(&self.vy, tau));
+            let a = Point::new(
+                horner_derivative(&self.vx, tau),
+                horner_derivative(&self.vy, tau),
+            );
+            let speed = v.norm();
+            if speed <= VANISHING * self.scale {
+                return None;
+            }
+            return Some((
+                v / speed,
+                clamp_ratio(cross(&v, &a), speed.powi(3), max_curvature),
+            ));
+        }
+        let m = e.order?;
+        // w(σ) = Σ_{k≥m} d_k σ^{k−m} and w′(σ).
+        let mut w = Point::zeros();
+        let mut w_prime = Point::zeros();
+        for k in (m..5).rev() {
+            let (Some(&x), Some(&y)) = (e.dx.get(k), e.dy.get(k)) else {
+                continue;
+            };
+            w_prime = w_prime * sigma + w;
+            w = w * sigma + Point::new(x, y);
+        }
+        let norm = w.norm();
+        if norm <= 0.0 || !norm.is_finite() {
             return None;
         }
-        return Some((
-            v / speed,
-            clamp_ratio(cross(&v, &a), speed.powi(3), max_curvature),
-        ));
+        let numerator = e.sign * cross(&w, &w_prime);
+        let denominator = sigma.powi(m as i32) * norm.powi(3);
+        Some((w / norm, clamp_ratio(numerator, denominator, max_curvature)))
     }
-    // Order of the zero: the first coefficient that does not vanish.
-    let m = (1..5).find(|&k| match (dx.get(k), dy.get(k)) {
-        (Some(&x), Some(&y)) => !negligible(k, x, y),
-        _ => false,
-    })?;
-    // w(σ) = Σ_{k≥m} d_k σ^{k−m} and w′(σ).
-    let mut w = Point::zeros();
-    let mut w_prime = Point::zeros();
-    for k in (m..5).rev() {
-        let (Some(&x), Some(&y)) = (dx.get(k), dy.get(k)) else {
-            continue;
-        };
-        w_prime = w_prime * sigma + w;
-        w = w * sigma + Point::new(x, y);
-    }
-    let norm = w.norm();
-    if norm <= 0.0 || !norm.is_finite() {
-        return None;
-    }
-    let numerator = sign * cross(&w, &w_prime);
-    let denominator = sigma.powi(m as i32) * norm.powi(3);
-    Some((w / norm, clamp_ratio(numerator, denominator, max_curvature)))
+}
+
+/// Tangent and curvature at local time `tau` of a segment, robust where the velocity vanishes
+/// at a segment end (see the module documentation). None when the segment is stationary.
+fn segment_geometry(s: &Segment, tau: f64, max_curvature: f64) -> Option<(Point, f64)> {
+    Geometry::of(s)?.at(tau, max_curvature)
 }
 
 /// n/d clamped to ±limit, without dividing when the ratio would exceed the limit (d ≥ 0).
@@ -269,6 +333,53 @@ fn clamp_ratio(n: f64, d: f64, limit: f64) -> f64 {
     }
 }
 
+/// The trajectory at `t` from the segment search hint `hint`: the segment, the time, position,
+/// velocity and acceleration, the same bits as `trajectory.state(t)`'s.
+fn kinematics(trajectory: &Trajectory, hint: usize, t: f64) -> (usize, f64, [Point; 3]) {
+    let t = if t.is_nan() {
+        trajectory.start_time()
+    } else {
+        t
+    };
+    let (i, tau) = trajectory.locate_from(hint, t);
+    match (trajectory.segments().get(i), trajectory.knot_times().get(i)) {
+        (Some(s), Some(&t0)) => {
+            let [x, vx, ax] = value_rate_acceleration(&s.x, tau);
+            let [y, vy, ay] = value_rate_acceleration(&s.y, tau);
+            (
+                i,
+                t0 + tau,
+                [Point::new(x, y), Point::new(vx, vy), Point::new(ax, ay)],
+            )
+        }
+        _ => (i, t, [Point::zeros(); 3]),
+    }
+}
+
+/// The path point of time `time`, segment `index` and local time `tau`, from its kinematics and
+/// the segment's tangent and curvature (None: held at `fallback_tangent`).
+fn assemble(
+    time: f64,
+    [position, velocity, acceleration]: [Point; 3],
+    geometry: Option<(Point, f64)>,
+    fallback_tangent: Point,
+) -> PathPoint {
+    let (tangent, curvature, held) = match geometry {
+        Some((t, k)) => (t, k, false),
+        None => (fallback_tangent, 0.0, true),
+    };
+    PathPoint {
+        time,
+        position,
+        tangent,
+        heading: tangent.y.atan2(tangent.x),
+        curvature,
+        speed: velocity.norm(),
+        acceleration: acceleration.dot(&tangent),
+        tangent_held: held,
+    }
+}
+
 /// The path at trajectory time `t` (clamped to the span), with `fallback_tangent` used where the
 /// tangent is undefined (a stationary trajectory).
 pub fn path_point(
@@ -277,26 +388,23 @@ pub fn path_point(
     max_curvature: f64,
     fallback_tangent: Point,
 ) -> PathPoint {
-    let state = trajectory.state(t);
-    let (index, tau) = trajectory.locate(state.time);
+    let (hint, time, motion) = kinematics(trajectory, trajectory.locate(t).0, t);
+    let (index, tau) = trajectory.locate_from(hint, time);
     let geometry = trajectory
         .segments()
         .get(index)
         .and_then(|s| segment_geometry(s, tau, max_curvature));
-    let (tangent, curvature, held) = match geometry {
-        Some((t, k)) => (t, k, false),
-        None => (fallback_tangent, 0.0, true),
-    };
-    PathPoint {
-        time: state.time,
-        position: state.position,
-        tangent,
-        heading: tangent.y.atan2(tangent.x),
-        curvature,
-        speed: state.speed(),
-        acceleration: state.acceleration.dot(&tangent),
-        tangent_held: held,
-    }
+    assemble(time, motion, geometry, fallback_tangent)
+}
+
+/// The last segment's [`Geometry`] and the speed bound of the last search window, kept by a
+/// tracker between steps (the window moves over a segment in many steps). Each entry is keyed
+/// by what it was computed from, so a tracker given another trajectory recomputes it.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct Cache {
+    geometry: Option<(usize, Segment, Option<Geometry>)>,
+    /// (first segment, last segment, their pointers, bound).
+    speed: Option<(usize, usize, usize, f64)>,
 }
 
 /// Closest-point tracking along a trajectory (see the module documentation).
@@ -305,6 +413,13 @@ pub struct ReferenceTracker {
     config: ReferenceConfig,
     time: f64,
     tangent: Point,
+    /// The segment of the last closest point (where the next search starts walking).
+    segment: usize,
+    /// Updates left before the next scan of the whole window (0: scan at the next).
+    scan_due: u32,
+    /// How far the closest point moved at the last update, s (the next one's first guess).
+    advance: f64,
+    cache: Cache,
 }
 
 impl ReferenceTracker {
@@ -322,6 +437,10 @@ impl ReferenceTracker {
             config,
             time: start,
             tangent: first.tangent,
+            segment: 0,
+            scan_due: 0,
+            advance: 0.0,
+            cache: Cache::default(),
         })
     }
 
@@ -342,26 +461,144 @@ impl ReferenceTracker {
         let samples = (self.config.samples * trajectory.segments().len().max(1)).min(1 << 16);
         let t = closest_in(trajectory, position, t0, t1, samples);
         self.time = t;
+        self.segment = 0;
+        self.scan_due = 0;
+        self.advance = 0.0;
+        self.cache = Cache::default();
         let point = path_point(trajectory, t, self.config.max_curvature, self.tangent);
         self.tangent = point.tangent;
     }
 
     /// The closest point of `trajectory` to `position`, at or after the previous one.
     /// A non-finite position leaves the reference where it was.
+    ///
+    /// The window [t_prev, t_prev + horizon] is scanned ([`closest_in`]: the global minimum of
+    /// its samples, refined) at the first update, after a [`ReferenceTracker::reset`], at least
+    /// every [`SCAN_EVERY`] updates, and whenever following fails. In between the tracker
+    /// follows the minimum it had: Newton's method on the stationarity condition
+    /// (r − p)·ṙ = 0 from the previous time plus the previous advance, within one sample
+    /// spacing after it (the same root as the scan's refinement, to its tolerance of 10⁻¹³
+    /// s). Where another part of the window comes closer (a path that bends back towards the
+    /// vehicle), the scan takes it and following keeps the minimum it had, until the next
+    /// scan, at most [`SCAN_EVERY`] − 1 updates later. The
+    /// segment searches start from the last closest point's segment and what depends on the
+    /// segments only (the tangent's expansions, the window's speed bound) is kept between
+    /// updates.
     pub fn update(&mut self, trajectory: &Trajectory, position: &Point) -> PathPoint {
         let t0 = self
             .time
             .clamp(trajectory.start_time(), trajectory.end_time());
         let t = if position.iter().all(|x| x.is_finite()) {
             let t1 = (t0 + self.config.horizon).min(trajectory.end_time());
-            closest_in(trajectory, position, t0, t1, self.config.samples)
+            let followed = if self.scan_due > 0 {
+                self.follow(trajectory, position, t0, t1)
+            } else {
+                None
+            };
+            match followed {
+                Some(t) => {
+                    self.scan_due -= 1;
+                    t
+                }
+                None => {
+                    self.scan_due = SCAN_EVERY - 1;
+                    let speed = self.speed_bound(trajectory, t0, t1);
+                    closest_in_from(
+                        trajectory,
+                        position,
+                        (t0, t1),
+                        self.config.samples,
+                        speed,
+                        self.segment,
+                    )
+                }
+            }
         } else {
             t0
         };
-        let point = path_point(trajectory, t, self.config.max_curvature, self.tangent);
+        let point = self.point(trajectory, t);
         self.time = point.time.max(t0);
+        self.advance = self.time - t0;
         self.tangent = point.tangent;
         point
+    }
+
+    /// The local minimum of the distance to `p` within one sample spacing after `t0` (the
+    /// previous closest point): Newton's method on the stationarity condition from `t0` plus
+    /// the previous update's advance, each iterate inside (t0, t0 + spacing] with the distance
+    /// curving up (g′ > 0). None when it leaves that interval, does not converge, or the plan
+    /// is nearly at rest there (below [`FOLLOW_SPEED`]): the caller scans.
+    fn follow(&self, trajectory: &Trajectory, p: &Point, t0: f64, t1: f64) -> Option<f64> {
+        let hi = (t0 + self.config.horizon / self.config.samples as f64).min(t1);
+        if hi <= t0 {
+            return None;
+        }
+        let hint = trajectory.locate_from(self.segment, t0).0;
+        let mut t = (t0 + self.advance).clamp(t0, hi);
+        for k in 0..NEWTON_ITERATIONS {
+            let (_, [position, velocity, acceleration]) = trajectory.kinematics_from(hint, t);
+            let speed2 = velocity.norm_squared();
+            if k == 0 && speed2 < FOLLOW_SPEED * FOLLOW_SPEED {
+                return None;
+            }
+            let offset = position - p;
+            let g = offset.dot(&velocity);
+            let dg = speed2 + offset.dot(&acceleration);
+            if g == 0.0 && dg > 0.0 {
+                return Some(t);
+            }
+            // A NaN fails both tests as a bad value would.
+            let curving_up = dg > 0.0;
+            if !curving_up {
+                return None;
+            }
+            let next = t - g / dg;
+            let inside = next > t0 && next <= hi;
+            if !inside {
+                return None;
+            }
+            if (next - t).abs() <= 1e-13 * (1.0 + t.abs()) {
+                return Some(next);
+            }
+            t = next;
+        }
+        None
+    }
+
+    /// [`path_point`] at `t`, with the segment searches started at the tracker's segment and
+    /// the segment's geometry kept.
+    fn point(&mut self, trajectory: &Trajectory, t: f64) -> PathPoint {
+        let (hint, time, motion) = kinematics(trajectory, self.segment, t);
+        let (index, tau) = trajectory.locate_from(hint, time);
+        self.segment = index;
+        let geometry = trajectory.segments().get(index).and_then(|s| {
+            let g = match self.cache.geometry {
+                Some((i, cached, g)) if i == index && cached == *s => g,
+                _ => {
+                    let g = Geometry::of(s);
+                    self.cache.geometry = Some((index, *s, g));
+                    g
+                }
+            };
+            g?.at(tau, self.config.max_curvature)
+        });
+        assemble(time, motion, geometry, self.tangent)
+    }
+
+    /// [`speed_bound`] over [t0, t1], kept while the window covers the same segments of the
+    /// same trajectory.
+    fn speed_bound(&mut self, trajectory: &Trajectory, t0: f64, t1: f64) -> f64 {
+        let (first, _) = trajectory.locate_from(self.segment, t0);
+        let (last, _) = trajectory.locate_from(first, t1);
+        let identity = trajectory.segments().as_ptr() as usize;
+        match self.cache.speed {
+            Some((f, l, id, bound)) if (f, l, id) == (first, last, identity) => bound,
+            _ => {
+                let bound = segments_speed_bound(trajectory, first, last);
+                self.cache.speed = Some((first, last, identity, bound));
+                bound
+            }
+        }
     }
 }
 
@@ -379,12 +616,30 @@ fn closest_in(trajectory: &Trajectory, p: &Point, t0: f64, t1: f64, samples: usi
     if t1 <= t0 {
         return t0;
     }
+    let speed = speed_bound(trajectory, t0, t1);
+    closest_in_from(trajectory, p, (t0, t1), samples, speed, 0)
+}
+
+/// [`closest_in`] with the window's speed bound `speed` given and the segment searches started
+/// at `hint` (any segment; the same results, found by a shorter walk from a near one).
+fn closest_in_from(
+    trajectory: &Trajectory,
+    p: &Point,
+    (t0, t1): (f64, f64),
+    samples: usize,
+    speed: f64,
+    hint: usize,
+) -> f64 {
+    if t1 <= t0 {
+        return t0;
+    }
     let h = (t1 - t0) / samples as f64;
     let at = |k: usize| if k == samples { t1 } else { t0 + h * k as f64 };
     // Inflated against rounding; NaN or infinite (no bound) skips nothing.
-    let speed = speed_bound(trajectory, t0, t1) * (1.0 + 1e-9);
+    let speed = speed * (1.0 + 1e-9);
     let (mut best_k, mut best_d) = (0usize, f64::INFINITY);
-    let mut segment = trajectory.locate(t0).0;
+    let first = trajectory.locate_from(hint, t0).0;
+    let mut segment = first;
     let mut k = 0;
     while k <= samples {
         let t = at(k);
@@ -403,7 +658,7 @@ fn closest_in(trajectory: &Trajectory, p: &Point, t0: f64, t1: f64, samples: usi
             k += 1;
         }
     }
-    bracket_and_refine(trajectory, p, t0, t1, samples, best_k, best_d)
+    bracket_and_refine(trajectory, p, t0, t1, samples, best_k, best_d, first)
 }
 
 /// An upper bound of the speed ‖ṙ‖ over [t0, t1]: per segment Σₖ k |cₖ| Tᵏ⁻¹ on each axis
@@ -411,6 +666,11 @@ fn closest_in(trajectory: &Trajectory, p: &Point, t0: f64, t1: f64, samples: usi
 fn speed_bound(trajectory: &Trajectory, t0: f64, t1: f64) -> f64 {
     let (first, _) = trajectory.locate(t0);
     let (last, _) = trajectory.locate_from(first, t1);
+    segments_speed_bound(trajectory, first, last)
+}
+
+/// [`speed_bound`] of segments `first..=last`.
+fn segments_speed_bound(trajectory: &Trajectory, first: usize, last: usize) -> f64 {
     let axis = |c: &Quintic, duration: f64| {
         let mut power = 1.0;
         let mut sum = 0.0;
@@ -435,6 +695,7 @@ fn speed_bound(trajectory: &Trajectory, t0: f64, t1: f64) -> f64 {
 
 /// The bracket around sample `best_k` (distance² `best_d`) of a scan of [t0, t1] by `samples`,
 /// refined by [`refine`]; the refined time if it is at least as close as the sample.
+#[allow(clippy::too_many_arguments)]
 fn bracket_and_refine(
     trajectory: &Trajectory,
     p: &Point,
@@ -443,6 +704,7 @@ fn bracket_and_refine(
     samples: usize,
     best_k: usize,
     best_d: f64,
+    first: usize,
 ) -> f64 {
     let h = (t1 - t0) / samples as f64;
     let at = |k: usize| if k == samples { t1 } else { t0 + h * k as f64 };
@@ -453,7 +715,7 @@ fn bracket_and_refine(
     } else {
         at(best_k + 1)
     };
-    let hint = trajectory.locate(lo).0;
+    let hint = trajectory.locate_from(first, lo).0;
     let refined = refine(trajectory, p, lo, hi, best_t, hint);
     let (_, position) = trajectory.position_from(hint, refined);
     if (position - p).norm_squared() <= best_d {
@@ -482,12 +744,36 @@ fn closest_in_full(trajectory: &Trajectory, p: &Point, t0: f64, t1: f64, samples
             best_d = d;
         }
     }
-    bracket_and_refine(trajectory, p, t0, t1, samples, best_k, best_d)
+    let first = trajectory.locate(t0).0;
+    bracket_and_refine(trajectory, p, t0, t1, samples, best_k, best_d, first)
 }
 
 /// Safeguarded Newton (bisection fallback) on g(t) = (r − p)·ṙ in [lo, hi], starting at `t`;
 /// `hint` is a segment at or before the bracket.
-fn refine(
+fn refine(trajectory: &Trajectory, p: &Point, lo: f64, hi: f64, t: f64, hint: usize) -> f64 {
+    let (g_lo, _) = stationarity(trajectory, p, hint, lo);
+    let (g_hi, _) = stationarity(trajectory, p, hint, hi);
+    if g_lo >= 0.0 {
+        return lo; // increasing at lo: the minimum of the bracket is at lo
+    }
+    if g_hi <= 0.0 {
+        return hi; // decreasing up to hi
+    }
+    newton(trajectory, p, lo, hi, t, hint)
+}
+
+/// g(t) = (r − p)·ṙ and g′(t) = ‖ṙ‖² + (r − p)·r̈.
+fn stationarity(trajectory: &Trajectory, p: &Point, hint: usize, t: f64) -> (f64, f64) {
+    let (_, [position, velocity, acceleration]) = trajectory.kinematics_from(hint, t);
+    let offset = position - p;
+    (
+        offset.dot(&velocity),
+        velocity.norm_squared() + offset.dot(&acceleration),
+    )
+}
+
+/// The Newton iterations of [`refine`] on a bracket with g(lo) < 0 < g(hi).
+fn newton(
     trajectory: &Trajectory,
     p: &Point,
     mut lo: f64,
@@ -495,24 +781,8 @@ fn refine(
     mut t: f64,
     hint: usize,
 ) -> f64 {
-    let g = |t: f64| {
-        let (_, [position, velocity, acceleration]) = trajectory.kinematics_from(hint, t);
-        let offset = position - p;
-        (
-            offset.dot(&velocity),
-            velocity.norm_squared() + offset.dot(&acceleration),
-        )
-    };
-    let (g_lo, _) = g(lo);
-    let (g_hi, _) = g(hi);
-    if g_lo >= 0.0 {
-        return lo; // increasing at lo: the minimum of the bracket is at lo
-    }
-    if g_hi <= 0.0 {
-        return hi; // decreasing up to hi
-    }
     for _ in 0..NEWTON_ITERATIONS {
-        let (gt, dg) = g(t);
+        let (gt, dg) = stationarity(trajectory, p, hint, t);
         if gt == 0.0 {
             return t;
         }
@@ -534,6 +804,9 @@ fn refine(
     }
     t
 }
+
+#[cfg(test)]
+mod previous;
 
 #[cfg(test)]
 mod tests {
@@ -665,6 +938,29 @@ mod tests {
     }
 
     #[test]
+    fn the_tracker_follows_between_scans_along_the_lane_change() {
+        let tr = lane_change(15.0);
+        let cfg = ReferenceConfig::default();
+        let mut tracker = ReferenceTracker::new(&tr, cfg).unwrap();
+        let (mut scans, mut updates) = (0, 0);
+        let mut t = 0.0;
+        while t < tr.end_time() {
+            let on = path_point(&tr, t, cfg.max_curvature, Point::x());
+            let q = on.position + Point::new(-on.tangent.y, on.tangent.x) * 0.1;
+            tracker.update(&tr, &q);
+            scans += usize::from(tracker.scan_due == SCAN_EVERY - 1);
+            updates += 1;
+            t += 0.002;
+        }
+        // One scan in SCAN_EVERY while moving, every update in the last, slow part.
+        assert!(scans * 5 < updates, "{scans} scans in {updates} updates");
+        assert!(
+            scans * (SCAN_EVERY as usize) >= updates,
+            "{scans} in {updates}"
+        );
+    }
+
+    #[test]
     fn monotone_along_the_stop() {
         let tr = lane_change(15.0);
         let mut tracker = ReferenceTracker::new(&tr, ReferenceConfig::default()).unwrap();
@@ -789,6 +1085,73 @@ mod tests {
                 closest_in(&tr, &q, a, b, samples * 4).to_bits(),
                 closest_in_full(&tr, &q, a, b, samples * 4).to_bits()
             );
+        }
+
+        /// The tracker against a search from scratch at every update (the pruned scan of the
+        /// window from the previous time, the previous tangent and curvature), on random
+        /// splines (to their stationary ends) followed at an offset: the same bits when it
+        /// scans; when it follows, a local minimum of the distance within one sample spacing,
+        /// at least as stationary and as close as the scan's when both found the same root
+        /// (the scan may instead take another minimum of the window, a closer part of the path
+        /// or its end, which following reaches at the next scan).
+        #[test]
+        fn the_tracker_matches_a_search_from_scratch(
+            lengths in proptest::collection::vec(1.0f64..20.0, 1..8),
+            turns in proptest::collection::vec(-0.5f64..0.5, 8),
+            speed in 1.0f64..30.0,
+            offset in -2.0f64..2.0,
+            noise in proptest::collection::vec(-0.05f64..0.05, 64),
+        ) {
+            // Stops a car can make (at most 12 m/s² on average): shorter ones bend their
+            // splines into wiggles with nearby minima of the distance, where following and
+            // scanning may each keep a different one.
+            prop_assume!(speed * speed / (2.0 * lengths.iter().sum::<f64>()) <= 12.0);
+            let tr = random_spline(&lengths, &turns, speed);
+            let cfg = ReferenceConfig::default();
+            let spacing = cfg.horizon / cfg.samples as f64;
+            let mut tracker = ReferenceTracker::new(&tr, cfg).unwrap();
+            let mut time = tr.start_time();
+            let mut tangent = tracker.tangent;
+            let steps = 300;
+            for k in 0..=steps + 4 {
+                let t = tr.end_time() * (k.min(steps) as f64 / steps as f64);
+                let on = previous::path_point(&tr, t, cfg.max_curvature, Point::x());
+                let jitter = noise[k % noise.len()];
+                let q = on.position + Point::new(-on.tangent.y, on.tangent.x) * (offset + jitter);
+                let point = tracker.update(&tr, &q);
+                let t0 = time.clamp(tr.start_time(), tr.end_time());
+                let t1 = (t0 + cfg.horizon).min(tr.end_time());
+                let found = closest_in(&tr, &q, t0, t1, cfg.samples);
+                let expected = previous::path_point(&tr, found, cfg.max_curvature, tangent);
+                prop_assert_eq!(path_point(&tr, found, cfg.max_curvature, tangent), expected);
+                if tracker.scan_due == SCAN_EVERY - 1 {
+                    prop_assert_eq!(point, expected, "step {} (a scan)", k);
+                } else {
+                    // A local minimum: no closer at ±1 µs, within one spacing of t0.
+                    let d = (point.position - q).norm();
+                    for dt in [-1e-6, 1e-6] {
+                        let near = tr.state((point.time + dt).clamp(t0, t1)).position;
+                        prop_assert!((near - q).norm() >= d - 1e-12, "step {}", k);
+                    }
+                    prop_assert!(point.time > t0 && point.time <= t0 + spacing + 1e-12);
+                    if (found - point.time).abs() < 1e-6 {
+                        // The same root (within what the scan's refinement, which can stop
+                        // short of it after 30 bisections, leaves): as stationary, and no
+                        // farther from q.
+                        let (g_follow, _) = stationarity(&tr, &q, 0, point.time);
+                        let (g_scan, _) = stationarity(&tr, &q, 0, found);
+                        let scale = 1e-12 * (1.0 + q.norm()) * (1.0 + expected.speed);
+                        prop_assert!(
+                            g_follow.abs() <= g_scan.abs() + scale,
+                            "step {}: g {} against the scan's {}", k, g_follow, g_scan
+                        );
+                        let closer = (point.position - q).norm() - (expected.position - q).norm();
+                        prop_assert!(closer <= 1e-12 * (1.0 + q.norm()), "step {}: {}", k, closer);
+                    }
+                }
+                time = point.time.max(t0);
+                tangent = point.tangent;
+            }
         }
 
         /// The speed bound holds: no two samples of a random spline are farther apart than

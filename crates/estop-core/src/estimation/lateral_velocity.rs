@@ -105,6 +105,17 @@ impl KalmanConfig {
         positive(d, "yaw_noise", self.yaw_noise)?;
         positive(d, "yaw_rate_noise", self.yaw_rate_noise)?;
         positive(d, "min_model_speed", self.min_model_speed)?;
+        // Above the filter's speed range the model speed's clamp would have no range.
+        if self.min_model_speed > MAX_SPEED {
+            return Err(Error::invalid(
+                d,
+                "min_model_speed",
+                format!(
+                    "must be at most {MAX_SPEED} m/s, got {}",
+                    self.min_model_speed
+                ),
+            ));
+        }
         positive(
             d,
             "initial_lateral_velocity_std",
@@ -169,13 +180,29 @@ pub struct Innovation {
 }
 
 /// The lateral-velocity Kalman filter (see the module documentation).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy)]
 pub struct LateralVelocityFilter {
     vehicle: Vehicle,
     config: KalmanConfig,
     x: Vector3<f64>,
     p: Matrix3<f64>,
     initialized: bool,
+    /// The last discretisation and the model speed and step it is for: below
+    /// `min_model_speed` every prediction uses the same model (the end of a stop), and a
+    /// repeated (speed, step) needs no new series.
+    last: Option<(f64, f64, Structured)>,
+}
+
+/// Filters are equal when their vehicle, settings, state and covariance are (the kept
+/// discretisation is a cache of them).
+impl PartialEq for LateralVelocityFilter {
+    fn eq(&self, other: &Self) -> bool {
+        self.vehicle == other.vehicle
+            && self.config == other.config
+            && self.x == other.x
+            && self.p == other.p
+            && self.initialized == other.initialized
+    }
 }
 
 impl LateralVelocityFilter {
@@ -194,6 +221,7 @@ impl LateralVelocityFilter {
                 1.0,
             )),
             initialized: false,
+            last: None,
         })
     }
 
@@ -353,6 +381,23 @@ impl LateralVelocityFilter {
         self.structured(speed, dt).map(|d| d.full())
     }
 
+    /// [`Self::structured`], kept for the model speed and step it was computed for.
+    fn discretized(&mut self, speed: f64, dt: f64) -> std::result::Result<Structured, FilterFault> {
+        if !(speed.is_finite() && (0.0..=MAX_SPEED).contains(&speed)) {
+            return Err(FilterFault::InvalidInput("speed"));
+        }
+        let v = speed.clamp(self.config.min_model_speed, MAX_SPEED);
+        if let Some((v_last, dt_last, d)) = self.last
+            && v_last.to_bits() == v.to_bits()
+            && dt_last.to_bits() == dt.to_bits()
+        {
+            return Ok(d);
+        }
+        let d = self.structured(speed, dt)?;
+        self.last = Some((v, dt, d));
+        Ok(d)
+    }
+
     /// [`Self::discretize`] in the structured form the filter steps with.
     fn structured(&self, speed: f64, dt: f64) -> std::result::Result<Structured, FilterFault> {
         if !(speed.is_finite() && (0.0..=MAX_SPEED).contains(&speed)) {
@@ -366,17 +411,26 @@ impl LateralVelocityFilter {
         // grows like e^{300} at low speed), so the step is split into 2ˢ substeps h with
         // ‖[A B] h‖₁ ≤ ½, discretised exactly there, and doubled back up without cancellation:
         //     Φ(2h) = Φ(h)²,  Γ(2h) = Γ(h) + Φ(h) Γ(h),  Q_d(2h) = Q_d(h) + Φ(h) Q_d(h) Φ(h)ᵀ.
-        let norm = a
-            .column_iter()
-            .map(|c| c.iter().map(|v| v.abs()).sum::<f64>())
-            .fold(b.iter().map(|v| v.abs()).sum::<f64>(), f64::max)
-            * dt;
+        // ‖[A B]‖₁: the largest absolute column sum (the fold of `f64::max`, by comparisons).
+        let mut norm = b.iter().map(|v| v.abs()).sum::<f64>();
+        for column in a.column_iter() {
+            let sum = column.iter().map(|v| v.abs()).sum::<f64>();
+            if sum > norm {
+                norm = sum;
+            }
+        }
+        let norm = norm * dt;
         let doublings = if norm > 0.5 {
             ((norm / 0.5).log2().ceil() as i32).clamp(0, 64)
         } else {
             0
         };
-        let h = dt * 0.5f64.powi(doublings);
+        // 0.5⁰ = 1 exactly: no power to take on the usual path.
+        let h = if doublings == 0 {
+            dt
+        } else {
+            dt * 0.5f64.powi(doublings)
+        };
         let mut d = self.substep(&a, &b, h);
         if doublings > 0 {
             // Rare (steps longer than the control period at low speed): general products.
@@ -425,7 +479,7 @@ impl LateralVelocityFilter {
         if !(steering.is_finite() && steering.abs() <= crate::error::MAX_MAGNITUDE) {
             return Err(FilterFault::InvalidInput("steering"));
         }
-        let d = self.structured(speed, dt)?;
+        let d = self.discretized(speed, dt)?;
         let [[f00, f01], [f10, f11], [f20, f21]] = d.phi;
         let [g0, g1, g2] = d.gamma;
         let (x0, x1, x2) = (self.x.x, self.x.y, self.x.z);
@@ -607,16 +661,26 @@ impl Structured {
     }
 }
 
-/// Largest |entry|.
+/// Largest |entry|: `fold(0, f64::max)` of the absolute values, by plain comparisons (the same
+/// result for every input, a NaN included, which `f64::max` skips as `>` does; at a fraction of
+/// the cost: this runs on every term of the series at every control step).
 fn amax(values: &[f64]) -> f64 {
-    values.iter().fold(0.0, |m: f64, v| m.max(v.abs()))
+    let mut m = 0.0f64;
+    for v in values {
+        let a = v.abs();
+        if a > m {
+            m = a;
+        }
+    }
+    m
 }
 
 /// The series' stopping rule on a term `t` and sum `s` of S (max-abs entries, the sum's
-/// constant third column contributing `corner`).
+/// constant third column contributing `corner`, a number).
 fn converged(t: &[[f64; 2]; 3], s: &[[f64; 2]; 3], corner: f64) -> bool {
     let term = amax(t.as_flattened());
-    let sum = amax(s.as_flattened()).max(corner);
+    let sum = amax(s.as_flattened());
+    let sum = if corner > sum { corner } else { sum };
     term <= SERIES_TOLERANCE * sum
 }
 
@@ -646,11 +710,15 @@ mod tests {
     /// doubling.
     fn by_expm(f: &LateralVelocityFilter, speed: f64, dt: f64) -> Discretization {
         let (a, b) = f.continuous_model(speed);
-        let norm = a
-            .column_iter()
-            .map(|c| c.iter().map(|v| v.abs()).sum::<f64>())
-            .fold(b.iter().map(|v| v.abs()).sum::<f64>(), f64::max)
-            * dt;
+        // ‖[A B]‖₁: the largest absolute column sum (the fold of `f64::max`, by comparisons).
+        let mut norm = b.iter().map(|v| v.abs()).sum::<f64>();
+        for column in a.column_iter() {
+            let sum = column.iter().map(|v| v.abs()).sum::<f64>();
+            if sum > norm {
+                norm = sum;
+            }
+        }
+        let norm = norm * dt;
         let doublings = if norm > 0.5 {
             ((norm / 0.5).log2().ceil() as i32).clamp(0, 64)
         } else {
@@ -683,6 +751,29 @@ mod tests {
             phi *= phi;
         }
         Discretization { phi, gamma, qd }
+    }
+
+    #[test]
+    fn a_model_speed_beyond_the_range_is_named_and_repeated_steps_reuse_the_model() {
+        let bad = KalmanConfig {
+            min_model_speed: 2.0 * MAX_SPEED,
+            ..KalmanConfig::mkz()
+        };
+        let e = LateralVelocityFilter::new(&Vehicle::mkz(), bad).unwrap_err();
+        assert_eq!(e.argument(), Some("min_model_speed"));
+        // Below min_model_speed the model is the same: the kept discretisation gives the bits
+        // of a fresh one.
+        let mut kept = LateralVelocityFilter::new(&Vehicle::mkz(), KalmanConfig::mkz()).unwrap();
+        kept.update(0.1, 0.01).unwrap();
+        let mut fresh = kept;
+        for speed in [0.3, 0.2, 0.9, 0.0, 5.0, 5.0, 0.5] {
+            kept.predict(0.002, speed, 0.01).unwrap();
+            fresh.last = None;
+            fresh.predict(0.002, speed, 0.01).unwrap();
+            assert_eq!(kept, fresh);
+            assert_eq!(kept.x.map(f64::to_bits), fresh.x.map(f64::to_bits));
+            assert_eq!(kept.p.map(f64::to_bits), fresh.p.map(f64::to_bits));
+        }
     }
 
     fn close(x: &Matrix3<f64>, y: &Matrix3<f64>, tol: f64) -> bool {
