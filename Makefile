@@ -123,11 +123,15 @@ BENCH_OUT := $(OUT)/bench
 BENCH_STAMP := $(VENV)/.requirements-bench-installed
 CRITERION_ARGS := --warm-up-time 1 --measurement-time 2 --noplot
 BENCH_THREADS ?= 2
+# The realistic campaign at scale: trials per campaign and the profiles compared (a profile the
+# planner does not know yet is recorded as unavailable).
+BENCH_TAIL_TRIALS ?= 100000
+BENCH_PROFILES ?= friction_aware optimal
 # The peers' small dense solves run faster and steadier on one BLAS thread than with OpenBLAS
 # spinning threads over a shared 2-core machine.
 BENCH_PY := OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 $(PY)
 
-.PHONY: bench bench-env bench-deps
+.PHONY: bench bench-env bench-deps bench-tails
 
 $(BENCH_STAMP): requirements-bench.txt $(ENV_STAMP)
 	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements-bench.txt
@@ -140,7 +144,7 @@ bench-deps: cross-deps ## valgrind (and the cross toolchain) for the instruction
 		if [ "$$(id -u)" != 0 ]; then echo "valgrind missing (run 'make bench-deps' as root)" >&2; exit 1; fi; \
 		apt-get update -qq && apt-get install -y -qq valgrind; }
 
-bench: build bench-env bench-deps gateway ## every benchmark, then BENCHMARKS.md (about 10 minutes)
+bench: build bench-env bench-deps gateway ## every benchmark, then BENCHMARKS.md (about 40 minutes)
 	mkdir -p $(BENCH_OUT)
 	echo "make bench" > $(BENCH_OUT)/command.txt
 	rm -rf target/criterion
@@ -148,10 +152,14 @@ bench: build bench-env bench-deps gateway ## every benchmark, then BENCHMARKS.md
 	$(BENCH_PY) -m bench.peers_planning $(BENCH_OUT)/peers_planning.json
 	cargo build --release --locked -p estop-core --example monte_carlo_timing \
 		--example one_plan_one_step
-	target/release/examples/monte_carlo_timing 1000 $(BENCH_THREADS) \
+	target/release/examples/monte_carlo_timing 1000 $(BENCH_THREADS) paper \
 		| tee $(BENCH_OUT)/monte_carlo_1000.txt
-	target/release/examples/monte_carlo_timing 10000 $(BENCH_THREADS) \
-		| tee $(BENCH_OUT)/monte_carlo_10000.txt
+	target/release/examples/monte_carlo_timing 1000 $(BENCH_THREADS) realistic \
+		| tee $(BENCH_OUT)/monte_carlo_realistic_1000.txt
+	$(PY) -m bench.monte_carlo_instructions $(BENCH_OUT)/monte_carlo_instructions.json
+	$(BENCH_PY) -m bench.campaign_tails $(BENCH_OUT)/campaign_scale.json \
+		--trials $(BENCH_TAIL_TRIALS) --speeds 13.4 --profiles $(BENCH_PROFILES)
+	$(BENCH_PY) -m bench.dask_overhead $(BENCH_OUT)/dask_overhead.json
 	$(BENCH_PY) -m bench.peers_monte_carlo $(BENCH_OUT)/peers_monte_carlo.json
 	ESTOP_GATEWAY=$(CURDIR)/target/release/estop-gateway \
 		$(PY) -m bench.gateway_loopback $(BENCH_OUT)/gateway_loopback.json
@@ -160,6 +168,15 @@ bench: build bench-env bench-deps gateway ## every benchmark, then BENCHMARKS.md
 	$(PY) -m bench.instructions $(BENCH_OUT)/instructions.json
 	cargo test --release --locked -p estop-core --test heap -- --nocapture \
 		| tee $(BENCH_OUT)/heap.txt
+	$(PY) -m bench.report $(BENCH_OUT) BENCHMARKS.md
+
+# The realistic campaign's tail tables at the paper's live-test speed and at 18 m/s, 10^5 trials
+# each per profile (an hour or more on 2 cores), into $(BENCH_OUT)/campaign_tails.json, which
+# BENCHMARKS.md then reports instead of `make bench`'s 13.4 m/s campaign (campaign_scale.json).
+bench-tails: build ## the 10^5-trial realistic campaigns at 13.4 and 18 m/s per profile
+	mkdir -p $(BENCH_OUT)
+	$(BENCH_PY) -m bench.campaign_tails $(BENCH_OUT)/campaign_tails.json \
+		--trials $(BENCH_TAIL_TRIALS) --speeds 13.4 18 --profiles $(BENCH_PROFILES)
 	$(PY) -m bench.report $(BENCH_OUT) BENCHMARKS.md
 
 # ---- Fault injection and soak (reliability: fault injection, soak) ----

@@ -119,6 +119,7 @@ def monte_carlo_line(run: Path, name: str) -> dict[str, float] | None:
     parts = re.search(
         r"controller (\d+), plant step (\d+), forces (\d+), sensors (\d+) \((\d+) steps", text
     )
+    stats = re.search(r"(\d+) failures, (\d+) steps, hash", text)
     if m is None:
         return None
     out = {
@@ -127,6 +128,9 @@ def monte_carlo_line(run: Path, name: str) -> dict[str, float] | None:
         "wall": float(m.group(3)),
         "us_per_step_core": float(m.group(4)),
     }
+    if stats is not None:
+        out["failures"] = float(stats.group(1))
+        out["campaign_steps"] = float(stats.group(2))
     if parts is not None:
         for key, value in zip(
             ("controller_ns", "plant_ns", "forces_ns", "sensors_ns", "steps"),
@@ -134,6 +138,89 @@ def monte_carlo_line(run: Path, name: str) -> dict[str, float] | None:
             strict=True,
         ):
             out[key] = float(value)
+    return out
+
+
+#: Instructions per control step of the campaigns before the closed-loop step was made cheaper
+#: (callgrind, the same bench at the commit that added the realistic plant).
+PREVIOUS_INSTRUCTIONS = {"paper": 11_928, "realistic": 12_133}
+
+
+def _cell(row: dict[str, float], scale: float) -> str:
+    return f"{scale * row['value']:.3g} [{scale * row['low']:.3g}, {scale * row['high']:.3g}]"
+
+
+def tail_tables(tails: dict[str, Any], summary: list[str]) -> list[str]:
+    """The 10^5-trial realistic campaigns of `bench/campaign_tails.py`: cost, failure
+    probability and tail quantiles per speed and profile."""
+    runs = tails["runs"]
+    out = [
+        "### The realistic campaign at scale",
+        "",
+        f"`{tails['command']}`: each campaign in its own process through the Python API "
+        "(chunks of trials, the worst 10 and 500 sampled traces kept), so its peak resident "
+        "memory is its own. A stop fails when it leaves the path by more than 0.3 m, an axle "
+        "reaches its friction circle or it is still moving at the timeout; intervals are "
+        "95 %.",
+        "",
+        "| speed | profile | trials | wall | trials/s | peak RSS | failures | P(fail) | "
+        "Wilson | Clopper-Pearson |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in runs:
+        if not r.get("available"):
+            out.append(
+                f"| {r['speed']:g} m/s | {r['profile']} | — | — | — | — | — | not available "
+                f"yet ({r.get('reason', '')}) | | |"
+            )
+            continue
+        f = r["failure_probability"]
+        out.append(
+            f"| {r['speed']:g} m/s | {r['profile']} | {r['trials']:,} | {r['wall_s']:.0f} s | "
+            f"{r['trials_per_s']:.1f} | {r['peak_rss_mb']:.0f} MB | {f['failures']:,} | "
+            f"{f['estimate']:.4f} | {f['wilson'][0]:.4f}–{f['wilson'][1]:.4f} | "
+            f"{f['clopper_pearson'][0]:.4f}–{f['clopper_pearson'][1]:.4f} |"
+        )
+    done = [r for r in runs if r.get("available")]
+    if done:
+        worst_rss = max(r["peak_rss_mb"] for r in done)
+        big = [r for r in done if r["trials"] >= 100_000]
+        if big:
+            summary.append(
+                f"| 5 | 10^5 realistic trials: peak RSS ≤ 500 MB | {worst_rss:.0f} MB | "
+                f"{met(worst_rss <= 500)} |"
+            )
+            summary.append(
+                "| 5 | 10^5 realistic trials: wall time | "
+                + ", ".join(f"{r['speed']:g} m/s {r['wall_s']:.0f} s" for r in big)
+                + " | measured |"
+            )
+        for r in done:
+            f = r["failure_probability"]
+            summary.append(
+                f"| 5 | realistic {r['speed']:g} m/s {r['profile']}: P(fail) | "
+                f"{f['estimate']:.4f} (CP {f['clopper_pearson'][0]:.4f}–"
+                f"{f['clopper_pearson'][1]:.4f}) | measured |"
+            )
+    out += ["", "Tail quantiles (value [95 % bootstrap interval]):", ""]
+    units = {
+        "max_lateral_error": ("peak \\|e1\\| (cm)", 100.0),
+        "stop_error": ("stop error (m)", 1.0),
+        "max_utilization": ("worst-axle utilisation", 1.0),
+        "time_off_path": ("time off the path (s)", 1.0),
+    }
+    for r in done:
+        out += [
+            f"{r['speed']:g} m/s, {r['profile']}:",
+            "",
+            "| metric | p50 | p90 | p99 | p99.9 | max |",
+            "|---|---|---|---|---|---|",
+        ]
+        for metric, (label, scale) in units.items():
+            q = r["quantiles"][metric]
+            cells = " | ".join(_cell(q[k], scale) for k in ("p50", "p90", "p99", "p99.9", "max"))
+            out.append(f"| {label} | {cells} |")
+        out.append("")
     return out
 
 
@@ -146,7 +233,10 @@ def main() -> None:
     insn = load(run, "instructions.json")
     mc_peer = load(run, "peers_monte_carlo.json")
     mc1k = monte_carlo_line(run, "monte_carlo_1000.txt")
-    mc10k = monte_carlo_line(run, "monte_carlo_10000.txt")
+    mc_real = monte_carlo_line(run, "monte_carlo_realistic_1000.txt")
+    mc_insn = load(run, "monte_carlo_instructions.json")
+    tails = load(run, "campaign_tails.json") or load(run, "campaign_scale.json")
+    dask = load(run, "dask_overhead.json")
     heap_text = (run / "heap.txt").read_text() if (run / "heap.txt").exists() else ""
     command = (run / "command.txt").read_text().strip() if (run / "command.txt").exists() else ""
 
@@ -346,20 +436,44 @@ def main() -> None:
     body.append("")
 
     # 5. Monte Carlo.
-    body += ["## 5. Monte Carlo: 15 m/s, friction-aware, Table 3 plants, paper's noise", ""]
+    body += [
+        "## 5. Monte Carlo: friction-aware lane change, the paper's noise, both plants",
+        "",
+        "The paper plant is section 4.3's campaign (Table 3 draws, linear tyres, ideal "
+        "actuators, the paper's design vehicle in the controller); the realistic plant draws "
+        "Fiala tyres, drive-by-wire actuator lags, delays and rate limits, brake efficiency, "
+        "road friction and sensor noise per trial (`estop.RealisticPlant`), the MKZ "
+        "controller. Today's LQR loses many realistic stops; a lost stop runs on to the "
+        "timeout (10 s after the plan's end), so the realistic campaign simulates more steps "
+        "per trial.",
+        "",
+    ]
+    rows = [("paper", mc1k), ("realistic", mc_real)]
+    if mc1k or mc_real:
+        body += [
+            "| plant, 15 m/s, 1000 trials | wall (2 threads) | µs per control step per core | "
+            "trials/s per core | control steps | failures |",
+            "|---|---|---|---|---|---|",
+        ]
+        for name, r in rows:
+            if r is None:
+                continue
+            per_core = r["trials"] / (r["wall"] * r["threads"])
+            body.append(
+                f"| {name} | {r['wall']:.2f} s | {r['us_per_step_core']:.2f} | "
+                f"{per_core:.1f} | {r.get('campaign_steps', 0):,.0f} | "
+                f"{r.get('failures', 0):.0f} |"
+            )
+        body.append("")
     if mc1k:
         ok = mc1k["wall"] <= 1.0
-        body.append(
-            f"- 1000 trials on {mc1k['threads']:.0f} threads: **{mc1k['wall']:.2f} s wall** "
-            f"({mc1k['us_per_step_core']:.2f} µs per control step per core)."
-        )
         summary.append(
-            f"| 5 | 1000 trials ≤ 1 s wall on 2 cores | {mc1k['wall']:.2f} s | {met(ok)} |"
+            f"| 5 | 1000 trials (paper plant, 15 m/s) ≤ 1 s wall on 2 cores | "
+            f"{mc1k['wall']:.2f} s | {met(ok)} |"
         )
         if "steps" in mc1k:
             per = mc1k["controller_ns"] + mc1k["plant_ns"] + mc1k["forces_ns"] + mc1k["sensors_ns"]
             total_steps = mc1k["steps"] * mc1k["trials"]
-            bound = total_steps * per * 1e-9 / mc1k["threads"]
             body.append(
                 f"- Where the time goes (one nominal run on one thread, "
                 f"{mc1k['steps']:.0f} control steps per run at 500 Hz): controller "
@@ -367,30 +481,45 @@ def main() -> None:
                 f"forces {mc1k['forces_ns']:.0f} ns, sensors {mc1k['sensors_ns']:.0f} ns per "
                 f"step. 1000 trials are {total_steps / 1e6:.2f} M control steps: at "
                 f"{per:.0f} ns each on {mc1k['threads']:.0f} cores that is "
-                f"{bound:.2f} s — the bound of this campaign. The plan and the gain schedule "
-                "are computed once per campaign and shared (no per-trial cost); traces are "
-                "off. 1 s would need ≤ "
-                f"{1e9 * mc1k['threads'] / total_steps:.0f} ns per step for controller and "
-                "plant together. The controller is the largest part (about 70 % of a step): "
-                "its closest-point search (spline samples, pruned by a speed bound, and a "
-                "Newton refinement) is about half of its instructions (callgrind), the Kalman "
-                "filter's discretisation a quarter; the plant's RK4 step is most of the rest. "
-                "At the paper's 500 Hz on 2 cores there is no 4× left without changing what "
-                "is simulated."
+                f"{total_steps * per * 1e-9 / mc1k['threads']:.2f} s; 1 s would need ≤ "
+                f"{1e9 * mc1k['threads'] / total_steps:.0f} ns per step."
             )
         if not ok:
             body.append(
-                "- Target missed: the number reached is above; it is bounded by "
-                "(control steps) × (cost per step) / cores, see the line above."
+                "- Target missed: the campaign is bounded by (control steps) × (cost per "
+                "step) / cores. The instruction counts below are the load-independent measure."
             )
-    if mc10k:
+    if mc_insn:
         body.append(
-            f"- 10 000 trials on {mc10k['threads']:.0f} threads: {mc10k['wall']:.2f} s wall, "
-            f"**{mc10k['trials'] / mc10k['wall']:.0f} trials/s**."
+            "- Instructions per control step (callgrind, `bench/monte_carlo_instructions.py`: "
+            "sensors, controller, plant, summary and per-trial set-up, 10 trials at 15 m/s): "
+            + ", ".join(
+                f"{name} {v['per_step']:,.0f}"
+                + (
+                    f" (was {PREVIOUS_INSTRUCTIONS[name]:,} before the step was made cheaper)"
+                    if name in PREVIOUS_INSTRUCTIONS
+                    else ""
+                )
+                for name, v in mc_insn.items()
+            )
+            + "."
         )
         summary.append(
-            f"| 5 | trials/s at 10 000 trials | {mc10k['trials'] / mc10k['wall']:.0f} trials/s | "
-            "measured |"
+            "| 5 | instructions per control step, paper / realistic | "
+            + " / ".join(f"{v['per_step']:,.0f}" for v in mc_insn.values())
+            + " | measured |"
+        )
+    if mc1k and mc_real:
+        per_trial = {n: r["wall"] * r["threads"] / r["trials"] for n, r in rows if r is not None}
+        ratio = per_trial["realistic"] / per_trial["paper"]
+        summary.append(
+            f"| 5 | realistic campaign within 2× the paper's per trial | {ratio:.2f}× | "
+            f"{met(ratio <= 2.0)} |"
+        )
+        summary.append(
+            "| 5 | trials/s per core, paper / realistic | "
+            + " / ".join(f"{1 / per_trial[n]:.1f}" for n in ("paper", "realistic"))
+            + " | measured |"
         )
     if mc_peer and mc1k:
         rust_per_trial_core = mc1k["wall"] * mc1k["threads"] / mc1k["trials"]
@@ -408,6 +537,25 @@ def main() -> None:
         )
         summary.append(f"| 5 | ratio to numpy closed loop | {ratio:.0f}× | measured |")
     body.append("")
+    if tails:
+        body += tail_tables(tails, summary)
+    if dask:
+        body += [
+            "### The Dask executor on a LocalCluster",
+            "",
+            f"`bench/dask_overhead.py`: {dask['trials']} realistic trials at 15 m/s in one "
+            f"process (2 threads) {dask['single_process_s']:.2f} s; on a LocalCluster of two "
+            f"single-threaded worker processes in chunks of {dask['chunk']} "
+            f"{dask['dask_s']:.2f} s ({100 * dask['overhead']:+.0f} %), after "
+            f"{dask['cluster_startup_s']:.2f} s to start the cluster; results identical: "
+            f"{'yes' if dask['identical'] else '**no**'}.",
+            "",
+        ]
+        summary.append(
+            f"| 5 | Dask LocalCluster overhead (2 workers) | {100 * dask['overhead']:+.0f} % "
+            f"(+{dask['cluster_startup_s']:.1f} s start-up), identical: "
+            f"{'yes' if dask['identical'] else 'no'} | measured |"
+        )
 
     # 6. Gateway.
     body += ["## 6. Gateway on loopback (release binary, socketcand on 127.0.0.1)", ""]

@@ -15,9 +15,12 @@ estop version as the client):
     dask worker tcp://host:8786 --nthreads 1 --nworkers auto   # on every worker machine
     estop monte-carlo --trials 1000000 --scheduler tcp://host:8786 --chunk 2000 --out out/mc
 
-A million trials of the realistic plant are about 5·10⁹ control steps (≈ 2 hours of one core
-each 1000 trials per 8 s); with 100 worker cores they take a few minutes. The client keeps
-every trial's scalar summary (41 fields, 330 MB for 10⁶ trials) and the kept traces.
+A million trials of the realistic plant are about 8·10⁹ control steps with today's LQR (a lost
+stop runs on to the timeout): two to three core-hours at about 1 µs per step, so a few minutes
+on a hundred worker cores (BENCHMARKS.md has this machine's trials/s per core). The client
+keeps every trial's scalar summary (41 fields, about 300 MB for 10⁶ trials) and only the kept
+traces (the worst and a uniform sample, merged as the chunks complete); the worst trials'
+``estop simulate --trial SEED:INDEX`` lines in summary.json re-run any of them on one machine.
 """
 
 from __future__ import annotations
