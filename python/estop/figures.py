@@ -300,6 +300,16 @@ def monte_carlo_lateral_errors(mc: MonteCarloResult) -> Figure:
     return fig
 
 
+def _unit_forces(trace: dict[str, npt.NDArray[np.float64]], axle: str) -> npt.NDArray[np.float64]:
+    """An axle's force direction (F_y, F_x) at the length of its eq. (20) utilisation (the
+    core's, in the trace): on the unit circle where the tyre reaches μF_z."""
+    fx, fy = trace[f"{axle}_fx"], trace[f"{axle}_fy"]
+    norm = np.hypot(fx, fy)
+    u = np.where(np.isfinite(trace[f"{axle}_utilization"]), trace[f"{axle}_utilization"], 0.0)
+    scale = np.divide(u, norm, out=np.zeros_like(norm), where=norm > 0)
+    return np.column_stack([fy * scale, fx * scale])
+
+
 def monte_carlo_tire_forces(mc: MonteCarloResult) -> Figure:
     """Figure 14: every trial's axle forces with its own friction circle.
 
@@ -312,7 +322,6 @@ def monte_carlo_tire_forces(mc: MonteCarloResult) -> Figure:
     fig = Figure(figsize=(11, 9), layout="constrained")
     axes_ = fig.subplots(2, 2)
     params = mc.parameters
-    traced_mu = params["mu"][mc.traced]
     for row, axle in enumerate(("front", "rear")):
         raw_ax, unit_ax = axes_[row]
         radii = params["mu"] * getattr(mc, f"{axle}_static_load")
@@ -328,10 +337,7 @@ def monte_carlo_tire_forces(mc: MonteCarloResult) -> Figure:
                     alpha=0.2,
                 )
             )
-            unit = []
-            for mu, tr in zip(traced_mu, mc.traces(), strict=True):
-                scale = mu * np.maximum(tr[f"{axle}_fz"], 1e-9)
-                unit.append(np.column_stack([tr[f"{axle}_fy"] / scale, tr[f"{axle}_fx"] / scale]))
+            unit = [_unit_forces(tr, axle) for tr in mc.traces()]
             unit_ax.add_collection(LineCollection(unit, colors="C0", linewidths=0.4, alpha=0.2))
         unit_ax.plot(*_circle(1.0).T, "r", lw=1.2, label="eq. (20) = 1")
         raw_ax.autoscale_view()
