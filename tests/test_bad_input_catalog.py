@@ -603,8 +603,8 @@ def _scenario_args(*, monte_carlo: bool) -> dict[str, Arg]:
     args = {
         "waypoints": Arg(W, _points(W)),
         "speed": Arg(10.0, _reals(positive=True)),
-        "profile": Arg("constant", _choices("constant")),
-        "mu": Arg(1.0, _reals(positive=True)),
+        "profile": Arg("constant", _optional(_choices("constant"))),
+        "mu": Arg(1.0, _optional_reals(positive=True)),
         "vehicle": OPT_VEHICLE,
         "plant": Arg(None, _campaign_plants() if monte_carlo else _plant_mappings()),
         "seed": Arg(0, _ints(big=2**64)),

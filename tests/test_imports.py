@@ -169,3 +169,47 @@ def test_results_carry_every_exported_column_and_field() -> None:
         assert len(values) == 2
         assert values.dtype.kind == {"float": "f", "uint": "u", "bool": "b"}[kind]
         assert name in r.summary
+
+
+def test_defaults_live_in_the_core() -> None:
+    """The Python signatures leave the settings the core defines at None (one layer), and the
+    core's defaults are what a run gets."""
+    import inspect
+    from collections.abc import Callable
+
+    core_defaults: dict[Callable[..., object], tuple[str, ...]] = {
+        estop.simulate: (
+            "profile",
+            "mu",
+            "noise",
+            "control_rate",
+            "timeout",
+            "record_every",
+            "path_tolerance",
+        ),
+        estop.monte_carlo: (
+            "trials",
+            "profile",
+            "mu",
+            "noise",
+            "control_rate",
+            "timeout",
+            "record_every",
+            "worst",
+            "sample_traces",
+            "path_tolerance",
+        ),
+        estop.scenarios.lane_change: ("offset", "start", "length", "end", "spacing"),
+    }
+    for function, names in core_defaults.items():
+        parameters = inspect.signature(function).parameters
+        for name in names:
+            assert parameters[name].default is None, (function.__name__, name)
+    d = estop.DEFAULTS
+    lane = estop.scenarios.lane_change()
+    r = estop.simulate(lane, 8.0, noise=False)
+    assert (r.profile, r.mu) == (d["profile"], d["mu"])
+    assert r.t[1] == 1 / d["control_rate"]
+    mc = estop.monte_carlo(lane, 8.0, trials=1, worst=0, sample_traces=0)
+    assert mc.scenario.profile == d["monte_carlo_profile"] == "friction_aware"
+    assert mc.scenario.path_tolerance == d["path_tolerance"]

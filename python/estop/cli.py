@@ -174,7 +174,7 @@ def _plant(args: argparse.Namespace, vehicle: Vehicle) -> PlantArgument:
 def _setup(args: argparse.Namespace, *, default_profile: str, default_speed: float | None) -> Setup:
     name = "lane change"
     waypoints = scenarios.lane_change()
-    speed, profile, mu, seed, noise = default_speed, default_profile, 1.0, 0, True
+    speed, profile, mu, seed, noise = default_speed, default_profile, float(DEFAULTS["mu"]), 0, True
     vehicle = Vehicle.mkz()
     if args.scenario is not None:
         s = load_scenario(args.scenario)
@@ -232,7 +232,9 @@ def _add_scenario_arguments(p: argparse.ArgumentParser, *, profile: str) -> None
         help=f"braking profile: constant, friction-aware, ... as estop.plan_stop accepts "
         f"(default: {profile.replace('_', '-')}, or the scenario's)",
     )
-    p.add_argument("--mu", type=float, help="road friction coefficient (default 1.0)")
+    p.add_argument(
+        "--mu", type=float, help=f"road friction coefficient (default {DEFAULTS['mu']:g})"
+    )
     p.add_argument("--seed", type=int, help="noise (and Monte Carlo) seed (default 0)")
     p.add_argument("--no-noise", action="store_true", help="exact measurements")
     p.add_argument(
@@ -357,7 +359,7 @@ def _sim_summary(result: SimResult) -> dict[str, Any]:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     """One closed-loop e-stop: figures, a summary and the time series."""
-    default_profile = "friction_aware" if args.trial is not None else "constant"
+    default_profile = str(DEFAULTS["monte_carlo_profile" if args.trial is not None else "profile"])
     setup = _setup(args, default_profile=default_profile, default_speed=None)
     trial = None if args.trial is None else args.trial[1]
     result = _run_simulation(setup, trial)
@@ -448,7 +450,7 @@ def cmd_monte_carlo(args: argparse.Namespace) -> int:
     exceedance curve and a summary. Nothing is written unless the whole campaign ran."""
     if args.trials < 1:
         raise _UsageError(f"--trials must be at least 1, got {args.trials}")
-    setup = _setup(args, default_profile="friction_aware", default_speed=15.0)
+    setup = _setup(args, default_profile=str(DEFAULTS["monte_carlo_profile"]), default_speed=15.0)
     client = None
     if args.scheduler is not None:
         client = executor.connect(args.scheduler, timeout=args.scheduler_timeout)
@@ -531,7 +533,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_plan)
 
     s = sub.add_parser("simulate", help="simulate one e-stop in closed loop")
-    _add_scenario_arguments(s, profile="constant")
+    _add_scenario_arguments(s, profile=str(DEFAULTS["profile"]))
     s.add_argument("--format", choices=("csv", "npz"), default="csv", help="time-series file")
     s.add_argument(
         "--trial",
@@ -543,7 +545,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_simulate)
 
     m = sub.add_parser("monte-carlo", help="the Monte Carlo robustness campaign (section 4.3)")
-    _add_scenario_arguments(m, profile="friction_aware")
+    _add_scenario_arguments(m, profile=str(DEFAULTS["monte_carlo_profile"]))
     m.add_argument("--trials", type=int, default=int(DEFAULTS["trials"]))
     m.add_argument("--chunk", type=int, default=100, help="trials per call (progress updates)")
     m.add_argument("--threads", type=int, help="worker threads (default: all cores)")

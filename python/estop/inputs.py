@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from estop._core import EstopError, Vehicle
+from estop._core import DEFAULTS, EstopError, Vehicle
 
 
 class InputFileError(EstopError, ValueError):
@@ -83,8 +83,8 @@ class Scenario:
 
     waypoints: npt.NDArray[np.float64]
     speed: float
-    profile: str = "constant"
-    mu: float = 1.0
+    profile: str = str(DEFAULTS["profile"])
+    mu: float = float(DEFAULTS["mu"])
     name: str = "scenario"
     vehicle: Vehicle = field(default_factory=Vehicle.mkz)
     seed: int = 0
@@ -178,8 +178,10 @@ def load_scenario(path: str | Path) -> Scenario:
     return Scenario(
         waypoints=waypoints,
         speed=speed,
-        profile=str(_require(table, "profile", str, where)) if "profile" in table else "constant",
-        mu=_number(table, "mu", where) if "mu" in table else 1.0,
+        profile=str(_require(table, "profile", str, where))
+        if "profile" in table
+        else Scenario.profile,
+        mu=_number(table, "mu", where) if "mu" in table else Scenario.mu,
         name=str(_require(table, "name", str, where)) if "name" in table else p.stem,
         vehicle=vehicle,
         seed=int(_require(table, "seed", int, where)) if "seed" in table else 0,

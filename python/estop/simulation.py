@@ -239,8 +239,8 @@ def simulate(
     waypoints: npt.ArrayLike,
     speed: float,
     *,
-    profile: str = "constant",
-    mu: float = 1.0,
+    profile: str | None = None,
+    mu: float | None = None,
     vehicle: Vehicle | None = None,
     plant: PlantArgument = None,
     seed: int = 0,
@@ -259,11 +259,12 @@ def simulate(
         The safe path, m. The vehicle starts at the first waypoint heading along the path.
     speed : float
         Speed at the trigger, m/s.
-    profile : str
+    profile : str, optional
         Braking profile of the plan ("constant", "friction_aware", …, as
-        :func:`estop.plan_stop` accepts).
-    mu : float
-        Road friction for the plan and (unless ``plant`` says otherwise) the plant.
+        :func:`estop.plan_stop` accepts; None: ``estop.DEFAULTS["profile"]``, constant).
+    mu : float, optional
+        Road friction for the plan and (unless ``plant`` says otherwise) the plant (None:
+        ``estop.DEFAULTS["mu"]``, 1).
     vehicle : Vehicle, optional
         The controller's and planner's vehicle (default MKZ); also the true vehicle unless
         ``plant`` gives one.
@@ -312,12 +313,8 @@ def simulate(
             path_tolerance=path_tolerance,
         )
         summary = raw["summary"]
-        return SimResult(
-            raw,
-            speed=float(summary["speed"]),
-            profile=profile.replace("-", "_"),
-            mu=mu,
-        )
+        plan: Plan = raw["plan"]
+        return SimResult(raw, speed=float(summary["speed"]), profile=plan.profile, mu=plan.mu)
     if isinstance(plant, RealisticPlant):
         raise SimulationError(
             "invalid `plant`: a RealisticPlant describes a campaign's draws; give `trial=` to "
@@ -348,7 +345,7 @@ def simulate(
         record_every=record_every,
         path_tolerance=path_tolerance,
     )
-    return SimResult(raw, speed=speed, profile=profile.replace("-", "_"), mu=mu)
+    return SimResult(raw, speed=speed, profile=raw["plan"].profile, mu=raw["plan"].mu)
 
 
 @dataclass(frozen=True, eq=False)
@@ -887,8 +884,8 @@ def monte_carlo(
     *,
     trials: int | Sequence[int] | None = None,
     seed: int = 0,
-    profile: str = "friction_aware",
-    mu: float = 1.0,
+    profile: str | None = None,
+    mu: float | None = None,
     vehicle: Vehicle | None = None,
     plant: PlantArgument = None,
     noise: bool | Mapping[str, float] | None = None,
@@ -933,8 +930,9 @@ def monte_carlo(
         worker, at most 1000). Without an executor, chunks run one after another, calling
         ``progress(done)`` after each.
 
-    The other arguments are those of :func:`simulate`; None takes ``estop.DEFAULTS``. Results
-    are identical for a seed whatever ``threads``, ``chunk`` or ``executor`` is.
+    The other arguments are those of :func:`simulate` (the profile by default section 4.3's,
+    ``estop.DEFAULTS["monte_carlo_profile"]``, friction-aware); None takes ``estop.DEFAULTS``.
+    Results are identical for a seed whatever ``threads``, ``chunk`` or ``executor`` is.
     """
     indices = _trial_indices(trials if trials is not None else int(_core.DEFAULTS["trials"]))
     v = vehicle if vehicle is not None else Vehicle.mkz()
@@ -959,11 +957,12 @@ def monte_carlo(
         return _chunked(waypoints, speed, indices, spec, executor, chunk, progress)
     raw = run_monte_carlo(waypoints, speed, trials=indices, **spec)
     d = _core.DEFAULTS
+    plan: Plan = raw["plan"]
     scenario = Campaign(
         waypoints=np.asarray(waypoints, dtype=float),
         speed=float(speed),
-        profile=profile.replace("-", "_"),
-        mu=float(mu),
+        profile=plan.profile,
+        mu=plan.mu,
         vehicle=v,
         seed=int(seed),
         plant=dict(raw["nominal_plant"]),

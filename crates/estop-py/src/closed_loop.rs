@@ -307,24 +307,28 @@ pub fn sensor_noise(noise: Option<&Bound<'_, PyAny>>) -> PyResult<SensorNoise> {
     Ok(n)
 }
 
-/// The e-stop of a scenario: the path, speed, profile, μ and controller vehicle, planned once.
+/// The e-stop of a scenario: the path, speed, profile (None: `default_profile`), μ (None:
+/// `StopOptions::default`'s) and controller vehicle, planned once. Its plan carries the
+/// profile and μ it was planned with.
 #[allow(clippy::too_many_arguments)]
 pub fn plan_closed_loop(
     py: Python<'_>,
     waypoints_arg: &Bound<'_, PyAny>,
     speed: f64,
-    profile: &str,
-    mu: f64,
+    profile: Option<&str>,
+    default_profile: Profile,
+    mu: Option<f64>,
     vehicle: estop_core::Vehicle,
     settings: LoopSettings,
 ) -> PyResult<ClosedLoop> {
     let w = waypoints(waypoints_arg)?;
+    let defaults = StopOptions::default();
     let options = StopOptions {
-        profile: profile.parse::<Profile>().py()?,
-        mu,
+        profile: profile.map_or(Ok(default_profile), |p| p.parse::<Profile>().py())?,
+        mu: mu.unwrap_or(defaults.mu),
         vehicle,
         solver: Solver::default(),
-        ..StopOptions::default()
+        ..defaults
     };
     // Planning arguments first (PlanningError), then the simulation's.
     py.detach(|| ClosedLoop::new(&w, speed, &options, settings))
@@ -483,7 +487,7 @@ pub fn run_dict<'py>(
 /// core's. Releases the GIL while simulating.
 #[pyfunction]
 #[pyo3(signature = (
-    waypoints, speed, *, profile = "constant", mu = 1.0, vehicle = None, plant = None, seed = 0,
+    waypoints, speed, *, profile = None, mu = None, vehicle = None, plant = None, seed = 0,
     noise = None, control_rate = None, timeout = None, record_every = None,
     path_tolerance = None,
 ))]
@@ -492,8 +496,8 @@ fn run_closed_loop<'py>(
     py: Python<'py>,
     waypoints: &Bound<'py, PyAny>,
     speed: f64,
-    profile: &str,
-    mu: f64,
+    profile: Option<&str>,
+    mu: Option<f64>,
     vehicle: Option<PyVehicle>,
     plant: Option<PyPlantSettings>,
     #[pyo3(from_py_with = crate::convert::integer)] seed: i128,
@@ -513,11 +517,21 @@ fn run_closed_loop<'py>(
         defaults.record_every,
     )?;
     let vehicle = or_mkz(vehicle.as_ref());
-    let closed_loop = plan_closed_loop(py, waypoints, speed, profile, mu, vehicle, settings)?;
+    let defaults = StopOptions::default();
+    let closed_loop = plan_closed_loop(
+        py,
+        waypoints,
+        speed,
+        profile,
+        defaults.profile,
+        mu,
+        vehicle,
+        settings,
+    )?;
     let noise = sensor_noise(noise)?;
     let plant = plant
         .unwrap_or_else(PyPlantSettings::ideal)
-        .parameters(vehicle, mu)
+        .parameters(vehicle, mu.unwrap_or(defaults.mu))
         .py()?;
     let run = py.detach(|| {
         let mut trace = closed_loop.trace_buffer();

@@ -3,8 +3,10 @@
 //! (`Realistic::default`, `estop_core::sim::monte_carlo`'s constants, `LoopSettings`).
 
 use estop_core::Domain;
+use estop_core::planning::StopOptions;
 use estop_core::sim::monte_carlo::{
-    DEFAULT_RECORD_EVERY, DEFAULT_SAMPLE_TRACES, DEFAULT_TRIALS, DEFAULT_WORST, MAX_TRIALS,
+    DEFAULT_PROFILE, DEFAULT_RECORD_EVERY, DEFAULT_SAMPLE_TRACES, DEFAULT_TRIALS, DEFAULT_WORST,
+    MAX_TRIALS,
 };
 use estop_core::sim::{
     Draws, Interval, LoopSettings, MonteCarlo, Realistic, Sample, Selection, TrialResult,
@@ -206,8 +208,8 @@ fn campaign(
     waypoints: &Bound<'_, PyAny>,
     speed: f64,
     seed: u64,
-    profile: &str,
-    mu: f64,
+    profile: Option<&str>,
+    mu: Option<f64>,
     vehicle: Option<&PyVehicle>,
     plant: Option<&Bound<'_, PyAny>>,
     noise: Option<&Bound<'_, PyAny>>,
@@ -215,7 +217,17 @@ fn campaign(
 ) -> PyResult<MonteCarlo> {
     let vehicle = or_mkz(vehicle);
     let kind = plant_kind(plant)?;
-    let closed_loop = plan_closed_loop(py, waypoints, speed, profile, mu, vehicle, settings)?;
+    let closed_loop = plan_closed_loop(
+        py,
+        waypoints,
+        speed,
+        profile,
+        DEFAULT_PROFILE,
+        mu,
+        vehicle,
+        settings,
+    )?;
+    let mu = mu.unwrap_or(StopOptions::default().mu);
     let noise = sensor_noise(noise)?;
     let (nominal, draws) = match kind {
         PlantKind::Paper(s) => (s.parameters(vehicle, mu).py()?, Draws::Table3),
@@ -312,7 +324,7 @@ fn describe<'py>(py: Python<'py>, mc: &MonteCarlo) -> PyResult<Bound<'py, PyDict
 /// (None: all cores); the results do not depend on it. Releases the GIL.
 #[pyfunction]
 #[pyo3(signature = (
-    waypoints, speed, *, trials = None, seed = 0, profile = "friction_aware", mu = 1.0,
+    waypoints, speed, *, trials = None, seed = 0, profile = None, mu = None,
     vehicle = None, plant = None, noise = None, control_rate = None, timeout = None,
     traces = false, record_every = None, threads = None, worst = None, sample_traces = None,
     path_tolerance = None,
@@ -324,8 +336,8 @@ fn run_monte_carlo<'py>(
     speed: f64,
     trials: Option<&Bound<'py, PyAny>>,
     #[pyo3(from_py_with = crate::convert::integer)] seed: i128,
-    profile: &str,
-    mu: f64,
+    profile: Option<&str>,
+    mu: Option<f64>,
     vehicle: Option<PyVehicle>,
     plant: Option<&Bound<'py, PyAny>>,
     noise: Option<&Bound<'py, PyAny>>,
@@ -417,7 +429,7 @@ fn run_monte_carlo<'py>(
 /// campaign the other arguments describe (as `run_monte_carlo`'s). Releases the GIL.
 #[pyfunction]
 #[pyo3(signature = (
-    waypoints, speed, *, trial, seed = 0, profile = "friction_aware", mu = 1.0,
+    waypoints, speed, *, trial, seed = 0, profile = None, mu = None,
     vehicle = None, plant = None, noise = None, control_rate = None, timeout = None,
     record_every = None, path_tolerance = None,
 ))]
@@ -428,8 +440,8 @@ fn run_trial<'py>(
     speed: f64,
     #[pyo3(from_py_with = crate::convert::integer)] trial: i128,
     #[pyo3(from_py_with = crate::convert::integer)] seed: i128,
-    profile: &str,
-    mu: f64,
+    profile: Option<&str>,
+    mu: Option<f64>,
     vehicle: Option<PyVehicle>,
     plant: Option<&Bound<'py, PyAny>>,
     noise: Option<&Bound<'py, PyAny>>,

@@ -4,10 +4,11 @@
 //! the canonical scenarios (`estop_core::scenario`).
 
 use estop_core::planning::Point;
+use estop_core::planning::StopOptions;
 use estop_core::scenario::{LaneChange, straight_points};
 use estop_core::sim::monte_carlo::{
-    DEFAULT_RECORD_EVERY, DEFAULT_SAMPLE_TRACES, DEFAULT_TRIALS, DEFAULT_WORST, MAX_KEPT_TRACES,
-    MAX_TRIALS, UTILIZATION_LIMIT,
+    DEFAULT_PROFILE, DEFAULT_RECORD_EVERY, DEFAULT_SAMPLE_TRACES, DEFAULT_TRIALS, DEFAULT_WORST,
+    MAX_KEPT_TRACES, MAX_TRIALS, UTILIZATION_LIMIT,
 };
 use estop_core::sim::schema::{PLANT_COLUMNS, STATUS_NAMES, TRACE_COLUMNS, TRIAL_FIELDS};
 use estop_core::sim::{Integration, LoopSettings, Realistic, SensorNoise};
@@ -22,6 +23,10 @@ use crate::errors::IntoPyResult;
 /// Every default of the simulation settings, as the core defines them.
 fn defaults<'py>(py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
     let out = PyDict::new(py);
+    let o = StopOptions::default();
+    out.set_item("profile", o.profile.name())?;
+    out.set_item("mu", o.mu)?;
+    out.set_item("monte_carlo_profile", DEFAULT_PROFILE.name())?;
     let l = LoopSettings::default();
     out.set_item("control_rate", l.control_rate)?;
     out.set_item("timeout", l.timeout)?;

@@ -34,9 +34,13 @@ use super::draws::{Draws, TrialDraw, draw_trial};
 use super::parameters::{PlantParameters, Stream, Table3, trial_rng};
 use super::sensors::{SensorNoise, Sensors};
 use crate::error::{Domain, Error, Result};
+use crate::planning::Profile;
 
 /// Most traces a [`Selection`] keeps of each kind.
 pub const MAX_KEPT_TRACES: usize = 100_000;
+
+/// The braking profile of a campaign unless asked otherwise (section 4.3's).
+pub const DEFAULT_PROFILE: Profile = Profile::FrictionAware;
 
 /// Trials of a campaign unless asked otherwise (section 4.3's 1000).
 pub const DEFAULT_TRIALS: u64 = 1000;
