@@ -117,3 +117,25 @@ def test_too_many_waypoints_is_a_clear_error_within_seconds() -> None:
     )
     assert "rejected:" in out.stdout
     assert "waypoints" in out.stdout
+
+
+@pytest.mark.parametrize(
+    "call",
+    [
+        lambda v: estop.plan_stop(W, v),
+        lambda v: estop.simulate(W, v),
+        lambda v: estop.monte_carlo(W, v, trials=1),
+    ],
+    ids=["plan_stop", "simulate", "monte_carlo"],
+)
+@pytest.mark.parametrize("value", ["15", b"15", [15.0], None, 1 + 0j, True])
+def test_a_badly_typed_speed_is_a_type_error_whose_message_names_it(call: Any, value: Any) -> None:
+    # The message itself names the argument (not only a note, which str(error) leaves out).
+    with pytest.raises(TypeError) as info:
+        call(value)
+    assert str(info.value).startswith("`speed`: expected a real number, got "), str(info.value)
+
+
+def test_a_speed_of_any_real_type_is_accepted() -> None:
+    for value in (15, 15.0, np.float64(15.0), np.int32(15), np.float32(15.0)):
+        assert estop.plan_stop(W, value).speed == 15.0  # type: ignore[arg-type]

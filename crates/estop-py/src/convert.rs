@@ -104,6 +104,23 @@ pub fn pair(obj: &Bound<'_, PyAny>, argument: &'static str, domain: Domain) -> P
     }
 }
 
+/// A real-number argument taken as `&Bound<PyAny>` so that a wrong type is a `TypeError` whose
+/// message names the argument (pyo3 names it only in a note, which `str(error)` leaves out).
+/// Accepts what `float()` of a number accepts (int, float, numpy scalars); a bool, a string or
+/// a complex is a `TypeError`.
+pub fn real(obj: &Bound<'_, PyAny>, argument: &'static str) -> PyResult<f64> {
+    if obj.cast::<pyo3::types::PyBool>().is_ok() {
+        return Err(type_error(argument, "expected a real number, got a bool"));
+    }
+    obj.extract::<f64>().map_err(|_| {
+        let kind = obj
+            .get_type()
+            .name()
+            .map_or_else(|_| "?".to_owned(), |n| n.to_string());
+        type_error(argument, format!("expected a real number, got {kind}"))
+    })
+}
+
 /// An integer argument (`#[pyo3(from_py_with = …)]`): a Python int, or anything with
 /// `__index__`, as an i128. A float or a string is a `TypeError` and an int beyond ±2¹²⁷ a
 /// `SimulationError` (not an `OverflowError`); pyo3 adds the argument's name as a note and the

@@ -226,7 +226,7 @@ fn cubic_spline(
 fn plan_stop(
     py: Python<'_>,
     waypoints: &Bound<'_, PyAny>,
-    speed: f64,
+    speed: &Bound<'_, PyAny>,
     heading: Option<f64>,
     acceleration: f64,
     profile: &str,
@@ -234,6 +234,7 @@ fn plan_stop(
     vehicle: Option<PyVehicle>,
     solver: &str,
 ) -> PyResult<PyPlan> {
+    let speed = crate::convert::real(speed, "speed")?;
     let w = self::waypoints(waypoints)?;
     let options = StopOptions {
         heading,

@@ -451,7 +451,7 @@ fn loop_settings(control_rate: f64, timeout: f64, record_every: i128) -> PyResul
 fn run_closed_loop<'py>(
     py: Python<'py>,
     waypoints: &Bound<'py, PyAny>,
-    speed: f64,
+    speed: &Bound<'py, PyAny>,
     profile: &str,
     mu: f64,
     vehicle: Option<PyVehicle>,
@@ -462,6 +462,7 @@ fn run_closed_loop<'py>(
     timeout: f64,
     #[pyo3(from_py_with = crate::convert::integer)] record_every: i128,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let speed = crate::convert::real(speed, "speed")?;
     let seed = index(seed, "seed")?;
     let settings = loop_settings(control_rate, timeout, record_every)?;
     let sc = scenario(
@@ -560,7 +561,7 @@ fn trial_indices(trials: &Bound<'_, PyAny>) -> PyResult<Vec<u64>> {
 fn run_monte_carlo<'py>(
     py: Python<'py>,
     waypoints: &Bound<'py, PyAny>,
-    speed: f64,
+    speed: &Bound<'py, PyAny>,
     trials: Option<&Bound<'py, PyAny>>,
     #[pyo3(from_py_with = crate::convert::integer)] seed: i128,
     profile: &str,
@@ -574,6 +575,7 @@ fn run_monte_carlo<'py>(
     #[pyo3(from_py_with = crate::convert::integer)] record_every: i128,
     #[pyo3(from_py_with = optional_integer)] threads: Option<i128>,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let speed = crate::convert::real(speed, "speed")?;
     let seed = index(seed, "seed")?;
     let indices = match trials {
         Some(t) => trial_indices(t)?,
