@@ -161,7 +161,7 @@ def test_bad_scenarios_and_missing_files(
     toml = tmp_path / "s.toml"
     toml.write_text("[scenario]\nspeed = 'fast'\npoints = [[0, 0], [10, 0]]\n")
     assert cli.main(["simulate", "--scenario", str(toml), "--out", str(tmp_path)]) == 2
-    assert "'speed'" in capsys.readouterr().err
+    assert "s.toml:2: [scenario] speed: must be a number, got 'fast'" in capsys.readouterr().err
     toml.write_text("[scenario\n")
     assert cli.main(["monte-carlo", "--scenario", str(toml), "--out", str(tmp_path)]) == 2
     assert "invalid TOML" in capsys.readouterr().err

@@ -64,18 +64,87 @@ def test_scenario_with_csv_and_vehicle(tmp_path: Path) -> None:
     [
         ("[vehicle]\nm = 1900\n", "missing \\[scenario\\]"),
         ("[scenario\n", "invalid TOML"),
-        ("[scenario]\npoints = [[0,0],[1,0]]\n", "'speed' is required"),
-        ("[scenario]\nspeed = 10\n", "exactly one of"),
-        ("[scenario]\nspeed = 'fast'\npoints = [[0,0],[1,0]]\n", "'speed' must be"),
-        ("[scenario]\nspeed = 10\npoints = [[0,0]]\n", "at least two"),
-        ("[scenario]\nspeed = 10\npoints = [[0,0],[1,0]]\ncolour = 1\n", "unknown key"),
-        ("[scenario]\nspeed = 10\npoints = [[0,0],[1,0]]\n[vehicle]\nwings = 2\n", "unknown"),
-        ("[scenario]\nspeed = 10\npoints = [[0,0],[1,0]]\n[vehicle]\nm = -1\n", "`m`"),
-        ("[scenario]\nspeed = 10\npoints = [[0,0],[1,0]]\n[extra]\n", "unknown table"),
+        ("[scenario]\npoints = [[0,0],[1,0]]\n", ":1: \\[scenario\\]: 'speed' is required"),
+        ("[scenario]\nspeed = 10\n", ":1: \\[scenario\\]: give exactly one of"),
+        (
+            "[scenario]\nspeed = 'fast'\npoints = [[0,0],[1,0]]\n",
+            ":2: \\[scenario\\] speed: must be a number, got 'fast'",
+        ),
+        (
+            "[scenario]\nspeed = 10\npoints = [[0,0]]\n",
+            ":3: \\[scenario\\] points: must be at least two",
+        ),
+        (
+            "[scenario]\nspeed = 10\npoints = [[0,0],[1,0]]\ncolour = 1\n",
+            ":4: \\[scenario\\] colour: unknown key; \\(valid: name, speed",
+        ),
+        (
+            "[scenario]\nspeed = 10\npoints = [[0,0],[1,0]]\n[vehicle]\nwings = 2\n",
+            ":5: \\[vehicle\\] wings: unknown vehicle parameter",
+        ),
+        (
+            "[scenario]\nspeed = 10\npoints = [[0,0],[1,0]]\n[vehicle]\n\nm = -1\n",
+            ":6: \\[vehicle\\] m: .*`m`",
+        ),
+        (
+            "[scenario]\nspeed = 10\npoints = [[0,0],[1,0]]\n[extra]\n",
+            ":4: \\[extra\\]: unknown table",
+        ),
     ],
 )
 def test_bad_scenarios(tmp_path: Path, content: str, fragment: str) -> None:
     f = tmp_path / "s.toml"
     f.write_text(content)
-    with pytest.raises(InputFileError, match=fragment):
+    with pytest.raises(InputFileError, match=fragment) as info:
         load_scenario(f)
+    assert str(info.value).startswith(str(f))
+
+
+@pytest.mark.parametrize(
+    ("lines", "message"),
+    [
+        # Values that parse but are invalid: the file, the line, the key and the planner's reason.
+        (
+            ["speed = 15", 'profile = "aggressive"'],
+            ':3: [scenario] profile = "aggressive": unknown profile "aggressive"; expected',
+        ),
+        (["speed = -5"], ":2: [scenario] speed = -5: must be finite and > 0, got -5"),
+        (["speed = 0.0"], ":2: [scenario] speed = 0.0: must be finite and > 0"),
+        (["speed = 15", "mu = 0"], ":3: [scenario] mu = 0: must be finite and > 0"),
+        (["speed = 15", "seed = -1"], ":3: [scenario] seed: must lie in [0, 2**64), got -1"),
+        (["speed = 15", "noise = 1"], ":3: [scenario] noise: must be true or false, got 1"),
+        # Unknown keys: the line and the nearest valid key.
+        (["sped = 15"], ":2: [scenario] sped: unknown key; did you mean 'speed'?"),
+        (
+            ["speed = 15", "profle = 'constant'"],
+            ":3: [scenario] profle: unknown key; did you mean 'profile'?",
+        ),
+        (
+            ["speed = 15", "  mue = 0.5  # wet"],
+            ":3: [scenario] mue: unknown key; did you mean 'mu'?",
+        ),
+    ],
+)
+def test_invalid_values_and_unknown_keys_name_the_file_line_and_key(
+    tmp_path: Path, lines: list[str], message: str
+) -> None:
+    f = tmp_path / "bad.toml"
+    f.write_text("\n".join(["[scenario]", *lines, "points = [[0, 0], [50, 0]]"]) + "\n")
+    with pytest.raises(InputFileError) as info:
+        load_scenario(f)
+    assert str(info.value).startswith(f"{f}{message}"), str(info.value)
+
+
+def test_a_misspelt_table_is_suggested(tmp_path: Path) -> None:
+    f = tmp_path / "bad.toml"
+    f.write_text("# a comment\n[scenaro]\nspeed = 10\n")
+    with pytest.raises(
+        InputFileError, match=r"bad.toml:2: \[scenaro\]: unknown table; did you mean 'scenario'"
+    ):
+        load_scenario(f)
+
+
+def test_hyphenated_profile_is_the_planner_s_name(tmp_path: Path) -> None:
+    f = tmp_path / "s.toml"
+    f.write_text('[scenario]\nspeed = 10\nprofile = "friction-aware"\npoints = [[0,0],[50,0]]\n')
+    assert load_scenario(f).profile == "friction_aware"

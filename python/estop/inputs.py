@@ -3,9 +3,13 @@
 from __future__ import annotations
 
 import csv
+import difflib
+import json
 import math
 import os
+import re
 import tomllib
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -13,7 +17,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from estop._core import EstopError, Vehicle
+from estop._core import EstopError, PlanningError, Vehicle, plan_stop
 
 
 class InputFileError(EstopError, ValueError):
@@ -26,14 +30,6 @@ def _path(path: object) -> Path:
         return Path(os.fspath(path))  # type: ignore[call-overload]
     except TypeError as e:
         raise TypeError(f"`path`: {e}") from None
-
-
-def _number(table: dict[str, Any], key: str, where: str) -> float:
-    """A finite number (TOML allows nan and inf)."""
-    value = float(_require(table, key, (int, float), where))
-    if not math.isfinite(value):
-        raise InputFileError(f"{where}: '{key}' must be finite, got {value}")
-    return value
 
 
 def load_waypoints(path: str | Path) -> npt.NDArray[np.float64]:
@@ -91,16 +87,114 @@ class Scenario:
     noise: bool = True
 
 
-_SCENARIO_KEYS = {"name", "speed", "profile", "mu", "waypoints", "points", "seed", "noise"}
+_TABLES = ("scenario", "vehicle")
+_SCENARIO_KEYS = ("name", "speed", "profile", "mu", "waypoints", "points", "seed", "noise")
 
 
-def _require(table: dict[str, Any], key: str, kind: type | tuple[type, ...], where: str) -> Any:
+class _Toml:
+    """A TOML text and where its keys are, for messages that name the file, line and key."""
+
+    def __init__(self, path: Path, text: str):
+        self.path = path
+        self.lines = text.splitlines()
+
+    def line_of(self, table: str | None, key: str | None = None) -> int | None:
+        """The 1-based line of ``[table]`` (``key`` None) or of ``key = ...`` in it; None when
+        it is not written plainly (a dotted key or an inline table)."""
+        current: str | None = None
+        for number, raw in enumerate(self.lines, start=1):
+            line = raw.split("#", 1)[0].strip()
+            if line.startswith("["):
+                current = line.strip("[]").strip().strip('"')
+                if key is None and current == table:
+                    return number
+                continue
+            name, sep, _ = line.partition("=")
+            if sep and current == table and name.strip().strip("\"'") == key:
+                return number
+        return None
+
+    def where(self, table: str | None, key: str | None = None, value: Any = None) -> str:
+        """``file:line: [table] key = value`` (the parts that are known)."""
+        line = self.line_of(table, key)
+        place = f"{self.path}:{line}" if line is not None else str(self.path)
+        if table is not None:
+            place += f": [{table}]"
+        if key is not None:
+            place += f" {key}"
+            if value is not None:
+                place += f" = {json.dumps(value)}"
+        return place
+
+    def error(
+        self, table: str | None, key: str | None, message: str, value: Any = None
+    ) -> InputFileError:
+        return InputFileError(f"{self.where(table, key, value)}: {message}")
+
+
+def _suggest(key: str, valid: Sequence[str]) -> str:
+    close = difflib.get_close_matches(key, valid, n=1, cutoff=0.6)
+    hint = f"did you mean '{close[0]}'? " if close else ""
+    return f"{hint}(valid: {', '.join(valid)})"
+
+
+def _require(
+    toml: _Toml, table: dict[str, Any], key: str, kind: type | tuple[type, ...], what: str
+) -> Any:
     value = table[key]
-    if isinstance(value, bool) and kind is not bool:
-        raise InputFileError(f"{where}: '{key}' must be {kind}, got a boolean")
-    if not isinstance(value, kind):
-        raise InputFileError(f"{where}: '{key}' must be {kind}, got {type(value).__name__}")
+    if (isinstance(value, bool) and kind is not bool) or not isinstance(value, kind):
+        raise toml.error("scenario", key, f"must be {what}, got {value!r}")
     return value
+
+
+def _finite(toml: _Toml, table: dict[str, Any], key: str) -> float:
+    """A finite number (TOML allows nan and inf)."""
+    value = float(_require(toml, table, key, (int, float), "a number"))
+    if not math.isfinite(value):
+        raise toml.error("scenario", key, f"must be finite, got {value}")
+    return value
+
+
+#: A straight path long enough for any speed the planner accepts: the scenario's speed, profile
+#: and μ are checked by planning on it (the core's own rules, whatever profiles it knows).
+_PROBE_PATH = np.array([[0.0, 0.0], [200.0, 0.0]])
+
+
+def _check_plan_values(
+    toml: _Toml, table: dict[str, Any], speed: float, profile: str, mu: float, vehicle: Vehicle
+) -> None:
+    """Values that parse but are invalid (a negative speed, an unknown profile): the core's
+    error, located at the key it names."""
+    try:
+        plan_stop(_PROBE_PATH, speed, profile=profile, mu=mu, vehicle=vehicle)
+    except PlanningError as e:
+        named = re.match(r"invalid `(\w+)`: (.*)", str(e), re.DOTALL)
+        if named and named.group(1) in table:
+            key = named.group(1)
+            raise toml.error("scenario", key, named.group(2), table[key]) from None
+        raise toml.error("scenario", None, str(e)) from None
+
+
+def _vehicle(toml: _Toml, data: dict[str, Any]) -> Vehicle:
+    if "vehicle" not in data:
+        return Vehicle.mkz()
+    overrides = data["vehicle"]
+    if not isinstance(overrides, dict):
+        raise toml.error(None, "vehicle", "must be a table ([vehicle])")
+    known = dict(Vehicle.mkz().as_dict())
+    for key, value in overrides.items():
+        if key not in known:
+            raise toml.error(
+                "vehicle", key, f"unknown vehicle parameter; {_suggest(key, sorted(known))}"
+            )
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise toml.error("vehicle", key, f"must be a number, got {value!r}")
+    try:
+        return Vehicle(**{**known, **{k: float(v) for k, v in overrides.items()}})
+    except (EstopError, TypeError, ValueError) as e:
+        named = re.search(r"`(\w+)`", str(e))
+        key = named.group(1) if named and named.group(1) in overrides else None
+        raise toml.error("vehicle", key, str(e)) from None
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -121,67 +215,72 @@ def load_scenario(path: str | Path) -> Scenario:
         [vehicle]
         m = 1950.0
 
+    ``examples/scenarios/`` has one file per canonical scenario.
+
     Raises
     ------
     InputFileError
-        For a missing file, invalid TOML, an unknown key, a value of the wrong type, or invalid
-        vehicle parameters.
+        For a missing file, invalid TOML, an unknown table or key (with the nearest valid one),
+        a value of the wrong type, or a value the planner rejects (a speed that is not > 0, an
+        unknown profile, μ ≤ 0, invalid vehicle parameters). The message starts with
+        ``file:line: [table] key``.
     """
     p = _path(path)
     try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
+        text = p.read_text(encoding="utf-8")
+        data = tomllib.loads(text)
     except (OSError, UnicodeDecodeError) as e:
         raise InputFileError(f"{p}: cannot read scenario: {e}") from e
     except tomllib.TOMLDecodeError as e:
         raise InputFileError(f"{p}: invalid TOML: {e}") from e
-    unknown_tables = set(data) - {"scenario", "vehicle"}
-    if unknown_tables:
-        raise InputFileError(f"{p}: unknown table(s) {sorted(unknown_tables)}")
+    toml = _Toml(p, text)
+    for name in data:
+        if name not in _TABLES:
+            raise toml.error(name, None, f"unknown table; {_suggest(name, _TABLES)}")
     table = data.get("scenario")
     if not isinstance(table, dict):
-        raise InputFileError(f"{p}: missing [scenario] table")
-    where = f"{p} [scenario]"
-    unknown = set(table) - _SCENARIO_KEYS
-    if unknown:
-        raise InputFileError(f"{where}: unknown key(s) {sorted(unknown)}")
+        raise InputFileError(f"{p}: missing [scenario] table (with speed and waypoints or points)")
+    for key in table:
+        if key not in _SCENARIO_KEYS:
+            raise toml.error("scenario", key, f"unknown key; {_suggest(key, _SCENARIO_KEYS)}")
     if "speed" not in table:
-        raise InputFileError(f"{where}: 'speed' is required")
-    speed = _number(table, "speed", where)
+        raise toml.error("scenario", None, "'speed' is required (m/s at the trigger)")
+    speed = _finite(toml, table, "speed")
     if ("waypoints" in table) == ("points" in table):
-        raise InputFileError(f"{where}: give exactly one of 'waypoints' (CSV path) or 'points'")
+        raise toml.error("scenario", None, "give exactly one of 'waypoints' (CSV path) or 'points'")
     if "waypoints" in table:
-        csv_path = Path(_require(table, "waypoints", str, where))
+        csv_path = Path(_require(toml, table, "waypoints", str, "a CSV path"))
         waypoints = load_waypoints(csv_path if csv_path.is_absolute() else p.parent / csv_path)
     else:
-        raw = _require(table, "points", list, where)
+        raw = _require(toml, table, "points", list, "a list of [x, y]")
         try:
             waypoints = np.array(raw, dtype=float)
         except (TypeError, ValueError) as e:
-            raise InputFileError(f"{where}: 'points' must be a list of [x, y]: {e}") from e
+            raise toml.error("scenario", "points", f"must be a list of [x, y]: {e}") from e
         if waypoints.ndim != 2 or waypoints.shape[1] != 2 or len(waypoints) < 2:
-            raise InputFileError(f"{where}: 'points' must be at least two [x, y] pairs")
+            raise toml.error("scenario", "points", "must be at least two [x, y] pairs")
         if not np.isfinite(waypoints).all():
-            raise InputFileError(f"{where}: 'points' must be finite")
-    vehicle = Vehicle.mkz()
-    if "vehicle" in data:
-        overrides = data["vehicle"]
-        if not isinstance(overrides, dict):
-            raise InputFileError(f"{p}: [vehicle] must be a table")
-        known = dict(Vehicle.mkz().as_dict())
-        bad = set(overrides) - set(known)
-        if bad:
-            raise InputFileError(f"{p} [vehicle]: unknown parameter(s) {sorted(bad)}")
-        try:
-            vehicle = Vehicle(**{**known, **{k: float(v) for k, v in overrides.items()}})
-        except (EstopError, TypeError, ValueError) as e:
-            raise InputFileError(f"{p} [vehicle]: {e}") from e
+            raise toml.error("scenario", "points", "must be finite")
+    profile = "constant"
+    if "profile" in table:
+        profile = str(_require(toml, table, "profile", str, "a string")).replace("-", "_")
+    mu = _finite(toml, table, "mu") if "mu" in table else 1.0
+    seed = 0
+    if "seed" in table:
+        seed = int(_require(toml, table, "seed", int, "an integer"))
+        if not 0 <= seed < 2**64:
+            raise toml.error("scenario", "seed", f"must lie in [0, 2**64), got {seed}")
+    vehicle = _vehicle(toml, data)
+    _check_plan_values(toml, table, speed, profile, mu, vehicle)
     return Scenario(
         waypoints=waypoints,
         speed=speed,
-        profile=str(_require(table, "profile", str, where)) if "profile" in table else "constant",
-        mu=_number(table, "mu", where) if "mu" in table else 1.0,
-        name=str(_require(table, "name", str, where)) if "name" in table else p.stem,
+        profile=profile,
+        mu=mu,
+        name=str(_require(toml, table, "name", str, "a string")) if "name" in table else p.stem,
         vehicle=vehicle,
-        seed=int(_require(table, "seed", int, where)) if "seed" in table else 0,
-        noise=bool(_require(table, "noise", bool, where)) if "noise" in table else True,
+        seed=seed,
+        noise=bool(_require(toml, table, "noise", bool, "true or false"))
+        if "noise" in table
+        else True,
     )
