@@ -24,6 +24,16 @@ if TYPE_CHECKING:
 SAMPLE_RATE = 200.0
 
 
+def _title(name: str) -> str:
+    """A scenario's name as the start of a title ("lane change" -> "Lane change")."""
+    return name[:1].upper() + name[1:]
+
+
+def _prefix(name: str | None) -> str:
+    """``"<Name>: "`` before a figure's title, or nothing."""
+    return f"{_title(name)}: " if name else ""
+
+
 def _times(trajectory: Trajectory) -> npt.NDArray[np.float64]:
     n = max(2, int(trajectory.duration * SAMPLE_RATE) + 1)
     return np.linspace(trajectory.start_time, trajectory.end_time, n)
@@ -104,12 +114,13 @@ def draw_path(ax: Axes, result: SimResult) -> None:
     ax.legend(fontsize="small", loc="upper left")
 
 
-def lane_change_stop(result: SimResult) -> Figure:
-    """Figure 7: the single lane change e-stop — path, speed and steering."""
+def lane_change_stop(result: SimResult, *, name: str = "Single lane change") -> Figure:
+    """Figure 7: the single lane change e-stop — path, speed and steering (``name``: the
+    scenario's, in the title)."""
     fig = Figure(figsize=(9, 7), layout="constrained")
     top, mid, bottom = fig.subplots(3, 1, height_ratios=[1.4, 1, 1])
     draw_path(top, result)
-    top.set_title(f"Single lane change e-stop ({result.speed_at_trigger:g} m/s, {result.profile})")
+    top.set_title(f"{_title(name)} e-stop ({result.speed_at_trigger:g} m/s, {result.profile})")
     mid.plot(result.t, result.speed, label="vehicle")
     mid.plot(result.t, result.reference_speed, "k--", lw=1.0, label="planned at closest point")
     mid.set(ylabel="speed (m/s)")
@@ -121,7 +132,7 @@ def lane_change_stop(result: SimResult) -> Figure:
     return fig
 
 
-def tracking_errors(result: SimResult) -> Figure:
+def tracking_errors(result: SimResult, *, name: str | None = None) -> Figure:
     """Figure 8: the path-tracking error states e1, ė1, e2, ė2 over time."""
     fig = Figure(figsize=(9, 6.5), layout="constrained")
     axes = fig.subplots(2, 2, sharex=True)
@@ -141,7 +152,7 @@ def tracking_errors(result: SimResult) -> Figure:
     for ax in axes[1]:
         ax.set(xlabel="time (s)")
     fig.suptitle(
-        f"Tracking error states ({result.speed_at_trigger:g} m/s): peak |e1| = "
+        f"{_prefix(name)}Tracking error states ({result.speed_at_trigger:g} m/s): peak |e1| = "
         f"{100 * result.max_lateral_error:.2f} cm"
     )
     return fig
@@ -177,7 +188,7 @@ def _draw_axle(ax: Axes, fx: Any, fy: Any, fz: Any, util: Any, mu: float, name: 
     ax.legend(fontsize="x-small", loc="lower left")
 
 
-def friction_circles(result: SimResult) -> Figure:
+def friction_circles(result: SimResult, *, name: str | None = None) -> Figure:
     """Figures 10-11: each axle's force trajectory (F_y, F_x) and its friction circle.
 
     The circle's radius μF_z changes with the longitudinal load transfer; the red circle is the
@@ -187,11 +198,11 @@ def friction_circles(result: SimResult) -> Figure:
     fig = Figure(figsize=(10, 5), layout="constrained")
     left, right = fig.subplots(1, 2)
     mu = float(result.plant["mu"])
-    for ax, axle, name in ((left, result.front, "Front"), (right, result.rear, "Rear")):
-        _draw_axle(ax, axle.fx, axle.fy, axle.fz, axle.utilization, mu, name)
+    for ax, axle, label in ((left, result.front, "Front"), (right, result.rear, "Rear")):
+        _draw_axle(ax, axle.fx, axle.fy, axle.fz, axle.utilization, mu, label)
     fig.suptitle(
-        f"Tyre forces, {result.speed_at_trigger:g} m/s, {result.profile.replace('_', '-')} "
-        f"profile (paper Figures 10-11)"
+        f"{_prefix(name)}Tyre forces, {result.speed_at_trigger:g} m/s, "
+        f"{result.profile.replace('_', '-')} profile (paper Figures 10-11)"
     )
     return fig
 
@@ -247,16 +258,18 @@ def draw_monte_carlo_paths(ax: Axes, mc: MonteCarloResult) -> None:
     ax.legend(fontsize="small", loc="upper left")
 
 
-def monte_carlo_paths(mc: MonteCarloResult) -> Figure:
+def monte_carlo_paths(mc: MonteCarloResult, *, name: str | None = None) -> Figure:
     """Figure 12: the paths of every Monte Carlo trial."""
     fig = Figure(figsize=(9, 4), layout="constrained")
     ax = fig.add_subplot()
     draw_monte_carlo_paths(ax, mc)
-    ax.set_title(f"Monte Carlo path tracking ({mc.trials} runs, {mc.scenario.speed:g} m/s)")
+    ax.set_title(
+        f"{_prefix(name)}Monte Carlo path tracking ({mc.trials} runs, {mc.scenario.speed:g} m/s)"
+    )
     return fig
 
 
-def monte_carlo_lateral_errors(mc: MonteCarloResult) -> Figure:
+def monte_carlo_lateral_errors(mc: MonteCarloResult, *, name: str | None = None) -> Figure:
     """Figure 13: every trial's lateral error over time, and the distribution of the peaks."""
     from matplotlib.collections import LineCollection
 
@@ -280,11 +293,11 @@ def monte_carlo_lateral_errors(mc: MonteCarloResult) -> Figure:
     right.axvline(10.0, color="k", ls=":", lw=1.0, label="paper's worst ≈ 10 cm")
     right.set(xlabel="peak |$e_1$| (cm)", ylabel="runs", title="Peak per run")
     right.legend(fontsize="small")
-    fig.suptitle(f"Monte Carlo lateral errors ({mc.trials} runs)")
+    fig.suptitle(f"{_prefix(name)}Monte Carlo lateral errors ({mc.trials} runs)")
     return fig
 
 
-def monte_carlo_tire_forces(mc: MonteCarloResult) -> Figure:
+def monte_carlo_tire_forces(mc: MonteCarloResult, *, name: str | None = None) -> Figure:
     """Figure 14: every trial's axle forces with its own friction circle.
 
     Each trial's circle is μF_z at its own (drawn) static load: grey for the front axle's
@@ -339,7 +352,7 @@ def monte_carlo_tire_forces(mc: MonteCarloResult) -> Figure:
         unit_ax.set_aspect("equal", adjustable="box")
         raw_ax.set_aspect("equal", adjustable="datalim")
         unit_ax.legend(fontsize="small", loc="lower left")
-    fig.suptitle(f"Monte Carlo tyre forces ({mc.trials} runs, paper Figure 14)")
+    fig.suptitle(f"{_prefix(name)}Monte Carlo tyre forces ({mc.trials} runs, paper Figure 14)")
     return fig
 
 
