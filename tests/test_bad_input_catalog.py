@@ -43,6 +43,7 @@ from typing import Any
 import numpy as np
 
 import estop
+import estop.can
 import estop.cli
 import estop.inputs
 import estop.scenarios
@@ -613,9 +614,61 @@ CLI_CASES = [
     _cli(["plan", "--speeds", "-1", "--out", "OUT"]),
     _cli(["plan", "--mu", "inf", "--out", "OUT"]),
     _cli(["report", "--trials", "-1", "--out", "OUT"]),
+    _cli(["simulate", "--speed", "10", "--max-lateral-error", "nan", "--out", "OUT"]),
+    _cli(["simulate", "--speed", "10", "--max-utilization", "0", "--out", "OUT"]),
+    _cli(["monte-carlo", "--trials", "2", "--max-stop-error", "-1", "--out", "OUT"]),
+    _cli(["monitor", "--interface", "no-such-interface", "--channel", "x", "--count", "1"]),
+    _cli(["monitor", "--interface", "virtual", "--channel", "x", "--count", "0"]),
+    _cli(["monitor", "--interface", "virtual"]),
     _cli(["frobnicate"]),
     _cli([]),
 ]
+
+
+def _safe_path_points() -> list[Case]:
+    """A SafePath's points: like waypoints, but repeated points are the autonomy's business
+    (the codec carries them), at most 255 points within ±8388.607 m."""
+    lenient = {"duplicate", "all duplicates", "reversed", "int"}
+    cases = [
+        Case(c.label, c.value, "either") if c.label in lenient else c
+        for c in _points(W, huge=False)
+    ]
+    return [
+        *cases,
+        Case("256 points", np.zeros((256, 2)), "reject"),
+        Case("beyond the range", W + 9000.0, "reject"),
+    ]
+
+
+def _payloads() -> list[Case]:
+    return [
+        Case("empty", b"", "reject"),
+        Case("7 bytes", bytes(7), "reject"),
+        Case("9 bytes", bytes(9), "reject"),
+        Case("STATE 3", bytes([3, 0, 0, 0, 0, 0, 0, 0]), "reject"),
+        Case("CAUSE 15", bytes([0xF0, 0, 0, 0, 0, 0, 0, 0]), "reject"),
+        Case("str", "00" * 8, "reject"),
+        Case("int", 0, "reject"),
+        Case("None", None, "reject"),
+        Case("bytearray", bytearray(8), "accept"),
+        Case("list", [0] * 8, "reject"),
+    ]
+
+
+def _signal_values() -> list[Case]:
+    return [
+        Case("missing", {}, "reject"),
+        Case("unknown signal", {"TOKEN": 1, "PIN": 2}, "reject"),
+        Case("nan", {"TOKEN": math.nan}, "reject"),
+        Case("inf", {"TOKEN": math.inf}, "reject"),
+        Case("negative", {"TOKEN": -1}, "reject"),
+        Case("too big", {"TOKEN": 2**32}, "reject"),
+        Case("str", {"TOKEN": "1"}, "reject"),
+        Case("bool", {"TOKEN": True}, "reject"),
+        Case("None", None, "reject"),
+        Case("list", [1], "reject"),
+        Case("numpy", {"TOKEN": np.uint32(7)}, "accept"),
+    ]
 
 
 def _run_cli(argv: list[str]) -> int:
@@ -1183,6 +1236,40 @@ ENTRIES: list[Entry] = [
         {"path": Arg(None, _paths("toml"))},
     ),
     Entry("cli.main", lambda: _run_cli, {"argv": Arg([], CLI_CASES)}, positional=True),
+    # The autonomy-side CAN client (estop.can).
+    Entry(
+        "can.safe_path_frames",
+        lambda: estop.can.safe_path_frames,
+        {
+            "points": Arg(W, _safe_path_points()),
+            "seq": Arg(0, _ints(big=256)),
+            "pose_stamp": Arg(0, _ints(big=256)),
+        },
+    ),
+    Entry(
+        "can.trigger_frame",
+        lambda: estop.can.trigger_frame,
+        {"source": Arg("AUTONOMY", _choices("AUTONOMY")), "reason": Arg(0, _ints(big=256))},
+    ),
+    Entry("can.reset_frame", lambda: estop.can.reset_frame, {"token": Arg(1, _ints(big=2**32))}),
+    Entry(
+        "can.decode_status", lambda: estop.can.decode_status, {"data": Arg(bytes(8), _payloads())}
+    ),
+    Entry(
+        "can.encode",
+        lambda: estop.can.encode,
+        {
+            "name": Arg("EstopReset", _choices("EstopReset")),
+            "values": Arg({"TOKEN": 1}, _signal_values()),
+        },
+    ),
+    Entry(
+        "can.frame_id",
+        lambda: estop.can.frame_id,
+        {"name": Arg("EstopReset", _choices("EstopReset"))},
+    ),
+    Entry("can.database", lambda: estop.can.database, {}),
+    Entry("can.dbc_path", lambda: estop.can.dbc_path, {}),
 ]
 
 #: Public classes whose constructor is internal (results built by the package itself) or that
@@ -1231,6 +1318,7 @@ def public_names() -> list[str]:
             names.append(n)
     functions("scenarios.", estop.scenarios)
     functions("inputs.", estop.inputs)
+    functions("can.", estop.can)
     names.append("cli.main")
     return sorted(set(names))
 

@@ -4,17 +4,20 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 
+import estop
 from estop import cli
 
 
 def test_demo_writes_the_plan_summary_and_the_report(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    assert cli.main(["demo", "--out", str(tmp_path), "--trials", "6"]) == 0
+    sil = tmp_path / "no-sil"
+    assert cli.main(["demo", "--out", str(tmp_path), "--trials", "6", "--sil", str(sil)]) == 0
     for name in ("fig5_min_jerk_vs_cubic.png", "speed_profiles.png", "summary.txt"):
         assert (tmp_path / name).stat().st_size > 0
     rows = json.loads((tmp_path / "summary.json").read_text())
@@ -32,10 +35,19 @@ def test_demo_writes_the_plan_summary_and_the_report(
         assert fig in page
     for fig in ("Figure 13", "Figure 14", "Figure 18", "≈ 5 cm", "≈ 10 cm", "700 Hz", "0.5 s"):
         assert fig in page
-    results = json.loads((tmp_path / "report.json").read_text())
-    verdicts = {r["quantity"]: r["verdict"] for r in results}
-    assert verdicts["Peak |e1|, 15 m/s, constant, exact parameters, no noise"].startswith("pass")
-    assert verdicts["Peak front utilisation, 20 m/s, friction-aware profile"] == "pass"
+    results = json.loads((tmp_path / "report.json").read_text())["rows"]
+    safe = {r["quantity"]: r["safe"] for r in results}
+    reproduces = {r["quantity"]: r["reproduces"] for r in results}
+    assert safe["Peak |e1|, 15 m/s, constant, exact parameters, no noise"].startswith("pass")
+    assert safe["Peak front utilisation, 20 m/s, friction-aware profile"] == "pass"
+    # The paper's 20 m/s constant stop leaves the circle: reproduced, and not safe.
+    const20 = "Peak front utilisation, 20 m/s, constant profile"
+    assert reproduces[const20] == "yes"
+    assert safe[const20].startswith("fail: peak utilisation")
+    assert "No SIL result in" in page
+    assert "reproduces the paper?" in page
+    assert "Why our tracking errors are far below the paper" in page
+    assert "Why the drive-by-wire actuator model changes the tracking error" in page
     assert "13.4" in capsys.readouterr().out
 
 
@@ -85,7 +97,7 @@ def test_simulate_from_files_and_options(tmp_path: Path) -> None:
     assert settings["scenario"] == "straight"
     assert settings["speed"] == 12.0
     assert settings["mu"] == 0.8
-    assert settings["steering_actuator"][0] == 0.05
+    assert settings["steering_actuator"]["time_constant_s"] == 0.05
 
 
 def test_monte_carlo_writes_trials_and_figures(tmp_path: Path) -> None:
@@ -112,12 +124,22 @@ def test_monte_carlo_writes_trials_and_figures(tmp_path: Path) -> None:
     assert np.array_equal(again, trials)
 
 
-def test_progress_bar_only_on_a_terminal(
+def test_progress_bar_on_a_terminal_a_line_per_chunk_elsewhere(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    args = ["monte-carlo", "--trials", "2", "--no-figures", "--out", str(tmp_path)]
+    args = ["monte-carlo", "--trials", "5", "--chunk", "2", "--no-figures", "--out", str(tmp_path)]
     assert cli.main(args) == 0
-    assert "[" not in capsys.readouterr().err  # not a terminal here
+    err = capsys.readouterr().err  # not a terminal here: one line per chunk, no bar
+    lines = [line for line in err.splitlines() if line.startswith("monte-carlo:")]
+    assert [line.split(",")[0] for line in lines] == [
+        "monte-carlo: 2/5 trials",
+        "monte-carlo: 4/5 trials",
+        "monte-carlo: 5/5 trials",
+    ]
+    assert "\r" not in err
+    assert "[" not in err
+    assert cli.main([*args, "--no-progress"]) == 0
+    assert capsys.readouterr().err == ""
     shown: list[str] = []
 
     class Tty:
@@ -223,3 +245,185 @@ def test_console_script_runs(tmp_path: Path) -> None:
     )
     assert bad.returncode == 2
     assert "none.csv" in bad.stderr
+
+
+# --- Verdicts and exit codes -------------------------------------------------------------------
+
+
+def strict_load(path: Path) -> Any:
+    """json.loads that refuses NaN and Infinity (strict RFC 8259)."""
+
+    def refuse(name: str) -> None:
+        raise AssertionError(f"{path}: {name} is not JSON")
+
+    return json.loads(path.read_text(), parse_constant=refuse)
+
+
+def test_a_stop_outside_the_friction_circle_fails_with_exit_code_one(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # The paper's 20 m/s constant stop: it leaves the friction circle (Figure 10).
+    args = ["simulate", "--speed", "20", "--no-noise", "--no-figures", "--out", str(tmp_path)]
+    assert cli.main(args) == 1
+    out = capsys.readouterr().out
+    assert "FAIL  peak utilisation" in out
+    assert "PASS  peak |e1|" in out
+    assert "infeasible plan" in out
+    assert "verdict: FAIL (1 of 4 checks failed, exit code 1)" in out
+    summary = strict_load(tmp_path / "summary.json")
+    verdict = summary["verdict"]
+    assert not verdict["passed"]
+    assert verdict["exit_code"] == 1
+    failed = [c["limit"] for c in verdict["checks"] if not c["passed"]]
+    assert failed == ["max_utilization"]
+    util = next(c for c in verdict["checks"] if c["limit"] == "max_utilization")
+    assert util["measured"] == pytest.approx(
+        max(summary["results"]["max_front_utilization"], summary["results"]["max_rear_utilization"])
+    )
+    assert util["bound"] == 1.0
+    assert next(f["code"] for f in verdict["findings"]) == "exceeds_friction"
+    assert summary["plan"]["exceeds_friction"]
+    assert not summary["plan"]["feasible"]
+    assert "Infinity" not in (tmp_path / "summary.json").read_text()
+    assert summary["null_reasons"]["settings.steering_actuator.rate_limit"].startswith("unlimited")
+
+
+def test_limits_are_options_with_defaults(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    base = ["simulate", "--speed", "15", "--no-noise", "--no-figures"]
+    assert cli.main([*base, "--out", str(tmp_path / "a")]) == 0
+    summary = strict_load(tmp_path / "a" / "summary.json")
+    assert summary["limits"] == {
+        "max_lateral_error": 0.15,
+        "max_stop_error": 0.5,
+        "max_utilization": 1.0,
+    }
+    assert summary["verdict"]["passed"]
+    capsys.readouterr()
+    # A tighter lateral limit than the run's 0.73 cm fails, the others still pass.
+    args = [*base, "--max-lateral-error", "0.005", "--max-utilization", "0.9"]
+    assert cli.main([*args, "--out", str(tmp_path / "b")]) == 1
+    out = capsys.readouterr().out
+    assert "FAIL  peak |e1| 0.73 cm > 0.50 cm (--max-lateral-error)" in out
+    assert "PASS  peak utilisation" in out
+    checks = strict_load(tmp_path / "b" / "summary.json")["verdict"]["checks"]
+    assert [c["passed"] for c in checks] == [False, True, True, True]
+    for bad in ("0", "-1", "nan", "inf", "tiny"):
+        with pytest.raises(SystemExit) as info:
+            cli.main([*base, "--max-stop-error", bad, "--out", str(tmp_path / "c")])
+        assert info.value.code == 2
+        assert "--max-stop-error" in capsys.readouterr().err
+
+
+def test_a_path_too_short_for_the_speed_is_reported_as_infeasible(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    csv = tmp_path / "short.csv"
+    csv.write_text("\n".join(f"{5 * i},0" for i in range(6)) + "\n")  # 25 m
+    args = ["simulate", "--waypoints", str(csv), "--speed", "20", "--no-noise", "--no-figures"]
+    assert cli.main([*args, "--out", str(tmp_path / "o")]) == 1
+    out = capsys.readouterr().out
+    assert "the brakes can be commanded to give" in out
+    assert "beyond the end of the path" in out
+    summary = strict_load(tmp_path / "o" / "summary.json")
+    codes = [f["code"] for f in summary["verdict"]["findings"]]
+    assert codes == ["exceeds_friction", "exceeds_brake_limit", "overshoots_path"]
+    assert summary["plan"]["exceeds_brake_limit"]
+    # 25 m at 20 m/s needs 8 m/s²; the MKZ's brakes give 4.45: it runs ≈ 20 m past the end.
+    assert summary["results"]["overshoot_m"] == pytest.approx(
+        summary["results"]["stop_error_m"], rel=1e-9
+    )
+    assert summary["results"]["overshoot_m"] > 15.0
+
+
+def test_monte_carlo_judges_its_worst_trial(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    base = ["monte-carlo", "--trials", "6", "--seed", "1", "--no-figures", "--no-progress"]
+    assert cli.main([*base, "--out", str(tmp_path / "a")]) == 0
+    summary = strict_load(tmp_path / "a" / "summary.json")
+    trials = np.genfromtxt(tmp_path / "a" / "trials.csv", delimiter=",", names=True)
+    lateral = next(c for c in summary["verdict"]["checks"] if c["limit"] == "max_lateral_error")
+    assert lateral["measured"] == pytest.approx(trials["max_lateral_error"].max(), rel=1e-8)
+    capsys.readouterr()
+    # Between the best and the worst trial: the campaign fails, naming how many trials did.
+    cut = float(np.median(trials["max_lateral_error"]))
+    assert cli.main([*base, "--max-lateral-error", repr(cut), "--out", str(tmp_path / "b")]) == 1
+    over = int(np.count_nonzero(trials["max_lateral_error"] > cut))
+    assert f"worst of 6 trials; {over} trials over the limit" in capsys.readouterr().out
+
+
+def test_internal_errors_exit_with_three(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    def broken(*args: object, **kwargs: object) -> None:
+        raise RuntimeError("a bug")
+
+    monkeypatch.setattr(cli, "simulate", broken)
+    assert cli.main(["simulate", "--speed", "10", "--out", str(tmp_path)]) == 3
+    err = capsys.readouterr().err
+    assert "estop: internal error: RuntimeError: a bug" in err
+
+    def solver(*args: object, **kwargs: object) -> None:
+        raise estop.SolverError("`clarabel`: AlmostSolved")
+
+    monkeypatch.setattr(cli, "simulate", solver)
+    assert cli.main(["simulate", "--speed", "10", "--out", str(tmp_path)]) == 3
+    assert "a numerical solver failed" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("command", ["simulate", "monte-carlo", "plan", "report"])
+def test_out_that_is_a_file_or_cannot_be_created_is_bad_input(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], command: str
+) -> None:
+    afile = tmp_path / "afile"
+    afile.write_text("")
+    extra = {"simulate": ["--speed", "10"], "monte-carlo": ["--trials", "1"]}.get(command, [])
+    for out, message in (
+        (afile, "exists and is not a directory"),
+        (afile / "sub", "cannot create the directory"),
+    ):
+        assert cli.main([command, *extra, "--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert f"estop: error: --out {out}: {message}" in err
+        assert "Traceback" not in err
+
+
+def test_version_and_help_say_units_and_exit_codes(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as info:
+        cli.main(["--version"])
+    assert info.value.code == 0
+    assert capsys.readouterr().out.strip() == f"estop {estop.__version__}"
+    with pytest.raises(SystemExit):
+        cli.main(["plan", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "speeds at the trigger, m/s (default: 13.4 15 20" in text
+    assert "road friction coefficient μ, dimensionless" in text
+    assert "output directory (default out/plan)" in text
+    for command in ("simulate", "monte-carlo"):
+        with pytest.raises(SystemExit):
+            cli.main([command, "--help"])
+        text = capsys.readouterr().out
+        flat = " ".join(text.split())
+        assert "1  a limit failed, or the vehicle did not stop" in text
+        assert "3  internal error" in text
+        assert "--max-lateral-error M" in text
+        assert "(default 0.15 m: the paper's live-test bound" in flat
+        assert "--max-reaction-time" not in text  # replay only
+
+
+def test_estop_monitor_command_line_errors(capsys: pytest.CaptureFixture[str]) -> None:
+    code = cli.main(
+        ["monitor", "--interface", "no-such-interface", "--channel", "x", "--count", "1"]
+    )
+    assert code == 2
+    assert "cannot open the no-such-interface bus" in capsys.readouterr().err
+    code = cli.main(["monitor", "--interface", "virtual", "--channel", "x", "--count", "0"])
+    assert code == 2
+    assert "--count must be at least 1" in capsys.readouterr().err
+    code = cli.main(
+        ["monitor", "--interface", "virtual", "--channel", "quiet", "--duration", "0.2"]
+    )
+    assert code == 1
+    assert "no EstopStatus received" in capsys.readouterr().err

@@ -1,11 +1,15 @@
-"""The HTML report is self-contained: figures embedded, no external resources."""
+"""The HTML report is self-contained: figures embedded, no external resources; reproducing the
+paper and being safe are separate columns, and only safety is green or red."""
 
 from __future__ import annotations
 
+import json
 import re
+from pathlib import Path
 
 from matplotlib.figure import Figure
 
+from estop.paper_report import _sil_section
 from estop.report import Row, Section, render
 
 
@@ -14,12 +18,70 @@ def test_render_embeds_figures_and_escapes_text() -> None:
     fig.add_subplot().plot([0, 1], [1, 0])
     page = render(
         "t <x>",
-        [Section("s & t", "a < b", [Row("peak |e1|", "1.2 cm", "5 cm", "pass")], [("c", fig)])],
+        [
+            Section(
+                "s & t",
+                "a < b\n\nsecond paragraph",
+                [
+                    Row("peak |e1|", "1.2 cm", "5 cm", "no: 4× smaller", "pass (≤ 15 cm)"),
+                    Row("20 m/s constant", "1.57", "outside", "yes", "fail: utilisation"),
+                ],
+                [("c", fig)],
+                preformatted="$ estop monitor\nPASSIVE <armed>",
+            )
+        ],
         command="estop report --out r",
     )
     assert page.startswith("<!DOCTYPE html>")
     assert "t &lt;x&gt;" in page
     assert "s &amp; t" in page
-    assert 'class="pass"' in page
+    assert "<p>a &lt; b</p>" in page
+    assert "<p>second paragraph</p>" in page
+    assert "<th>reproduces the paper?</th><th>safe (limits)?</th>" in page
+    # A reproduced result is never green; a failed limit is red even when reproduced.
+    assert '<td class="repro">yes</td><td class="fail">fail: utilisation</td>' in page
+    assert '<td class="differs">no: 4× smaller</td><td class="pass">pass (≤ 15 cm)</td>' in page
+    assert "<pre>$ estop monitor\nPASSIVE &lt;armed&gt;</pre>" in page
     assert re.search(r'src="data:image/png;base64,[A-Za-z0-9+/=]{100,}"', page)
     assert not re.search(r'(src|href)="(http|//)', page)
+
+
+def test_the_sil_section_shows_what_the_sil_tests_wrote(tmp_path: Path) -> None:
+    missing = _sil_section(tmp_path / "none")
+    assert "No SIL result in" in missing.text
+    assert not missing.cells
+    (tmp_path / "lane_change_stop_x86_64.json").write_text(
+        json.dumps(
+            {
+                "variant": "x86_64",
+                "max_abs_e1_m": 0.0349,
+                "reaction_s": 0.0504,
+                "trigger_to_first_command_s": 0.0004,
+                "stop_position_error_m": 0.038,
+                "gateway_commands": 1234,
+                "deadline_misses": 2,
+                "replans": 0,
+            }
+        )
+    )
+    (tmp_path / "lane_change_stop_aarch64.json").write_text(
+        json.dumps(
+            {
+                "variant": "aarch64",
+                "max_abs_e1_m": 0.2,  # over the 15 cm limit
+                "reaction_s": 0.06,
+                "trigger_to_first_command_s": 0.01,
+                "stop_position_error_m": 0.1,
+            }
+        )
+    )
+    monitor = [f"12:00:00.{k}00 PASSIVE  armed   cause NONE" for k in range(9)]
+    monitor += ["12:00:01.000 ACTIVE   unarmed cause COMMAND_TIMEOUT"]
+    (tmp_path / "monitor_x86_64.txt").write_text("\n".join(monitor) + "\n")
+    section = _sil_section(tmp_path)
+    assert section.cells == [
+        ["aarch64", "20.00 cm", "60.0 ms", "10.0 ms", "0.100 m", "—", "— / —", "fail"],
+        ["x86_64", "3.49 cm", "50.4 ms", "0.4 ms", "0.038 m", "1234", "2 / 0", "pass"],
+    ]
+    assert "... 5 more PASSIVE lines" in section.preformatted
+    assert "ACTIVE   unarmed cause COMMAND_TIMEOUT" in section.preformatted

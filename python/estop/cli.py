@@ -2,18 +2,25 @@
 
 Commands: ``plan`` (figures and a summary of the planned stops), ``simulate`` (one closed-loop
 e-stop), ``monte-carlo`` (section 4.3's campaign), ``report`` (one self-contained HTML page with
-every figure and the results beside the paper's) and ``demo`` (the plan summary and the report).
-Exit codes: 0 on success, 1 if a simulated vehicle had not stopped by the timeout (a failed run),
-2 for bad arguments or input files (with a message on stderr naming the file, line or argument).
+every figure and the results beside the paper's), ``demo`` (the plan summary and the report) and
+``monitor`` (the gateway's EstopStatus, live, from any python-can bus).
+
+``simulate`` and ``monte-carlo`` judge the stop against limits (:mod:`estop.verdicts`) and print
+PASS/FAIL per limit. Exit codes: 0 every limit passed, 1 a limit failed or the vehicle did not
+stop, 2 bad arguments or input files (a message on stderr naming the file, line or argument), 3
+an internal error.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
+import os
 import shlex
 import sys
 import time
+import traceback
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,8 +29,8 @@ from typing import Any, TextIO
 import numpy as np
 import numpy.typing as npt
 
-from estop import figures, scenarios
-from estop._core import EstopError, PlantSettings, Vehicle, plan_stop
+from estop import figures, scenarios, verdicts
+from estop._core import EstopError, PlantSettings, SolverError, Vehicle, __version__, plan_stop
 from estop.inputs import load_scenario, load_waypoints
 from estop.simulation import (
     MonteCarloResult,
@@ -38,6 +45,36 @@ PAPER_SPEEDS = (13.4, 15.0, 20.0)
 
 #: Figure resolution of files and of the report.
 DPI = 100
+
+
+class _UsageError(Exception):
+    """A command line that cannot be run; reported like argparse's errors (exit code 2)."""
+
+
+def _output_directory(value: str) -> Path:
+    """``--out``: an existing or creatable, writable directory (created here, before any work,
+    so that a bad path fails at once and not after the simulation)."""
+    out = Path(value)
+    if out.exists() and not out.is_dir():
+        raise _UsageError(f"--out {value}: exists and is not a directory")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise _UsageError(f"--out {value}: cannot create the directory ({e.strerror})") from e
+    if not os.access(out, os.W_OK | os.X_OK):
+        raise _UsageError(f"--out {value}: the directory is not writable")
+    return out
+
+
+def _limit(value: str) -> float:
+    """A limit's bound on the command line: a finite number > 0."""
+    try:
+        v = float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {value!r}") from None
+    if not (math.isfinite(v) and v > 0.0):
+        raise argparse.ArgumentTypeError(f"must be finite and > 0, got {value}")
+    return v
 
 
 def _plan_summary(speeds: Sequence[float], mu: float) -> list[dict[str, object]]:
@@ -86,8 +123,7 @@ def _format_summary(rows: list[dict[str, object]], mu: float) -> str:
 
 def cmd_plan(args: argparse.Namespace) -> int:
     """Plan the canonical lane change and write Figure 5, speed profiles and a summary."""
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = _output_directory(args.out)
     speeds = tuple(args.speeds)
     waypoints = scenarios.lane_change()
     figures.min_jerk_vs_cubic(waypoints, speeds, mu=args.mu).savefig(
@@ -174,10 +210,6 @@ def _setup(
     )
 
 
-class _UsageError(Exception):
-    """A command line that cannot be run; reported like argparse's errors (exit code 2)."""
-
-
 def _add_scenario_arguments(p: argparse.ArgumentParser, *, profile: str) -> None:
     where = p.add_mutually_exclusive_group()
     where.add_argument("--waypoints", metavar="CSV", help="waypoints, one 'x,y' per line")
@@ -198,11 +230,19 @@ def _add_scenario_arguments(p: argparse.ArgumentParser, *, profile: str) -> None
         help="ideal (the paper's simulations, default) or the documented drive-by-wire estimates",
     )
     p.add_argument("--tire", choices=("linear", "fiala"), help="tyre model (default linear)")
-    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument(
+        "--out", required=True, metavar="DIR", help="output directory (created if missing)"
+    )
+
+
+def _actuator(settings: tuple[float, float, float]) -> dict[str, float]:
+    tau, rate, delay = settings
+    return {"time_constant_s": tau, "rate_limit": rate, "delay_s": delay}
 
 
 def _describe(setup: _Setup) -> dict[str, Any]:
     plant = setup.plant
+    ideal = (0.0, math.inf, 0.0)
     return {
         "scenario": setup.name,
         "speed": setup.speed,
@@ -211,10 +251,36 @@ def _describe(setup: _Setup) -> dict[str, Any]:
         "seed": setup.seed,
         "noise": setup.noise,
         "tire": plant.tire if plant else "linear",
-        "steering_actuator": plant.steering if plant else (0.0, float("inf"), 0.0),
-        "torque_actuator": plant.torque if plant else (0.0, float("inf"), 0.0),
+        "steering_actuator": _actuator(plant.steering if plant else ideal),
+        "torque_actuator": _actuator(plant.torque if plant else ideal),
         "waypoints": len(setup.waypoints),
     }
+
+
+#: Why a value of a summary is null (strict JSON has no Infinity).
+_NULL_REASONS = {
+    "settings.steering_actuator.rate_limit": "unlimited (no rate limit, rad/s)",
+    "settings.torque_actuator.rate_limit": "unlimited (no rate limit, N·m/s)",
+}
+
+
+def _add_limit_arguments(p: argparse.ArgumentParser, limits: Sequence[verdicts.Limit]) -> None:
+    group = p.add_argument_group(
+        "limits", "the run passes (exit code 0) only if every limit holds and the vehicle stops"
+    )
+    for lim in limits:
+        unit = f" {lim.unit}" if lim.unit else ""
+        group.add_argument(
+            lim.option,
+            type=_limit,
+            metavar="M" if lim.unit == "m" else ("S" if lim.unit == "s" else "U"),
+            help=f"fail if the {lim.quantity} exceeds this{unit and ','}{unit} "
+            f"(default {lim.default:g}{unit}: {lim.source})",
+        )
+
+
+def _limits(args: argparse.Namespace) -> dict[str, float]:
+    return verdicts.resolve_limits({k: getattr(args, k, None) for k in verdicts.LIMITS})
 
 
 def _run_simulation(setup: _Setup) -> SimResult:
@@ -230,7 +296,7 @@ def _run_simulation(setup: _Setup) -> SimResult:
     )
 
 
-def _sim_summary(result: SimResult) -> dict[str, Any]:
+def _sim_summary(result: SimResult, waypoints: npt.NDArray[np.float64]) -> dict[str, Any]:
     return {
         "max_lateral_error_m": result.max_lateral_error,
         "max_heading_error_rad": float(result.summary["max_heading_error"]),
@@ -239,6 +305,7 @@ def _sim_summary(result: SimResult) -> dict[str, Any]:
         "violated": result.violated,
         "stop_position_m": [float(v) for v in result.stop_position],
         "stop_error_m": result.stop_error,
+        "overshoot_m": float(verdicts.overshoot(waypoints, result.stop_position)[0]),
         "stop_time_s": result.stop_time,
         "planned_duration_s": result.plan.trajectory.duration,
         "fallbacks": result.fallbacks,
@@ -246,18 +313,33 @@ def _sim_summary(result: SimResult) -> dict[str, Any]:
     }
 
 
-def cmd_simulate(args: argparse.Namespace) -> int:
-    """One closed-loop e-stop: figures, a summary and the time series."""
-    setup = _setup(args, default_profile="constant", default_speed=None)
-    result = _run_simulation(setup)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    written = {
-        "fig7_lane_change_stop.png": figures.lane_change_stop(result),
-        "fig8_tracking_errors.png": figures.tracking_errors(result),
-        "fig10_11_tire_forces.png": figures.friction_circles(result),
-        "velocity.png": figures.velocity_profile([result]),
+def _plan_summary_of(plan: Any) -> dict[str, Any]:
+    findings = verdicts.plan_findings(plan)
+    return {
+        "feasible": not findings,
+        "exceeds_friction": plan.exceeds_friction,
+        "exceeds_brake_limit": plan.exceeds_brake_limit,
+        "peak_friction_utilization": plan.peak_friction_utilization,
+        "peak_front_utilization": plan.peak_front_utilization,
+        "peak_rear_utilization": plan.peak_rear_utilization,
+        "findings": [f.text for f in findings],
     }
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    """One closed-loop e-stop: figures, a summary, the time series and the verdict."""
+    setup = _setup(args, default_profile="constant", default_speed=None)
+    out = _output_directory(args.out)
+    limits = _limits(args)
+    result = _run_simulation(setup)
+    written: dict[str, Any] = {}
+    if not args.no_figures:
+        written = {
+            "fig7_lane_change_stop.png": figures.lane_change_stop(result, name=setup.name),
+            "fig8_tracking_errors.png": figures.tracking_errors(result, name=setup.name),
+            "fig10_11_tire_forces.png": figures.friction_circles(result, name=setup.name),
+            "velocity.png": figures.velocity_profile([result]),
+        }
     for name, fig in written.items():
         fig.savefig(out / name, dpi=DPI)
     series = out / f"timeseries.{args.format}"
@@ -265,8 +347,15 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         result.save_csv(series)
     else:
         result.save_npz(series)
-    summary = {"settings": _describe(setup), "results": _sim_summary(result)}
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    verdict = verdicts.simulation_verdict(result, setup.waypoints, limits)
+    summary = {
+        "settings": _describe(setup),
+        "limits": limits,
+        "plan": _plan_summary_of(result.plan),
+        "results": _sim_summary(result, setup.waypoints),
+        "verdict": verdict.as_dict(),
+    }
+    (out / "summary.json").write_text(verdicts.strict_json(summary, _NULL_REASONS))
     r = summary["results"]
     text = (
         f"e-stop '{setup.name}' at {setup.speed:g} m/s, {setup.profile} profile, mu {setup.mu:g}\n"
@@ -276,11 +365,12 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         f"rear {r['max_rear_utilization']:.3f}"
         f"{'  (OUTSIDE the friction circle)' if r['violated'] else ''}\n"
         f"  fallbacks {r['fallbacks']}, timed out: {'yes' if r['timed_out'] else 'no'}\n"
+        + "".join(line + "\n" for line in verdict.lines())
     )
     (out / "summary.txt").write_text(text)
     sys.stdout.write(text)
-    sys.stdout.write(f"wrote {', '.join(written)}, {series.name}, summary.* to {out}\n")
-    return 1 if result.timed_out else 0
+    sys.stdout.write(f"wrote {', '.join([*written, series.name])}, summary.* to {out}\n")
+    return verdict.exit_code
 
 
 # --- Monte Carlo ---------------------------------------------------------------------------------
@@ -346,8 +436,32 @@ def run_campaign(
     return MonteCarloResult.concatenate(parts)
 
 
-def _show_progress(args: argparse.Namespace) -> bool:
-    return not args.no_progress and sys.stderr.isatty() and sys.stdout.isatty()
+class _ChunkLog:
+    """Progress where there is no terminal (a pipe, a CI log): one line per chunk of trials."""
+
+    def __init__(self, total: int, stream: TextIO, label: str = "monte-carlo"):
+        self.total, self.stream, self.label = total, stream, label
+        self.start = time.perf_counter()
+
+    def update(self, done: int) -> None:
+        elapsed = time.perf_counter() - self.start
+        eta = elapsed / done * (self.total - done) if done else 0.0
+        self.stream.write(
+            f"{self.label}: {done}/{self.total} trials, {elapsed:.1f} s (eta {eta:.1f} s)\n"
+        )
+        self.stream.flush()
+
+    def close(self) -> None:
+        pass
+
+
+def _progress(args: argparse.Namespace, total: int) -> _Progress | _ChunkLog:
+    """A bar on a terminal, a line per chunk elsewhere, nothing with --no-progress."""
+    if args.no_progress:
+        return _Progress(total, sys.stderr, enabled=False)
+    if sys.stderr.isatty():
+        return _Progress(total, sys.stderr, enabled=True)
+    return _ChunkLog(total, sys.stderr)
 
 
 def _mc_summary(mc: MonteCarloResult, wall: float) -> dict[str, Any]:
@@ -390,7 +504,9 @@ def cmd_monte_carlo(args: argparse.Namespace) -> int:
     if args.trials < 1:
         raise _UsageError(f"--trials must be at least 1, got {args.trials}")
     setup = _setup(args, default_profile="friction_aware", default_speed=15.0)
-    bar = _Progress(args.trials, sys.stderr, _show_progress(args))
+    out = _output_directory(args.out)
+    limits = _limits(args)
+    bar = _progress(args, args.trials)
     start = time.perf_counter()
     mc = run_campaign(
         setup,
@@ -402,21 +518,31 @@ def cmd_monte_carlo(args: argparse.Namespace) -> int:
     )
     wall = time.perf_counter() - start
     bar.close()
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     written = ["trials.csv", "summary.json", "summary.txt"]
     _write_trials(mc, out / "trials.csv")
     if not args.no_figures:
         for name, fig in {
-            "fig12_monte_carlo_paths.png": figures.monte_carlo_paths(mc),
-            "fig13_monte_carlo_lateral_errors.png": figures.monte_carlo_lateral_errors(mc),
-            "fig14_monte_carlo_tire_forces.png": figures.monte_carlo_tire_forces(mc),
+            "fig12_monte_carlo_paths.png": figures.monte_carlo_paths(mc, name=setup.name),
+            "fig13_monte_carlo_lateral_errors.png": figures.monte_carlo_lateral_errors(
+                mc, name=setup.name
+            ),
+            "fig14_monte_carlo_tire_forces.png": figures.monte_carlo_tire_forces(
+                mc, name=setup.name
+            ),
         }.items():
             fig.savefig(out / name, dpi=DPI)
             written.append(name)
     s = _mc_summary(mc, wall)
+    verdict = verdicts.campaign_verdict(mc, limits)
+    summary = {
+        "settings": _describe(setup),
+        "limits": limits,
+        "plan": _plan_summary_of(mc.plan),
+        "results": s,
+        "verdict": verdict.as_dict(),
+    }
     (out / "summary.json").write_text(
-        json.dumps({"settings": _describe(setup), "results": s}, indent=2) + "\n"
+        verdicts.strict_json(summary, {**_NULL_REASONS, "results.mean_lateral_error": "no trials"})
     )
     text = (
         f"Monte Carlo: {s['trials']} trials, '{setup.name}' at {setup.speed:g} m/s, "
@@ -428,52 +554,128 @@ def cmd_monte_carlo(args: argparse.Namespace) -> int:
         f"  trials outside a circle  {s['violations']}\n"
         f"  worst stop error         {s['worst_stop_error']:.3f} m; timeouts {s['timeouts']}\n"
         f"  wall time                {wall:.2f} s\n"
+        + "".join(line + "\n" for line in verdict.lines())
     )
     (out / "summary.txt").write_text(text)
     sys.stdout.write(text)
     sys.stdout.write(f"wrote {', '.join(written)} to {out}\n")
-    return 1 if s["timeouts"] else 0
+    return verdict.exit_code
+
+
+def _add_progress_argument(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--no-progress",
+        action="store_true",
+        help="no progress on stderr (default: a bar on a terminal, a line per chunk elsewhere)",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``estop`` command."""
+    formatter = argparse.RawDescriptionHelpFormatter
     parser = argparse.ArgumentParser(
-        prog="estop", description="Plan, simulate and verify an intelligent emergency stop."
+        prog="estop",
+        description="Plan, simulate and verify an intelligent emergency stop.",
+        epilog=verdicts.EXIT_CODES_TEXT,
+        formatter_class=formatter,
     )
+    parser.add_argument("--version", action="version", version=f"estop {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("plan", help="plan the canonical lane change, write figures and a summary")
-    p.add_argument("--speeds", type=float, nargs="+", default=list(PAPER_SPEEDS))
-    p.add_argument("--mu", type=float, default=scenarios.DRY_ASPHALT_MU)
-    p.add_argument("--out", default="out/plan")
+    p = sub.add_parser(
+        "plan",
+        help="plan the canonical lane change, write figures and a summary",
+        description="Plan the stop on the paper's 4 m single lane change at each speed, with "
+        "the constant and the friction-aware braking profiles; write Figure 5, the planned "
+        "speed profiles and a summary (peak accelerations in m/s², friction utilisation).",
+    )
+    p.add_argument(
+        "--speeds",
+        type=float,
+        nargs="+",
+        default=list(PAPER_SPEEDS),
+        metavar="V",
+        help="speeds at the trigger, m/s (default: "
+        + " ".join(f"{v:g}" for v in PAPER_SPEEDS)
+        + ", the paper's live test, simulation and high-speed case)",
+    )
+    p.add_argument(
+        "--mu",
+        type=float,
+        default=scenarios.DRY_ASPHALT_MU,
+        help=f"road friction coefficient μ, dimensionless (default {scenarios.DRY_ASPHALT_MU:g}, "
+        "dry asphalt)",
+    )
+    p.add_argument(
+        "--out", default="out/plan", metavar="DIR", help="output directory (default out/plan)"
+    )
     p.set_defaults(func=cmd_plan)
 
-    s = sub.add_parser("simulate", help="simulate one e-stop in closed loop")
+    s = sub.add_parser(
+        "simulate",
+        help="simulate one e-stop in closed loop and judge it against limits",
+        description="Simulate one e-stop in closed loop (plan, 500 Hz LQR tracking, plant) and "
+        "judge it against the limits below.",
+        epilog=verdicts.EXIT_CODES_TEXT,
+        formatter_class=formatter,
+    )
     _add_scenario_arguments(s, profile="constant")
     s.add_argument("--format", choices=("csv", "npz"), default="csv", help="time-series file")
+    s.add_argument("--no-figures", action="store_true", help="summary and time series only")
+    _add_limit_arguments(s, verdicts.SIMULATION_LIMITS)
     s.set_defaults(func=cmd_simulate)
 
-    m = sub.add_parser("monte-carlo", help="the Monte Carlo robustness campaign (section 4.3)")
+    m = sub.add_parser(
+        "monte-carlo",
+        help="the Monte Carlo robustness campaign (section 4.3), judged against limits",
+        description="Section 4.3's campaign: the e-stop on plants drawn from Table 3; every "
+        "limit below applies to the worst trial.",
+        epilog=verdicts.EXIT_CODES_TEXT,
+        formatter_class=formatter,
+    )
     _add_scenario_arguments(m, profile="friction_aware")
-    m.add_argument("--trials", type=int, default=1000)
+    m.add_argument("--trials", type=int, default=1000, help="number of trials (default 1000)")
     m.add_argument("--chunk", type=int, default=100, help="trials per call (progress updates)")
     m.add_argument("--threads", type=int, help="worker threads (default: all cores)")
-    m.add_argument("--no-progress", action="store_true", help="never show a progress bar")
+    _add_progress_argument(m)
     m.add_argument("--no-figures", action="store_true", help="summaries only, no traces")
+    _add_limit_arguments(m, verdicts.SIMULATION_LIMITS)
     m.set_defaults(func=cmd_monte_carlo)
 
     r = sub.add_parser("report", help="one self-contained HTML report of every result")
-    r.add_argument("--out", required=True, help="output directory (report.html)")
+    r.add_argument("--out", required=True, metavar="DIR", help="output directory (report.html)")
     r.add_argument("--trials", type=int, default=1000, help="Monte Carlo trials")
     r.add_argument("--seed", type=int, default=1, help="Monte Carlo seed")
-    r.add_argument("--no-progress", action="store_true", help="never show a progress bar")
+    r.add_argument(
+        "--sil",
+        default="out/sil",
+        metavar="DIR",
+        help="where the SIL tests wrote their results (default out/sil; shown when present)",
+    )
+    _add_progress_argument(r)
     r.set_defaults(func=cmd_report)
 
     d = sub.add_parser("demo", help="the main job: plan and simulate the lane change, report")
-    d.add_argument("--out", default="out/demo")
+    d.add_argument("--out", default="out/demo", metavar="DIR", help="output directory")
     d.add_argument("--trials", type=int, default=1000, help="Monte Carlo trials")
     d.add_argument("--seed", type=int, default=1, help="Monte Carlo seed")
-    d.add_argument("--no-progress", action="store_true", help="never show a progress bar")
+    d.add_argument("--sil", default="out/sil", metavar="DIR", help="SIL results (see report)")
+    _add_progress_argument(d)
     d.set_defaults(func=cmd_demo, speeds=list(PAPER_SPEEDS), mu=scenarios.DRY_ASPHALT_MU)
+
+    from estop.monitor import add_monitor_arguments, cmd_monitor
+
+    mon = sub.add_parser(
+        "monitor",
+        help="the gateway's EstopStatus, live, from any python-can bus",
+        description="Print one line per EstopStatus heartbeat of the gateway (state, cause, "
+        "plan, plan age, armed, commands/s) read from a python-can bus. Ctrl-C ends it.",
+        formatter_class=formatter,
+        epilog="example: estop monitor --interface socketcand --channel autonomy "
+        "--host 127.0.0.1 --port 29536\n"
+        "exit codes: 0 done, 2 bad arguments or a bus that cannot be opened, 3 internal error",
+    )
+    add_monitor_arguments(mon)
+    mon.set_defaults(func=cmd_monitor)
     return parser
 
 
@@ -483,20 +685,24 @@ def cmd_report(args: argparse.Namespace) -> int:
 
     if args.trials < 1:
         raise _UsageError(f"--trials must be at least 1, got {args.trials}")
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = _output_directory(args.out)
     command = "estop " + " ".join(shlex.quote(a) for a in args.argv)
+    bar = _progress(args, args.trials)
     page, rows = build_report(
         trials=args.trials,
         seed=args.seed,
-        progress=_show_progress(args),
+        progress=bar.update,
         command=command,
+        sil=Path(args.sil),
     )
+    bar.close()
     path = out / "report.html"
     path.write_text(page, encoding="utf-8")
-    (out / "report.json").write_text(json.dumps(rows, indent=2) + "\n")
+    (out / "report.json").write_text(verdicts.strict_json({"rows": rows}))
     for row in rows:
-        sys.stdout.write(f"  {row['quantity']:<58} {row['ours']:<26} {row['verdict']}\n")
+        sys.stdout.write(
+            f"  {row['quantity']:<58} {row['ours']:<26} {row['reproduces']:<12} {row['safe']}\n"
+        )
     sys.stdout.write(f"wrote {path}\n")
     return 0
 
@@ -508,7 +714,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``estop`` console script; returns the exit code."""
+    """Entry point of the ``estop`` console script; returns the exit code (0 pass, 1 a limit
+    failed, 2 bad input, 3 internal error)."""
     parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(argv)
@@ -518,10 +725,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     except _UsageError as e:
         parser.print_usage(sys.stderr)
         print(f"estop: error: {e}", file=sys.stderr)
-        return 2
+        return verdicts.EXIT_BAD_INPUT
+    except SolverError as e:
+        print(f"estop: internal error: a numerical solver failed: {e}", file=sys.stderr)
+        return verdicts.EXIT_INTERNAL
     except EstopError as e:
         print(f"estop: error: {e}", file=sys.stderr)
-        return 2
+        return verdicts.EXIT_BAD_INPUT
+    except Exception as e:
+        traceback.print_exc(file=sys.stderr)
+        print(f"estop: internal error: {type(e).__name__}: {e}", file=sys.stderr)
+        return verdicts.EXIT_INTERNAL
     return code
 
 

@@ -1,22 +1,35 @@
-"""The report of ``estop report`` / ``make demo``: every figure of the paper's section 4 and a
-table of results beside the paper's values, as one self-contained HTML page."""
+"""The report of ``estop report`` / ``make demo``: every figure of the paper's section 4, a table
+of results beside the paper's values, the stops judged against the limits on both plants, and
+the software-in-the-loop result when ``out/sil`` holds one, as one self-contained HTML page.
+
+Two judgements are kept apart: whether a result *reproduces the paper* (our number against the
+paper's claim), and whether the stop is *safe* by the limits of ``estop simulate``
+(:mod:`estop.verdicts`). The paper's own 20 m/s constant stop leaves the friction circle: it is
+reproduced, and it fails.
+"""
 
 from __future__ import annotations
 
+import json
 import os
-import sys
 import time
+from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
-from estop import figures, scenarios
+import numpy as np
+
+from estop import figures, scenarios, verdicts
 from estop._core import PlantSettings, Vehicle, plan_stop
-from estop.cli import _Progress, _Setup, run_campaign
+from estop.cli import _Setup, run_campaign
 from estop.report import Row, Section, render
-from estop.simulation import MonteCarloResult, simulate
+from estop.simulation import MonteCarloResult, SimResult, simulate
 
 #: The paper's design vehicle (Table 3, brake efficiency 1.0): the controller's vehicle of every
 #: result that reproduces the paper.
 PAPER = Vehicle.paper()
+#: The realistic plant's vehicle: the MKZ with brake efficiency 0.85 (controller and plant).
+MKZ = Vehicle.mkz()
 
 #: The settings every nominal result uses, stated in the report.
 SETTINGS_TEXT = (
@@ -30,19 +43,302 @@ SETTINGS_TEXT = (
     "share), sampled at every control step."
 )
 
-
-def _verdict(ok: bool) -> str:
-    return "pass" if ok else "fail"
+READING_TEXT = (
+    'Each table has two separate judgements. "Reproduces the paper?" compares our number '
+    'with the paper\'s claim (yes, partly, no — with the reason). "Safe?" judges the stop '
+    "against the default limits of estop simulate and estop monte-carlo: peak |e1| ≤ "
+    f"{100 * verdicts.LATERAL_ERROR.default:g} cm ({verdicts.LATERAL_ERROR.source}), stop "
+    f"error ≤ {verdicts.STOP_ERROR.default:g} m, peak axle utilisation ≤ "
+    f"{verdicts.UTILIZATION.default:g} (the friction circle), and the vehicle at rest before "
+    "the timeout; only this column is green or red. A result can reproduce the paper and fail: "
+    "the paper's own 20 m/s stop with constant braking leaves the friction circle."
+)
 
 
 def _cm(x: float) -> str:
     return f"{100 * x:.2f} cm"
 
 
+def _limits() -> dict[str, float]:
+    return verdicts.resolve_limits({})
+
+
+def _safe(result: SimResult, waypoints: Any) -> str:
+    """ "pass", or "fail: " and the checks that failed, by the default limits."""
+    verdict = verdicts.simulation_verdict(result, waypoints, _limits())
+    if verdict.passed:
+        return "pass"
+    failed = [c for c in verdict.checks if not c.passed]
+    return "fail: " + "; ".join(c.line().removeprefix("FAIL  ") for c in failed)
+
+
+def _safe_limit(ok: bool, what: str) -> str:
+    return ("pass" if ok else "fail") + f" ({what})"
+
+
+def _realistic() -> PlantSettings:
+    """The realistic plant: Fiala tyres, the drive-by-wire actuator estimates, the MKZ's brake
+    efficiency 0.85."""
+    return PlantSettings.dbw(MKZ, tire="fiala")
+
+
+def _both_plants(lane: Any) -> Section:
+    """The key stops on the paper's plant and on the realistic one, judged by the limits."""
+    cases = (
+        (13.4, "friction_aware"),
+        (15.0, "constant"),
+        (15.0, "friction_aware"),
+        (20.0, "constant"),
+        (20.0, "friction_aware"),
+    )
+    plants = (
+        ("paper's (linear tyres, ideal actuators, η 1)", PAPER, None),
+        ("realistic (Fiala tyres, DBW actuators, η 0.85)", MKZ, _realistic()),
+    )
+    cells: list[list[str]] = []
+    for speed, profile in cases:
+        for label, vehicle, plant in plants:
+            r = simulate(lane, speed, profile=profile, noise=False, vehicle=vehicle, plant=plant)
+            cells.append(
+                [
+                    f"{speed:g} m/s, {profile.replace('_', '-')}",
+                    label,
+                    _cm(r.max_lateral_error)
+                    if r.max_lateral_error < 1
+                    else f"{r.max_lateral_error:.1f} m",
+                    f"{r.stop_error:.3f} m",
+                    f"{r.max_front_utilization:.3f} / {r.max_rear_utilization:.3f}",
+                    "no (timed out)" if r.timed_out else "yes",
+                    _safe(r, lane),
+                ]
+            )
+    sweep = [
+        (
+            speed,
+            simulate(
+                lane, speed, profile="friction_aware", noise=False, vehicle=MKZ, plant=_realistic()
+            ),
+        )
+        for speed in (16.0, 17.0, 18.0, 19.0)
+    ]
+    unsafe = [v for v, r in sweep if _safe(r, lane) != "pass"]
+    sweep_text = (
+        f"In a sweep of the friction-aware stop on the realistic plant (16-19 m/s) the first "
+        f"unsafe speed is {unsafe[0]:g} m/s; "
+        + ", ".join(f"{v:g} m/s: {_safe(r, lane).split(':')[0]}" for v, r in sweep)
+        + "."
+        if unsafe
+        else "A sweep of the friction-aware stop on the realistic plant (16-19 m/s) passes "
+        "at every speed."
+    )
+    return Section(
+        "Safety: every stop on both plants, judged by the limits",
+        "The same stops on the paper's plant and on the realistic one, without sensor noise, "
+        "each judged by the default limits of estop simulate (the same module, "
+        "estop.verdicts, judges the command line runs). On the realistic plant the saturating "
+        "Fiala tyres cannot give what a linear tyre gives beyond the friction circle: at 20 m/s "
+        "the front axle saturates under braking and lateral demand (70 % of the braking on the "
+        "front axle, load transfer) and the car leaves the path, with either braking profile. "
+        "The friction-aware plan keeps the static friction circle (its planned utilisation is "
+        "below 1) but not the loaded front axle of this plant. " + sweep_text + " These are "
+        "results, not defects of the report: they bound the speeds at which this lane change "
+        "is safe on a car like the realistic plant.",
+        columns=[
+            "stop",
+            "plant",
+            "peak |e1|",
+            "stop error",
+            "peak utilisation front / rear",
+            "stopped",
+            "safe (limits)?",
+        ],
+        cells=cells,
+    )
+
+
+def _peak_rate(result: SimResult) -> float:
+    """Peak road-wheel steering rate, rad/s, differenced from the recorded angle."""
+    return float(np.max(np.abs(np.gradient(result.steering, result.t))))
+
+
+def _steering_actuator(lane: Any, rate: float) -> Section:
+    """How each part of the steering actuator model changes the tracking error (15 m/s)."""
+    variants: tuple[tuple[str, dict[str, float]], ...] = (
+        ("ideal", {}),
+        ("delay 20 ms", {"steering_delay": 0.02}),
+        ("lag 50 ms", {"steering_time_constant": 0.05}),
+        ("rate limit only", {"steering_rate_limit": rate}),
+        (
+            "DBW estimate (all three)",
+            {"steering_time_constant": 0.05, "steering_delay": 0.02, "steering_rate_limit": rate},
+        ),
+        ("delay 40 ms", {"steering_delay": 0.04}),
+        ("lag 100 ms", {"steering_time_constant": 0.1}),
+    )
+    cells: list[list[str]] = []
+    peaks: dict[tuple[str, str], float] = {}
+    for tire in ("linear", "fiala"):
+        for label, settings in variants:
+            plant = PlantSettings(MKZ, tire=tire, **settings)
+            r = simulate(lane, 15.0, noise=False, vehicle=MKZ, plant=plant)
+            peaks[(tire, label)] = r.max_lateral_error
+            i = int(np.argmax(np.abs(r.lateral_error)))
+            cells.append(
+                [
+                    label,
+                    f"{tire} tyres",
+                    _cm(r.max_lateral_error)
+                    if r.max_lateral_error < 1
+                    else f"{r.max_lateral_error:.1f} m",
+                    f"x = {r.position[i, 0]:.0f} m",
+                    f"{_peak_rate(r):.2f} rad/s",
+                    _safe(r, lane),
+                ]
+            )
+    ideal, lag = peaks[("linear", "ideal")], peaks[("linear", "lag 50 ms")]
+    unstable = [k for k, v in peaks.items() if v > 1.0]
+    return Section(
+        "Why the drive-by-wire actuator model changes the tracking error",
+        "The LQR gains and the feed-forward are designed on the path-error model of eq. 5-10, in "
+        "which the commanded road-wheel angle acts at once. The drive-by-wire estimate adds "
+        "three things between the command and the wheel; the table takes them one at a time "
+        "(15 m/s, constant braking, no noise, the MKZ controller).\n\n"
+        f"A first-order lag smooths the command: on this manoeuvre it lowers the peak (linear "
+        f"tyres: {_cm(ideal)} ideal, {_cm(lag)} with a 50 ms lag), because the ideal loop's peak "
+        "comes from its fast reaction to the transient the steady-state feed-forward of eq. 19 "
+        "does not model, which the lag filters. A pure delay takes phase from the loop: 20 ms "
+        "costs little, but the loop has no model of it, and "
+        + (
+            "it loses stability between 20 and 40 ms ("
+            + ", ".join(f"{label}, {tire} tyres" for tire, label in unstable)
+            + " diverge)"
+            if unstable
+            else "it stays stable up to 40 ms here"
+        )
+        + f". The rate limit ({rate:.2f} rad/s) is never reached on this lane change (the "
+        "column of peak steering rates). So the actuator model does not simply add error: it "
+        "moves the peak earlier (into the entry of the lane change) and, through its delay, "
+        "takes most of the stability margin — which is why the gateway uses lower LQR weights "
+        "on e1 through the real DBW (GATEWAY_LQR_Q) and why the paper names the actuator's "
+        "bandwidth as the cause of its live deviation.",
+        columns=[
+            "steering actuator",
+            "tyres",
+            "peak |e1|",
+            "where",
+            "peak steering rate",
+            "safe (limits)?",
+        ],
+        cells=cells,
+    )
+
+
+def _sil_section(sil: Path) -> Section:
+    """The software-in-the-loop result the gateway's SIL tests wrote to ``sil``, if any."""
+    runs = sorted(sil.glob("lane_change_stop_*.json")) if sil.is_dir() else []
+    if not runs:
+        return Section(
+            "Software in the loop: the gateway binary on the lane change",
+            f"No SIL result in {sil} (make test, or pytest tests/sil, writes "
+            "lane_change_stop_<variant>.json there).",
+        )
+    limits = verdicts.resolve_limits({}, verdicts.LIMITS.values())
+    cells: list[list[str]] = []
+    for path in runs:
+        r = json.loads(path.read_text())
+        e1 = float(r["max_abs_e1_m"])
+        reaction = float(r["reaction_s"])
+        stop = float(r["stop_position_error_m"])
+        ok = (
+            e1 <= limits["max_lateral_error"]
+            and reaction <= limits["max_reaction_time"]
+            and stop <= limits["max_stop_error"]
+        )
+        commands = r.get("gateway_commands")
+        cells.append(
+            [
+                str(r.get("variant", path.stem)),
+                _cm(e1),
+                f"{1e3 * reaction:.1f} ms",
+                f"{1e3 * float(r['trigger_to_first_command_s']):.1f} ms",
+                f"{stop:.3f} m",
+                "—" if commands is None else str(commands),
+                f"{r.get('deadline_misses', '—')} / {r.get('replans', '—')}",
+                "pass" if ok else "fail",
+            ]
+        )
+    monitor = sorted(sil.glob("monitor_*.txt"))
+    text = (
+        "The gateway binary (estop-gateway --sil, on its socketcand server on loopback) tracks "
+        "the paper's lane change at 13.4 m/s on estop's plant with Fiala tyres, the DBW "
+        "actuator estimates and brake efficiency 0.85, stepped in real time by the DBW "
+        "emulator; the autonomy emulator streams the SafePath, then falls silent. Path "
+        "deviation: the largest distance of the driven path from the stop planned from the "
+        "car's state at the gateway's first command; reaction: the last autonomy command to "
+        "the gateway's first command (the 50 ms command timeout included; the limit is the "
+        "DBW modules' 100 ms); commands: the gateway's own DBW commands during the stop. "
+        f"From {', '.join(p.name for p in runs)} in {sil}."
+    )
+    pre = ""
+    if monitor:
+        lines = monitor[0].read_text().splitlines()
+        pre = f"$ estop monitor ... ({monitor[0].name}, {len(lines)} lines; excerpt)\n" + "\n".join(
+            _excerpt(lines)
+        )
+        text += (
+            "\n\nBelow: estop monitor on the SIL gateway's autonomy bus during the autonomy "
+            "example's run (examples/autonomy_loop.py), from PASSIVE to STOPPED."
+        )
+    return Section(
+        "Software in the loop: the gateway binary on the lane change",
+        text,
+        columns=[
+            "gateway",
+            "path deviation (max |e1|)",
+            "reaction",
+            "trigger to first command",
+            "stop error",
+            "commands",
+            "deadline misses / replans",
+            "safe (limits)?",
+        ],
+        cells=cells,
+        preformatted=pre,
+    )
+
+
+def _excerpt(lines: list[str], keep: int = 4) -> list[str]:
+    """The first lines of each run of the same state, so that every transition shows."""
+    out: list[str] = []
+    state, run = None, 0
+    for line in lines:
+        words = line.split()
+        current = words[1] if len(words) > 1 else ""
+        if current != state:
+            if run > keep:
+                out.append(f"   ... {run - keep} more {state} lines")
+            state, run = current, 0
+        run += 1
+        if run <= keep:
+            out.append(line)
+    if run > keep:
+        out.append(f"   ... {run - keep} more {state} lines")
+    return out
+
+
 def build_report(
-    *, trials: int = 1000, seed: int = 1, progress: bool = False, command: str = ""
+    *,
+    trials: int = 1000,
+    seed: int = 1,
+    progress: Callable[[int], None] | None = None,
+    command: str = "",
+    sil: Path | None = None,
 ) -> tuple[str, list[dict[str, str]]]:
-    """Run every simulation of the report and render it; returns (HTML, table rows)."""
+    """Run every simulation of the report and render it; returns (HTML, table rows).
+
+    ``progress(done)`` is called after each chunk of Monte Carlo trials; ``sil`` is where the
+    SIL tests wrote their results (default ``out/sil``).
+    """
     lane = scenarios.lane_change()
     sections: list[Section] = []
 
@@ -57,12 +353,8 @@ def build_report(
     for _ in range(repeats):
         plan_stop(lane, 13.4, profile="friction_aware")
     plan_time = (time.perf_counter() - start) / repeats
-    sections.append(
-        Section(
-            "Settings",
-            SETTINGS_TEXT,
-        )
-    )
+    sections.append(Section("Settings", SETTINGS_TEXT))
+    sections.append(Section("How to read the tables", READING_TEXT))
     sections.append(
         Section(
             "Planning: minimum jerk and the friction-aware profile",
@@ -86,26 +378,31 @@ def build_report(
             "Peak |e1|, 15 m/s, constant, exact parameters, no noise",
             _cm(base.max_lateral_error),
             "≈ 5 cm",
-            _verdict(base.max_lateral_error <= 0.02) + " (target ≤ 2 cm)",
+            f"no: {0.05 / base.max_lateral_error:.0f}× smaller (see below)",
+            _safe_limit(base.max_lateral_error <= verdicts.LATERAL_ERROR.default, "≤ 15 cm"),
         ),
         Row(
             "Stop error (distance to the last waypoint)",
             f"{base.stop_error:.3f} m after {base.stop_time:.2f} s",
-            "—",
-            _verdict(base.stop_error <= 0.5) + " (target ≤ 0.5 m)",
+            "stops at the end",
+            "yes",
+            _safe_limit(base.stop_error <= verdicts.STOP_ERROR.default, "≤ 0.5 m"),
         ),
         Row(
             "Peak |e1|, same with the paper's sensor noise",
             _cm(noisy.max_lateral_error),
             "—",
-            "",
+            "n/a (not given)",
+            _safe_limit(noisy.max_lateral_error <= verdicts.LATERAL_ERROR.default, "≤ 15 cm"),
         ),
         Row(
             "Peak utilisation front / rear (15 m/s, constant)",
             f"{base.max_front_utilization:.3f} / {base.max_rear_utilization:.3f}",
             "inside",
-            _verdict(not base.violated),
+            "yes" if not base.violated else "no",
+            _safe_limit(not base.violated, "≤ 1"),
         ),
+        Row("Whole stop by the limits (15 m/s, constant)", "—", "—", "", _safe(base, lane)),
     ]
     sections.append(
         Section(
@@ -128,25 +425,35 @@ def build_report(
             "Peak front utilisation, 20 m/s, constant profile",
             f"{const20.max_front_utilization:.3f}",
             "exceeds the circle",
-            _verdict(const20.max_front_utilization > 1.0),
+            "yes" if const20.max_front_utilization > 1.0 else "no: inside",
+            _safe(const20, lane),
         ),
         Row(
             "Peak front utilisation, 20 m/s, friction-aware profile",
             f"{aware20.max_front_utilization:.3f}",
             "inside the circle",
-            _verdict(aware20.max_front_utilization <= 1.0),
+            "yes" if aware20.max_front_utilization <= 1.0 else "no: outside",
+            _safe(aware20, lane),
         ),
         Row(
             "Peak rear utilisation, 20 m/s, constant / friction-aware",
             f"{const20.max_rear_utilization:.3f} / {aware20.max_rear_utilization:.3f}",
             "not shown (inside expected)",
-            _verdict(aware20.max_rear_utilization <= 1.0),
+            "partly: the constant plan's rear also leaves the circle"
+            if const20.max_rear_utilization > 1.0
+            else "yes",
+            _safe_limit(aware20.max_rear_utilization <= 1.0, "friction-aware ≤ 1"),
         ),
         Row(
             "Peak |e1| and stop error, 20 m/s friction-aware",
             f"{_cm(aware20.max_lateral_error)}, {aware20.stop_error:.3f} m",
             "—",
-            "",
+            "n/a (not given)",
+            _safe_limit(
+                aware20.max_lateral_error <= verdicts.LATERAL_ERROR.default
+                and aware20.stop_error <= verdicts.STOP_ERROR.default,
+                "≤ 15 cm, ≤ 0.5 m",
+            ),
         ),
     ]
     sections.append(
@@ -156,7 +463,9 @@ def build_report(
             "The friction-aware plan balances the worse of the two axles under the plant's "
             "70/30 brake split and longitudinal load transfer, and no phase brakes harder "
             "than the brake system's torque limit (Vehicle.max_deceleration); at 20 m/s that "
-            "limit, not the friction circle, sets the transition speed.",
+            "limit, not the friction circle, sets the transition speed. The constant stop "
+            "reproduces the paper's Figure 10 — it leaves the friction circle — and is "
+            "therefore a reproduced result that fails the utilisation limit, not a pass.",
             rows=fa_rows,
             figures=[
                 (
@@ -187,39 +496,66 @@ def build_report(
         noise=True,
         plant=None,
     )
-    bar = _Progress(trials, sys.stderr, progress)
     start = time.perf_counter()
-    mc: MonteCarloResult = run_campaign(setup, trials, traces=True, progress=bar.update)
+    mc: MonteCarloResult = run_campaign(setup, trials, traces=True, progress=progress)
     wall = time.perf_counter() - start
-    bar.close()
     s = mc.summary()
+    mc_verdict = verdicts.campaign_verdict(mc, _limits())
     cores = os.cpu_count() or 1
     per_step = wall * cores / max(int(mc.steps.sum()), 1)
+    worst = float(s["worst_lateral_error"])
     mc_rows = [
         Row(
             f"Worst |e1| over {s['trials']} trials (15 m/s, friction-aware)",
-            _cm(float(s["worst_lateral_error"])),
+            _cm(worst),
             "≈ 10 cm",
-            _verdict(float(s["worst_lateral_error"]) <= 0.05) + " (target ≤ 5 cm)",
+            f"partly: under 10 cm as claimed, {0.10 / worst:.0f}× smaller"
+            if worst < 0.10
+            else "no: above 10 cm",
+            _safe_limit(worst <= verdicts.LATERAL_ERROR.default, "≤ 15 cm"),
         ),
         Row(
             "Trials with a tyre outside its friction circle (front or rear)",
             f"{s['violations']} (front only: {s['front_violations']})",
             "0",
-            _verdict(s["violations"] == 0),
+            "yes" if s["violations"] == 0 else "no",
+            _safe_limit(s["violations"] == 0, "utilisation ≤ 1 in every trial"),
         ),
         Row(
             "Worst utilisation front / rear",
             f"{float(s['worst_front_utilization']):.3f} / {float(s['worst_rear_utilization']):.3f}",
             "< 1",
+            "yes"
+            if max(float(s["worst_front_utilization"]), float(s["worst_rear_utilization"])) < 1
+            else "no",
             "",
         ),
-        Row("Worst stop error", f"{float(s['worst_stop_error']):.3f} m", "—", ""),
-        Row("Timeouts / fallback commands", f"{s['timeouts']} / {s['fallbacks']}", "—", ""),
+        Row(
+            "Worst stop error",
+            f"{float(s['worst_stop_error']):.3f} m",
+            "—",
+            "n/a (not given)",
+            _safe_limit(float(s["worst_stop_error"]) <= verdicts.STOP_ERROR.default, "≤ 0.5 m"),
+        ),
+        Row(
+            "Timeouts / fallback commands",
+            f"{s['timeouts']} / {s['fallbacks']}",
+            "—",
+            "n/a",
+            _safe_limit(s["timeouts"] == 0, "every trial stopped"),
+        ),
+        Row(
+            "Campaign by the limits (worst trial)",
+            "—",
+            "—",
+            "",
+            "pass" if mc_verdict.passed else "fail",
+        ),
         Row(
             f"Wall time ({cores} cores, including traces for the figures)",
             f"{wall:.2f} s",
             "—",
+            "n/a",
             "",
         ),
     ]
@@ -242,24 +578,69 @@ def build_report(
         )
     )
 
+    # Why our tracking errors are smaller than the paper's.
+    sections.append(
+        Section(
+            "Why our tracking errors are far below the paper's",
+            f"The nominal peak |e1| here is {_cm(base.max_lateral_error)} against the paper's "
+            f"≈ 5 cm (Figure 8), and the Monte Carlo worst {_cm(worst)} against its ≈ 10 cm. "
+            "These gaps are not a claim that this controller is better than the paper's: they "
+            "come from choices the paper does not publish. The paper gives neither its LQR "
+            "weights Q and R nor the rate and discretisation of its simulated controller. Our "
+            "defaults (Q = diag(30, 0, 1, 1), R = 1, the controller at 500 Hz with the "
+            "feed-forward of eq. 18-19 evaluated on the exact curvature of the minimum-jerk "
+            "spline) were chosen on this very lane change; the design table in estop-core "
+            "(control/lqr.rs, LqrWeights::mkz) gives between 0.02 cm and 3.0 cm for the "
+            "weightings it lists, on the same loop.\n\n"
+            "On the paper's plant the model the controller is designed on is the plant itself "
+            "(linear tyres, exact parameters, steering applied at once), so the feed-forward "
+            "cancels the steady-state curvature almost exactly and the feedback only corrects "
+            "the transient that eq. 19's steady-state solution does not model (the change of "
+            "the desired yaw rate). A controller with a lighter weight on e1, a slower loop or "
+            "a feed-forward from a noisier curvature estimate leaves centimetres, which is what "
+            "the paper's ≈ 5 cm suggests. The Monte Carlo worst is set by the Table 3 draws "
+            "that make the plant oversteer against the nominal model (the feed-forward is then "
+            "wrong and the feedback carries the error); with our weights the feedback carries "
+            "it with less error than the paper's. The paper's numbers are therefore reproduced "
+            "in kind (errors of centimetres, largest in the lane change, converging at the stop; "
+            "parameter spread widening them) but not number for number.",
+        )
+    )
+
     # Actuator bandwidth and the live test (section 5).
     dbw = PlantSettings.dbw()
     dbw15 = simulate(lane, 15.0, noise=False, plant=dbw)
+    real15 = simulate(lane, 15.0, noise=False, vehicle=MKZ, plant=_realistic())
     live_ideal = simulate(lane, 13.4, profile="friction_aware", seed=seed)
     live_dbw = simulate(lane, 13.4, profile="friction_aware", seed=seed, plant=dbw)
+    live_real = simulate(
+        lane, 13.4, profile="friction_aware", seed=seed, vehicle=MKZ, plant=_realistic()
+    )
     tau, rate, delay = dbw.steering
     live_rows = [
         Row(
-            "Peak |e1|, 15 m/s constant, no noise: ideal / DBW steering",
+            "Peak |e1|, 15 m/s constant, no noise: ideal / DBW steering (linear tyres)",
             f"{_cm(base.max_lateral_error)} / {_cm(dbw15.max_lateral_error)}",
             "—",
-            "",
+            "n/a (not given)",
+            _safe_limit(dbw15.max_lateral_error <= verdicts.LATERAL_ERROR.default, "≤ 15 cm"),
         ),
         Row(
-            "Peak |e1|, 13.4 m/s friction-aware, noise: ideal / DBW actuators",
-            f"{_cm(live_ideal.max_lateral_error)} / {_cm(live_dbw.max_lateral_error)}",
+            "Peak |e1|, same on the realistic plant (Fiala tyres, DBW, η 0.85)",
+            _cm(real15.max_lateral_error),
+            "—",
+            "n/a (not given)",
+            _safe(real15, lane),
+        ),
+        Row(
+            "Peak |e1|, 13.4 m/s friction-aware, noise: ideal / DBW / realistic plant",
+            f"{_cm(live_ideal.max_lateral_error)} / {_cm(live_dbw.max_lateral_error)} / "
+            f"{_cm(live_real.max_lateral_error)}",
             "< 15 cm (live test)",
-            _verdict(live_dbw.max_lateral_error < 0.15) + " (simulated, not a live test)",
+            "yes (simulated, not a live test)"
+            if live_real.max_lateral_error < 0.15
+            else "no (simulated)",
+            _safe(live_real, lane),
         ),
     ]
     sections.append(
@@ -267,8 +648,8 @@ def build_report(
             "Actuator bandwidth (the live test of section 5)",
             f"The paper's live test was dominated by the steering actuator's bandwidth. Here the "
             f"documented drive-by-wire estimates: steering lag {tau} s, rate limit {rate:.2f} "
-            f"rad/s, delay {delay} s; brake lag 0.1 s, delay 0.02 s (assumptions, not "
-            f"measurements). These runs are shown, not tested against a threshold.",
+            f"rad/s (road wheel), delay {delay} s; brake lag 0.1 s, delay 0.02 s (assumptions, "
+            f"not measurements).",
             rows=live_rows,
             figures=[
                 (
@@ -278,6 +659,10 @@ def build_report(
             ],
         )
     )
+    sections.append(_steering_actuator(lane, rate))
+
+    sections.append(_both_plants(lane))
+    sections.append(_sil_section(Path("out/sil") if sil is None else sil))
 
     # Embedded figures (section 5): what this machine measures, not the Pi.
     sections.append(
@@ -291,12 +676,14 @@ def build_report(
                     f"{1e3 * plan_time:.2f} ms here",
                     "≈ 0.5 s on the Pi",
                     "n/a (not a Pi)",
+                    "",
                 ),
                 Row(
                     "Closed-loop step (controller + plant + sensors), per core",
                     f"{1e6 * per_step:.1f} µs here ({1e-3 / per_step:.0f} kHz)",
                     "700 Hz loop on the Pi",
                     "n/a (not a Pi)",
+                    "",
                 ),
             ],
         )
@@ -308,7 +695,8 @@ def build_report(
             "quantity": r.quantity,
             "ours": r.ours,
             "paper": r.paper,
-            "verdict": r.verdict,
+            "reproduces": r.reproduces,
+            "safe": r.safe,
         }
         for sec in sections
         for r in sec.rows
