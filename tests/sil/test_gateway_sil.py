@@ -10,7 +10,6 @@ from __future__ import annotations
 import itertools
 import json
 import math
-import os
 import random
 import statistics
 import threading
@@ -27,7 +26,7 @@ import pytest
 import estop
 import estop.scenarios
 from tests.sil import can_io
-from tests.sil.binary import ROOT, aarch64_command, gateway_binary
+from tests.sil.binary import aarch64_command, gateway_binary
 from tests.sil.can_io import Frame, decode, frame_id
 from tests.sil.emulators import (
     BRAKE,
@@ -40,10 +39,10 @@ from tests.sil.emulators import (
 )
 from tests.sil.gateway import Gateway, wait_for
 from tests.sil.plant import EstopPlant, KinematicPlant, Plant, VehicleState
+from tests.sil.records import OUT, save_gateway_records
 
 pytestmark = pytest.mark.sil
 
-OUT = Path(os.environ.get("ESTOP_SIL_OUT", ROOT / "out" / "sil"))
 TOKEN = 0x5AFE57A2
 COMMAND_TIMEOUT = 0.05
 CONTROL_PERIOD = 0.002
@@ -275,11 +274,14 @@ def test_autonomy_silence_without_a_path_gives_a_straight_fallback_stop_then_res
     lateral = max(abs(y) for _, _, y, _ in history)
     assert lateral < 0.05
     stop_distance = history[-1][1] - next(x for t, x, _, v in history if v < 13.39)
+    records = save_gateway_records(config, f"fallback_stop_{run.variant}")
     OUT.mkdir(parents=True, exist_ok=True)
     (OUT / f"fallback_stop_{run.variant}.json").write_text(
         json.dumps(
             {
                 "variant": run.variant,
+                "gateway_commands": figures["gateway_commands"],
+                **records,
                 "reaction_s": figures["reaction_s"],
                 "max_command_gap_s": figures["max_command_gap_s"],
                 "stop_distance_m": stop_distance,
@@ -370,6 +372,8 @@ def takeover_checks(run: Run, config: Path, until: float) -> dict[str, Any]:
     assert ignore_set == []
     return {
         "first_command_wall": t_first_own,
+        # The gateway's own DBW commands from the first to `until`.
+        "gateway_commands": len(after),
         "reaction_s": reaction,
         "max_command_gap_s": {hex(k): v for k, v in gaps.items()},
     }
@@ -430,6 +434,7 @@ def test_autonomy_silence_on_the_lane_change_stops_along_the_safe_path(
         discarded.append(f"{overload}: {str(failure).splitlines()[0]}")
     figures["attempts"] = attempt
     figures["discarded_runs"] = discarded
+    figures.update(save_gateway_records(config, f"lane_change_stop_{variant}"))
     OUT.mkdir(parents=True, exist_ok=True)
     (OUT / f"lane_change_stop_{variant}.json").write_text(json.dumps(figures, indent=2) + "\n")
 
