@@ -78,10 +78,27 @@ def test_the_sil_section_shows_what_the_sil_tests_wrote(tmp_path: Path) -> None:
     monitor = [f"12:00:00.{k}00 PASSIVE  armed   cause NONE" for k in range(9)]
     monitor += ["12:00:01.000 ACTIVE   unarmed cause COMMAND_TIMEOUT"]
     (tmp_path / "monitor_x86_64.txt").write_text("\n".join(monitor) + "\n")
+    (tmp_path / "fallback_stop_x86_64.json").write_text(
+        json.dumps(
+            {"variant": "x86_64", "reaction_s": 0.0503, "max_lateral_m": 0.0, "deadline_misses": 0}
+        )
+    )
     section = _sil_section(tmp_path)
+    lane = "lane change along the SafePath, 13.4 m/s"
     assert section.cells == [
-        ["aarch64", "20.00 cm", "60.0 ms", "10.0 ms", "0.100 m", "—", "— / —", "fail"],
-        ["x86_64", "3.49 cm", "50.4 ms", "0.4 ms", "0.038 m", "1234", "2 / 0", "pass"],
+        [lane, "aarch64", "20.00 cm", "60.0 ms", "10.0 ms", "0.100 m", "—", "— / —", "fail"],
+        [lane, "x86_64", "3.49 cm", "50.4 ms", "0.4 ms", "0.038 m", "1234", "2 / 0", "pass"],
+        [
+            "straight fallback (no SafePath), 13.4 m/s",
+            "x86_64",
+            "0.00 cm",
+            "50.3 ms",
+            "—",
+            "—",
+            "—",
+            "0 / —",
+            "pass",
+        ],
     ]
     assert "... 5 more PASSIVE lines" in section.preformatted
     assert "ACTIVE   unarmed cause COMMAND_TIMEOUT" in section.preformatted

@@ -43,14 +43,15 @@ def test_a_limit_passes_exactly_when_the_measurement_is_within_it(
     measured: float, bound: float
 ) -> None:
     c = check_limit(STOP_ERROR, measured, bound)
-    assert c.passed == (measured <= bound)
+    assert c.passed == (measured <= bound * (1 + verdicts.TOLERANCE) + 1e-12)
     line = c.line()
     assert line.startswith("PASS" if c.passed else "FAIL")
     assert (" <= " in line) == c.passed
     # The printed values tell a failure from a pass however close they are.
     shown, limit = STOP_ERROR.format_pair(measured, bound)
     assert f"{shown} {'<=' if c.passed else '>'} {limit}" in line
-    assert (shown != limit) or measured == bound
+    if not c.passed:
+        assert shown != limit
 
 
 def test_a_measurement_that_is_missing_or_not_finite_fails() -> None:
@@ -63,10 +64,13 @@ def test_a_measurement_that_is_missing_or_not_finite_fails() -> None:
 
 
 def test_near_equal_values_show_enough_digits() -> None:
-    # A saturating tyre sits at 1.0000004: "1.000 > 1.000" would read as a contradiction.
+    # "1.000 > 1.000" would read as a contradiction.
     line = check_limit(UTILIZATION, 1.0000004, 1.0).line()
     assert "1.0000004 > 1.0000000" in line
     assert "0.73 cm <= 15.00 cm" in check_limit(LATERAL_ERROR, 0.0073, 0.15).line()
+    # A saturating tyre at 1 + 1e-15 is on the circle (the core's limit checks allow 1e-9).
+    assert check_limit(UTILIZATION, 1.0 + 1e-15, 1.0).passed
+    assert not check_limit(UTILIZATION, 1.0 + 1e-6, 1.0).passed
 
 
 @given(

@@ -161,6 +161,29 @@ def _peak_rate(result: SimResult) -> float:
     return float(np.max(np.abs(np.gradient(result.steering, result.t))))
 
 
+def _understeer_text(mc: MonteCarloResult) -> str:
+    """How the campaign's peak |e1| follows each drawn plant's understeer gradient."""
+    p = mc.parameters
+    gradient = p["m"] / (p["a"] + p["b"]) * (p["b"] / p["c_af"] - p["a"] / p["c_ar"])
+    v = PAPER
+    nominal = v.m / (v.a + v.b) * (v.b / v.c_af - v.a / v.c_ar)
+    if mc.trials < 3:
+        return "too few trials to say more."
+    r = float(np.corrcoef(gradient, mc.max_lateral_error)[0, 1])
+    worst = int(np.argmax(mc.max_lateral_error))
+    if r < -0.1:
+        reading = "plants that understeer less than the model make the largest errors."
+    elif r > 0.1:
+        reading = "plants that understeer more than the model make the largest errors."
+    else:
+        reading = "the understeer gradient alone does not explain the spread."
+    return (
+        f"the peak |e1| correlates with the drawn understeer gradient K = m/L (b/C_af − "
+        f"a/C_ar) at r = {r:+.2f}, and the worst trial's K is {1e3 * gradient[worst]:.2f} "
+        f"mrad/(m/s²) against the nominal {1e3 * nominal:.2f}: {reading}"
+    )
+
+
 def _steering_actuator(lane: Any, rate: float) -> Section:
     """How each part of the steering actuator model changes the tracking error (15 m/s)."""
     variants: tuple[tuple[str, dict[str, float]], ...] = (
@@ -177,11 +200,13 @@ def _steering_actuator(lane: Any, rate: float) -> Section:
     )
     cells: list[list[str]] = []
     peaks: dict[tuple[str, str], float] = {}
+    rates: dict[tuple[str, str], float] = {}
     for tire in ("linear", "fiala"):
         for label, settings in variants:
             plant = PlantSettings(MKZ, tire=tire, **settings)
             r = simulate(lane, 15.0, noise=False, vehicle=MKZ, plant=plant)
             peaks[(tire, label)] = r.max_lateral_error
+            rates[(tire, label)] = _peak_rate(r)
             i = int(np.argmax(np.abs(r.lateral_error)))
             cells.append(
                 [
@@ -191,36 +216,40 @@ def _steering_actuator(lane: Any, rate: float) -> Section:
                     if r.max_lateral_error < 1
                     else f"{r.max_lateral_error:.1f} m",
                     f"x = {r.position[i, 0]:.0f} m",
-                    f"{_peak_rate(r):.2f} rad/s",
+                    f"{rates[(tire, label)]:.2f} rad/s",
                     _safe(r, lane),
                 ]
             )
     ideal, lag = peaks[("linear", "ideal")], peaks[("linear", "lag 50 ms")]
-    unstable = [k for k, v in peaks.items() if v > 1.0]
+    delay20 = peaks[("linear", "delay 20 ms")]
+    diverging = [f"{label} on {tire} tyres" for (tire, label), v in peaks.items() if v > 1.0]
+    dbw_rates = [rates[(tire, "DBW estimate (all three)")] for tire in ("linear", "fiala")]
+    rate_text = (
+        f"The rate limit ({rate:.2f} rad/s) is not reached on this lane change with the DBW "
+        f"estimate (peak {max(dbw_rates):.2f} rad/s), so it costs nothing here."
+        if max(dbw_rates) < 0.999 * rate
+        else f"The rate limit ({rate:.2f} rad/s) is reached with the DBW estimate."
+    )
     return Section(
         "Why the drive-by-wire actuator model changes the tracking error",
         "The LQR gains and the feed-forward are designed on the path-error model of eq. 5-10, in "
         "which the commanded road-wheel angle acts at once. The drive-by-wire estimate adds "
         "three things between the command and the wheel; the table takes them one at a time "
         "(15 m/s, constant braking, no noise, the MKZ controller).\n\n"
-        f"A first-order lag smooths the command: on this manoeuvre it lowers the peak (linear "
-        f"tyres: {_cm(ideal)} ideal, {_cm(lag)} with a 50 ms lag), because the ideal loop's peak "
-        "comes from its fast reaction to the transient the steady-state feed-forward of eq. 19 "
-        "does not model, which the lag filters. A pure delay takes phase from the loop: 20 ms "
-        "costs little, but the loop has no model of it, and "
+        f"A first-order lag smooths the command and, on this manoeuvre, lowers the peak "
+        f"(linear tyres: {_cm(ideal)} ideal, {_cm(lag)} with a 50 ms lag): the ideal loop's "
+        "peak is its own quick correction of the transient that the steady-state feed-forward "
+        "of eq. 19 leaves, and the lag softens that correction. A pure delay takes phase margin "
+        f"from a loop that has no model of it: 20 ms costs little ({_cm(delay20)}), but "
         + (
-            "it loses stability between 20 and 40 ms ("
-            + ", ".join(f"{label}, {tire} tyres" for tire, label in unstable)
-            + " diverge)"
-            if unstable
-            else "it stays stable up to 40 ms here"
+            "the loop diverges in these runs: " + "; ".join(diverging) + "."
+            if diverging
+            else "every run in the table stays stable."
         )
-        + f". The rate limit ({rate:.2f} rad/s) is never reached on this lane change (the "
-        "column of peak steering rates). So the actuator model does not simply add error: it "
-        "moves the peak earlier (into the entry of the lane change) and, through its delay, "
-        "takes most of the stability margin — which is why the gateway uses lower LQR weights "
-        "on e1 through the real DBW (GATEWAY_LQR_Q) and why the paper names the actuator's "
-        "bandwidth as the cause of its live deviation.",
+        + f" {rate_text} So the actuator model does not simply add error — here it lowers "
+        "the peak — but its delay and lag take most of the stability margin, which is why the "
+        "gateway uses lower LQR weights on e1 through the real DBW (GATEWAY_LQR_Q) and why the "
+        "paper names the actuator's bandwidth as the cause of its live deviation.",
         columns=[
             "steering actuator",
             "tyres",
@@ -233,53 +262,72 @@ def _steering_actuator(lane: Any, rate: float) -> Section:
     )
 
 
+def _ms(value: Any) -> str:
+    return "—" if value is None else f"{1e3 * float(value):.1f} ms"
+
+
+def _sil_row(kind: str, r: dict[str, Any], limits: dict[str, float]) -> list[str]:
+    """One SIL run: what it measured and its verdict on the limits that apply."""
+    e1 = r.get("max_abs_e1_m", r.get("max_lateral_m"))
+    stop = r.get("stop_position_error_m")
+    reaction = r.get("reaction_s")
+    measured = [
+        (e1, limits["max_lateral_error"]),
+        (stop, limits["max_stop_error"]),
+        (reaction, limits["max_reaction_time"]),
+    ]
+    ok = all(float(v) <= bound for v, bound in measured if v is not None)
+    misses, replans = r.get("deadline_misses"), r.get("replans")
+    return [
+        kind,
+        str(r.get("variant", "?")),
+        "—" if e1 is None else _cm(float(e1)),
+        _ms(reaction),
+        _ms(r.get("trigger_to_first_command_s")),
+        "—" if stop is None else f"{float(stop):.3f} m",
+        str(r.get("gateway_commands", "—")),
+        f"{'—' if misses is None else misses} / {'—' if replans is None else replans}",
+        "pass" if ok else "fail",
+    ]
+
+
 def _sil_section(sil: Path) -> Section:
-    """The software-in-the-loop result the gateway's SIL tests wrote to ``sil``, if any."""
-    runs = sorted(sil.glob("lane_change_stop_*.json")) if sil.is_dir() else []
-    if not runs:
+    """The software-in-the-loop results the gateway's SIL tests wrote to ``sil``, if any."""
+    title = "Software in the loop: the gateway binary"
+    kinds = (
+        ("lane_change_stop_*.json", "lane change along the SafePath, 13.4 m/s"),
+        ("fallback_stop_*.json", "straight fallback (no SafePath), 13.4 m/s"),
+        ("autonomy_example_*.json", "autonomy example on estop.can, 8 m/s"),
+    )
+    found = [
+        (kind, path)
+        for pattern, kind in kinds
+        for path in (sorted(sil.glob(pattern)) if sil.is_dir() else [])
+    ]
+    if not found:
         return Section(
-            "Software in the loop: the gateway binary on the lane change",
+            title,
             f"No SIL result in {sil} (make test, or pytest tests/sil, writes "
-            "lane_change_stop_<variant>.json there).",
+            "lane_change_stop_<variant>.json and the others there).",
         )
     limits = verdicts.resolve_limits({}, verdicts.LIMITS.values())
-    cells: list[list[str]] = []
-    for path in runs:
-        r = json.loads(path.read_text())
-        e1 = float(r["max_abs_e1_m"])
-        reaction = float(r["reaction_s"])
-        stop = float(r["stop_position_error_m"])
-        ok = (
-            e1 <= limits["max_lateral_error"]
-            and reaction <= limits["max_reaction_time"]
-            and stop <= limits["max_stop_error"]
-        )
-        commands = r.get("gateway_commands")
-        cells.append(
-            [
-                str(r.get("variant", path.stem)),
-                _cm(e1),
-                f"{1e3 * reaction:.1f} ms",
-                f"{1e3 * float(r['trigger_to_first_command_s']):.1f} ms",
-                f"{stop:.3f} m",
-                "—" if commands is None else str(commands),
-                f"{r.get('deadline_misses', '—')} / {r.get('replans', '—')}",
-                "pass" if ok else "fail",
-            ]
-        )
-    monitor = sorted(sil.glob("monitor_*.txt"))
+    cells = [_sil_row(kind, json.loads(path.read_text()), limits) for kind, path in found]
     text = (
-        "The gateway binary (estop-gateway --sil, on its socketcand server on loopback) tracks "
-        "the paper's lane change at 13.4 m/s on estop's plant with Fiala tyres, the DBW "
-        "actuator estimates and brake efficiency 0.85, stepped in real time by the DBW "
-        "emulator; the autonomy emulator streams the SafePath, then falls silent. Path "
+        "The gateway binary (estop-gateway --sil, on its socketcand server on loopback) stops "
+        "estop's plant with Fiala tyres, the DBW actuator estimates and brake efficiency 0.85, "
+        "stepped in real time by the DBW emulator; the autonomy (the emulator, or "
+        "examples/autonomy_loop.py on estop.can) streams the SafePath, then falls silent. Path "
         "deviation: the largest distance of the driven path from the stop planned from the "
-        "car's state at the gateway's first command; reaction: the last autonomy command to "
-        "the gateway's first command (the 50 ms command timeout included; the limit is the "
-        "DBW modules' 100 ms); commands: the gateway's own DBW commands during the stop. "
-        f"From {', '.join(p.name for p in runs)} in {sil}."
+        "car's state at the gateway's first command (for the straight fallback: from the "
+        "straight line); reaction: the last autonomy command to the gateway's first command "
+        "(the 50 ms command timeout included; the limit is the DBW modules' 100 ms); "
+        "commands: the gateway's own DBW commands during the stop. The verdict applies the "
+        "default limits to what each run measured. "
+        f"From {', '.join(p.name for _, p in found)} in {sil}; the gateway's candump logs of "
+        "these runs are beside them."
     )
     pre = ""
+    monitor = sorted(sil.glob("monitor_*.txt"))
     if monitor:
         lines = monitor[0].read_text().splitlines()
         pre = f"$ estop monitor ... ({monitor[0].name}, {len(lines)} lines; excerpt)\n" + "\n".join(
@@ -290,9 +338,10 @@ def _sil_section(sil: Path) -> Section:
             "example's run (examples/autonomy_loop.py), from PASSIVE to STOPPED."
         )
     return Section(
-        "Software in the loop: the gateway binary on the lane change",
+        title,
         text,
         columns=[
+            "stop",
             "gateway",
             "path deviation (max |e1|)",
             "reaction",
@@ -598,12 +647,13 @@ def build_report(
             "the transient that eq. 19's steady-state solution does not model (the change of "
             "the desired yaw rate). A controller with a lighter weight on e1, a slower loop or "
             "a feed-forward from a noisier curvature estimate leaves centimetres, which is what "
-            "the paper's ≈ 5 cm suggests. The Monte Carlo worst is set by the Table 3 draws "
-            "that make the plant oversteer against the nominal model (the feed-forward is then "
-            "wrong and the feedback carries the error); with our weights the feedback carries "
-            "it with less error than the paper's. The paper's numbers are therefore reproduced "
-            "in kind (errors of centimetres, largest in the lane change, converging at the stop; "
-            "parameter spread widening them) but not number for number.",
+            "the paper's ≈ 5 cm suggests. In the Monte Carlo the feed-forward is computed "
+            "on the nominal vehicle, so a drawn plant that steers differently leaves an error "
+            "the feedback must carry: "
+            + _understeer_text(mc)
+            + " The paper's numbers are therefore reproduced in kind (errors of centimetres, "
+            "largest in the lane change, converging at the stop; the parameter spread widening "
+            "them) but not number for number.",
         )
     )
 

@@ -68,11 +68,11 @@ class Limit:
 
     def format_pair(self, measured: float, bound: float) -> tuple[str, str]:
         """Both values with enough digits to tell them apart (1.0000004 > 1 shows as such)."""
-        for digits in (3, 5, 7, 9):
+        for digits in (3, 5, 7):
             a, b = self.format(measured, digits), self.format(bound, digits)
-            if a != b or measured == bound:
+            if a != b:
                 return a, b
-        return self.format(measured, 12), self.format(bound, 12)
+        return self.format(measured, 3), self.format(bound, 3)
 
 
 #: Peak true |e₁|: the paper's live-test bound (section 5, "less than 15 cm").
@@ -213,9 +213,19 @@ class Verdict:
         }
 
 
+#: Relative tolerance of a check, as the core's own limit checks use: a saturating tyre that
+#: sits at utilisation 1 + 1e-15 is on the friction circle, not beyond it.
+TOLERANCE = 1e-9
+
+
 def check_limit(limit: Limit, measured: float | None, bound: float, *, detail: str = "") -> Check:
-    """``measured <= bound``; a measurement that is missing or not finite fails."""
-    ok = measured is not None and math.isfinite(measured) and measured <= bound
+    """``measured <= bound`` (to :data:`TOLERANCE`); a measurement that is missing or not
+    finite fails."""
+    ok = (
+        measured is not None
+        and math.isfinite(measured)
+        and measured <= bound * (1.0 + TOLERANCE) + TOLERANCE * 1e-3
+    )
     if measured is not None and not math.isfinite(measured):
         detail = detail or f"not measurable ({measured})"
         measured = None
@@ -411,6 +421,7 @@ __all__ = [
     "REACTION_TIME",
     "SIMULATION_LIMITS",
     "STOP_ERROR",
+    "TOLERANCE",
     "UTILIZATION",
     "Check",
     "Finding",
