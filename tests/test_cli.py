@@ -386,7 +386,7 @@ def test_out_that_is_a_file_or_cannot_be_created_is_bad_input(
     ):
         assert cli.main([command, *extra, "--out", str(out)]) == 2
         err = capsys.readouterr().err
-        assert f"estop: error: --out {out}: {message}" in err
+        assert f"estop {command}: error: --out {out}: {message}" in err
         assert "Traceback" not in err
 
 

@@ -723,8 +723,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         code: int = args.func(args)
     except _UsageError as e:
-        parser.print_usage(sys.stderr)
-        print(f"estop: error: {e}", file=sys.stderr)
+        print(f"estop {args.command}: error: {e}", file=sys.stderr)
         return verdicts.EXIT_BAD_INPUT
     except SolverError as e:
         print(f"estop: internal error: a numerical solver failed: {e}", file=sys.stderr)
