@@ -25,11 +25,18 @@ import pytest
 
 from tests.sil.binary import ROOT, gateway_binary
 from tests.sil.can_io import decode
-from tests.sil.emulators import BRAKE, DbwEmulator
+from tests.sil.emulators import BRAKE, COMMANDS, DbwEmulator
 from tests.sil.gateway import Gateway, wait_for
 from tests.sil.plant import EstopPlant
 from tests.sil.records import OUT, save_gateway_records
-from tests.sil.test_gateway_sil import MAX_DISTANCE_TO_PATH, distance_to_path
+from tests.sil.test_gateway_sil import (
+    COMMAND_TIMEOUT,
+    CONTROL_PERIOD,
+    MAX_DISTANCE_TO_PATH,
+    SCHEDULING_ALLOWANCE,
+    distance_to_path,
+    read_candump,
+)
 
 pytestmark = pytest.mark.sil
 
@@ -143,7 +150,10 @@ def test_the_autonomy_example_drives_then_the_gateway_stops_along_its_safe_path(
     # What the gateway plans along: from the car at its first command, the path still ahead.
     s0 = next(s for t, s in states if t >= first_own)
     ahead = (path - driven[0]) @ np.array([math.cos(s0.heading), math.sin(s0.heading)]) > 0.5
-    reference = np.vstack([driven[0], path[ahead]])
+    # (extended past the end along its last direction: running past the end is the stop
+    # error's business, not the path deviation's).
+    beyond = path[-1] + 5.0 * (path[-1] - path[-2]) / np.linalg.norm(path[-1] - path[-2])
+    reference = np.vstack([driven[0], path[ahead], beyond])
     deviation = float(np.max(np.abs(distance_to_path(driven, reference))))
     final = plant.state()
     stop_error = math.hypot(final.x - path[-1, 0], final.y - path[-1, 1])
@@ -164,13 +174,42 @@ def test_the_autonomy_example_drives_then_the_gateway_stops_along_its_safe_path(
     assert all("cause COMMAND_TIMEOUT" in line for line in stopped_lines)
     assert " commands   0.0/s" in stopped_lines[-1]  # the autonomy is silent
 
+    # The gateway's own record: its first command within command_timeout (+ one control
+    # period and the scheduling allowance of the other SIL tests) of the autonomy's last.
+    log = read_candump(tmp_path / "frames.log")
+    own = [
+        e
+        for e in log
+        if e.bus == "vehicle"
+        and e.direction == "tx"
+        and e.id == BRAKE
+        and int(decode("BrakeCmd", e.data)["CMD_TYPE"]) == 4
+    ]
+    last_autonomy = max(
+        e.time
+        for e in log
+        if e.bus == "autonomy" and e.direction == "rx" and e.id in COMMANDS and e.time < own[0].time
+    )
+    reaction = own[0].time - last_autonomy
+    assert reaction <= COMMAND_TIMEOUT + CONTROL_PERIOD + SCHEDULING_ALLOWANCE, reaction
+    gateway_commands = sum(
+        1
+        for e in log
+        if e.bus == "vehicle" and e.direction == "tx" and e.id in COMMANDS and e.time >= own[0].time
+    )
+
     OUT.mkdir(parents=True, exist_ok=True)
     (OUT / "monitor_x86_64.txt").write_text(monitor_out)
     records = save_gateway_records(config, "autonomy_example_x86_64")
     (OUT / "autonomy_example_x86_64.json").write_text(
         json.dumps(
             {
+                "variant": "x86_64",
                 **{k: v for k, v in summary.items() if k != "path_world"},
+                "reaction_s": reaction,
+                "gateway_commands": gateway_commands,
+                "deadline_misses": int(statuses[-1]["DEADLINE_MISSES"]),
+                "replans": int(statuses[-1]["REPLANS"]),
                 "max_abs_e1_m": deviation,
                 "stop_position_error_m": stop_error,
                 "monitor_lines": len(lines),
