@@ -75,8 +75,13 @@ def test_the_sil_section_shows_what_the_sil_tests_wrote(tmp_path: Path) -> None:
             }
         )
     )
-    monitor = [f"12:00:00.{k}00 PASSIVE  armed   cause NONE" for k in range(9)]
-    monitor += ["12:00:01.000 ACTIVE   unarmed cause COMMAND_TIMEOUT"]
+    monitor = [
+        f"12:00:00.{k}00 PASSIVE  unarmed cause NONE plan FALLBACK_NO_PATH" for k in range(5)
+    ]
+    monitor += [
+        f"12:00:01.{k}00 PASSIVE  armed   cause NONE plan SAFE_PATH ready" for k in range(9)
+    ]
+    monitor += ["12:00:02.000 ACTIVE   unarmed cause COMMAND_TIMEOUT plan SAFE_PATH"]
     (tmp_path / "monitor_x86_64.txt").write_text("\n".join(monitor) + "\n")
     (tmp_path / "fallback_stop_x86_64.json").write_text(
         json.dumps(
@@ -100,5 +105,11 @@ def test_the_sil_section_shows_what_the_sil_tests_wrote(tmp_path: Path) -> None:
             "pass",
         ],
     ]
-    assert "... 5 more PASSIVE lines" in section.preformatted
-    assert "ACTIVE   unarmed cause COMMAND_TIMEOUT" in section.preformatted
+    pre = section.preformatted.splitlines()
+    assert pre[1:] == [
+        *monitor[0:3],
+        "   ... 2 more lines like these",
+        *monitor[5:8],
+        "   ... 6 more lines like these",
+        monitor[-1],
+    ]

@@ -356,22 +356,24 @@ def _sil_section(sil: Path) -> Section:
     )
 
 
-def _excerpt(lines: list[str], keep: int = 4) -> list[str]:
-    """The first lines of each run of the same state, so that every transition shows."""
+def _excerpt(lines: list[str], keep: int = 3) -> list[str]:
+    """The first lines of each run of monitor lines with the same state, armed flag and plan,
+    so that every transition shows."""
     out: list[str] = []
-    state, run = None, 0
+    phase: tuple[str, ...] | None = None
+    run = 0
     for line in lines:
         words = line.split()
-        current = words[1] if len(words) > 1 else ""
-        if current != state:
+        current = tuple(words[1:3] + words[6:7])
+        if current != phase:
             if run > keep:
-                out.append(f"   ... {run - keep} more {state} lines")
-            state, run = current, 0
+                out.append(f"   ... {run - keep} more lines like these")
+            phase, run = current, 0
         run += 1
         if run <= keep:
             out.append(line)
     if run > keep:
-        out.append(f"   ... {run - keep} more {state} lines")
+        out.append(f"   ... {run - keep} more lines like these")
     return out
 
 
