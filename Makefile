@@ -103,10 +103,11 @@ gateway-aarch64: cross-deps ## build the gateway for the Pi Zero 2 (aarch64, Cor
 cross-build: cross-deps
 	$(CROSS_CARGO) build --release --locked --target $(CROSS_TARGET) -p estop-gateway --bins
 	$(CROSS_CARGO) test --no-run --release --locked --target $(CROSS_TARGET) \
-		-p estop-gateway -p estop-core --lib --bins
+		-p estop-gateway -p estop-supervisor -p estop-core --lib --bins
 
-test-aarch64: cross-build ## the gateway's and estop-core's tests under qemu-aarch64-static
-	$(CROSS_CARGO) test --release --locked --target $(CROSS_TARGET) -p estop-gateway -p estop-core --lib --bins
+test-aarch64: cross-build ## the gateway's, the supervisor's and estop-core's tests under qemu-aarch64-static
+	$(CROSS_CARGO) test --release --locked --target $(CROSS_TARGET) \
+		-p estop-gateway -p estop-supervisor -p estop-core --lib --bins
 
 stubtest: build ## check python/estop/_core.pyi against the extension
 	$(PY) -m mypy.stubtest estop._core
@@ -193,10 +194,10 @@ soak: build ## long soak: 10 h simulated driving (supervisor), 10 min of the gat
 # boundary tests with the thorough profile.
 FUZZ_CASES ?= 1000000
 FUZZ_TARGETS := \
-	estop-gateway:fuzz_frames:fuzz_decode_every_message \
-	estop-gateway:fuzz_frames:fuzz_encode_every_message \
-	estop-gateway:fuzz_frames:fuzz_socketcand_protocol \
-	estop-gateway:fuzz_supervisor:fuzz_supervisor \
+	estop-supervisor:fuzz_frames:fuzz_decode_every_message \
+	estop-supervisor:fuzz_frames:fuzz_encode_every_message \
+	estop-gateway:fuzz_socketcand:fuzz_socketcand_protocol \
+	estop-supervisor:fuzz_supervisor:fuzz_supervisor \
 	estop-gateway:fuzz_config:fuzz_config_mutations \
 	estop-gateway:fuzz_config:fuzz_config_bytes \
 	estop-core:fuzz_plan_stop:fuzz_plan_stop
@@ -208,8 +209,8 @@ fuzz: fuzz-rust fuzz-python ## every fuzz target for FUZZ_CASES (10^6) execution
 
 fuzz-rust: ## the Rust fuzz targets, FUZZ_CASES executions each (release build)
 	@# Built per package, as the runs below build them (one package's features, not two's).
-	cargo test --release --locked --no-run -p estop-gateway \
-		--test fuzz_frames --test fuzz_supervisor --test fuzz_config
+	cargo test --release --locked --no-run -p estop-supervisor --test fuzz_frames --test fuzz_supervisor
+	cargo test --release --locked --no-run -p estop-gateway --test fuzz_socketcand --test fuzz_config
 	cargo test --release --locked --no-run -p estop-core --test fuzz_plan_stop
 	for t in $(FUZZ_TARGETS); do \
 		IFS=: read -r pkg file name <<< "$$t"; \

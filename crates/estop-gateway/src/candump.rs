@@ -15,7 +15,7 @@ use std::sync::mpsc::{SyncSender, TrySendError, sync_channel};
 use std::thread::JoinHandle;
 use std::time::SystemTime;
 
-use crate::frame::{Bus, CanFrame};
+use estop_supervisor::frame::{Bus, CanFrame};
 
 /// Direction of a logged frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

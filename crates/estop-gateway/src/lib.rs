@@ -5,23 +5,15 @@
 //! (`vehicle` bus). PASSIVE, it forwards every frame both ways unchanged; when the autonomy
 //! fails it blocks the autonomy's DBW commands and brings the car to a controlled stop.
 //!
-//! Functional core, imperative shell: [`supervisor`] is a deterministic, sans-IO state machine
-//! (`handle_frame`, `handle_tick`, outputs drained by the caller); [`io`] and [`shell`] are the
-//! only code with sockets, clocks, threads and signals.
+//! Functional core, imperative shell: the decisions are made by the pure, sans-IO
+//! [`estop_supervisor`] crate (`handle_frame`, `handle_tick`, outputs drained by the caller);
+//! this crate is the shell around it and the only code with sockets, clocks, threads, signals
+//! and files: [`io`] (SocketCAN, socketcand), [`shell`] (the run loop), [`config`] (reading the
+//! file), [`log`], [`candump`] and [`resume`].
 
 pub mod candump;
-pub mod codec;
 pub mod config;
-pub mod frame;
 pub mod io;
 pub mod log;
-pub mod measurement;
-pub mod planning;
 pub mod resume;
-pub mod rules;
-pub mod safe_path;
 pub mod shell;
-pub mod stop;
-pub mod supervisor;
-
-pub use frame::{Bus, CanFrame, CanId, FrameKind};

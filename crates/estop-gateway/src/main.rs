@@ -11,11 +11,11 @@ use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use estop_gateway::codec::{self, Values};
-use estop_gateway::config::Config;
-use estop_gateway::frame::CanFrame;
+use estop_gateway::config::{self, Config};
 use estop_gateway::shell::{self, TransportChoice};
-use estop_gateway::stop::tracking::PathTracking;
+use estop_supervisor::codec::{self, Values};
+use estop_supervisor::frame::CanFrame;
+use estop_supervisor::stop::tracking::PathTracking;
 
 const USAGE: &str = "usage:
   estop-gateway --config FILE [--sil 127.0.0.1:PORT]
@@ -82,7 +82,7 @@ fn main() -> ExitCode {
             ExitCode::SUCCESS
         }
         Ok(Mode::Codec) => codec_session(),
-        Ok(Mode::Check(path)) => match Config::load(&path) {
+        Ok(Mode::Check(path)) => match config::load(&path) {
             Ok(config) => {
                 // Also design the gain schedule: a weight set without a stabilising LQR is an
                 // error of the file, found here rather than at start-up.
@@ -109,7 +109,7 @@ fn main() -> ExitCode {
         },
         Ok(Mode::Run { config, sil }) => {
             let loaded = match &config {
-                Some(path) => Config::load(path),
+                Some(path) => config::load(path),
                 None => Ok(Config::default()),
             };
             let config = match loaded {

@@ -13,7 +13,7 @@
 //! `RuntimeDirectory` with `RuntimeDirectoryPreserve=restart`). Failing to write or remove it
 //! is logged and never stops the gateway.
 //!
-//! [`Cause::Resumed`]: crate::codec::estop::Cause::Resumed
+//! [`Cause::Resumed`]: estop_supervisor::codec::estop::Cause::Resumed
 
 use std::fs;
 use std::io;

@@ -24,10 +24,10 @@ use crate::io::socketcan::SocketCan;
 use crate::io::socketcand::{ServerSettings, Socketcand};
 use crate::io::{Input, Transport};
 use crate::log::{self, Level};
-use crate::planning::PlanRequest;
 use crate::resume::StopMarker;
-use crate::stop::tracking::PathTracking;
-use crate::supervisor::{Event, LocalTrigger, Output, Supervisor};
+use estop_supervisor::planning::PlanRequest;
+use estop_supervisor::stop::tracking::PathTracking;
+use estop_supervisor::supervisor::{Event, LocalTrigger, Output, Supervisor};
 
 /// Which transport to run on.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -44,7 +44,7 @@ pub enum TransportChoice {
 pub enum ShellError {
     /// Invalid settings.
     #[error(transparent)]
-    Settings(#[from] crate::supervisor::SettingsError),
+    Settings(#[from] estop_supervisor::supervisor::SettingsError),
     /// A transport could not start.
     #[error("transport: {0}")]
     Transport(String),

@@ -13,9 +13,9 @@ mod common;
 use std::time::Duration;
 
 use common::{Dice, World};
-use estop_gateway::codec::estop::Cause;
-use estop_gateway::supervisor::{Settings, State};
-use estop_gateway::{Bus, CanFrame};
+use estop_supervisor::codec::estop::Cause;
+use estop_supervisor::supervisor::{Settings, State};
+use estop_supervisor::{Bus, CanFrame};
 
 #[test]
 fn a_dead_autonomy_that_babbles_commands_is_silent_and_cannot_disturb_the_stop() {
@@ -87,7 +87,7 @@ fn junk(i: u64) -> Vec<(Bus, CanFrame)> {
     // Remote frames of the command IDs.
     out.push((
         Bus::Autonomy,
-        CanFrame::remote(estop_gateway::CanId::Standard(0x060), 8).unwrap(),
+        CanFrame::remote(estop_supervisor::CanId::Standard(0x060), 8).unwrap(),
     ));
     out
 }

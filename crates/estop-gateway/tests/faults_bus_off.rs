@@ -14,9 +14,9 @@ mod common;
 use std::time::{Duration, Instant};
 
 use common::{DBW_TIMEOUT, MS, World};
-use estop_gateway::codec::estop::Cause;
 use estop_gateway::io::socketcan::{BusHealth, HealthAction, Received, from_socketcan};
-use estop_gateway::supervisor::{Settings, State};
+use estop_supervisor::codec::estop::Cause;
+use estop_supervisor::supervisor::{Settings, State};
 use socketcan::{CanError, CanErrorFrame};
 
 // linux/can/error.h

@@ -6,12 +6,13 @@
 //! settings that validate and a supervisor that starts (a configuration the gateway accepts
 //! is one it can run). `ESTOP_FUZZ_CASES` sets the executions.
 
+#[path = "../../estop-supervisor/tests/fuzz_common/mod.rs"]
 mod fuzz_common;
 
 use std::path::Path;
 
-use estop_gateway::config::Config;
-use estop_gateway::supervisor::Supervisor;
+use estop_gateway::config;
+use estop_supervisor::supervisor::Supervisor;
 use proptest::prelude::*;
 
 const EXAMPLE: &str = include_str!("../../../deploy/estop-gateway.toml");
@@ -97,7 +98,7 @@ fn mutate(edits: &[Edit]) -> String {
 }
 
 fn check(text: &str) -> Result<(), TestCaseError> {
-    match Config::parse(text, Path::new("fuzz.toml")) {
+    match config::parse(text, Path::new("fuzz.toml")) {
         Ok(config) => {
             let settings = config
                 .settings()
@@ -149,7 +150,7 @@ fn the_mutations_reach_the_validation() {
     let (mut parsed, mut invalid) = (0, 0);
     for _ in 0..2_000 {
         let edits = strategy.new_tree(&mut runner).unwrap().current();
-        match Config::parse(&mutate(&edits), Path::new("fuzz.toml")) {
+        match config::parse(&mutate(&edits), Path::new("fuzz.toml")) {
             Ok(_) => parsed += 1,
             Err(ConfigError::Invalid { .. }) => invalid += 1,
             Err(_) => {}

@@ -9,13 +9,13 @@ use std::os::unix::fs::{MetadataExt, PermissionsExt};
 use std::path::Path;
 use std::time::Duration;
 
-use estop_gateway::codec::dbw_command::{BrakeCmd, SteeringCmd, ThrottleCmd};
-use estop_gateway::codec::estop::{EstopReset, EstopTrigger};
-use estop_gateway::codec::{MAX_SIGNALS, Message, REGISTRY, by_name};
-use estop_gateway::config::{Config, ConfigError, check_permissions};
-use estop_gateway::frame::{Bus, CanFrame};
+use estop_gateway::config::{self, ConfigError, check_permissions};
 use estop_gateway::io::socketcand::{ServerError, ServerSettings, Socketcand};
-use estop_gateway::supervisor::{Event, Output, ResetRejection, Settings, State, Supervisor};
+use estop_supervisor::codec::dbw_command::{BrakeCmd, SteeringCmd, ThrottleCmd};
+use estop_supervisor::codec::estop::{EstopReset, EstopTrigger};
+use estop_supervisor::codec::{MAX_SIGNALS, Message, REGISTRY, by_name};
+use estop_supervisor::frame::{Bus, CanFrame};
+use estop_supervisor::supervisor::{Event, Output, ResetRejection, Settings, State, Supervisor};
 
 const MS: Duration = Duration::from_millis(1);
 
@@ -232,7 +232,7 @@ fn a_config_file_others_can_write_is_rejected() {
     let dir = TempDir::new("mode");
     for mode in [0o666, 0o646, 0o664, 0o620, 0o602, 0o777] {
         let path = temp_config(&dir, mode);
-        let e = Config::load(&path).unwrap_err();
+        let e = config::load(&path).unwrap_err();
         assert!(
             matches!(e, ConfigError::Permissions { .. }),
             "{mode:o}: {e}"
@@ -242,7 +242,7 @@ fn a_config_file_others_can_write_is_rejected() {
     }
     for mode in [0o600, 0o644, 0o400, 0o640] {
         let path = temp_config(&dir, mode);
-        let c = Config::load(&path).unwrap_or_else(|e| panic!("{mode:o}: {e}"));
+        let c = config::load(&path).unwrap_or_else(|e| panic!("{mode:o}: {e}"));
         assert_eq!(c.reset.token, 0x1234_5678);
     }
 }

@@ -21,7 +21,7 @@ mod common;
 use std::time::{Duration, Instant};
 
 use common::{CRUISE, Dice, MS, Stalls, TOKEN, World, rss_kib};
-use estop_gateway::supervisor::{Settings, State};
+use estop_supervisor::supervisor::{Settings, State};
 
 fn sim_seconds() -> u64 {
     std::env::var("ESTOP_SOAK_SIM_S")

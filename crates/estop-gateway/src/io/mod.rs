@@ -5,9 +5,9 @@
 pub mod socketcan;
 pub mod socketcand;
 
-use crate::frame::{Bus, CanFrame};
-use crate::planning::PlanOutcome;
-use crate::supervisor::LocalTrigger;
+use estop_supervisor::frame::{Bus, CanFrame};
+use estop_supervisor::planning::PlanOutcome;
+use estop_supervisor::supervisor::LocalTrigger;
 
 /// Everything the run loop waits for.
 #[derive(Debug)]

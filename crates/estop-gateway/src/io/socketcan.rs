@@ -18,7 +18,7 @@ use socketcan::{
 };
 
 use super::{Input, Transport, TransportError};
-use crate::frame::{Bus, CanFrame, CanId, FrameKind};
+use estop_supervisor::frame::{Bus, CanFrame, CanId, FrameKind};
 
 /// Our frame → a socketcan frame.
 pub fn to_socketcan(frame: &CanFrame) -> Option<socketcan::CanFrame> {

@@ -28,7 +28,7 @@ use std::thread::JoinHandle;
 use std::time::{Duration, SystemTime};
 
 use super::{Input, Transport, TransportError};
-use crate::frame::{Bus, CanFrame, CanId, FrameKind};
+use estop_supervisor::frame::{Bus, CanFrame, CanId, FrameKind};
 
 /// A parsed client command.
 #[derive(Debug, Clone, PartialEq, Eq)]

@@ -25,17 +25,17 @@
 use std::collections::VecDeque;
 use std::time::Duration;
 
-use estop_gateway::codec::Message;
-use estop_gateway::codec::dbw_command::{BrakeCmd, BrakeCmdType, SteeringCmd, ThrottleCmd};
-use estop_gateway::codec::dbw_report::{Gyro, SteeringReport, WheelSpeed};
-use estop_gateway::codec::estop::{EstopReset, EstopTrigger, TriggerSource};
-use estop_gateway::codec::pose::{Pose, PoseMotion};
-use estop_gateway::codec::safe_path::{SafePathHeader, SafePathPoint};
-use estop_gateway::planning::PlanRequest;
-use estop_gateway::rules::is_dbw_command_id;
-use estop_gateway::stop::tracking::PathTracking;
-use estop_gateway::supervisor::{Event, LocalTrigger, Output, Settings, State, Supervisor};
-use estop_gateway::{Bus, CanFrame};
+use estop_supervisor::codec::Message;
+use estop_supervisor::codec::dbw_command::{BrakeCmd, BrakeCmdType, SteeringCmd, ThrottleCmd};
+use estop_supervisor::codec::dbw_report::{Gyro, SteeringReport, WheelSpeed};
+use estop_supervisor::codec::estop::{EstopReset, EstopTrigger, TriggerSource};
+use estop_supervisor::codec::pose::{Pose, PoseMotion};
+use estop_supervisor::codec::safe_path::{SafePathHeader, SafePathPoint};
+use estop_supervisor::planning::PlanRequest;
+use estop_supervisor::rules::is_dbw_command_id;
+use estop_supervisor::stop::tracking::PathTracking;
+use estop_supervisor::supervisor::{Event, LocalTrigger, Output, Settings, State, Supervisor};
+use estop_supervisor::{Bus, CanFrame};
 
 pub const MS: Duration = Duration::from_millis(1);
 /// The DBW modules' command timeout.
@@ -452,7 +452,7 @@ impl World {
             };
             self.receive(Bus::Autonomy, p.encode().unwrap());
             let m = PoseMotion {
-                heading: estop_gateway::codec::pose::wrap_angle(c.heading),
+                heading: estop_supervisor::codec::pose::wrap_angle(c.heading),
                 speed: c.speed,
                 yaw_rate: 0.0,
                 stamp: self.stamp,

@@ -1162,7 +1162,7 @@ fn a_frozen_counter_is_silence() {
     assert!(triggered >= last_rolled + timeout && triggered <= last_rolled + timeout + 20 * MS);
 }
 
-/// A stop interrupted by a restart (see `crate::resume`) resumes at once, unarmed and
+/// A stop interrupted by a restart (the gateway's stop marker) resumes at once, unarmed and
 /// without a plan: the straight fallback, cause Resumed, until a reset.
 #[test]
 fn a_resumed_stop_is_the_fallback_and_ends_like_any_other() {

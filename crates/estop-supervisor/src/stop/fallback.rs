@@ -10,14 +10,10 @@
 use std::time::Duration;
 
 use estop_core::Vehicle;
-use estop_core::control::{
-    Command, Measurement, Status, StraightStop, StraightStopSettings, Tracking,
-};
+use estop_core::control::{Command, Measurement, Status, StraightStop, Tracking};
 
 use super::StopController;
-
-/// Parameters of the fallback stop: estop-core's straight-stop settings (`[fallback]`).
-pub type FallbackSettings = StraightStopSettings;
+pub use crate::settings::FallbackSettings;
 
 /// The straight-ahead fallback stop.
 #[derive(Debug, Clone)]

@@ -22,70 +22,13 @@ use std::time::Duration;
 
 use estop_core::Vehicle;
 use estop_core::control::{
-    Command, Controller, ControllerConfig, GainSchedule, LongitudinalConfig, LqrWeights,
-    Measurement, default_speeds,
+    Command, Controller, ControllerConfig, GainSchedule, LongitudinalConfig, Measurement,
+    default_speeds,
 };
 
 use super::{ReadyPlan, StopController, TrackerFactory};
 use crate::planning::shifted;
-use crate::supervisor::{Settings, SettingsError};
-
-/// Settings of the path-tracking controller (the `[control]` section).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ControlSettings {
-    /// Follow the planned stop along the SafePath; false makes every stop the fallback.
-    pub path_tracking: bool,
-    /// LQR weights of eq. (15) (see [`GATEWAY_LQR_Q`]).
-    pub weights: LqrWeights,
-    /// Below this speed the steering is held, m/s.
-    pub steering_hold_speed: f64,
-}
-
-/// Diagonal of the gateway's LQR state weight Q on [e₁, ė₁, e₂, ė₂], with R = 1.
-///
-/// estop-core's default, diag(30, 0, 1, 1), was chosen with measurements and commands at
-/// 500 Hz. Through the drive-by-wire the loop has more lag: commands at 50 Hz (held for
-/// 20 ms), the INS and the DBW reports at 100 Hz and 50 Hz, and the steering actuator of
-/// `ActuatorSettings::dbw_steering` (0.05 s lag, 0.02 s delay). With those, runs of the
-/// canonical lane change at 13.4 m/s (estop's plant, Fiala tyres, 1 cm position and the
-/// paper's heading noise) gave a peak distance to the path of:
-///
-/// | Q diag | nominal DBW | lag 0.15 s + delay 0.04 s | lag 0.1 s + delay 0.06 s |
-/// |---|---|---|---|
-/// | (30, 0, 1, 1) (core default) | diverges | diverges | diverges |
-/// | (1, 0, 1, 0.3) | 0.017 m | diverges | diverges |
-/// | (0.5, 0, 1, 0.5) | 0.011 m | 0.25 m | 0.073 m |
-/// | **(0.3, 0, 1, 0.5)** | **0.018 m** | **0.15 m** | **0.051 m** |
-/// | (0.2, 0, 1, 0.5) | 0.023 m | 0.094 m | 0.051 m |
-///
-/// The feed-forward does most of the tracking; the low e₁ weight keeps the loop's crossover
-/// below the actuator's bandwidth, and the ė₂ weight adds yaw damping. The gateway's
-/// software-in-the-loop test (`tests/sil/test_gateway_sil.py`) runs this pipeline on that
-/// plant through the real binary.
-pub const GATEWAY_LQR_Q: [f64; 4] = [0.3, 0.0, 1.0, 0.5];
-/// The gateway's LQR steering weight R.
-pub const GATEWAY_LQR_R: f64 = 1.0;
-
-impl ControlSettings {
-    /// The LQR weights of [`GATEWAY_LQR_Q`] and [`GATEWAY_LQR_R`].
-    pub fn gateway_weights() -> LqrWeights {
-        let [q1, q2, q3, q4] = GATEWAY_LQR_Q;
-        LqrWeights {
-            q: nalgebra::Matrix4::from_diagonal(&nalgebra::Vector4::new(q1, q2, q3, q4)),
-            r: GATEWAY_LQR_R,
-        }
-    }
-}
-
-impl Default for ControlSettings {
-    fn default() -> Self {
-        ControlSettings {
-            path_tracking: true,
-            weights: Self::gateway_weights(),
-            steering_hold_speed: ControllerConfig::default().steering_hold_speed,
-        }
-    }
-}
+use crate::settings::{ControlSettings, Settings, SettingsError};
 
 /// Builds [`PathTracker`]s; holds the gain schedule designed at start-up.
 #[derive(Debug, Clone)]

@@ -24,13 +24,11 @@
 //!   [`Status::Fallback`] command: stale or invalid pose, speed, …) the straight fallback takes
 //!   over for good, continuing from the current deceleration. While tracking, a material
 //!   difference between the measured state and the plan asks for a replan (see
-//!   [`settings::ReplanSettings`]), made off the control loop and swapped in by the tracker;
+//!   [`crate::settings::ReplanSettings`]), made off the control loop and swapped in by the tracker;
 //!   the count is reported in EstopStatus.
 //! * STOPPED: the brake is held (at the largest allowed torque if the car creeps) and Park
 //!   requested until an EstopReset with the configured token arrives at standstill. Nothing
 //!   from the autonomy ever ends a stop.
-
-pub mod settings;
 
 use std::collections::VecDeque;
 use std::time::Duration;
@@ -52,7 +50,7 @@ use crate::safe_path::{Intake, SafePathAssembler, WorldPath, to_world};
 use crate::stop::fallback::FallbackStop;
 use crate::stop::{NoTracker, ReadyPlan, StopController, TrackerFactory};
 
-pub use settings::{Settings, SettingsError};
+pub use crate::settings::{Settings, SettingsError};
 
 /// Supervisor state.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -90,7 +88,8 @@ pub enum LocalTrigger {
     Signal,
     /// The GPIO trigger input.
     Gpio,
-    /// A stop that a restart of the gateway interrupted (see [`crate::resume`]).
+    /// A stop that a restart of the gateway interrupted (the shell's stop marker: the gateway's
+    /// `resume` module).
     Resume,
 }
 
@@ -737,7 +736,7 @@ impl Supervisor {
     }
 
     /// While tracking: asks for a replan from the measured state when it differs materially
-    /// from the plan at the closest point (see [`settings::ReplanSettings`]).
+    /// from the plan at the closest point (see [`crate::settings::ReplanSettings`]).
     fn maybe_replan(&mut self, now: Duration, m: &Measurement, command: &Command) {
         let r = self.s.replan;
         if !r.enabled

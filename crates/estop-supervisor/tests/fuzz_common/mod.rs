@@ -6,8 +6,8 @@
 
 #![allow(dead_code)]
 
-use estop_gateway::codec::{REGISTRY, Values};
-use estop_gateway::frame::{CanFrame, CanId};
+use estop_supervisor::codec::{REGISTRY, Values};
+use estop_supervisor::frame::{CanFrame, CanId};
 use proptest::prelude::*;
 use proptest::test_runner::{Config, FileFailurePersistence};
 
@@ -80,7 +80,7 @@ pub fn message_frame() -> impl Strategy<Value = CanFrame> {
             let Some(codec) = REGISTRY.get(i) else {
                 return fallback;
             };
-            let mut v: Values = [f64::NAN; estop_gateway::codec::MAX_SIGNALS];
+            let mut v: Values = [f64::NAN; estop_supervisor::codec::MAX_SIGNALS];
             for (slot, x) in v.iter_mut().zip(values) {
                 *slot = x;
             }

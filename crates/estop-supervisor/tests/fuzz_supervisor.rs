@@ -18,11 +18,11 @@ mod fuzz_common;
 
 use std::time::Duration;
 
-use estop_gateway::codec::dbw_command::{BrakeCmd, GearCmd, SteeringCmd, ThrottleCmd};
-use estop_gateway::codec::estop::{EstopReset, EstopTrigger};
-use estop_gateway::codec::{MAX_SIGNALS, Message, by_name};
-use estop_gateway::frame::{Bus, CanFrame};
-use estop_gateway::supervisor::{Event, LocalTrigger, Output, Settings, State, Supervisor};
+use estop_supervisor::codec::dbw_command::{BrakeCmd, GearCmd, SteeringCmd, ThrottleCmd};
+use estop_supervisor::codec::estop::{EstopReset, EstopTrigger};
+use estop_supervisor::codec::{MAX_SIGNALS, Message, by_name};
+use estop_supervisor::frame::{Bus, CanFrame};
+use estop_supervisor::supervisor::{Event, LocalTrigger, Output, Settings, State, Supervisor};
 use proptest::prelude::*;
 
 #[derive(Debug, Clone)]

@@ -1,5 +1,5 @@
-//! Fuzz target: the frame decoders of every message of the DBC, the encoders, and the
-//! socketcand text protocol (the SIL bus's framing and command parser).
+//! Fuzz target: the frame decoders of every message of the DBC and the encoders (the
+//! socketcand text protocol is fuzzed beside it, in the gateway's `tests/fuzz_socketcand.rs`).
 //!
 //! Properties, for any input: nothing panics; a decoded message has every signal inside its
 //! DBC range (or NaN for the declared invalid value); what decodes re-encodes, and decodes again
@@ -7,9 +7,8 @@
 
 mod fuzz_common;
 
-use estop_gateway::codec::{CodecError, MAX_SIGNALS, REGISTRY, Values};
-use estop_gateway::frame::{CanFrame, CanId};
-use estop_gateway::io::socketcand::{Command, Framer, parse_command};
+use estop_supervisor::codec::{CodecError, MAX_SIGNALS, REGISTRY, Values};
+use estop_supervisor::frame::{CanFrame, CanId};
 use proptest::prelude::*;
 
 /// A frame aimed at registry entry `i`: its ID and length mostly, random bytes.
@@ -148,32 +147,6 @@ proptest! {
             check_decode(i, &frame)?;
         }
     }
-
-    /// Random bytes at the socketcand framer and command parser (what any local client sends).
-    #[test]
-    fn fuzz_socketcand_protocol(
-        chunks in proptest::collection::vec(
-            prop_oneof![
-                3 => proptest::collection::vec(any::<u8>(), 0..64),
-                3 => "(< (send|sendrtr|open|rawmode|echo) ?[0-9A-Fa-f ]{0,40} ?>)+"
-                    .prop_map(String::into_bytes),
-                1 => proptest::collection::vec(Just(b'x'), 200..400),
-            ],
-            1..8,
-        ),
-    ) {
-        let mut framer = Framer::default();
-        for chunk in &chunks {
-            framer.push(chunk);
-            while let Some(element) = framer.next_element() {
-                prop_assert!(element.starts_with('<') && element.ends_with('>'));
-                prop_assert!(element.len() <= 4 * 256, "element of {} bytes", element.len());
-                if let Command::Send(frame) = parse_command(&element) {
-                    prop_assert!(frame.dlc() <= 8);
-                }
-            }
-        }
-    }
 }
 
 /// The decoder target is not vacuous: its inputs decode for every message (and fail for
@@ -200,18 +173,4 @@ fn the_decoder_inputs_reach_every_message() {
         );
     }
     assert!(rejected >= 2_000, "only {rejected} rejected frames");
-}
-
-/// A well-formed send command parses to exactly its frame.
-#[test]
-fn socketcand_send_parses_to_its_frame() {
-    let frame = CanFrame::standard(0x060, &[1, 2, 3]).unwrap();
-    assert_eq!(
-        parse_command("< send 060 3 01 02 03 >"),
-        Command::Send(frame)
-    );
-    assert!(matches!(
-        parse_command("< send 060 9 00 00 00 00 00 00 00 00 00 >"),
-        Command::Malformed(_)
-    ));
 }
