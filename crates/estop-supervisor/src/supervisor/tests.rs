@@ -1,6 +1,10 @@
 use super::*;
-use crate::codec::dbw_command::PEDAL_PER_BIT;
+use crate::codec::dbw_command::{
+    BrakeCmd, COUNT_BYTE, GearCmd, PEDAL_PER_BIT, SteeringCmd, ThrottleCmd,
+};
 use crate::codec::estop::TriggerSource;
+use crate::stop::{ReadyPlan, StopController};
+use estop_core::control::Measurement;
 use estop_core::planning::Point;
 use proptest::prelude::*;
 
