@@ -9,12 +9,14 @@
 //! The INS reports at 50-100 Hz while the controller runs at 500 Hz: at 13 m/s the car moves
 //! 13-27 cm between two poses, and a pose held that long adds its age to the loop's delay. The
 //! controller's pose is therefore the latest INS sample carried forward to `now` at the
-//! measured speed and yaw rate (a constant-turn-rate arc over at most `max_age`):
-//! ψ(now) = ψ + r Δt, p(now) = p + v Δt [cos(ψ + r Δt/2), sin(ψ + r Δt/2)].
+//! measured speed and yaw rate, over at most `max_age`, by estop-core's dead reckoning along a
+//! constant-turn-rate arc ([`dead_reckoning::Pose::carried_forward`]).
 
 use std::time::Duration;
 
+use estop_core::angle::wrap_angle;
 use estop_core::control::Measurement;
+use estop_core::estimation::dead_reckoning;
 use estop_core::planning::Point;
 
 use crate::codec::dbw_report::{Gyro, SteeringReport, WheelSpeed};
@@ -149,14 +151,14 @@ impl MeasurementState {
         }
         let sample = PoseSample {
             position: Point::new(p.value.x, p.value.y),
-            heading: crate::codec::pose::wrap_angle(m.value.heading),
+            heading: wrap_angle(m.value.heading),
             speed: m.value.speed,
             yaw_rate: m.value.yaw_rate,
             stamp: p.value.stamp,
         };
         if let Some(predicted) = self.pose_at(now) {
             let moved = (sample.position - predicted.position).norm();
-            let turned = crate::codec::pose::wrap_angle(sample.heading - predicted.heading).abs();
+            let turned = wrap_angle(sample.heading - predicted.heading).abs();
             // NaN compares false: a non-finite sample counts as a jump too.
             if !(moved <= POSE_JUMP_DISTANCE && turned <= POSE_JUMP_HEADING) {
                 self.pose_jumps = self.pose_jumps.saturating_add(1);
@@ -201,10 +203,14 @@ impl MeasurementState {
             .fresh(now, self.yaw_rate)
             .filter(|r| r.is_finite())
             .unwrap_or(p.yaw_rate);
-        let (s, c) = (p.heading + 0.5 * yaw_rate * dt).sin_cos();
+        let carried = dead_reckoning::Pose {
+            position: p.position,
+            heading: p.heading,
+        }
+        .carried_forward(speed, yaw_rate, dt);
         Some(PoseSample {
-            position: p.position + speed * dt * Point::new(c, s),
-            heading: crate::codec::pose::wrap_angle(p.heading + yaw_rate * dt),
+            position: carried.position,
+            heading: carried.heading,
             speed,
             yaw_rate,
             ..p

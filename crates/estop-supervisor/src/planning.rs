@@ -6,11 +6,11 @@
 //! Time base: a plan's trajectory starts (t = 0) at the state it was planned from. A replan
 //! after the trigger must be followed by a tracker whose clock started at an earlier plan's
 //! start (its `origin`), so its trajectory is shifted by `start − origin` here, on the planner
-//! thread, and the tracker's clock never runs backwards.
+//! thread (`Trajectory::shifted`), and the tracker's clock never runs backwards.
 
 use std::time::Duration;
 
-use estop_core::planning::{Point, StopOptions, StopPlan, Trajectory, Waypoints, plan_stop};
+use estop_core::planning::{Point, StopOptions, StopPlan, Waypoints, plan_stop};
 
 /// A planning job.
 #[derive(Debug, Clone, PartialEq)]
@@ -60,7 +60,7 @@ impl PlanRequest {
             .and_then(|plan| {
                 if offset > 0.0 {
                     Ok(StopPlan {
-                        trajectory: shifted(&plan.trajectory, offset)?,
+                        trajectory: plan.trajectory.shifted(offset)?,
                         ..plan
                     })
                 } else {
@@ -74,12 +74,6 @@ impl PlanRequest {
             result,
         }
     }
-}
-
-/// `trajectory` delayed by `offset` seconds: the same segments, knot times + `offset`.
-pub fn shifted(trajectory: &Trajectory, offset: f64) -> Result<Trajectory, estop_core::Error> {
-    let knots = trajectory.knot_times().iter().map(|t| t + offset).collect();
-    Trajectory::new(knots, trajectory.segments().to_vec())
 }
 
 #[cfg(test)]

@@ -4,8 +4,11 @@
 //!
 //! * [`matrix_exponential`]: a fixed-size matrix exponential (scaling and squaring with a
 //!   [6/6] Padé approximant) and the exact zero-order-hold / Van Loan discretisation built on it;
-//! * [`lateral_velocity`]: the filter itself.
+//! * [`lateral_velocity`]: the filter itself;
+//! * [`dead_reckoning`]: a pose carried forward along a constant-turn-rate arc (a pose sampled
+//!   slower than the control loop, brought to the control time).
 
+pub mod dead_reckoning;
 pub mod lateral_velocity;
 pub mod matrix_exponential;
 

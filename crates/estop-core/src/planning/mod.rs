@@ -28,7 +28,7 @@ pub use stop::{
 };
 pub use timing::{BrakingPhase, SpeedProfile, arrival_times, constant_acceleration};
 pub use trajectory::{Segment, Trajectory, TrajectoryState};
-pub use waypoints::{Point, Waypoints};
+pub use waypoints::{Point, Waypoints, path_ahead};
 
 /// Largest speed any planner accepts, m/s (360 km/h): anything above is a units error.
 pub const MAX_SPEED: f64 = 100.0;

@@ -160,6 +160,14 @@ impl Trajectory {
         })
     }
 
+    /// The same trajectory delayed by `offset` seconds: the same segments, every knot time
+    /// plus `offset` (state(t + offset) of the result is state(t) of `self`). A plan made at a
+    /// later time is put on the clock of an earlier one this way.
+    pub fn shifted(&self, offset: f64) -> Result<Self> {
+        let knots = self.knot_times.iter().map(|t| t + offset).collect();
+        Trajectory::new(knots, self.segments.clone())
+    }
+
     /// Knot times (one per waypoint), s.
     pub fn knot_times(&self) -> &[f64] {
         &self.knot_times
@@ -503,6 +511,35 @@ pub(crate) fn check_knot_times(knot_times: &[f64], expected: usize) -> Result<()
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod shift_tests {
+    use crate::planning::{StopOptions, Waypoints, plan_stop};
+
+    /// A shifted trajectory is the same curve on a later clock: bit for bit at the knots'
+    /// local times, and a bad offset is a typed error naming the knots.
+    #[test]
+    fn shifting_moves_the_clock_not_the_curve() {
+        let w = Waypoints::from_xy(&[[0.0, 0.0], [10.0, 0.0], [20.0, 2.0], [40.0, 3.5]]).unwrap();
+        let t = plan_stop(&w, 12.0, &StopOptions::default())
+            .unwrap()
+            .trajectory;
+        let s = t.shifted(1.5).unwrap();
+        assert_eq!(s.segments(), t.segments());
+        assert_eq!(s.start_time(), t.start_time() + 1.5);
+        assert_eq!(s.end_time(), t.end_time() + 1.5);
+        for k in 0..=40 {
+            let tau = t.end_time() * f64::from(k) / 40.0;
+            let (a, b) = (t.state(tau), s.state(tau + 1.5));
+            assert!((a.position - b.position).norm() < 1e-9, "at {tau}");
+            assert!((a.velocity - b.velocity).norm() < 1e-9, "at {tau}");
+            assert!((a.acceleration - b.acceleration).norm() < 1e-9, "at {tau}");
+        }
+        assert_eq!(t.shifted(0.0).unwrap(), t);
+        let e = t.shifted(f64::NAN).unwrap_err();
+        assert_eq!(e.argument(), Some("knot_times"), "{e}");
+    }
 }
 
 #[cfg(test)]

@@ -154,6 +154,84 @@ impl Waypoints {
     }
 }
 
+/// The path from `position` on: `position`, then the points of `path` more than `min_ahead`
+/// ahead of it along `heading` (their projection on (cos ψ, sin ψ) from `position`), in order.
+/// What a stop is planned along from the vehicle's current state: the waypoints it has passed,
+/// or is too close to, are dropped.
+pub fn path_ahead(position: Point, heading: f64, path: &[Point], min_ahead: f64) -> Vec<Point> {
+    let direction = Point::new(heading.cos(), heading.sin());
+    let mut points = Vec::with_capacity(path.len() + 1);
+    points.push(position);
+    points.extend(
+        path.iter()
+            .filter(|q| (*q - position).dot(&direction) > min_ahead)
+            .copied(),
+    );
+    points
+}
+
+#[cfg(test)]
+mod path_ahead_tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    #[test]
+    fn drops_what_is_behind_or_too_close() {
+        let path: Vec<Point> = (0..6)
+            .map(|i| Point::new(10.0 * f64::from(i), 0.0))
+            .collect();
+        let ahead = path_ahead(Point::new(20.3, 0.4), 0.0, &path, 0.5);
+        assert_eq!(
+            ahead,
+            vec![
+                Point::new(20.3, 0.4),
+                Point::new(30.0, 0.0),
+                Point::new(40.0, 0.0),
+                Point::new(50.0, 0.0)
+            ]
+        );
+        // Heading north: only the projection on +y counts.
+        let ahead = path_ahead(
+            Point::new(0.0, 0.0),
+            std::f64::consts::FRAC_PI_2,
+            &path,
+            0.5,
+        );
+        assert_eq!(ahead, vec![Point::new(0.0, 0.0)]);
+    }
+
+    proptest! {
+        /// The start, then exactly the points whose projection exceeds `min_ahead`, in order.
+        #[test]
+        fn keeps_exactly_the_points_ahead(
+            xy in proptest::collection::vec((-50.0f64..50.0, -50.0f64..50.0), 0..20),
+            px in -20.0f64..20.0,
+            py in -20.0f64..20.0,
+            heading in -4.0f64..4.0,
+            min_ahead in 0.0f64..5.0,
+        ) {
+            let path: Vec<Point> = xy.iter().map(|&(x, y)| Point::new(x, y)).collect();
+            let position = Point::new(px, py);
+            let ahead = path_ahead(position, heading, &path, min_ahead);
+            prop_assert_eq!(ahead.first(), Some(&position));
+            // The projection written out independently; within 1e-9 m of the boundary the
+            // two roundings may disagree, so only points clear of it are judged.
+            let projection = |q: &Point| (q.x - px) * heading.cos() + (q.y - py) * heading.sin();
+            let kept = ahead.get(1..).unwrap_or(&[]);
+            for q in &path {
+                if projection(q) > min_ahead + 1e-9 {
+                    prop_assert!(kept.contains(q), "{q:?} is ahead");
+                } else if projection(q) < min_ahead - 1e-9 {
+                    prop_assert!(!kept.contains(q), "{q:?} is not ahead");
+                }
+            }
+            // A subsequence of the path: in its order, nothing added.
+            let mut rest = path.iter();
+            prop_assert!(kept.iter().all(|q| rest.any(|p| p == q)));
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -452,7 +452,7 @@ impl World {
             };
             self.receive(Bus::Autonomy, p.encode().unwrap());
             let m = PoseMotion {
-                heading: estop_supervisor::codec::pose::wrap_angle(c.heading),
+                heading: estop_core::angle::wrap_angle(c.heading),
                 speed: c.speed,
                 yaw_rate: 0.0,
                 stamp: self.stamp,

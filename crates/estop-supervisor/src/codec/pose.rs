@@ -5,7 +5,6 @@
 //! from +x (readers wrap it to (−π, π]).
 
 use super::{CodecError, Message, Reader, Signal, Values, Writer};
-use std::f64::consts::PI;
 
 /// Pose 0x0A0: position of the centre of gravity.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -51,17 +50,11 @@ impl Message for Pose {
     }
 }
 
-/// Wraps an angle to (−π, π].
-pub fn wrap_angle(a: f64) -> f64 {
-    let w = a.rem_euclid(2.0 * PI);
-    if w > PI { w - 2.0 * PI } else { w }
-}
-
 /// PoseMotion 0x0A1.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct PoseMotion {
     /// Heading ψ, rad, counter-clockwise from +x (the wire carries ±3.2768 rad; readers wrap
-    /// it to (−π, π] with [`wrap_angle`]).
+    /// it to (−π, π] with [`estop_core::angle::wrap_angle`]).
     pub heading: f64,
     /// Speed over ground along the heading, m/s.
     pub speed: f64,
@@ -105,6 +98,8 @@ impl Message for PoseMotion {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use estop_core::angle::wrap_angle;
+    use std::f64::consts::PI;
 
     #[test]
     fn heading_is_wrapped() {

@@ -27,7 +27,6 @@ use estop_core::control::{
 };
 
 use super::{ReadyPlan, StopController, TrackerFactory};
-use crate::planning::shifted;
 use crate::settings::{ControlSettings, Settings, SettingsError};
 
 /// Builds [`PathTracker`]s; holds the gain schedule designed at start-up.
@@ -166,10 +165,11 @@ impl StopController for PathTracker {
         } else {
             // Not expected (replans are requested on this tracker's clock); re-shift rather
             // than follow the plan on the wrong clock.
-            match shifted(
-                &plan.plan.trajectory,
-                signed_seconds(plan.origin, self.origin),
-            ) {
+            match plan
+                .plan
+                .trajectory
+                .shifted(signed_seconds(plan.origin, self.origin))
+            {
                 Ok(t) => t,
                 Err(_) => return false,
             }
@@ -207,8 +207,7 @@ mod tests {
     }
 
     fn plan(start: Duration, origin: Duration, from: Point, speed: f64) -> ReadyPlan {
-        let mut points = vec![from];
-        points.extend(lane_change().into_iter().filter(|p| p.x > from.x + 0.5));
+        let points = estop_core::planning::path_ahead(from, 0.0, &lane_change(), 0.5);
         let out = PlanRequest {
             id: 1,
             seq: 0,

@@ -14,7 +14,7 @@
 use std::time::Duration;
 
 use estop_core::control::{Command, Measurement};
-use estop_core::planning::{Point, StopOptions};
+use estop_core::planning::{Point, StopOptions, path_ahead};
 
 use crate::codec::estop::PlanSource;
 use crate::codec::safe_path::{SafePathHeader, SafePathPoint};
@@ -339,19 +339,10 @@ fn plan_request(
     origin: Duration,
     options: StopOptions,
 ) -> PlanRequest {
-    let dir = Point::new(heading.cos(), heading.sin());
-    let mut points = Vec::with_capacity(path.points.len() + 1);
-    points.push(position);
-    points.extend(
-        path.points
-            .iter()
-            .filter(|q| (*q - position).dot(&dir) > MIN_AHEAD)
-            .copied(),
-    );
     PlanRequest {
         id,
         seq: path.seq,
-        points,
+        points: path_ahead(position, heading, &path.points, MIN_AHEAD),
         speed: speed.max(0.0),
         heading,
         start,
