@@ -222,3 +222,42 @@ fuzz-rust: ## the Rust fuzz targets, FUZZ_CASES executions each (release build)
 
 fuzz-python: build ## hypothesis at the Python boundary, thorough profile (1000 examples each)
 	HYPOTHESIS_PROFILE=thorough $(BIN)/pytest -q -p no:cacheprovider tests/test_fuzz_boundary.py
+
+# ---- Reliability: mutation testing (RELIABILITY.md) ------------------------------------------
+# cargo-mutants over the supervisor's decision logic (rules, watchdog, plan scheduler, takeover,
+# timers: .cargo/mutants.toml), not part of `make test`. It is installed at a pinned version into
+# target/tools. The mutants are split into MUTANTS_SHARDS round-robin shards of a few minutes
+# each; `make mutants` runs them all one after another, `make mutants MUTANTS_SHARD=k` runs
+# shard k only (0-based). Builds go to target/mutants (one build directory reused by every
+# shard); results to $(OUT)/mutants/shard-k. Fails on any surviving mutant.
+MUTANTS_VERSION := 27.1.0
+MUTANTS_ROOT := $(CURDIR)/target/tools
+MUTANTS := $(MUTANTS_ROOT)/bin/cargo-mutants
+MUTANTS_SHARDS ?= 8
+MUTANTS_SHARD ?=
+MUTANTS_OUT := $(OUT)/mutants
+# Proptest draws the same cases in every run, so that a mutant is judged the same way twice.
+MUTANTS_ENV := CARGO_TARGET_DIR=$(CURDIR)/target/mutants PROPTEST_RNG_SEED=20231217 \
+	PROPTEST_DISABLE_FAILURE_PERSISTENCE=1
+
+.PHONY: mutants mutants-tool
+
+$(MUTANTS):
+	cargo install --locked --version $(MUTANTS_VERSION) --root $(MUTANTS_ROOT) cargo-mutants
+
+mutants-tool: $(MUTANTS) ## install cargo-mutants $(MUTANTS_VERSION) into target/tools
+
+mutants: $(MUTANTS) ## mutation testing of the supervisor's decision logic (sharded; not in make test)
+	mkdir -p $(MUTANTS_OUT)
+	status=0; \
+	for k in $(if $(MUTANTS_SHARD),$(MUTANTS_SHARD),$$(seq 0 $$(($(MUTANTS_SHARDS) - 1)))); do \
+		start=$$(date +%s); \
+		$(MUTANTS_ENV) $(MUTANTS) mutants --no-shuffle --shard $$k/$(MUTANTS_SHARDS) \
+			--sharding round-robin --output $(MUTANTS_OUT)/shard-$$k || status=$$?; \
+		echo "== mutants shard $$k/$(MUTANTS_SHARDS): $$(( $$(date +%s) - start )) s"; \
+	done; \
+	for kind in caught missed timeout unviable; do \
+		printf '%-9s %s\n' "$$kind" "$$(cat $(MUTANTS_OUT)/shard-*/mutants.out/$$kind.txt 2>/dev/null | wc -l)"; \
+	done | tee $(MUTANTS_OUT)/summary.txt; \
+	cat $(MUTANTS_OUT)/shard-*/mutants.out/missed.txt 2>/dev/null | sort | tee $(MUTANTS_OUT)/missed.txt; \
+	exit $$status
