@@ -1198,3 +1198,193 @@ fn a_resumed_stop_is_the_fallback_and_ends_like_any_other() {
     }
     assert_eq!(h.sup.state(), State::Stopped);
 }
+
+// ---------------------------------------------------------------------------------------------
+// Boundaries of the decisions: each test pins one that mutation testing (`make mutants`)
+// found unchecked.
+
+/// The gateway's own commands go out every command period, not on every tick.
+#[test]
+fn own_commands_go_out_once_per_command_period() {
+    let mut h = Harness::new();
+    h.drive(100 * MS, 10.0);
+    h.frame(Bus::Autonomy, trigger_frame());
+    let t0 = h.now;
+    for _ in 0..500 {
+        h.wheel_speed(10.0);
+        h.advance(2 * MS);
+    }
+    let period = h.sup.settings().command_period;
+    for id in WATCHED {
+        let times: Vec<Duration> = h.own(id).into_iter().map(|(t, _)| t).collect();
+        // At the trigger, then every 20 ms for 1 s.
+        assert_eq!(times.len(), 51, "{id:#x}");
+        assert_eq!(times[0], t0);
+        assert!(
+            times.windows(2).all(|w| w[1] - w[0] == period),
+            "{id:#x}: {times:?}"
+        );
+    }
+}
+
+/// PASSIVE runs no control step: the stop controller's command stays the default, nothing of
+/// the gateway's own reaches the vehicle; ACTIVE, the command is renewed every control period.
+#[test]
+fn passive_runs_no_control_step() {
+    let mut h = Harness::new();
+    h.drive(200 * MS, 10.0);
+    assert_eq!(*h.sup.command(), Command::default());
+    assert!(WATCHED.iter().all(|&id| h.own(id).is_empty()));
+    h.frame(Bus::Autonomy, trigger_frame());
+    let mut torques = Vec::new();
+    for _ in 0..20 {
+        h.wheel_speed(10.0);
+        h.advance(2 * MS);
+        torques.push(h.sup.command().brake_torque);
+    }
+    // The straight stop ramps its deceleration up at the jerk limit: a new torque each step.
+    assert!(torques.windows(2).all(|w| w[1] > w[0]), "{torques:?}");
+}
+
+fn last_status(h: &Harness) -> EstopStatus {
+    h.outputs
+        .iter()
+        .rev()
+        .find_map(|(_, o)| match o {
+            Output::Transmit {
+                bus: Bus::Autonomy,
+                frame,
+            } if EstopStatus::matches(frame) => EstopStatus::decode(frame).ok(),
+            _ => None,
+        })
+        .unwrap()
+}
+
+/// BLOCKED counts the autonomy's frames the takeover blocks; the DBW commands the vehicle bus
+/// echoes are blocked too but are not the autonomy's. A reset clears it.
+#[test]
+fn only_the_autonomys_blocked_frames_are_counted() {
+    let mut h = Harness::new();
+    h.drive(100 * MS, 0.0);
+    h.frame(Bus::Autonomy, trigger_frame());
+    for i in 0..5u8 {
+        let out = h.frame(Bus::Autonomy, CanFrame::standard(0x300, &[i]).unwrap());
+        assert!(out.is_empty());
+    }
+    for i in 0..7u8 {
+        let out = h.frame(
+            Bus::Vehicle,
+            CanFrame::standard(BrakeCmd::ID, &[i; 8]).unwrap(),
+        );
+        assert!(
+            out.is_empty(),
+            "a DBW command is never echoed to the autonomy"
+        );
+    }
+    h.advance(100 * MS);
+    assert_eq!(last_status(&h).blocked, 5);
+    assert_eq!(h.sup.stats().blocked, 5);
+    // PASSIVE blocks nothing and counts nothing.
+    for _ in 0..200 {
+        h.wheel_speed(0.0);
+        h.advance(2 * MS);
+    }
+    assert_eq!(h.sup.state(), State::Stopped);
+    h.frame(Bus::Vehicle, reset_frame(h.sup.settings().reset_token));
+    assert_eq!(h.sup.state(), State::Passive);
+    h.frame(Bus::Autonomy, CanFrame::standard(0x300, &[1]).unwrap());
+    h.advance(100 * MS);
+    assert_eq!(last_status(&h).blocked, 0);
+}
+
+/// Silence triggers strictly after `command_timeout` past the oldest watched command: not at
+/// the timeout itself, one nanosecond after it; `poll_timeout` asks for the tick exactly then.
+#[test]
+fn silence_triggers_just_after_the_timeout_of_the_oldest_command() {
+    let timeout = Settings::default().command_timeout;
+    for late in [Duration::ZERO, Duration::from_nanos(1)] {
+        let mut h = Harness::new();
+        h.autonomy_commands(true);
+        let seen = h.now;
+        assert!(h.sup.is_armed());
+        // The steering command keeps coming: the brake and throttle commands' silence counts.
+        let steering = SteeringCmd {
+            enable: true,
+            ..Default::default()
+        };
+        h.advance(20 * MS);
+        h.frame(Bus::Autonomy, steering.encode().unwrap());
+        let deadline = seen + timeout + Duration::from_nanos(1);
+        h.advance(deadline - Duration::from_nanos(1) - h.now);
+        assert_eq!(h.sup.poll_timeout(), deadline);
+        assert_eq!(h.sup.timers().get(Timer::Silence), Some(deadline));
+        assert_eq!(h.sup.state(), State::Passive);
+        h.now += Duration::from_nanos(1) + late;
+        h.sup.handle_tick(h.now);
+        assert_eq!(h.sup.state(), State::Active, "{late:?} after the deadline");
+        assert_eq!(h.sup.cause(), Cause::CommandTimeout);
+        assert_eq!(h.sup.timers().get(Timer::Silence), None);
+    }
+}
+
+/// The clock starts at the first tick; a late tick counts every whole control period it
+/// skipped and puts the next step back on the period grid.
+#[test]
+fn the_control_clock_starts_at_the_first_tick_and_keeps_its_grid() {
+    let mut sup = Supervisor::new(Settings::default()).unwrap();
+    assert_eq!(sup.poll_timeout(), Duration::ZERO);
+    let t0 = 7 * MS;
+    sup.handle_tick(t0);
+    let period = sup.settings().control_period;
+    assert_eq!(sup.timers().get(Timer::Control), Some(t0 + period));
+    assert_eq!(
+        sup.timers().get(Timer::Status),
+        Some(t0 + sup.settings().status_period)
+    );
+    assert_eq!(sup.poll_timeout(), t0 + period);
+    assert_eq!(sup.timers().get(Timer::Command), None);
+    // On time: no miss. 7 periods and a half late: 7 misses, next step on the grid.
+    sup.handle_tick(t0 + period);
+    assert_eq!(sup.deadline_misses(), 0);
+    let due = t0 + 2 * period;
+    sup.handle_tick(due + 7 * period + period / 2);
+    assert_eq!(sup.deadline_misses(), 7);
+    assert_eq!(sup.timers().get(Timer::Control), Some(due + 8 * period));
+    assert_eq!(sup.stats().deadline_misses, 7);
+    // An early tick changes nothing.
+    sup.handle_tick(due + 7 * period + period / 2 + Duration::from_nanos(1));
+    assert_eq!(sup.timers().get(Timer::Control), Some(due + 8 * period));
+    assert_eq!(sup.deadline_misses(), 7);
+}
+
+/// The heartbeat: one EstopStatus on each bus every status period, counter rolling, and the
+/// status says what the supervisor is (armed only while PASSIVE).
+#[test]
+fn the_heartbeat_reports_the_state_every_status_period() {
+    let mut h = Harness::new();
+    h.drive(100 * MS, 5.0);
+    let statuses = |h: &Harness| -> Vec<(Duration, EstopStatus)> {
+        h.outputs
+            .iter()
+            .filter_map(|(t, o)| match o {
+                Output::Transmit {
+                    bus: Bus::Vehicle,
+                    frame,
+                } if EstopStatus::matches(frame) => Some((*t, EstopStatus::decode(frame).unwrap())),
+                _ => None,
+            })
+            .collect()
+    };
+    let s = statuses(&h);
+    assert_eq!(s.len(), 2, "at 0 and 100 ms");
+    assert_eq!(s[1].0 - s[0].0, h.sup.settings().status_period);
+    assert_eq!((s[0].1.counter, s[1].1.counter), (0, 1));
+    assert!(s[1].1.armed && s[1].1.state == StateCode::Passive);
+    h.frame(Bus::Autonomy, trigger_frame());
+    h.advance(100 * MS);
+    let last = statuses(&h).last().unwrap().1;
+    assert_eq!(last.state, StateCode::Active);
+    assert!(!last.armed, "armed is reported only while PASSIVE");
+    assert_eq!(last.cause, Cause::TriggerFrame);
+    assert_eq!(last.plan_source, PlanSource::FallbackNoPath);
+}

@@ -128,3 +128,254 @@ impl Watchdog {
         self.armed = false;
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MS: Duration = Duration::from_millis(1);
+    const TIMEOUT: Duration = Duration::from_millis(50);
+
+    fn command(id: u16, enable: bool, count: u8) -> CanFrame {
+        match id {
+            BrakeCmd::ID => BrakeCmd {
+                enable,
+                ..BrakeCmd::torque_request(0.0, count).unwrap()
+            }
+            .encode(),
+            ThrottleCmd::ID => ThrottleCmd {
+                enable,
+                ..ThrottleCmd::percent(0.0, count).unwrap()
+            }
+            .encode(),
+            _ => SteeringCmd {
+                angle: 0.25,
+                enable,
+                count,
+                ..Default::default()
+            }
+            .encode(),
+        }
+        .unwrap()
+    }
+
+    /// Feeds the three commands at `now` with `counts`; the arming changes reported.
+    fn all_three(w: &mut Watchdog, now: Duration, enable: bool, counts: [u8; 3]) -> Vec<Arming> {
+        WATCHED
+            .iter()
+            .zip(counts)
+            .filter_map(|(&id, c)| w.observe(now, id, &command(id, enable, c), true, true))
+            .collect()
+    }
+
+    #[test]
+    fn arms_once_when_all_three_are_seen_enabled_and_disarms_only_on_disengagement() {
+        let mut w = Watchdog::default();
+        assert!(!w.is_armed());
+        assert_eq!(w.silence_deadline(TIMEOUT), None);
+        // Two of three: not armed.
+        assert_eq!(
+            w.observe(
+                Duration::ZERO,
+                BrakeCmd::ID,
+                &command(BrakeCmd::ID, true, 1),
+                true,
+                true
+            ),
+            None
+        );
+        assert_eq!(
+            w.observe(
+                Duration::ZERO,
+                ThrottleCmd::ID,
+                &command(ThrottleCmd::ID, true, 1),
+                true,
+                true
+            ),
+            None
+        );
+        assert!(!w.is_armed());
+        assert_eq!(
+            w.silence_deadline(TIMEOUT),
+            None,
+            "silence counts only once armed"
+        );
+        assert_eq!(
+            w.observe(
+                MS,
+                SteeringCmd::ID,
+                &command(SteeringCmd::ID, true, 1),
+                true,
+                true
+            ),
+            Some(Arming::Armed)
+        );
+        assert!(w.is_armed());
+        // Reported once, not on every command.
+        assert_eq!(all_three(&mut w, 20 * MS, true, [2, 2, 2]), vec![]);
+        assert!(w.is_armed());
+        // One of three with EN clear keeps it armed; all three clear disarm.
+        assert_eq!(
+            w.observe(
+                40 * MS,
+                BrakeCmd::ID,
+                &command(BrakeCmd::ID, false, 3),
+                true,
+                true
+            ),
+            None
+        );
+        assert!(w.is_armed());
+        assert_eq!(
+            all_three(&mut w, 60 * MS, false, [4, 3, 3]),
+            vec![Arming::Disarmed]
+        );
+        assert!(!w.is_armed());
+        assert_eq!(w.silence_deadline(TIMEOUT), None);
+        // EN clear does not arm; without the EN requirement it does.
+        assert_eq!(all_three(&mut w, 80 * MS, false, [5, 4, 4]), vec![]);
+        let mut free = Watchdog::default();
+        let changes: Vec<_> = WATCHED
+            .iter()
+            .filter_map(|&id| free.observe(Duration::ZERO, id, &command(id, false, 0), false, true))
+            .collect();
+        assert_eq!(changes, vec![Arming::Armed]);
+        // Outside PASSIVE the arming never changes (the commands are counted all the same).
+        let mut held = Watchdog::default();
+        let changes: Vec<_> = WATCHED
+            .iter()
+            .filter_map(|&id| held.observe(Duration::ZERO, id, &command(id, true, 0), true, false))
+            .collect();
+        assert_eq!(changes, vec![]);
+        assert!(!held.is_armed());
+        assert_eq!(held.next_counts(), [1, 1, 1]);
+    }
+
+    #[test]
+    fn silence_counts_from_the_oldest_sign_of_life() {
+        let mut w = Watchdog::default();
+        all_three(&mut w, 10 * MS, true, [7, 7, 7]);
+        assert_eq!(
+            w.silence_deadline(TIMEOUT),
+            Some(60 * MS + Duration::from_nanos(1))
+        );
+        // Brake and steering come again; the throttle's silence still counts from 10 ms.
+        w.observe(
+            30 * MS,
+            BrakeCmd::ID,
+            &command(BrakeCmd::ID, true, 8),
+            true,
+            true,
+        );
+        w.observe(
+            35 * MS,
+            SteeringCmd::ID,
+            &command(SteeringCmd::ID, true, 8),
+            true,
+            true,
+        );
+        assert_eq!(
+            w.silence_deadline(TIMEOUT),
+            Some(60 * MS + Duration::from_nanos(1))
+        );
+        w.observe(
+            40 * MS,
+            ThrottleCmd::ID,
+            &command(ThrottleCmd::ID, true, 8),
+            true,
+            true,
+        );
+        assert_eq!(
+            w.silence_deadline(TIMEOUT),
+            Some(80 * MS + Duration::from_nanos(1))
+        );
+        // A malformed command is no sign of life.
+        let short = CanFrame::standard(BrakeCmd::ID, &[0; 3]).unwrap();
+        assert_eq!(w.observe(70 * MS, BrakeCmd::ID, &short, true, true), None);
+        assert_eq!(
+            w.silence_deadline(TIMEOUT),
+            Some(80 * MS + Duration::from_nanos(1))
+        );
+        w.reset();
+        assert!(!w.is_armed());
+        assert_eq!(w.silence_deadline(TIMEOUT), None);
+        assert_eq!(w.next_counts(), [0, 0, 0]);
+    }
+
+    #[test]
+    fn a_rolling_count_must_keep_rolling() {
+        let mut w = Watchdog::default();
+        // Never rolling (always 5): every frame is a sign of life.
+        for k in 0..3u32 {
+            all_three(&mut w, MS * (20 * k), true, [5, 5, 5]);
+        }
+        assert_eq!(
+            w.silence_deadline(TIMEOUT),
+            Some(90 * MS + Duration::from_nanos(1))
+        );
+        // Rolling from 5 to 6: counting from now on.
+        all_three(&mut w, 60 * MS, true, [6, 6, 6]);
+        assert_eq!(
+            w.silence_deadline(TIMEOUT),
+            Some(110 * MS + Duration::from_nanos(1))
+        );
+        // Frozen at 6, or jumping to 9: no sign of life (the deadline stays).
+        all_three(&mut w, 80 * MS, true, [6, 6, 6]);
+        all_three(&mut w, 90 * MS, true, [9, 9, 9]);
+        assert_eq!(
+            w.silence_deadline(TIMEOUT),
+            Some(110 * MS + Duration::from_nanos(1))
+        );
+        // Rolling again from the last one seen (9 → 10), through the wrap 255 → 0.
+        all_three(&mut w, 100 * MS, true, [10, 10, 10]);
+        assert_eq!(
+            w.silence_deadline(TIMEOUT),
+            Some(150 * MS + Duration::from_nanos(1))
+        );
+        all_three(&mut w, 110 * MS, true, [255, 255, 255]);
+        all_three(&mut w, 120 * MS, true, [0, 0, 0]);
+        assert_eq!(
+            w.silence_deadline(TIMEOUT),
+            Some(170 * MS + Duration::from_nanos(1))
+        );
+        // The takeover continues each ID's count.
+        assert_eq!(w.next_counts(), [1, 1, 1]);
+        w.observe(
+            130 * MS,
+            BrakeCmd::ID,
+            &command(BrakeCmd::ID, true, 1),
+            true,
+            true,
+        );
+        assert_eq!(w.next_counts(), [2, 1, 1]);
+    }
+
+    #[test]
+    fn remembers_the_last_steering_command() {
+        let mut w = Watchdog::default();
+        assert_eq!(w.last_steering_command(), None);
+        w.observe(
+            MS,
+            BrakeCmd::ID,
+            &command(BrakeCmd::ID, true, 0),
+            true,
+            true,
+        );
+        assert_eq!(w.last_steering_command(), None);
+        w.observe(
+            MS,
+            SteeringCmd::ID,
+            &command(SteeringCmd::ID, true, 0),
+            true,
+            true,
+        );
+        let angle = w.last_steering_command().unwrap();
+        assert!((angle - 0.25).abs() < 1e-3, "{angle}");
+        w.reset();
+        assert_eq!(
+            w.last_steering_command(),
+            Some(angle),
+            "kept across a reset"
+        );
+    }
+}
