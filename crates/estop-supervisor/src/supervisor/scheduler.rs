@@ -350,3 +350,379 @@ fn plan_request(
         options,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::codec::dbw_report::WheelSpeed;
+    use crate::codec::pose::{Pose, PoseMotion};
+    use estop_core::control::Tracking;
+    use estop_core::planning::StopPlan;
+
+    const MS: Duration = Duration::from_millis(1);
+
+    /// A measurement state with a pose at x = 100 m (stamp 1) and a speed, received at `at`.
+    fn meas(at: Duration, speed: f64) -> MeasurementState {
+        let s = Settings::default();
+        let mut m = MeasurementState::new(
+            s.measurement_max_age,
+            s.vehicle.wheel_radius,
+            s.vehicle.steering_ratio,
+        );
+        m.pose(
+            at,
+            &Pose {
+                x: 100.0,
+                y: 0.0,
+                stamp: 1,
+                valid: true,
+            },
+        );
+        m.pose_motion(
+            at,
+            &PoseMotion {
+                heading: 0.0,
+                speed,
+                yaw_rate: 0.0,
+                stamp: 1,
+            },
+        );
+        let w = speed / s.vehicle.wheel_radius;
+        m.wheel_speed(
+            at,
+            &WheelSpeed {
+                front_left: w,
+                front_right: w,
+                rear_left: w,
+                rear_right: w,
+            },
+        );
+        m
+    }
+
+    fn with_path(pose_time: Duration) -> PlanScheduler {
+        PlanScheduler {
+            path: Some(WorldPath {
+                seq: 3,
+                points: (0..8)
+                    .map(|i| Point::new(100.0 + 10.0 * f64::from(i), 0.0))
+                    .collect(),
+                pose_time,
+            }),
+            path_dirty: true,
+            ..PlanScheduler::default()
+        }
+    }
+
+    fn ready(id: u64, start: Duration) -> ReadyPlan {
+        let req = PlanRequest {
+            id,
+            seq: 3,
+            points: vec![
+                Point::new(0.0, 0.0),
+                Point::new(10.0, 0.0),
+                Point::new(20.0, 0.0),
+            ],
+            speed: 5.0,
+            heading: 0.0,
+            start,
+            origin: start,
+            options: StopOptions::default(),
+        };
+        let out = req.execute();
+        ReadyPlan {
+            id,
+            plan: out.result.unwrap(),
+            start,
+            origin: start,
+        }
+    }
+
+    fn answer_to(
+        request: &PlanRequest,
+        result: Result<StopPlan, estop_core::Error>,
+    ) -> PlanOutcome {
+        PlanOutcome {
+            id: request.id,
+            start: request.start,
+            origin: request.origin,
+            result,
+        }
+    }
+
+    /// A path and a plan are usable up to `path_max_age` old, not a nanosecond more; the
+    /// decision names why a stop would not track.
+    #[test]
+    fn paths_and_plans_are_fresh_up_to_their_age_limit() {
+        let age = Settings::default().path_max_age;
+        let t0 = 10 * MS;
+        let mut p = PlanScheduler::default();
+        assert_eq!(p.decide(t0, age, true).0, PlanSource::FallbackNoPath);
+        p = with_path(t0);
+        assert_eq!(p.decide(t0, age, true).0, PlanSource::FallbackPlanError);
+        p.keep(Some(ready(1, t0 + 5 * MS)));
+        assert_eq!(p.decide(t0 + age, age, true).0, PlanSource::SafePath);
+        assert!(p.usable_plan(t0 + age, age).is_some());
+        assert_eq!(
+            p.decide(t0 + age, age, false).0,
+            PlanSource::FallbackNoTracker
+        );
+        let stale = t0 + age + Duration::from_nanos(1);
+        assert_eq!(p.decide(stale, age, true).0, PlanSource::FallbackStalePath);
+        assert!(p.usable_plan(stale, age).is_none());
+        // A fresh path with a plan older than the limit: stale too (not a planning error).
+        let mut q = with_path(t0 + 500 * MS);
+        q.keep(Some(ready(1, t0)));
+        assert_eq!(q.decide(t0 + age, age, true).0, PlanSource::SafePath);
+        assert_eq!(q.decide(stale, age, true).0, PlanSource::FallbackStalePath);
+        // The trigger takes the plan (and its origin), and only when it tracks.
+        let (source, plan) = p.start_stop(t0 + age, age, true);
+        assert_eq!(
+            (source, plan.map(|p| p.id)),
+            (PlanSource::SafePath, Some(1))
+        );
+        assert_eq!(p.tracking_origin, t0 + 5 * MS);
+        assert!(p.plan.is_none());
+        let (source, plan) = q.start_stop(t0 + age, age, false);
+        assert_eq!(
+            (source, plan.is_none()),
+            (PlanSource::FallbackNoTracker, true)
+        );
+        assert!(q.plan.is_some(), "not taken when not tracked");
+    }
+
+    /// Jobs: at once for a new path, then every `replan_period`; never two at a time, unless
+    /// the one under way has gone unanswered for `PLAN_RETRY`; each with a new id; only the
+    /// answer to the job under way is taken.
+    #[test]
+    fn asks_for_jobs_when_due_and_retries_the_unanswered() {
+        let s = Settings::default();
+        let t0 = 10 * MS;
+        let mut p = with_path(t0);
+        let m = |now| meas(now, 10.0);
+        let first = p.poll_request(t0, &s, &m(t0)).expect("a new path: at once");
+        assert_eq!(
+            (first.id, first.seq, first.start, first.origin),
+            (1, 3, t0, t0)
+        );
+        assert_eq!(first.points[0], Point::new(100.0, 0.0));
+        assert_eq!(first.points.len(), 8, "the waypoint at the vehicle dropped");
+        // Unanswered: nothing until PLAN_RETRY has passed, even when a new path arrives.
+        p.path_dirty = true;
+        let retry = t0 + PLAN_RETRY;
+        assert!(
+            p.poll_request(retry - Duration::from_nanos(1), &s, &m(t0 + 900 * MS))
+                .is_none()
+        );
+        p.path = Some(WorldPath {
+            pose_time: t0 + 900 * MS,
+            ..p.path.clone().unwrap()
+        });
+        let second = p
+            .poll_request(retry, &s, &m(t0 + 900 * MS))
+            .expect("retried");
+        assert_eq!(second.id, 2);
+        // The late answer to the first job is not taken; the answer to the second is.
+        assert!(
+            p.answer(answer_to(
+                &first,
+                Err(estop_core::Error::invalid(
+                    estop_core::Domain::Planning,
+                    "waypoints",
+                    "x"
+                ))
+            ))
+            .is_none()
+        );
+        let plan = ready(2, retry).plan;
+        let got = p.answer(answer_to(&second, Ok(plan))).unwrap().unwrap();
+        assert_eq!((got.id, got.start, got.origin), (2, retry, retry));
+        assert!(
+            p.answer(answer_to(
+                &second,
+                Err(estop_core::Error::invalid(
+                    estop_core::Domain::Planning,
+                    "waypoints",
+                    "x"
+                ))
+            ))
+            .is_none(),
+            "answered once"
+        );
+        // Periodic: replan_period after the last job, not before.
+        let next = retry + s.replan_period;
+        assert!(
+            p.poll_request(next - Duration::from_nanos(1), &s, &m(next - 100 * MS))
+                .is_none()
+        );
+        let third = p
+            .poll_request(next, &s, &m(next - 100 * MS))
+            .expect("periodic");
+        assert_eq!(third.id, 3);
+        // A stale path, a missing pose or speed: no job.
+        let mut old = with_path(t0);
+        assert!(
+            old.poll_request(t0 + s.path_max_age + MS, &s, &m(t0 + s.path_max_age))
+                .is_none()
+        );
+        assert!(
+            old.poll_request(t0, &s, &meas(Duration::from_secs(5), 1.0))
+                .is_none()
+        );
+    }
+
+    fn tracking(reference_speed: f64, e1: f64, e2: f64) -> Command {
+        Command {
+            tracking: Tracking {
+                reference_speed,
+                e1,
+                e2,
+                ..Tracking::default()
+            },
+            ..Command::default()
+        }
+    }
+
+    fn measured(speed: f64) -> Measurement {
+        Measurement {
+            position: Point::new(120.0, 0.4),
+            heading: 0.05,
+            yaw_rate: 0.0,
+            speed,
+            steering_angle: 0.0,
+        }
+    }
+
+    /// Replans: when any of the speed, lateral and heading errors exceeds its threshold (not
+    /// at it), above the minimum speed, at most every interval, with no job under way; from the
+    /// measured state along the path held, on the tracker's clock, starting at the planned
+    /// acceleration.
+    #[test]
+    fn replans_when_the_state_differs_materially() {
+        // Thresholds exact in binary, so that "at the threshold" is exact.
+        let s = Settings {
+            replan: crate::settings::ReplanSettings {
+                speed_error: 0.25,
+                lateral_error: 0.25,
+                heading_error: 0.125,
+                ..crate::settings::ReplanSettings::default()
+            },
+            ..Settings::default()
+        };
+        let r = s.replan;
+        let t0 = Duration::from_secs(2);
+        let mut p = with_path(Duration::ZERO);
+        p.tracking_origin = Duration::from_millis(1500);
+        let accel = || Some(-2.5);
+        // At the thresholds: nothing; just over any one of them: a replan.
+        for at in [
+            tracking(10.0 - r.speed_error, r.lateral_error, r.heading_error),
+            tracking(10.0 + r.speed_error, -r.lateral_error, -r.heading_error),
+        ] {
+            assert!(p.poll_replan(t0, &s, &measured(10.0), &at, accel).is_none());
+        }
+        for (c, what) in [
+            (
+                tracking(10.0 - r.speed_error - 1e-6, 0.0, 0.0),
+                "slower than planned",
+            ),
+            (
+                tracking(10.0 + r.speed_error + 1e-6, 0.0, 0.0),
+                "faster than planned",
+            ),
+            (tracking(10.0, -r.lateral_error - 1e-6, 0.0), "lateral"),
+            (tracking(10.0, 0.0, r.heading_error + 1e-6), "heading"),
+        ] {
+            let mut q = p.clone();
+            let replan = q
+                .poll_replan(t0, &s, &measured(10.0), &c, accel)
+                .expect(what);
+            assert!(
+                (replan.speed_error - (10.0 - c.tracking.reference_speed)).abs() < 1e-12,
+                "{what}"
+            );
+            assert_eq!(
+                (replan.lateral_error, replan.heading_error),
+                (c.tracking.e1, c.tracking.e2)
+            );
+            let req = replan.request;
+            assert_eq!(req.points[0], Point::new(120.0, 0.4), "{what}");
+            assert_eq!((req.heading, req.speed), (0.05, 10.0));
+            assert_eq!((req.start, req.origin), (t0, Duration::from_millis(1500)));
+            assert_eq!(req.options.start_acceleration, -2.5);
+            // One at a time, and not again within the interval.
+            assert!(
+                q.poll_replan(t0 + MS, &s, &measured(10.0), &c, accel)
+                    .is_none()
+            );
+            q.cancel();
+            assert!(
+                q.poll_replan(
+                    t0 + r.interval - Duration::from_nanos(1),
+                    &s,
+                    &measured(10.0),
+                    &c,
+                    accel
+                )
+                .is_none()
+            );
+            assert!(
+                q.poll_replan(t0 + r.interval, &s, &measured(10.0), &c, accel)
+                    .is_some(),
+                "{what}"
+            );
+        }
+        let off = tracking(10.0, 1.0, 0.0);
+        // Below the minimum speed (at it still replans), unknown speed, disabled, no path.
+        assert!(
+            p.clone()
+                .poll_replan(t0, &s, &measured(r.min_speed), &off, accel)
+                .is_some()
+        );
+        assert!(
+            p.clone()
+                .poll_replan(t0, &s, &measured(r.min_speed - 1e-6), &off, accel)
+                .is_none()
+        );
+        assert!(
+            p.clone()
+                .poll_replan(t0, &s, &measured(f64::NAN), &off, accel)
+                .is_none()
+        );
+        let disabled = Settings {
+            replan: crate::settings::ReplanSettings {
+                enabled: false,
+                ..r
+            },
+            ..s.clone()
+        };
+        assert!(
+            p.clone()
+                .poll_replan(t0, &disabled, &measured(10.0), &off, accel)
+                .is_none()
+        );
+        assert!(
+            PlanScheduler::default()
+                .poll_replan(t0, &s, &measured(10.0), &off, accel)
+                .is_none()
+        );
+        // No planned acceleration: the replan starts at zero.
+        let req = p
+            .clone()
+            .poll_replan(t0, &s, &measured(10.0), &off, || None)
+            .unwrap()
+            .request;
+        assert_eq!(req.options.start_acceleration, 0.0);
+        // The stop's end forgets the interval and the job.
+        let mut q = p.clone();
+        assert!(
+            q.poll_replan(t0, &s, &measured(10.0), &off, accel)
+                .is_some()
+        );
+        q.end_stop();
+        assert!(
+            q.poll_replan(t0 + MS, &s, &measured(10.0), &off, accel)
+                .is_some()
+        );
+    }
+}

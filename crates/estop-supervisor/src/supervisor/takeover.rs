@@ -317,3 +317,226 @@ impl Takeover {
         self.sent_steering = None;
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::codec::dbw_report::SteeringReport;
+    use crate::stop::NoTracker;
+    use estop_core::control::Tracking;
+
+    const MS: Duration = Duration::from_millis(1);
+
+    fn meas_at(now: Duration, speed: f64, wheel_angle: Option<f64>) -> MeasurementState {
+        let s = Settings::default();
+        let mut m = MeasurementState::new(
+            s.measurement_max_age,
+            s.vehicle.wheel_radius,
+            s.vehicle.steering_ratio,
+        );
+        m.steering_report(
+            now,
+            &SteeringReport {
+                angle: wheel_angle,
+                speed,
+                ..Default::default()
+            },
+        );
+        m
+    }
+
+    fn started(now: Duration, meas: &MeasurementState, last_steering: Option<f64>) -> Takeover {
+        let mut t = Takeover::new(Box::new(NoTracker));
+        t.start(
+            now,
+            &Settings::default(),
+            meas,
+            (PlanSource::FallbackNoPath, None),
+            last_steering,
+            [7, 8, 9],
+        );
+        t
+    }
+
+    /// The steering held: the measured road-wheel angle, else the autonomy's last command
+    /// (a steering-wheel angle) over the steering ratio, else straight.
+    #[test]
+    fn holds_the_measured_steering_else_the_last_command() {
+        let s = Settings::default();
+        let ratio = s.vehicle.steering_ratio;
+        let now = 10 * MS;
+        for (wheel, last, held) in [
+            (Some(0.74), Some(2.96), 0.74 / ratio),
+            (None, Some(2.96), 2.96 / ratio),
+            (None, None, 0.0),
+        ] {
+            let meas = meas_at(now, 10.0, wheel);
+            let mut t = started(now, &meas, last);
+            assert_eq!(t.source(), PlanSource::FallbackNoPath);
+            let Some(Step::Fallback(c)) = t.step(now, &s, &meas) else {
+                panic!("the fallback drives");
+            };
+            assert!(
+                (c.steering_angle - held).abs() < 1e-12,
+                "{wheel:?} {last:?}: {c:?}"
+            );
+            assert!(!t.limit(c, &s));
+            assert!((t.command().steering_wheel_angle - held * ratio).abs() < 1e-12);
+            assert!((t.command().steering_angle - held).abs() < 1e-12);
+        }
+    }
+
+    /// Every limit, and the safe value for each non-finite part on its own.
+    #[test]
+    fn limits_every_command() {
+        let s = Settings::default();
+        let ratio = s.vehicle.steering_ratio;
+        let meas = meas_at(MS, 5.0, Some(0.3 * ratio));
+        let mut t = started(MS, &meas, None);
+        let command = |brake: f64, wheel: f64| Command {
+            brake_torque: brake,
+            steering_wheel_angle: wheel,
+            steering_angle: 99.0,
+            throttle: 0.7,
+            wheel_torque: 5.0,
+            tracking: Tracking::default(),
+            status: Status::Tracking,
+        };
+        let max_wheel = s.max_steering_wheel_angle;
+        for (brake, wheel, expect_brake, expect_wheel, non_finite) in [
+            (1000.0, 1.0, 1000.0, 1.0, false),
+            (-20.0, -1.0, 0.0, -1.0, false),
+            (9000.0, 100.0, s.max_brake_torque, max_wheel, false),
+            (10.0, -100.0, 10.0, -max_wheel, false),
+            (f64::NAN, 1.0, s.hold_brake_torque, 1.0, true),
+            (f64::INFINITY, 1.0, s.hold_brake_torque, 1.0, true),
+            (1000.0, f64::NAN, 1000.0, 0.3 * ratio, true),
+        ] {
+            assert_eq!(
+                t.limit(command(brake, wheel), &s),
+                non_finite,
+                "{brake} {wheel}"
+            );
+            let c = *t.command();
+            assert_eq!(c.brake_torque, expect_brake, "{brake} {wheel}");
+            assert!(
+                (c.steering_wheel_angle - expect_wheel).abs() < 1e-12,
+                "{brake} {wheel}"
+            );
+            assert_eq!(c.steering_angle, c.steering_wheel_angle / ratio);
+            assert_eq!(c.wheel_torque, -c.brake_torque);
+            assert_eq!(c.throttle, 0.0);
+        }
+    }
+
+    /// Held at standstill with the hold torque; from the standstill speed on (a creep) with
+    /// everything allowed.
+    #[test]
+    fn holds_harder_when_the_car_creeps() {
+        let s = Settings::default();
+        let t = started(MS, &meas_at(MS, 0.0, None), None);
+        for (speed, brake) in [
+            (0.0, s.hold_brake_torque),
+            (s.standstill_speed * 0.99, s.hold_brake_torque),
+            (s.standstill_speed, s.max_brake_torque),
+            (1.0, s.max_brake_torque),
+        ] {
+            let c = t.hold(MS, &s, &meas_at(MS, speed, None));
+            assert_eq!(c.brake_torque, brake, "{speed}");
+            assert_eq!(c.wheel_torque, -brake);
+            assert_eq!(c.status, Status::Standstill);
+        }
+        // Unknown speed (stale): the hold torque (the car is taken to be still).
+        let c = t.hold(Duration::from_secs(5), &s, &meas_at(MS, 1.0, None));
+        assert_eq!(c.brake_torque, s.hold_brake_torque);
+    }
+
+    /// STOPPED after exactly `standstill_time` below the standstill speed without a break.
+    #[test]
+    fn stops_after_the_standstill_time() {
+        let s = Settings::default();
+        let mut t = started(MS, &meas_at(MS, 0.0, None), None);
+        let at = |now: Duration, v: f64| meas_at(now, v, None);
+        let t0 = 100 * MS;
+        assert!(!t.has_stopped(t0, &s, &at(t0, 0.01)));
+        assert!(!t.has_stopped(t0 + 200 * MS, &s, &at(t0 + 200 * MS, 0.01)));
+        // Moving again restarts the count.
+        assert!(!t.has_stopped(t0 + 250 * MS, &s, &at(t0 + 250 * MS, 0.2)));
+        let t1 = t0 + 260 * MS;
+        assert!(!t.has_stopped(t1, &s, &at(t1, 0.0)));
+        let almost = t1 + s.standstill_time - Duration::from_nanos(1);
+        assert!(!t.has_stopped(almost, &s, &at(almost, 0.0)));
+        let exactly = t1 + s.standstill_time;
+        assert!(t.has_stopped(exactly, &s, &at(exactly, 0.0)));
+    }
+
+    /// Commands: EN set, COUNTs continuing from the given ones, the steering rate-limited
+    /// between two sends, Park only when stopped, wanted and not already in Park.
+    #[test]
+    fn sends_limited_commands_with_rolling_counts() {
+        let s = Settings::default();
+        let meas = meas_at(MS, 5.0, Some(0.0));
+        let mut t = started(MS, &meas, Some(0.0));
+        let target = 4.0;
+        t.limit(
+            Command {
+                steering_wheel_angle: target,
+                brake_torque: 500.0,
+                ..Command::default()
+            },
+            &s,
+        );
+        let mut previous = 0.0;
+        for k in 0..4u8 {
+            let now = MS + 20 * MS * u32::from(k + 1);
+            let frames = t.commands(now, &s, false);
+            let [Some(b), Some(th), Some(st), None] = frames else {
+                panic!("{frames:?}");
+            };
+            let (b, th, st) = (
+                BrakeCmd::decode(&b).unwrap(),
+                ThrottleCmd::decode(&th).unwrap(),
+                SteeringCmd::decode(&st).unwrap(),
+            );
+            assert_eq!((b.count, th.count, st.count), (7 + k, 8 + k, 9 + k));
+            assert!(b.enable && th.enable && st.enable && !st.ignore && !st.clear);
+            assert!((b.torque().unwrap() - 500.0).abs() < 1.0);
+            // At most the wheel rate over the 20 ms since the last send, towards the target.
+            let step = s.max_steering_wheel_rate * 0.02;
+            let expected = (previous + step).min(target);
+            assert!(
+                (st.angle - expected).abs() < 2e-3,
+                "send {k}: {} vs {expected}",
+                st.angle
+            );
+            previous = expected;
+        }
+        let [.., park] = t.commands(MS * 200, &s, true);
+        let gear = GearCmd::decode(&park.unwrap()).unwrap();
+        assert_eq!(gear.gear, Gear::Park);
+        t.set_parked(true);
+        assert!(t.commands(MS * 220, &s, true)[3].is_none());
+        t.set_parked(false);
+        let no_park = Settings {
+            park_when_stopped: false,
+            ..Settings::default()
+        };
+        assert!(t.commands(MS * 240, &no_park, true)[3].is_none());
+        // The first send after a start with no steering history goes straight to the target.
+        let mut fresh = started(MS, &meas, None);
+        fresh.limit(
+            Command {
+                steering_wheel_angle: 1.5,
+                ..Command::default()
+            },
+            &s,
+        );
+        let st = SteeringCmd::decode(&fresh.commands(MS, &s, false)[2].unwrap()).unwrap();
+        assert!((st.angle - 1.5).abs() < 2e-3);
+        // A release forgets the controller and the steering sent.
+        t.release();
+        assert_eq!(t.source(), PlanSource::None);
+        assert!(t.step(MS * 300, &s, &meas).is_none());
+        assert_eq!(t.planned_acceleration(), None);
+    }
+}

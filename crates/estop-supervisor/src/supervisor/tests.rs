@@ -4,7 +4,7 @@ use crate::codec::dbw_command::{
 };
 use crate::codec::estop::TriggerSource;
 use crate::stop::{ReadyPlan, StopController};
-use estop_core::control::Measurement;
+use estop_core::control::{Measurement, Status};
 use estop_core::planning::Point;
 use proptest::prelude::*;
 
@@ -1387,4 +1387,175 @@ fn the_heartbeat_reports_the_state_every_status_period() {
     assert!(!last.armed, "armed is reported only while PASSIVE");
     assert_eq!(last.cause, Cause::TriggerFrame);
     assert_eq!(last.plan_source, PlanSource::FallbackNoPath);
+}
+
+/// A tracker that is always far off the plan (so the supervisor keeps asking for replans) and
+/// takes or refuses the replans it is handed, counting them.
+struct OffPlan {
+    accept: bool,
+    handed: std::sync::Arc<std::sync::atomic::AtomicUsize>,
+}
+
+impl StopController for OffPlan {
+    fn step(&mut self, _now: Duration, m: &Measurement) -> Command {
+        let mut c = Command {
+            brake_torque: 800.0,
+            status: Status::Tracking,
+            ..Command::default()
+        };
+        c.tracking.reference_speed = m.speed - 1.0;
+        c
+    }
+
+    fn replan(&mut self, _plan: ReadyPlan) -> bool {
+        self.handed
+            .fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+        self.accept
+    }
+
+    fn planned_acceleration(&self) -> Option<f64> {
+        Some(-1.5)
+    }
+}
+
+struct OffPlanFactory(bool, std::sync::Arc<std::sync::atomic::AtomicUsize>);
+
+impl TrackerFactory for OffPlanFactory {
+    fn tracker(
+        &mut self,
+        _plan: &ReadyPlan,
+        _now: Duration,
+        _m: &Measurement,
+    ) -> Option<Box<dyn StopController>> {
+        Some(Box::new(OffPlan {
+            accept: self.0,
+            handed: self.1.clone(),
+        }))
+    }
+}
+
+/// A harness whose trigger tracks a ready plan with `factory`'s tracker.
+fn harness_with(factory: Box<dyn TrackerFactory>) -> Harness {
+    let mut h = Harness::new();
+    h.sup = Supervisor::with_tracker(Settings::default(), factory).unwrap();
+    send_pose(&mut h, 1, 100.0, 13.4);
+    h.wheel_speed(13.4);
+    let path: Vec<(f64, f64)> = (0..8).map(|i| (100.0 + 10.0 * f64::from(i), 0.0)).collect();
+    send_path(&mut h, 5, 1, &path);
+    let outs = h.advance(2 * MS);
+    run_plans(&mut h, &outs);
+    h
+}
+
+/// A replan is handed to the tracker, and counted (REPLANS, the Replanned event) only when
+/// the tracker follows it; a failed replan is reported and changes nothing.
+#[test]
+fn replans_are_counted_only_when_the_tracker_follows_them() {
+    for accept in [true, false] {
+        let handed = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+        let mut h = harness_with(Box::new(OffPlanFactory(accept, handed.clone())));
+        assert_eq!(h.sup.plan_source(h.now), PlanSource::SafePath);
+        // Off the plan from the first step, at the trigger: a replan at once.
+        let mut outs = h.frame(Bus::Vehicle, trigger_frame());
+        send_pose(&mut h, 2, 100.1, 13.4);
+        h.wheel_speed(13.4);
+        outs.extend(h.advance(2 * MS));
+        let requests = plan_requests(&outs);
+        assert_eq!(requests.len(), 1, "off the plan: one replan");
+        assert_eq!(requests[0].options.start_acceleration, -1.5);
+        run_plans(&mut h, &outs);
+        assert_eq!(handed.load(std::sync::atomic::Ordering::SeqCst), 1);
+        let followed = h
+            .events()
+            .iter()
+            .filter(|e| matches!(e, Event::Replanned { .. }))
+            .count();
+        assert_eq!(
+            (h.sup.replans(), followed),
+            if accept { (1, 1) } else { (0, 0) }
+        );
+        // A replan that fails is reported; the tracker keeps its plan.
+        let request = PlanRequest {
+            points: vec![Point::zeros(), Point::zeros()],
+            ..requests[0].clone()
+        };
+        let mut h2 = harness_with(Box::new(OffPlanFactory(accept, handed.clone())));
+        let outs = h2.frame(Bus::Vehicle, trigger_frame());
+        let id = plan_requests(&outs)[0].id;
+        h2.sup
+            .handle_plan(h2.now, PlanRequest { id, ..request }.execute());
+        h2.drain();
+        assert!(
+            h2.events()
+                .iter()
+                .any(|e| matches!(e, Event::PlanFailed { id: i, .. } if *i == id))
+        );
+        assert_eq!(h2.sup.replans(), 0);
+        assert_eq!(h2.sup.plan_source(h2.now), PlanSource::SafePath);
+    }
+}
+
+/// A tracker factory that cannot follow the ready plan: the trigger falls back, and says so.
+#[test]
+fn a_plan_the_tracker_cannot_follow_is_the_fallback_no_tracker() {
+    struct Refuses;
+    impl TrackerFactory for Refuses {
+        fn tracker(
+            &mut self,
+            _plan: &ReadyPlan,
+            _now: Duration,
+            _m: &Measurement,
+        ) -> Option<Box<dyn StopController>> {
+            None
+        }
+    }
+    let mut h = harness_with(Box::new(Refuses));
+    assert_eq!(h.sup.plan_source(h.now), PlanSource::SafePath);
+    h.frame(Bus::Vehicle, trigger_frame());
+    assert_eq!(h.sup.plan_source(h.now), PlanSource::FallbackNoTracker);
+    assert!(h.events().contains(&Event::Triggered {
+        cause: Cause::TriggerFrame,
+        source: PlanSource::FallbackNoTracker
+    }));
+}
+
+/// A stop is committed to the SafePath it started with: paths arriving during the stop are not
+/// taken in, and the autonomy's commands blocked during it are neither signs of life nor the
+/// steering held at the next stop.
+#[test]
+fn nothing_from_the_autonomy_is_taken_in_during_a_stop() {
+    let mut h = Harness::new();
+    h.drive(100 * MS, 0.0);
+    let armed = h.events().iter().filter(|e| **e == Event::Armed).count();
+    assert_eq!(armed, 1, "armed once");
+    send_pose(&mut h, 1, 0.0, 0.0);
+    h.frame(Bus::Autonomy, trigger_frame());
+    send_path(&mut h, 9, 1, &[(0.0, 0.0), (10.0, 0.0), (20.0, 0.0)]);
+    assert!(
+        !h.events()
+            .iter()
+            .any(|e| matches!(e, Event::PathReceived { .. }))
+    );
+    // The autonomy steers hard while blocked.
+    let steer = SteeringCmd {
+        angle: 4.0,
+        enable: true,
+        count: h.counts[2],
+        ..Default::default()
+    };
+    h.frame(Bus::Autonomy, steer.encode().unwrap());
+    assert_eq!(h.events().iter().filter(|e| **e == Event::Armed).count(), 1);
+    for _ in 0..200 {
+        h.wheel_speed(0.0);
+        h.advance(2 * MS);
+    }
+    assert_eq!(h.sup.state(), State::Stopped);
+    h.frame(Bus::Vehicle, reset_frame(h.sup.settings().reset_token));
+    assert_eq!(h.sup.state(), State::Passive);
+    assert_eq!(h.sup.plan_source(h.now), PlanSource::FallbackNoPath);
+    // The next stop holds the last forwarded steering command (0.3 rad at the wheel), not the
+    // blocked one.
+    h.sup.handle_local_trigger(h.now, LocalTrigger::Signal);
+    let held = h.sup.command().steering_wheel_angle;
+    assert!((held - 0.3).abs() < 1e-3, "{held}");
 }
