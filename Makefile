@@ -225,7 +225,7 @@ fuzz-python: build ## hypothesis at the Python boundary, thorough profile (1000 
 
 # ---- Reliability: mutation testing (RELIABILITY.md) ------------------------------------------
 # cargo-mutants over the supervisor's decision logic (rules, watchdog, plan scheduler, takeover,
-# timers: .cargo/mutants.toml), not part of `make test`. It is installed at a pinned version into
+# timers: .cargo/mutants.toml) with the supervisor's unit tests, not part of `make test`. It is installed at a pinned version into
 # target/tools. The mutants are split into MUTANTS_SHARDS round-robin shards of a few minutes
 # each; `make mutants` runs them all one after another, `make mutants MUTANTS_SHARD=k` runs
 # shard k only (0-based). Builds go to target/mutants (one build directory reused by every
