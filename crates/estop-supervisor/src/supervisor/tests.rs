@@ -1559,3 +1559,18 @@ fn nothing_from_the_autonomy_is_taken_in_during_a_stop() {
     let held = h.sup.command().steering_wheel_angle;
     assert!((held - 0.3).abs() < 1e-3, "{held}");
 }
+
+/// What the shell logs: the measured speed (None until a source is fresh, None again once it
+/// is stale), and the counters.
+#[test]
+fn the_accessors_report_the_measured_state() {
+    let mut h = Harness::new();
+    assert_eq!(h.sup.speed(h.now), None);
+    h.wheel_speed(12.5);
+    let v = h.sup.speed(h.now).unwrap();
+    assert!((v - 12.5).abs() < 0.01, "{v}");
+    h.advance(h.sup.settings().measurement_max_age + 10 * MS);
+    assert_eq!(h.sup.speed(h.now), None);
+    assert_eq!(*h.sup.stats(), Stats::default());
+    assert_eq!(h.sup.settings(), &Settings::default());
+}
