@@ -511,6 +511,28 @@ mod tests {
             );
             previous = expected;
         }
+        // Within reach: exactly the target; then down, at most one step at a time.
+        t.limit(
+            Command {
+                steering_wheel_angle: previous + 0.05,
+                brake_torque: 500.0,
+                ..Command::default()
+            },
+            &s,
+        );
+        let st = SteeringCmd::decode(&t.commands(MS * 100, &s, false)[2].unwrap()).unwrap();
+        assert!((st.angle - (previous + 0.05)).abs() < 2e-3, "{}", st.angle);
+        previous += 0.05;
+        t.limit(
+            Command {
+                steering_wheel_angle: -4.0,
+                ..Command::default()
+            },
+            &s,
+        );
+        let st = SteeringCmd::decode(&t.commands(MS * 120, &s, false)[2].unwrap()).unwrap();
+        let step = s.max_steering_wheel_rate * 0.02;
+        assert!((st.angle - (previous - step)).abs() < 2e-3, "{}", st.angle);
         let [.., park] = t.commands(MS * 200, &s, true);
         let gear = GearCmd::decode(&park.unwrap()).unwrap();
         assert_eq!(gear.gear, Gear::Park);

@@ -2,6 +2,7 @@ use super::*;
 use crate::codec::dbw_command::{
     BrakeCmd, COUNT_BYTE, GearCmd, PEDAL_PER_BIT, SteeringCmd, ThrottleCmd,
 };
+use crate::codec::dbw_report::{Gyro, SteeringReport};
 use crate::codec::estop::TriggerSource;
 use crate::stop::{ReadyPlan, StopController};
 use estop_core::control::{Measurement, Status};
@@ -1573,4 +1574,175 @@ fn the_accessors_report_the_measured_state() {
     assert_eq!(h.sup.speed(h.now), None);
     assert_eq!(*h.sup.stats(), Stats::default());
     assert_eq!(h.sup.settings(), &Settings::default());
+}
+
+/// The measured road-wheel angle (SteeringReport) is what the fallback holds, before the
+/// autonomy's last command; the Gyro's yaw rate is what carries the pose forward.
+#[test]
+fn the_reports_are_the_measurement() {
+    let mut h = Harness::new();
+    h.drive(60 * MS, 10.0);
+    let ratio = h.sup.settings().vehicle.steering_ratio;
+    let report = SteeringReport {
+        angle: Some(1.2),
+        speed: 10.0,
+        ..Default::default()
+    };
+    h.frame(Bus::Vehicle, report.encode().unwrap());
+    h.frame(Bus::Autonomy, trigger_frame());
+    let held = h.sup.command().steering_wheel_angle;
+    assert!(
+        (held - 1.2).abs() < 1e-3,
+        "{held} (the autonomy's last command was 0.3)"
+    );
+    assert!((h.sup.command().steering_angle - 1.2 / ratio).abs() < 1e-4);
+    // The Gyro: a plan asked for 22 ms after a pose with no yaw rate starts turned by the
+    // Gyro's yaw rate times 22 ms (the INS's own yaw rate, 0, is overridden).
+    let mut h = Harness::new();
+    send_pose(&mut h, 1, 100.0, 13.4);
+    let pose_time = h.now;
+    h.wheel_speed(13.4);
+    let gyro = Gyro {
+        roll_rate: 0.0,
+        yaw_rate: 0.5,
+    };
+    h.frame(Bus::Vehicle, gyro.encode().unwrap());
+    h.now += 20 * MS;
+    let path: Vec<(f64, f64)> = (0..8).map(|i| (110.0 + 10.0 * f64::from(i), 0.0)).collect();
+    send_path(&mut h, 5, 1, &path);
+    let request = plan_requests(&h.advance(2 * MS)).remove(0);
+    let dt = (request.start - pose_time).as_secs_f64();
+    assert!(dt > 0.02, "{dt}");
+    assert!(
+        (request.heading - 0.5 * dt).abs() < 1e-4,
+        "{} vs {}",
+        request.heading,
+        0.5 * dt
+    );
+}
+
+/// Park is asked for once STOPPED, never while the car is still being braked.
+#[test]
+fn park_is_asked_for_only_when_stopped() {
+    let mut h = Harness::new();
+    h.drive(100 * MS, 3.0);
+    h.frame(Bus::Autonomy, trigger_frame());
+    for _ in 0..100 {
+        h.wheel_speed(3.0);
+        h.advance(2 * MS);
+    }
+    assert_eq!(h.sup.state(), State::Active);
+    assert!(h.own(GearCmd::ID).is_empty(), "no Park while braking");
+    for _ in 0..200 {
+        h.wheel_speed(0.0);
+        h.advance(2 * MS);
+    }
+    assert_eq!(h.sup.state(), State::Stopped);
+    assert!(!h.own(GearCmd::ID).is_empty());
+}
+
+/// A reset ends the takeover: no more commands of the gateway's own, no command timer, and
+/// the supervisor's debug view says so.
+#[test]
+fn a_reset_ends_the_takeover() {
+    let mut h = Harness::new();
+    h.drive(100 * MS, 0.0);
+    h.frame(Bus::Autonomy, trigger_frame());
+    assert!(
+        format!("{:?}", h.sup).contains("state: Active"),
+        "{:?}",
+        h.sup
+    );
+    assert!(
+        format!("{:?}", h.sup).contains("source: FallbackNoPath"),
+        "{:?}",
+        h.sup
+    );
+    for _ in 0..200 {
+        h.wheel_speed(0.0);
+        h.advance(2 * MS);
+    }
+    h.frame(Bus::Vehicle, reset_frame(h.sup.settings().reset_token));
+    assert_eq!(h.sup.state(), State::Passive);
+    assert_eq!(h.sup.timers().get(Timer::Command), None);
+    let before = h.own(BrakeCmd::ID).len();
+    for _ in 0..100 {
+        h.wheel_speed(0.0);
+        h.advance(2 * MS);
+    }
+    assert_eq!(
+        h.own(BrakeCmd::ID).len(),
+        before,
+        "commands after the reset"
+    );
+    let debug = format!("{:?}", h.sup);
+    assert!(
+        debug.contains("state: Passive") && debug.contains("source: None"),
+        "{debug}"
+    );
+    assert!(debug.contains("armed: false"), "{debug}");
+}
+
+/// The settings the supervisor was made with are the ones it reports.
+#[test]
+fn the_settings_are_the_ones_given() {
+    let s = Settings {
+        reset_token: 0x1234_5678,
+        command_timeout: Duration::from_millis(40),
+        ..Settings::default()
+    };
+    let sup = Supervisor::new(s.clone()).unwrap();
+    assert_eq!(sup.settings(), &s);
+    assert!(
+        Supervisor::new(Settings {
+            command_timeout: Duration::ZERO,
+            ..Settings::default()
+        })
+        .is_err()
+    );
+}
+
+/// Jobs of a stop are forgotten when it ends: the answer to a replan asked for before the
+/// hand-over to the fallback is neither followed nor reported, and after the reset a new path
+/// is planned at once.
+#[test]
+fn a_stops_jobs_end_with_it() {
+    let handed = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    let mut h = harness_with(Box::new(OffPlanFactory(true, handed.clone())));
+    let outs = h.frame(Bus::Vehicle, trigger_frame());
+    let replan = plan_requests(&outs).remove(0);
+    // The INS pose jumps: the fallback takes over.
+    send_pose(&mut h, 2, 130.0, 13.4);
+    h.wheel_speed(13.4);
+    h.advance(2 * MS);
+    assert_eq!(h.sup.plan_source(h.now), PlanSource::FallbackTracker);
+    let failed = PlanRequest {
+        points: vec![Point::zeros(), Point::zeros()],
+        ..replan.clone()
+    };
+    h.sup.handle_plan(h.now, failed.execute());
+    h.sup.handle_plan(h.now, replan.execute());
+    let outs = h.drain();
+    assert!(outs.is_empty(), "{outs:?}");
+    assert_eq!(handed.load(std::sync::atomic::Ordering::SeqCst), 0);
+    // A job asked for during a stop still running at the reset is not waited for.
+    let mut h = harness_with(Box::new(OffPlanFactory(true, handed.clone())));
+    let outs = h.frame(Bus::Vehicle, trigger_frame());
+    assert_eq!(plan_requests(&outs).len(), 1, "a replan under way");
+    for _ in 0..200 {
+        h.wheel_speed(0.0);
+        h.advance(2 * MS);
+    }
+    assert_eq!(h.sup.state(), State::Stopped);
+    h.frame(Bus::Vehicle, reset_frame(h.sup.settings().reset_token));
+    send_pose(&mut h, 3, 100.0, 0.0);
+    h.wheel_speed(0.0);
+    let path: Vec<(f64, f64)> = (0..8).map(|i| (100.0 + 10.0 * f64::from(i), 0.0)).collect();
+    send_path(&mut h, 6, 3, &path);
+    let outs = h.advance(2 * MS);
+    assert_eq!(
+        plan_requests(&outs).len(),
+        1,
+        "the new path is planned at once"
+    );
 }
