@@ -245,19 +245,22 @@ MUTANTS_ENV := CARGO_TARGET_DIR=$(CURDIR)/target/mutants PROPTEST_RNG_SEED=20231
 $(MUTANTS):
 	cargo install --locked --version $(MUTANTS_VERSION) --root $(MUTANTS_ROOT) cargo-mutants
 
-mutants-tool: $(MUTANTS) ## install cargo-mutants $(MUTANTS_VERSION) into target/tools
+mutants-tool: $(MUTANTS) ## install cargo-mutants (pinned) into target/tools
 
 mutants: $(MUTANTS) ## mutation testing of the supervisor's decision logic (sharded; not in make test)
 	mkdir -p $(MUTANTS_OUT)
+	shards="$(if $(MUTANTS_SHARD),$(MUTANTS_SHARD),$$(seq 0 $$(($(MUTANTS_SHARDS) - 1))))"; \
 	status=0; \
-	for k in $(if $(MUTANTS_SHARD),$(MUTANTS_SHARD),$$(seq 0 $$(($(MUTANTS_SHARDS) - 1)))); do \
+	for k in $$shards; do \
+		rm -rf $(MUTANTS_OUT)/shard-$$k; \
 		start=$$(date +%s); \
 		$(MUTANTS_ENV) $(MUTANTS) mutants --no-shuffle --shard $$k/$(MUTANTS_SHARDS) \
 			--sharding round-robin --output $(MUTANTS_OUT)/shard-$$k || status=$$?; \
 		echo "== mutants shard $$k/$(MUTANTS_SHARDS): $$(( $$(date +%s) - start )) s"; \
 	done; \
+	results() { for k in $$shards; do cat $(MUTANTS_OUT)/shard-$$k/mutants.out/$$1.txt 2>/dev/null; done; }; \
 	for kind in caught missed timeout unviable; do \
-		printf '%-9s %s\n' "$$kind" "$$(cat $(MUTANTS_OUT)/shard-*/mutants.out/$$kind.txt 2>/dev/null | wc -l)"; \
+		printf '%-9s %s\n' "$$kind" "$$(results $$kind | wc -l)"; \
 	done | tee $(MUTANTS_OUT)/summary.txt; \
-	cat $(MUTANTS_OUT)/shard-*/mutants.out/missed.txt 2>/dev/null | sort | tee $(MUTANTS_OUT)/missed.txt; \
+	results missed | sort | tee $(MUTANTS_OUT)/missed.txt; \
 	exit $$status
