@@ -30,9 +30,9 @@
 //! [`Supervisor`] only routes between them:
 //!
 //! * [`watchdog`]: arming, the silence of the autonomy's commands, the COUNT check;
-//! * [`scheduler`]: the SafePath held, the planning jobs, their retries, the ready plan and the
+//! * `scheduler`: the SafePath held, the planning jobs, their retries, the ready plan and the
 //!   replans;
-//! * [`takeover`]: the choice of stop controller, the hand-over to the fallback, the limits
+//! * `takeover`: the choice of stop controller, the hand-over to the fallback, the limits
 //!   and the DBW commands sent;
 //! * [`timers`]: one table of deadlines ([`Timer`]); [`Supervisor::poll_timeout`] is its
 //!   minimum;
@@ -57,8 +57,9 @@
 //!    their order.
 //! 4. Read [`Supervisor::poll_timeout`] again before waiting: any `handle_*` call may move it.
 //!
-//! Within one `now`, inputs and the tick may come in any order; a deadline that has passed is
-//! served first by every `handle_frame` (a late command never cancels the silence it ends).
+//! Within one `now`, inputs and the tick may come in either order. A silence deadline that has
+//! passed is served first by every `handle_frame`, so a late command never cancels the silence
+//! it ends; every other deadline waits for the tick.
 
 mod scheduler;
 pub mod stats;
