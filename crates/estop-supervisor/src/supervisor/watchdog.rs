@@ -114,8 +114,10 @@ impl Watchdog {
         let all_seen = self.watches.iter().all(|w| w.seen.is_some());
         let any_enabled = self.watches.iter().any(|w| w.enabled);
         let arm = all_seen && (any_enabled || !arm_requires_enable);
-        // Disarm only on an explicit disengagement, never on silence.
-        if arm != self.armed && may_change_arming && (arm || (all_seen && !any_enabled)) {
+        // Disarm only on an explicit disengagement, never on silence: a sign of life is never
+        // forgotten (only a reset clears them), so once armed `all_seen` stays true and `arm`
+        // turns false only when the commands seen say EN clear; silence brings no call here.
+        if arm != self.armed && may_change_arming {
             self.armed = arm;
             return Some(if arm { Arming::Armed } else { Arming::Disarmed });
         }
