@@ -229,7 +229,9 @@ fuzz-python: build ## hypothesis at the Python boundary, thorough profile (1000 
 # target/tools. The mutants are split into MUTANTS_SHARDS round-robin shards of a few minutes
 # each; `make mutants` runs them all one after another, `make mutants MUTANTS_SHARD=k` runs
 # shard k only (0-based). Builds go to target/mutants (one build directory reused by every
-# shard); results to $(OUT)/mutants/shard-k. Fails on any surviving mutant.
+# shard; a lock lets one shard at a time use it: two runs building the same packages from two
+# copies of the tree into one directory would test each other's binaries); results to
+# $(OUT)/mutants/shard-k. Fails on any surviving mutant.
 MUTANTS_VERSION := 27.1.0
 MUTANTS_ROOT := $(CURDIR)/target/tools
 MUTANTS := $(MUTANTS_ROOT)/bin/cargo-mutants
@@ -254,7 +256,8 @@ mutants: $(MUTANTS) ## mutation testing of the supervisor's decision logic (shar
 	for k in $$shards; do \
 		rm -rf $(MUTANTS_OUT)/shard-$$k; \
 		start=$$(date +%s); \
-		$(MUTANTS_ENV) $(MUTANTS) mutants --no-shuffle --shard $$k/$(MUTANTS_SHARDS) \
+		$(MUTANTS_ENV) flock $(CURDIR)/target/mutants.lock \
+			$(MUTANTS) mutants --no-shuffle --shard $$k/$(MUTANTS_SHARDS) \
 			--sharding round-robin --output $(MUTANTS_OUT)/shard-$$k || status=$$?; \
 		echo "== mutants shard $$k/$(MUTANTS_SHARDS): $$(( $$(date +%s) - start )) s"; \
 	done; \
