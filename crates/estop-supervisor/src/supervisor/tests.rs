@@ -1746,3 +1746,25 @@ fn a_stops_jobs_end_with_it() {
         "the new path is planned at once"
     );
 }
+
+/// PLAN_READY: no before a plan is back, yes once it is, no again once the path is stale.
+#[test]
+fn plan_ready_says_whether_a_fresh_plan_is_ready() {
+    let mut h = Harness::new();
+    h.advance(100 * MS);
+    assert!(!h.sup.plan_ready(h.now));
+    assert!(!last_status(&h).plan_ready);
+    send_pose(&mut h, 1, 100.0, 13.4);
+    h.wheel_speed(13.4);
+    let path: Vec<(f64, f64)> = (0..8).map(|i| (100.0 + 10.0 * f64::from(i), 0.0)).collect();
+    send_path(&mut h, 5, 1, &path);
+    assert!(!h.sup.plan_ready(h.now), "asked for, not back yet");
+    let outs = h.advance(2 * MS);
+    run_plans(&mut h, &outs);
+    assert!(h.sup.plan_ready(h.now));
+    h.advance(100 * MS);
+    assert!(last_status(&h).plan_ready);
+    h.advance(Duration::from_secs(1));
+    assert!(!h.sup.plan_ready(h.now), "the path went stale");
+    assert!(!last_status(&h).plan_ready);
+}
