@@ -1768,3 +1768,48 @@ fn plan_ready_says_whether_a_fresh_plan_is_ready() {
     assert!(!h.sup.plan_ready(h.now), "the path went stale");
     assert!(!last_status(&h).plan_ready);
 }
+
+/// A SafePath header sent during a stop opens nothing: its points after the reset complete no
+/// path (a stop takes in no part of a path).
+#[test]
+fn a_path_header_during_a_stop_opens_nothing() {
+    let mut h = Harness::new();
+    send_pose(&mut h, 1, 0.0, 0.0);
+    h.wheel_speed(0.0);
+    h.frame(Bus::Autonomy, trigger_frame());
+    let header = SafePathHeader {
+        seq: 4,
+        points: 2,
+        pose_stamp: 1,
+    };
+    h.frame(Bus::Autonomy, header.encode().unwrap());
+    for _ in 0..200 {
+        h.wheel_speed(0.0);
+        h.advance(2 * MS);
+    }
+    h.frame(Bus::Vehicle, reset_frame(h.sup.settings().reset_token));
+    assert_eq!(h.sup.state(), State::Passive);
+    send_pose(&mut h, 1, 0.0, 0.0);
+    for (index, x) in [(0u8, 0.0), (1, 10.0)] {
+        let p = SafePathPoint {
+            seq: 4,
+            index,
+            x,
+            y: 0.0,
+        };
+        h.frame(Bus::Autonomy, p.encode().unwrap());
+    }
+    assert!(
+        !h.events()
+            .iter()
+            .any(|e| matches!(e, Event::PathReceived { .. })),
+        "{:?}",
+        h.events()
+    );
+    // The same path sent whole in PASSIVE is taken.
+    send_path(&mut h, 5, 1, &[(0.0, 0.0), (10.0, 0.0)]);
+    assert!(
+        h.events()
+            .contains(&Event::PathReceived { seq: 5, points: 2 })
+    );
+}
