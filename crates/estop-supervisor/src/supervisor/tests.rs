@@ -1813,3 +1813,36 @@ fn a_path_header_during_a_stop_opens_nothing() {
             .contains(&Event::PathReceived { seq: 5, points: 2 })
     );
 }
+
+/// The points of a SafePath whose header came before the trigger, arriving during the stop,
+/// complete nothing: the stop keeps the path it started with.
+#[test]
+fn a_paths_points_during_a_stop_complete_nothing() {
+    let mut h = Harness::new();
+    send_pose(&mut h, 1, 0.0, 5.0);
+    h.wheel_speed(5.0);
+    let header = SafePathHeader {
+        seq: 8,
+        points: 2,
+        pose_stamp: 1,
+    };
+    h.frame(Bus::Autonomy, header.encode().unwrap());
+    h.frame(Bus::Autonomy, trigger_frame());
+    for (index, x) in [(0u8, 0.0), (1, 10.0)] {
+        let p = SafePathPoint {
+            seq: 8,
+            index,
+            x,
+            y: 0.0,
+        };
+        h.frame(Bus::Autonomy, p.encode().unwrap());
+    }
+    assert!(
+        !h.events()
+            .iter()
+            .any(|e| matches!(e, Event::PathReceived { .. })),
+        "{:?}",
+        h.events()
+    );
+    assert_eq!(h.sup.plan_source(h.now), PlanSource::FallbackNoPath);
+}
