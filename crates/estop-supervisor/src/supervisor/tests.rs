@@ -1,6 +1,11 @@
 use super::*;
-use crate::codec::dbw_command::PEDAL_PER_BIT;
+use crate::codec::dbw_command::{
+    BrakeCmd, COUNT_BYTE, GearCmd, PEDAL_PER_BIT, SteeringCmd, ThrottleCmd,
+};
+use crate::codec::dbw_report::{Gyro, SteeringReport};
 use crate::codec::estop::TriggerSource;
+use crate::stop::{ReadyPlan, StopController};
+use estop_core::control::{Measurement, Status};
 use estop_core::planning::Point;
 use proptest::prelude::*;
 
@@ -1162,7 +1167,7 @@ fn a_frozen_counter_is_silence() {
     assert!(triggered >= last_rolled + timeout && triggered <= last_rolled + timeout + 20 * MS);
 }
 
-/// A stop interrupted by a restart (see `crate::resume`) resumes at once, unarmed and
+/// A stop interrupted by a restart (the gateway's stop marker) resumes at once, unarmed and
 /// without a plan: the straight fallback, cause Resumed, until a reset.
 #[test]
 fn a_resumed_stop_is_the_fallback_and_ends_like_any_other() {
@@ -1193,4 +1198,651 @@ fn a_resumed_stop_is_the_fallback_and_ends_like_any_other() {
         v = (v - 0.06).max(0.0);
     }
     assert_eq!(h.sup.state(), State::Stopped);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Boundaries of the decisions: each test pins one that mutation testing (`make mutants`)
+// found unchecked.
+
+/// The gateway's own commands go out every command period, not on every tick.
+#[test]
+fn own_commands_go_out_once_per_command_period() {
+    let mut h = Harness::new();
+    h.drive(100 * MS, 10.0);
+    h.frame(Bus::Autonomy, trigger_frame());
+    let t0 = h.now;
+    for _ in 0..500 {
+        h.wheel_speed(10.0);
+        h.advance(2 * MS);
+    }
+    let period = h.sup.settings().command_period;
+    for id in WATCHED {
+        let times: Vec<Duration> = h.own(id).into_iter().map(|(t, _)| t).collect();
+        // At the trigger, then every 20 ms for 1 s.
+        assert_eq!(times.len(), 51, "{id:#x}");
+        assert_eq!(times[0], t0);
+        assert!(
+            times.windows(2).all(|w| w[1] - w[0] == period),
+            "{id:#x}: {times:?}"
+        );
+    }
+}
+
+/// PASSIVE runs no control step: the stop controller's command stays the default, nothing of
+/// the gateway's own reaches the vehicle; ACTIVE, the command is renewed every control period.
+#[test]
+fn passive_runs_no_control_step() {
+    let mut h = Harness::new();
+    h.drive(200 * MS, 10.0);
+    assert_eq!(*h.sup.command(), Command::default());
+    assert!(WATCHED.iter().all(|&id| h.own(id).is_empty()));
+    h.frame(Bus::Autonomy, trigger_frame());
+    let mut torques = Vec::new();
+    for _ in 0..20 {
+        h.wheel_speed(10.0);
+        h.advance(2 * MS);
+        torques.push(h.sup.command().brake_torque);
+    }
+    // The straight stop ramps its deceleration up at the jerk limit: a new torque each step.
+    assert!(torques.windows(2).all(|w| w[1] > w[0]), "{torques:?}");
+}
+
+fn last_status(h: &Harness) -> EstopStatus {
+    h.outputs
+        .iter()
+        .rev()
+        .find_map(|(_, o)| match o {
+            Output::Transmit {
+                bus: Bus::Autonomy,
+                frame,
+            } if EstopStatus::matches(frame) => EstopStatus::decode(frame).ok(),
+            _ => None,
+        })
+        .unwrap()
+}
+
+/// BLOCKED counts the autonomy's frames the takeover blocks; the DBW commands the vehicle bus
+/// echoes are blocked too but are not the autonomy's. A reset clears it.
+#[test]
+fn only_the_autonomys_blocked_frames_are_counted() {
+    let mut h = Harness::new();
+    h.drive(100 * MS, 0.0);
+    h.frame(Bus::Autonomy, trigger_frame());
+    for i in 0..5u8 {
+        let out = h.frame(Bus::Autonomy, CanFrame::standard(0x300, &[i]).unwrap());
+        assert!(out.is_empty());
+    }
+    for i in 0..7u8 {
+        let out = h.frame(
+            Bus::Vehicle,
+            CanFrame::standard(BrakeCmd::ID, &[i; 8]).unwrap(),
+        );
+        assert!(
+            out.is_empty(),
+            "a DBW command is never echoed to the autonomy"
+        );
+    }
+    h.advance(100 * MS);
+    assert_eq!(last_status(&h).blocked, 5);
+    assert_eq!(h.sup.stats().blocked, 5);
+    // PASSIVE blocks nothing and counts nothing.
+    for _ in 0..200 {
+        h.wheel_speed(0.0);
+        h.advance(2 * MS);
+    }
+    assert_eq!(h.sup.state(), State::Stopped);
+    h.frame(Bus::Vehicle, reset_frame(h.sup.settings().reset_token));
+    assert_eq!(h.sup.state(), State::Passive);
+    h.frame(Bus::Autonomy, CanFrame::standard(0x300, &[1]).unwrap());
+    h.advance(100 * MS);
+    assert_eq!(last_status(&h).blocked, 0);
+}
+
+/// Silence triggers strictly after `command_timeout` past the oldest watched command: not at
+/// the timeout itself, one nanosecond after it; `poll_timeout` asks for the tick exactly then.
+#[test]
+fn silence_triggers_just_after_the_timeout_of_the_oldest_command() {
+    let timeout = Settings::default().command_timeout;
+    for late in [Duration::ZERO, Duration::from_nanos(1)] {
+        let mut h = Harness::new();
+        h.autonomy_commands(true);
+        let seen = h.now;
+        assert!(h.sup.is_armed());
+        // The steering command keeps coming: the brake and throttle commands' silence counts.
+        let steering = SteeringCmd {
+            enable: true,
+            ..Default::default()
+        };
+        h.advance(20 * MS);
+        h.frame(Bus::Autonomy, steering.encode().unwrap());
+        let deadline = seen + timeout + Duration::from_nanos(1);
+        h.advance(deadline - Duration::from_nanos(1) - h.now);
+        assert_eq!(h.sup.poll_timeout(), deadline);
+        assert_eq!(h.sup.timers().get(Timer::Silence), Some(deadline));
+        assert_eq!(h.sup.state(), State::Passive);
+        h.now += Duration::from_nanos(1) + late;
+        h.sup.handle_tick(h.now);
+        assert_eq!(h.sup.state(), State::Active, "{late:?} after the deadline");
+        assert_eq!(h.sup.cause(), Cause::CommandTimeout);
+        assert_eq!(h.sup.timers().get(Timer::Silence), None);
+    }
+}
+
+/// The clock starts at the first tick; a late tick counts every whole control period it
+/// skipped and puts the next step back on the period grid.
+#[test]
+fn the_control_clock_starts_at_the_first_tick_and_keeps_its_grid() {
+    let mut sup = Supervisor::new(Settings::default()).unwrap();
+    assert_eq!(sup.poll_timeout(), Duration::ZERO);
+    let t0 = 7 * MS;
+    sup.handle_tick(t0);
+    let period = sup.settings().control_period;
+    assert_eq!(sup.timers().get(Timer::Control), Some(t0 + period));
+    assert_eq!(
+        sup.timers().get(Timer::Status),
+        Some(t0 + sup.settings().status_period)
+    );
+    assert_eq!(sup.poll_timeout(), t0 + period);
+    assert_eq!(sup.timers().get(Timer::Command), None);
+    // On time: no miss. 7 periods and a half late: 7 misses, next step on the grid.
+    sup.handle_tick(t0 + period);
+    assert_eq!(sup.deadline_misses(), 0);
+    let due = t0 + 2 * period;
+    sup.handle_tick(due + 7 * period + period / 2);
+    assert_eq!(sup.deadline_misses(), 7);
+    assert_eq!(sup.timers().get(Timer::Control), Some(due + 8 * period));
+    assert_eq!(sup.stats().deadline_misses, 7);
+    // An early tick changes nothing.
+    sup.handle_tick(due + 7 * period + period / 2 + Duration::from_nanos(1));
+    assert_eq!(sup.timers().get(Timer::Control), Some(due + 8 * period));
+    assert_eq!(sup.deadline_misses(), 7);
+}
+
+/// The heartbeat: one EstopStatus on each bus every status period, counter rolling, and the
+/// status says what the supervisor is (armed only while PASSIVE).
+#[test]
+fn the_heartbeat_reports_the_state_every_status_period() {
+    let mut h = Harness::new();
+    h.drive(100 * MS, 5.0);
+    let statuses = |h: &Harness| -> Vec<(Duration, EstopStatus)> {
+        h.outputs
+            .iter()
+            .filter_map(|(t, o)| match o {
+                Output::Transmit {
+                    bus: Bus::Vehicle,
+                    frame,
+                } if EstopStatus::matches(frame) => Some((*t, EstopStatus::decode(frame).unwrap())),
+                _ => None,
+            })
+            .collect()
+    };
+    let s = statuses(&h);
+    assert_eq!(s.len(), 2, "at 0 and 100 ms");
+    assert_eq!(s[1].0 - s[0].0, h.sup.settings().status_period);
+    assert_eq!((s[0].1.counter, s[1].1.counter), (0, 1));
+    assert!(s[1].1.armed && s[1].1.state == StateCode::Passive);
+    h.frame(Bus::Autonomy, trigger_frame());
+    h.advance(100 * MS);
+    let last = statuses(&h).last().unwrap().1;
+    assert_eq!(last.state, StateCode::Active);
+    assert!(!last.armed, "armed is reported only while PASSIVE");
+    assert_eq!(last.cause, Cause::TriggerFrame);
+    assert_eq!(last.plan_source, PlanSource::FallbackNoPath);
+}
+
+/// A tracker that is always far off the plan (so the supervisor keeps asking for replans) and
+/// takes or refuses the replans it is handed, counting them.
+struct OffPlan {
+    accept: bool,
+    handed: std::sync::Arc<std::sync::atomic::AtomicUsize>,
+}
+
+impl StopController for OffPlan {
+    fn step(&mut self, _now: Duration, m: &Measurement) -> Command {
+        let mut c = Command {
+            brake_torque: 800.0,
+            status: Status::Tracking,
+            ..Command::default()
+        };
+        c.tracking.reference_speed = m.speed - 1.0;
+        c
+    }
+
+    fn replan(&mut self, _plan: ReadyPlan) -> bool {
+        self.handed
+            .fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+        self.accept
+    }
+
+    fn planned_acceleration(&self) -> Option<f64> {
+        Some(-1.5)
+    }
+}
+
+struct OffPlanFactory(bool, std::sync::Arc<std::sync::atomic::AtomicUsize>);
+
+impl TrackerFactory for OffPlanFactory {
+    fn tracker(
+        &mut self,
+        _plan: &ReadyPlan,
+        _now: Duration,
+        _m: &Measurement,
+    ) -> Option<Box<dyn StopController>> {
+        Some(Box::new(OffPlan {
+            accept: self.0,
+            handed: self.1.clone(),
+        }))
+    }
+}
+
+/// A harness whose trigger tracks a ready plan with `factory`'s tracker.
+fn harness_with(factory: Box<dyn TrackerFactory>) -> Harness {
+    let mut h = Harness::new();
+    h.sup = Supervisor::with_tracker(Settings::default(), factory).unwrap();
+    send_pose(&mut h, 1, 100.0, 13.4);
+    h.wheel_speed(13.4);
+    let path: Vec<(f64, f64)> = (0..8).map(|i| (100.0 + 10.0 * f64::from(i), 0.0)).collect();
+    send_path(&mut h, 5, 1, &path);
+    let outs = h.advance(2 * MS);
+    run_plans(&mut h, &outs);
+    h
+}
+
+/// A replan is handed to the tracker, and counted (REPLANS, the Replanned event) only when
+/// the tracker follows it; a failed replan is reported and changes nothing.
+#[test]
+fn replans_are_counted_only_when_the_tracker_follows_them() {
+    for accept in [true, false] {
+        let handed = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+        let mut h = harness_with(Box::new(OffPlanFactory(accept, handed.clone())));
+        assert_eq!(h.sup.plan_source(h.now), PlanSource::SafePath);
+        // Off the plan from the first step, at the trigger: a replan at once.
+        let mut outs = h.frame(Bus::Vehicle, trigger_frame());
+        send_pose(&mut h, 2, 100.1, 13.4);
+        h.wheel_speed(13.4);
+        outs.extend(h.advance(2 * MS));
+        let requests = plan_requests(&outs);
+        assert_eq!(requests.len(), 1, "off the plan: one replan");
+        assert_eq!(requests[0].options.start_acceleration, -1.5);
+        run_plans(&mut h, &outs);
+        assert_eq!(handed.load(std::sync::atomic::Ordering::SeqCst), 1);
+        let followed = h
+            .events()
+            .iter()
+            .filter(|e| matches!(e, Event::Replanned { .. }))
+            .count();
+        assert_eq!(
+            (h.sup.replans(), followed),
+            if accept { (1, 1) } else { (0, 0) }
+        );
+        // A replan that fails is reported; the tracker keeps its plan.
+        let request = PlanRequest {
+            points: vec![Point::zeros(), Point::zeros()],
+            ..requests[0].clone()
+        };
+        let mut h2 = harness_with(Box::new(OffPlanFactory(accept, handed.clone())));
+        let outs = h2.frame(Bus::Vehicle, trigger_frame());
+        let id = plan_requests(&outs)[0].id;
+        h2.sup
+            .handle_plan(h2.now, PlanRequest { id, ..request }.execute());
+        h2.drain();
+        assert!(
+            h2.events()
+                .iter()
+                .any(|e| matches!(e, Event::PlanFailed { id: i, .. } if *i == id))
+        );
+        assert_eq!(h2.sup.replans(), 0);
+        assert_eq!(h2.sup.plan_source(h2.now), PlanSource::SafePath);
+    }
+}
+
+/// A tracker factory that cannot follow the ready plan: the trigger falls back, and says so.
+#[test]
+fn a_plan_the_tracker_cannot_follow_is_the_fallback_no_tracker() {
+    struct Refuses;
+    impl TrackerFactory for Refuses {
+        fn tracker(
+            &mut self,
+            _plan: &ReadyPlan,
+            _now: Duration,
+            _m: &Measurement,
+        ) -> Option<Box<dyn StopController>> {
+            None
+        }
+    }
+    let mut h = harness_with(Box::new(Refuses));
+    assert_eq!(h.sup.plan_source(h.now), PlanSource::SafePath);
+    h.frame(Bus::Vehicle, trigger_frame());
+    assert_eq!(h.sup.plan_source(h.now), PlanSource::FallbackNoTracker);
+    assert!(h.events().contains(&Event::Triggered {
+        cause: Cause::TriggerFrame,
+        source: PlanSource::FallbackNoTracker
+    }));
+}
+
+/// A stop is committed to the SafePath it started with: paths arriving during the stop are not
+/// taken in, and the autonomy's commands blocked during it are neither signs of life nor the
+/// steering held at the next stop.
+#[test]
+fn nothing_from_the_autonomy_is_taken_in_during_a_stop() {
+    let mut h = Harness::new();
+    h.drive(100 * MS, 0.0);
+    let armed = h.events().iter().filter(|e| **e == Event::Armed).count();
+    assert_eq!(armed, 1, "armed once");
+    send_pose(&mut h, 1, 0.0, 0.0);
+    h.frame(Bus::Autonomy, trigger_frame());
+    send_path(&mut h, 9, 1, &[(0.0, 0.0), (10.0, 0.0), (20.0, 0.0)]);
+    assert!(
+        !h.events()
+            .iter()
+            .any(|e| matches!(e, Event::PathReceived { .. }))
+    );
+    // The autonomy steers hard while blocked.
+    let steer = SteeringCmd {
+        angle: 4.0,
+        enable: true,
+        count: h.counts[2],
+        ..Default::default()
+    };
+    h.frame(Bus::Autonomy, steer.encode().unwrap());
+    assert_eq!(h.events().iter().filter(|e| **e == Event::Armed).count(), 1);
+    for _ in 0..200 {
+        h.wheel_speed(0.0);
+        h.advance(2 * MS);
+    }
+    assert_eq!(h.sup.state(), State::Stopped);
+    h.frame(Bus::Vehicle, reset_frame(h.sup.settings().reset_token));
+    assert_eq!(h.sup.state(), State::Passive);
+    assert_eq!(h.sup.plan_source(h.now), PlanSource::FallbackNoPath);
+    // The next stop holds the last forwarded steering command (0.3 rad at the wheel), not the
+    // blocked one.
+    h.sup.handle_local_trigger(h.now, LocalTrigger::Signal);
+    let held = h.sup.command().steering_wheel_angle;
+    assert!((held - 0.3).abs() < 1e-3, "{held}");
+}
+
+/// What the shell logs: the measured speed (None until a source is fresh, None again once it
+/// is stale), and the counters.
+#[test]
+fn the_accessors_report_the_measured_state() {
+    let mut h = Harness::new();
+    assert_eq!(h.sup.speed(h.now), None);
+    h.wheel_speed(12.5);
+    let v = h.sup.speed(h.now).unwrap();
+    assert!((v - 12.5).abs() < 0.01, "{v}");
+    h.advance(h.sup.settings().measurement_max_age + 10 * MS);
+    assert_eq!(h.sup.speed(h.now), None);
+    assert_eq!(*h.sup.stats(), Stats::default());
+    assert_eq!(h.sup.settings(), &Settings::default());
+}
+
+/// The measured road-wheel angle (SteeringReport) is what the fallback holds, before the
+/// autonomy's last command; the Gyro's yaw rate is what carries the pose forward.
+#[test]
+fn the_reports_are_the_measurement() {
+    let mut h = Harness::new();
+    h.drive(60 * MS, 10.0);
+    let ratio = h.sup.settings().vehicle.steering_ratio;
+    let report = SteeringReport {
+        angle: Some(1.2),
+        speed: 10.0,
+        ..Default::default()
+    };
+    h.frame(Bus::Vehicle, report.encode().unwrap());
+    h.frame(Bus::Autonomy, trigger_frame());
+    let held = h.sup.command().steering_wheel_angle;
+    assert!(
+        (held - 1.2).abs() < 1e-3,
+        "{held} (the autonomy's last command was 0.3)"
+    );
+    assert!((h.sup.command().steering_angle - 1.2 / ratio).abs() < 1e-4);
+    // The Gyro: a plan asked for 22 ms after a pose with no yaw rate starts turned by the
+    // Gyro's yaw rate times 22 ms (the INS's own yaw rate, 0, is overridden).
+    let mut h = Harness::new();
+    send_pose(&mut h, 1, 100.0, 13.4);
+    let pose_time = h.now;
+    h.wheel_speed(13.4);
+    let gyro = Gyro {
+        roll_rate: 0.0,
+        yaw_rate: 0.5,
+    };
+    h.frame(Bus::Vehicle, gyro.encode().unwrap());
+    h.now += 20 * MS;
+    let path: Vec<(f64, f64)> = (0..8).map(|i| (110.0 + 10.0 * f64::from(i), 0.0)).collect();
+    send_path(&mut h, 5, 1, &path);
+    let request = plan_requests(&h.advance(2 * MS)).remove(0);
+    let dt = (request.start - pose_time).as_secs_f64();
+    assert!(dt > 0.02, "{dt}");
+    assert!(
+        (request.heading - 0.5 * dt).abs() < 1e-4,
+        "{} vs {}",
+        request.heading,
+        0.5 * dt
+    );
+}
+
+/// Park is asked for once STOPPED, never while the car is still being braked.
+#[test]
+fn park_is_asked_for_only_when_stopped() {
+    let mut h = Harness::new();
+    h.drive(100 * MS, 3.0);
+    h.frame(Bus::Autonomy, trigger_frame());
+    for _ in 0..100 {
+        h.wheel_speed(3.0);
+        h.advance(2 * MS);
+    }
+    assert_eq!(h.sup.state(), State::Active);
+    assert!(h.own(GearCmd::ID).is_empty(), "no Park while braking");
+    for _ in 0..200 {
+        h.wheel_speed(0.0);
+        h.advance(2 * MS);
+    }
+    assert_eq!(h.sup.state(), State::Stopped);
+    assert!(!h.own(GearCmd::ID).is_empty());
+}
+
+/// A reset ends the takeover: no more commands of the gateway's own, no command timer, and
+/// the supervisor's debug view says so.
+#[test]
+fn a_reset_ends_the_takeover() {
+    let mut h = Harness::new();
+    h.drive(100 * MS, 0.0);
+    h.frame(Bus::Autonomy, trigger_frame());
+    assert!(
+        format!("{:?}", h.sup).contains("state: Active"),
+        "{:?}",
+        h.sup
+    );
+    assert!(
+        format!("{:?}", h.sup).contains("source: FallbackNoPath"),
+        "{:?}",
+        h.sup
+    );
+    for _ in 0..200 {
+        h.wheel_speed(0.0);
+        h.advance(2 * MS);
+    }
+    h.frame(Bus::Vehicle, reset_frame(h.sup.settings().reset_token));
+    assert_eq!(h.sup.state(), State::Passive);
+    assert_eq!(h.sup.timers().get(Timer::Command), None);
+    let before = h.own(BrakeCmd::ID).len();
+    for _ in 0..100 {
+        h.wheel_speed(0.0);
+        h.advance(2 * MS);
+    }
+    assert_eq!(
+        h.own(BrakeCmd::ID).len(),
+        before,
+        "commands after the reset"
+    );
+    let debug = format!("{:?}", h.sup);
+    assert!(
+        debug.contains("state: Passive") && debug.contains("source: None"),
+        "{debug}"
+    );
+    assert!(debug.contains("armed: false"), "{debug}");
+}
+
+/// The settings the supervisor was made with are the ones it reports.
+#[test]
+fn the_settings_are_the_ones_given() {
+    let s = Settings {
+        reset_token: 0x1234_5678,
+        command_timeout: Duration::from_millis(40),
+        ..Settings::default()
+    };
+    let sup = Supervisor::new(s.clone()).unwrap();
+    assert_eq!(sup.settings(), &s);
+    assert!(
+        Supervisor::new(Settings {
+            command_timeout: Duration::ZERO,
+            ..Settings::default()
+        })
+        .is_err()
+    );
+}
+
+/// Jobs of a stop are forgotten when it ends: the answer to a replan asked for before the
+/// hand-over to the fallback is neither followed nor reported, and after the reset a new path
+/// is planned at once.
+#[test]
+fn a_stops_jobs_end_with_it() {
+    let handed = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    let mut h = harness_with(Box::new(OffPlanFactory(true, handed.clone())));
+    let outs = h.frame(Bus::Vehicle, trigger_frame());
+    let replan = plan_requests(&outs).remove(0);
+    // The INS pose jumps: the fallback takes over.
+    send_pose(&mut h, 2, 130.0, 13.4);
+    h.wheel_speed(13.4);
+    h.advance(2 * MS);
+    assert_eq!(h.sup.plan_source(h.now), PlanSource::FallbackTracker);
+    let failed = PlanRequest {
+        points: vec![Point::zeros(), Point::zeros()],
+        ..replan.clone()
+    };
+    h.sup.handle_plan(h.now, failed.execute());
+    h.sup.handle_plan(h.now, replan.execute());
+    let outs = h.drain();
+    assert!(outs.is_empty(), "{outs:?}");
+    assert_eq!(handed.load(std::sync::atomic::Ordering::SeqCst), 0);
+    // A job asked for during a stop still running at the reset is not waited for.
+    let mut h = harness_with(Box::new(OffPlanFactory(true, handed.clone())));
+    let outs = h.frame(Bus::Vehicle, trigger_frame());
+    assert_eq!(plan_requests(&outs).len(), 1, "a replan under way");
+    for _ in 0..200 {
+        h.wheel_speed(0.0);
+        h.advance(2 * MS);
+    }
+    assert_eq!(h.sup.state(), State::Stopped);
+    h.frame(Bus::Vehicle, reset_frame(h.sup.settings().reset_token));
+    send_pose(&mut h, 3, 100.0, 0.0);
+    h.wheel_speed(0.0);
+    let path: Vec<(f64, f64)> = (0..8).map(|i| (100.0 + 10.0 * f64::from(i), 0.0)).collect();
+    send_path(&mut h, 6, 3, &path);
+    let outs = h.advance(2 * MS);
+    assert_eq!(
+        plan_requests(&outs).len(),
+        1,
+        "the new path is planned at once"
+    );
+}
+
+/// PLAN_READY: no before a plan is back, yes once it is, no again once the path is stale.
+#[test]
+fn plan_ready_says_whether_a_fresh_plan_is_ready() {
+    let mut h = Harness::new();
+    h.advance(100 * MS);
+    assert!(!h.sup.plan_ready(h.now));
+    assert!(!last_status(&h).plan_ready);
+    send_pose(&mut h, 1, 100.0, 13.4);
+    h.wheel_speed(13.4);
+    let path: Vec<(f64, f64)> = (0..8).map(|i| (100.0 + 10.0 * f64::from(i), 0.0)).collect();
+    send_path(&mut h, 5, 1, &path);
+    assert!(!h.sup.plan_ready(h.now), "asked for, not back yet");
+    let outs = h.advance(2 * MS);
+    run_plans(&mut h, &outs);
+    assert!(h.sup.plan_ready(h.now));
+    h.advance(100 * MS);
+    assert!(last_status(&h).plan_ready);
+    h.advance(Duration::from_secs(1));
+    assert!(!h.sup.plan_ready(h.now), "the path went stale");
+    assert!(!last_status(&h).plan_ready);
+}
+
+/// A SafePath header sent during a stop opens nothing: its points after the reset complete no
+/// path (a stop takes in no part of a path).
+#[test]
+fn a_path_header_during_a_stop_opens_nothing() {
+    let mut h = Harness::new();
+    send_pose(&mut h, 1, 0.0, 0.0);
+    h.wheel_speed(0.0);
+    h.frame(Bus::Autonomy, trigger_frame());
+    let header = SafePathHeader {
+        seq: 4,
+        points: 2,
+        pose_stamp: 1,
+    };
+    h.frame(Bus::Autonomy, header.encode().unwrap());
+    for _ in 0..200 {
+        h.wheel_speed(0.0);
+        h.advance(2 * MS);
+    }
+    h.frame(Bus::Vehicle, reset_frame(h.sup.settings().reset_token));
+    assert_eq!(h.sup.state(), State::Passive);
+    send_pose(&mut h, 1, 0.0, 0.0);
+    for (index, x) in [(0u8, 0.0), (1, 10.0)] {
+        let p = SafePathPoint {
+            seq: 4,
+            index,
+            x,
+            y: 0.0,
+        };
+        h.frame(Bus::Autonomy, p.encode().unwrap());
+    }
+    assert!(
+        !h.events()
+            .iter()
+            .any(|e| matches!(e, Event::PathReceived { .. })),
+        "{:?}",
+        h.events()
+    );
+    // The same path sent whole in PASSIVE is taken.
+    send_path(&mut h, 5, 1, &[(0.0, 0.0), (10.0, 0.0)]);
+    assert!(
+        h.events()
+            .contains(&Event::PathReceived { seq: 5, points: 2 })
+    );
+}
+
+/// The points of a SafePath whose header came before the trigger, arriving during the stop,
+/// complete nothing: the stop keeps the path it started with.
+#[test]
+fn a_paths_points_during_a_stop_complete_nothing() {
+    let mut h = Harness::new();
+    send_pose(&mut h, 1, 0.0, 5.0);
+    h.wheel_speed(5.0);
+    let header = SafePathHeader {
+        seq: 8,
+        points: 2,
+        pose_stamp: 1,
+    };
+    h.frame(Bus::Autonomy, header.encode().unwrap());
+    h.frame(Bus::Autonomy, trigger_frame());
+    for (index, x) in [(0u8, 0.0), (1, 10.0)] {
+        let p = SafePathPoint {
+            seq: 8,
+            index,
+            x,
+            y: 0.0,
+        };
+        h.frame(Bus::Autonomy, p.encode().unwrap());
+    }
+    assert!(
+        !h.events()
+            .iter()
+            .any(|e| matches!(e, Event::PathReceived { .. })),
+        "{:?}",
+        h.events()
+    );
+    assert_eq!(h.sup.plan_source(h.now), PlanSource::FallbackNoPath);
 }
