@@ -61,6 +61,25 @@ class Progress:
             self.stream.flush()
 
 
+class ChunkLog:
+    """Progress where there is no terminal (a pipe, a CI log): one line per chunk of trials."""
+
+    def __init__(self, total: int, stream: TextIO, label: str = "monte-carlo"):
+        self.total, self.stream, self.label = total, stream, label
+        self.start = time.perf_counter()
+
+    def update(self, done: int) -> None:
+        elapsed = time.perf_counter() - self.start
+        eta = elapsed / done * (self.total - done) if done else 0.0
+        self.stream.write(
+            f"{self.label}: {done}/{self.total} trials, {elapsed:.1f} s (eta {eta:.1f} s)\n"
+        )
+        self.stream.flush()
+
+    def close(self) -> None:
+        pass
+
+
 def run_campaign(
     setup: Setup,
     trials: int,
@@ -134,4 +153,12 @@ def tail_summary(mc: MonteCarloResult, wall: float) -> dict[str, Any]:
     }
 
 
-__all__ = ["WORST_LISTED", "Progress", "Setup", "run_campaign", "tail_summary", "worst_trials"]
+__all__ = [
+    "WORST_LISTED",
+    "ChunkLog",
+    "Progress",
+    "Setup",
+    "run_campaign",
+    "tail_summary",
+    "worst_trials",
+]

@@ -495,7 +495,7 @@ pub fn run_dict<'py>(
 fn run_closed_loop<'py>(
     py: Python<'py>,
     waypoints: &Bound<'py, PyAny>,
-    speed: f64,
+    speed: &Bound<'py, PyAny>,
     profile: Option<&str>,
     mu: Option<f64>,
     vehicle: Option<PyVehicle>,
@@ -507,6 +507,7 @@ fn run_closed_loop<'py>(
     #[pyo3(from_py_with = crate::convert::optional_integer)] record_every: Option<i128>,
     path_tolerance: Option<f64>,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let speed = crate::convert::real(speed, "speed")?;
     let seed = index(seed, "seed")?;
     let defaults = LoopSettings::default();
     let settings = loop_settings(

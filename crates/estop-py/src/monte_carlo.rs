@@ -333,7 +333,7 @@ fn describe<'py>(py: Python<'py>, mc: &MonteCarlo) -> PyResult<Bound<'py, PyDict
 fn run_monte_carlo<'py>(
     py: Python<'py>,
     waypoints: &Bound<'py, PyAny>,
-    speed: f64,
+    speed: &Bound<'py, PyAny>,
     trials: Option<&Bound<'py, PyAny>>,
     #[pyo3(from_py_with = crate::convert::integer)] seed: i128,
     profile: Option<&str>,
@@ -350,6 +350,7 @@ fn run_monte_carlo<'py>(
     #[pyo3(from_py_with = optional_integer)] sample_traces: Option<i128>,
     path_tolerance: Option<f64>,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let speed = crate::convert::real(speed, "speed")?;
     let seed = index(seed, "seed")?;
     let indices = match trials {
         Some(t) => trial_indices(t)?,
@@ -437,7 +438,7 @@ fn run_monte_carlo<'py>(
 fn run_trial<'py>(
     py: Python<'py>,
     waypoints: &Bound<'py, PyAny>,
-    speed: f64,
+    speed: &Bound<'py, PyAny>,
     #[pyo3(from_py_with = crate::convert::integer)] trial: i128,
     #[pyo3(from_py_with = crate::convert::integer)] seed: i128,
     profile: Option<&str>,
@@ -450,6 +451,7 @@ fn run_trial<'py>(
     #[pyo3(from_py_with = optional_integer)] record_every: Option<i128>,
     path_tolerance: Option<f64>,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let speed = crate::convert::real(speed, "speed")?;
     let seed = index(seed, "seed")?;
     let trial = index(trial, "trial")?;
     let settings = loop_settings(
