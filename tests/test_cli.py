@@ -142,10 +142,11 @@ def test_the_realistic_campaign_reports_tails_and_re_runnable_worst_trials(
 ) -> None:
     out = tmp_path / "real"
     args = ["monte-carlo", "--trials", "12", "--seed", "3", "--speed", "13.4", "--mu-range"]
-    args += ["0.85", "1.0", "--sample-traces", "4", "--chunk", "5", "--out", str(out)]
-    # Today's LQR loses some of these stops (a timeout is exit code 1).
-    assert cli.main(args) in (0, 1)
+    args += ["0.85", "1.0", "--chunk", "5", "--no-figures", "--out", str(out)]  # figures: above
+    code = cli.main(args)
     summary = json.loads((out / "summary.json").read_text())
+    # Today's LQR loses some of these stops: the verdict says so in its exit code.
+    assert code == summary["verdict"]["exit_code"] == (0 if summary["verdict"]["passed"] else 1)
     assert summary["settings"]["plant"] == "realistic"
     assert summary["settings"]["realistic"]["mu_range"] == [0.85, 1.0]
     q = summary["quantiles"]["max_lateral_error"]
@@ -162,8 +163,9 @@ def test_the_realistic_campaign_reports_tails_and_re_runnable_worst_trials(
     argv = shlex.split(worst["command"])
     assert argv[:4] == ["estop", "simulate", "--trial", worst["trial"]]
     argv[argv.index("--out") + 1] = str(tmp_path / "alone")
-    assert cli.main(argv[1:]) in (0, 1)
+    code = cli.main([*argv[1:], "--no-figures"])
     alone = json.loads((tmp_path / "alone" / "summary.json").read_text())
+    assert code == alone["verdict"]["exit_code"]
     assert alone["trial"] == worst["trial"]
     assert alone["results"]["max_lateral_error_m"] == worst["max_lateral_error_m"]
     assert alone["drawn"]["mu"] == worst["drawn"]["mu"]
