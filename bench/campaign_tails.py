@@ -15,6 +15,7 @@ as unavailable, not run.
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import os
 import resource
@@ -29,8 +30,11 @@ from bench.timing import write_result
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def child(trials: int, speed: float, profile: str, seed: int, chunk: int) -> dict[str, Any]:
-    """One campaign, in this process (run as a child by `main`)."""
+def child(
+    trials: int, speed: float, profile: str, seed: int, chunk: int, plant: str
+) -> dict[str, Any]:
+    """One campaign, in this process (run as a child by `main`): ``plant`` "realistic" or
+    "paper" (Table 3 draws on `estop.PlantSettings()`)."""
     import estop
 
     lane = estop.scenarios.lane_change()
@@ -40,7 +44,13 @@ def child(trials: int, speed: float, profile: str, seed: int, chunk: int) -> dic
         return {"available": False, "reason": str(e)}
     start = time.perf_counter()
     mc = estop.monte_carlo(
-        lane, speed, trials=trials, seed=seed, profile=profile, plant="realistic", chunk=chunk
+        lane,
+        speed,
+        trials=trials,
+        seed=seed,
+        profile=profile,
+        plant="realistic" if plant == "realistic" else estop.PlantSettings(),
+        chunk=chunk,
     )
     wall = time.perf_counter() - start
     peak_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
@@ -67,37 +77,38 @@ def main() -> None:
     parser.add_argument("--trials", type=int, default=100_000)
     parser.add_argument("--speeds", type=float, nargs="+", default=[13.4, 18.0])
     parser.add_argument("--profiles", nargs="+", default=["friction_aware", "optimal"])
+    parser.add_argument("--plants", nargs="+", default=["paper", "realistic"])
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--chunk", type=int, default=2000)
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--speed", type=float, help=argparse.SUPPRESS)
     parser.add_argument("--profile", help=argparse.SUPPRESS)
+    parser.add_argument("--plant", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
-        result = child(args.trials, args.speed, args.profile, args.seed, args.chunk)
+        result = child(args.trials, args.speed, args.profile, args.seed, args.chunk, args.plant)
         sys.stdout.write(json.dumps(result) + "\n")
         return
     command = "python -m bench.campaign_tails " + " ".join(sys.argv[1:])
     runs = []
-    for speed in args.speeds:
-        for profile in args.profiles:
-            argv = [sys.executable, "-m", "bench.campaign_tails", "--child"]
-            argv += ["--trials", str(args.trials), "--speed", str(speed), "--profile", profile]
-            argv += ["--seed", str(args.seed), "--chunk", str(args.chunk)]
-            done = subprocess.run(argv, capture_output=True, text=True, cwd=ROOT, check=True)
-            result = json.loads(done.stdout.strip().splitlines()[-1])
-            result |= {"speed": speed, "profile": profile}
-            runs.append(result)
-            print(
-                f"{speed:g} m/s {profile}: "
-                + (
-                    f"{result['wall_s']:.0f} s, {result['peak_rss_mb']:.0f} MB, "
-                    f"{result['failure_probability']['failures']} failures"
-                    if result["available"]
-                    else "not available"
-                ),
-                file=sys.stderr,
-            )
+    for speed, profile, plant in itertools.product(args.speeds, args.profiles, args.plants):
+        argv = [sys.executable, "-m", "bench.campaign_tails", "--child", "--plant", plant]
+        argv += ["--trials", str(args.trials), "--speed", str(speed), "--profile", profile]
+        argv += ["--seed", str(args.seed), "--chunk", str(args.chunk)]
+        done = subprocess.run(argv, capture_output=True, text=True, cwd=ROOT, check=True)
+        result = json.loads(done.stdout.strip().splitlines()[-1])
+        result |= {"speed": speed, "profile": profile, "plant": plant}
+        runs.append(result)
+        print(
+            f"{speed:g} m/s {profile} {plant}: "
+            + (
+                f"{result['wall_s']:.0f} s, {result['peak_rss_mb']:.0f} MB, "
+                f"{result['failure_probability']['failures']} failures"
+                if result["available"]
+                else "not available"
+            ),
+            file=sys.stderr,
+        )
     sys.argv = [sys.argv[0], *([args.out] if args.out else [])]
     write_result({"command": command, "runs": runs})
 

@@ -163,20 +163,22 @@ def tail_tables(tails: dict[str, Any], summary: list[str]) -> list[str]:
         "reaches its friction circle or it is still moving at the timeout; intervals are "
         "95 %.",
         "",
-        "| speed | profile | trials | wall | trials/s | peak RSS | failures | P(fail) | "
+        "| speed | profile | plant | trials | wall | trials/s | peak RSS | failures | P(fail) | "
         "Wilson | Clopper-Pearson |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in runs:
         if not r.get("available"):
             out.append(
-                f"| {r['speed']:g} m/s | {r['profile']} | — | — | — | — | — | not available "
+                f"| {r['speed']:g} m/s | {r['profile']} | {r.get('plant', 'realistic')} | — | — | "
+                "— | — | — | not available "
                 f"yet ({r.get('reason', '')}) | | |"
             )
             continue
         f = r["failure_probability"]
         out.append(
-            f"| {r['speed']:g} m/s | {r['profile']} | {r['trials']:,} | {r['wall_s']:.0f} s | "
+            f"| {r['speed']:g} m/s | {r['profile']} | {r.get('plant', 'realistic')} | "
+            f"{r['trials']:,} | {r['wall_s']:.0f} s | "
             f"{r['trials_per_s']:.1f} | {r['peak_rss_mb']:.0f} MB | {f['failures']:,} | "
             f"{f['estimate']:.4f} | {f['wilson'][0]:.4f}–{f['wilson'][1]:.4f} | "
             f"{f['clopper_pearson'][0]:.4f}–{f['clopper_pearson'][1]:.4f} |"
