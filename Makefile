@@ -171,8 +171,8 @@ bench: build bench-env bench-deps gateway ## every benchmark, then BENCHMARKS.md
 		| tee $(BENCH_OUT)/heap.txt
 	$(PY) -m bench.report $(BENCH_OUT) BENCHMARKS.md
 
-# The realistic campaign's tail tables at the paper's live-test speed and at 18 m/s, 10^5 trials
-# each per profile (an hour or more on 2 cores), into $(BENCH_OUT)/campaign_tails.json, which
+# The tail tables at the paper's live-test speed and at 18 m/s, 10^5 trials each per profile on
+# both plants (the paper's and the realistic; hours on 2 cores), into $(BENCH_OUT)/campaign_tails.json, which
 # BENCHMARKS.md then reports instead of `make bench`'s 13.4 m/s campaign (campaign_scale.json).
 bench-tails: build ## the 10^5-trial realistic campaigns at 13.4 and 18 m/s per profile
 	mkdir -p $(BENCH_OUT)
