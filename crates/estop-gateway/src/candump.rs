@@ -2,7 +2,9 @@
 //! (`(seconds.micros) interface frame`), readable by canplayer and cantools.
 //!
 //! The interface column is `<bus>-rx` for frames received on a bus and `<bus>-tx` for frames
-//! sent to it (forwarded or the gateway's own). Lines go through a bounded queue to a writer
+//! sent to it (forwarded or the gateway's own). The timestamp is the run's wall-clock origin
+//! plus the supervisor time the frame was handled (or produced) at, to the microsecond, so a
+//! replay recovers the supervisor's times exactly (see [`crate::journal`]). Lines go through a bounded queue to a writer
 //! thread, so a slow disk never delays the frame path; lines that do not fit are counted and
 //! dropped.
 
@@ -13,7 +15,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{SyncSender, TrySendError, sync_channel};
 use std::thread::JoinHandle;
-use std::time::SystemTime;
+use std::time::{Duration, SystemTime};
 
 use estop_supervisor::frame::{Bus, CanFrame};
 
@@ -48,14 +50,15 @@ pub fn line(time: SystemTime, bus: Bus, direction: Direction, frame: &CanFrame) 
 /// The writer.
 #[derive(Debug)]
 pub struct CandumpLog {
+    origin: SystemTime,
     tx: Option<SyncSender<String>>,
     dropped: Arc<AtomicU64>,
     thread: Option<JoinHandle<()>>,
 }
 
 impl CandumpLog {
-    /// Opens (appends to) `path`.
-    pub fn open(path: &Path) -> std::io::Result<CandumpLog> {
+    /// Opens (appends to) `path`; supervisor time zero is `origin`.
+    pub fn open(path: &Path, origin: SystemTime) -> std::io::Result<CandumpLog> {
         let file = File::options().create(true).append(true).open(path)?;
         let (tx, rx) = sync_channel::<String>(65_536);
         let thread = std::thread::Builder::new()
@@ -76,17 +79,18 @@ impl CandumpLog {
                 let _ = w.flush();
             })?;
         Ok(CandumpLog {
+            origin,
             tx: Some(tx),
             dropped: Arc::new(AtomicU64::new(0)),
             thread: Some(thread),
         })
     }
 
-    /// Queues a frame.
-    pub fn record(&self, bus: Bus, direction: Direction, frame: &CanFrame) {
+    /// Queues a frame handled or produced at supervisor time `t`.
+    pub fn record(&self, t: Duration, bus: Bus, direction: Direction, frame: &CanFrame) {
         if let Some(tx) = &self.tx
             && let Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) =
-                tx.try_send(line(SystemTime::now(), bus, direction, frame))
+                tx.try_send(line(self.origin + t, bus, direction, frame))
         {
             self.dropped.fetch_add(1, Ordering::Relaxed);
         }
@@ -110,7 +114,6 @@ impl Drop for CandumpLog {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::time::Duration;
 
     #[test]
     fn formats_like_candump() {
@@ -128,16 +131,17 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("frames.log");
         {
-            let log = CandumpLog::open(&path).unwrap();
+            let origin = SystemTime::UNIX_EPOCH + Duration::from_secs(1_000);
+            let log = CandumpLog::open(&path, origin).unwrap();
             let f = CanFrame::standard(0x123, &[0xDE, 0xAD]).unwrap();
-            log.record(Bus::Autonomy, Direction::Rx, &f);
-            log.record(Bus::Vehicle, Direction::Tx, &f);
+            log.record(Duration::from_micros(5), Bus::Autonomy, Direction::Rx, &f);
+            log.record(Duration::from_millis(20), Bus::Vehicle, Direction::Tx, &f);
         }
         let text = std::fs::read_to_string(&path).unwrap();
         let lines: Vec<&str> = text.lines().collect();
         assert_eq!(lines.len(), 2);
-        assert!(lines[0].ends_with(" autonomy-rx 123#DEAD"));
-        assert!(lines[1].ends_with(" vehicle-tx 123#DEAD"));
+        assert_eq!(lines[0], "(1000.000005) autonomy-rx 123#DEAD");
+        assert_eq!(lines[1], "(1000.020000) vehicle-tx 123#DEAD");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

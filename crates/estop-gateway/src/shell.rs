@@ -2,9 +2,10 @@
 //!
 //! One run loop owns the [`Supervisor`]. It waits on a single input channel (frames from the
 //! transports' receive threads, planning results from the planner thread, the GPIO hook) with
-//! a timeout of at most one control period, then calls `handle_tick` and drains the outputs:
-//! frames to the transport (and the candump log), planning jobs to the planner thread, events
-//! to the structured log. SIGUSR1 is a local trigger; SIGTERM and SIGINT stop the gateway.
+//! a timeout of at most one control period, then calls `handle_tick`, and drains the outputs
+//! after every call: frames to the transport (and the candump log), planning jobs to the
+//! planner thread, events to the structured log. With `log.candump` set, every call is
+//! recorded with its exact time (frames in the candump log, the rest in [`crate::journal`]). SIGUSR1 is a local trigger; SIGTERM and SIGINT stop the gateway.
 //!
 //! GPIO hook: with `trigger.gpio_path` set (a sysfs GPIO `value` file, e.g. exported with
 //! `echo 17 > /sys/class/gpio/export`), a thread polls the file every `trigger.gpio_poll_s`;
@@ -16,15 +17,17 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender, channel};
-use std::time::{Duration, Instant};
+use std::time::{Duration, Instant, SystemTime};
 
 use crate::candump::{CandumpLog, Direction};
 use crate::config::Config;
 use crate::io::socketcan::SocketCan;
 use crate::io::socketcand::{ServerSettings, Socketcand};
 use crate::io::{Input, Transport};
+use crate::journal::{self, Call, Journal};
 use crate::log::{self, Level};
 use crate::resume::StopMarker;
+use estop_supervisor::frame::{Bus, CanFrame};
 use estop_supervisor::planning::PlanRequest;
 use estop_supervisor::stop::tracking::PathTracking;
 use estop_supervisor::supervisor::{Event, LocalTrigger, Output, Supervisor};
@@ -69,7 +72,20 @@ pub fn run(config: &Config, choice: &TransportChoice) -> Result<(), ShellError> 
     let settings = config.settings()?;
     let control_period = settings.control_period;
     let start = Instant::now();
-    let now = || start.elapsed();
+    // Supervisor time has microsecond resolution: the candump log and the replay journal then
+    // hold the very times the supervisor was given, and a replay can give them again.
+    let origin = SystemTime::UNIX_EPOCH
+        + Duration::from_micros(
+            u64::try_from(
+                SystemTime::now()
+                    .duration_since(SystemTime::UNIX_EPOCH)
+                    .unwrap_or_default()
+                    .as_micros(),
+            )
+            .unwrap_or(0),
+        );
+    let now =
+        || Duration::from_micros(u64::try_from(start.elapsed().as_micros()).unwrap_or(u64::MAX));
     // The gain schedule is designed here, once, never on the frame path or at the trigger.
     let mut supervisor = match PathTracking::from_settings(&settings)? {
         Some(tracking) => Supervisor::with_tracker(settings, Box::new(tracking))?,
@@ -124,24 +140,28 @@ pub fn run(config: &Config, choice: &TransportChoice) -> Result<(), ShellError> 
             Box::new(server)
         }
     };
-    let candump = if config.log.candump.is_empty() {
-        None
-    } else {
-        let path = PathBuf::from(&config.log.candump);
-        Some(CandumpLog::open(&path).map_err(|source| ShellError::Candump { path, source })?)
-    };
+    let mut rec = Recorder::open(&config.log.candump, origin)?;
     let marker = StopMarker::new(&config.stop.resume_file);
+    let planner = spawn_planner(inputs.clone()).map_err(ShellError::Setup)?;
+    let mut out = Sink {
+        transport: transport.as_mut(),
+        planner: &planner,
+        marker: &marker,
+        send_errors: 0,
+    };
     if marker.present() {
         // The previous process died during a stop: finish it (see `crate::resume`).
+        let t = now();
         log::emit(
-            now(),
+            t,
             Level::Warn,
             "resuming_stop",
             &[("marker", &config.stop.resume_file)],
         );
-        supervisor.handle_local_trigger(now(), LocalTrigger::Resume);
+        rec.call(t, Call::Local(LocalTrigger::Resume));
+        supervisor.handle_local_trigger(t, LocalTrigger::Resume);
+        out.drain(&mut supervisor, t, &rec);
     }
-    let planner = spawn_planner(inputs.clone()).map_err(ShellError::Setup)?;
     if !config.trigger.gpio_path.is_empty() {
         spawn_gpio(config, inputs.clone(), start).map_err(ShellError::Setup)?;
     }
@@ -155,11 +175,12 @@ pub fn run(config: &Config, choice: &TransportChoice) -> Result<(), ShellError> 
         signal_hook::flag::register(sig, Arc::clone(&stop)).map_err(ShellError::Setup)?;
     }
 
-    let mut frames_in: u64 = 0;
-    let mut send_errors: u64 = 0;
     while !stop.load(Ordering::Relaxed) {
         if usr1.swap(false, Ordering::Relaxed) {
-            supervisor.handle_local_trigger(now(), LocalTrigger::Signal);
+            let t = now();
+            rec.call(t, Call::Local(LocalTrigger::Signal));
+            supervisor.handle_local_trigger(t, LocalTrigger::Signal);
+            out.drain(&mut supervisor, t, &rec);
         }
         let wait = supervisor
             .poll_timeout()
@@ -167,79 +188,161 @@ pub fn run(config: &Config, choice: &TransportChoice) -> Result<(), ShellError> 
             .min(control_period);
         match rx.recv_timeout(wait) {
             Ok(input) => {
-                if let Input::Frame { bus, frame } = &input {
-                    frames_in += 1;
-                    if let Some(c) = &candump {
-                        c.record(*bus, Direction::Rx, frame);
-                    }
-                }
-                handle_input(&mut supervisor, now(), input);
+                let t = now();
+                handle_input(&mut supervisor, t, input, &mut rec);
+                out.drain(&mut supervisor, t, &rec);
             }
             Err(RecvTimeoutError::Timeout) => {}
             Err(RecvTimeoutError::Disconnected) => break,
         }
         let t = now();
         if t >= supervisor.poll_timeout() {
+            rec.call(t, Call::Tick);
             supervisor.handle_tick(t);
-        }
-        while let Some(output) = supervisor.poll_output() {
-            match output {
-                Output::Forward { to: bus, frame } | Output::Transmit { bus, frame } => {
-                    if let Some(c) = &candump {
-                        c.record(bus, Direction::Tx, &frame);
-                    }
-                    if let Err(e) = transport.send(bus, &frame) {
-                        send_errors += 1;
-                        // Rate-limited: the first and every 1000th.
-                        if send_errors % 1000 == 1 {
-                            log::emit(
-                                t,
-                                Level::Warn,
-                                "send_failed",
-                                &[("error", &e), ("count", &send_errors)],
-                            );
-                        }
-                    }
-                }
-                Output::Plan(request) => {
-                    let _ = planner.send(request);
-                }
-                Output::Event(event) => {
-                    record_stop(t, &marker, &event);
-                    log_event(t, &supervisor, &event);
-                }
-            }
+            out.drain(&mut supervisor, t, &rec);
         }
     }
+    let send_errors = out.send_errors;
     log::emit(
         now(),
         Level::Info,
         "shutdown",
         &[
             ("state", &format!("{:?}", supervisor.state())),
-            ("frames_in", &frames_in),
+            ("frames_in", &rec.frames_in),
             ("send_errors", &send_errors),
             ("deadline_misses", &supervisor.deadline_misses()),
             (
                 "candump_dropped",
-                &candump.as_ref().map_or(0, CandumpLog::dropped),
+                &rec.candump.as_ref().map_or(0, CandumpLog::dropped),
+            ),
+            (
+                "journal_dropped",
+                &rec.journal.as_ref().map_or(0, Journal::dropped),
             ),
         ],
     );
     Ok(())
 }
 
-fn handle_input(supervisor: &mut Supervisor, now: Duration, input: Input) {
+fn handle_input(supervisor: &mut Supervisor, now: Duration, input: Input, rec: &mut Recorder) {
     match input {
-        Input::Frame { bus, frame } => supervisor.handle_frame(now, bus, frame),
-        Input::Plan(outcome) => supervisor.handle_plan(now, *outcome),
-        Input::Local(trigger) => supervisor.handle_local_trigger(now, trigger),
+        Input::Frame { bus, frame } => {
+            rec.received(now, bus, &frame);
+            supervisor.handle_frame(now, bus, frame);
+        }
+        Input::Plan(outcome) => {
+            rec.call(now, Call::Plan(outcome.id));
+            supervisor.handle_plan(now, *outcome);
+        }
+        Input::Local(trigger) => {
+            rec.call(now, Call::Local(trigger));
+            supervisor.handle_local_trigger(now, trigger);
+        }
         Input::BusProblem { bus, description } => log::emit(
             now,
             Level::Warn,
             "bus_problem",
             &[("bus", &bus), ("description", &description)],
         ),
+    }
+}
+
+/// The candump log and the replay journal of a run (both off when `log.candump` is empty).
+struct Recorder {
+    candump: Option<CandumpLog>,
+    journal: Option<Journal>,
+    frames_in: u64,
+}
+
+impl Recorder {
+    fn open(candump: &str, origin: SystemTime) -> Result<Recorder, ShellError> {
+        if candump.is_empty() {
+            return Ok(Recorder {
+                candump: None,
+                journal: None,
+                frames_in: 0,
+            });
+        }
+        let path = PathBuf::from(candump);
+        let origin_us = origin
+            .duration_since(SystemTime::UNIX_EPOCH)
+            .unwrap_or_default()
+            .as_micros();
+        let log = CandumpLog::open(&path, origin).map_err(|source| ShellError::Candump {
+            path: path.clone(),
+            source,
+        })?;
+        let journal_path = journal::path_for(&path);
+        let journal =
+            Journal::open(&journal_path, origin_us).map_err(|source| ShellError::Candump {
+                path: journal_path,
+                source,
+            })?;
+        Ok(Recorder {
+            candump: Some(log),
+            journal: Some(journal),
+            frames_in: 0,
+        })
+    }
+
+    fn received(&mut self, t: Duration, bus: Bus, frame: &CanFrame) {
+        self.frames_in += 1;
+        if let Some(c) = &self.candump {
+            c.record(t, bus, Direction::Rx, frame);
+        }
+    }
+
+    fn sent(&self, t: Duration, bus: Bus, frame: &CanFrame) {
+        if let Some(c) = &self.candump {
+            c.record(t, bus, Direction::Tx, frame);
+        }
+    }
+
+    fn call(&self, t: Duration, call: Call) {
+        if let Some(j) = &self.journal {
+            j.record(t, self.frames_in, call);
+        }
+    }
+}
+
+/// Where the supervisor's outputs go.
+struct Sink<'a> {
+    transport: &'a mut dyn Transport,
+    planner: &'a Sender<PlanRequest>,
+    marker: &'a StopMarker,
+    send_errors: u64,
+}
+
+impl Sink<'_> {
+    /// Acts on every output of the call just made at `t`, in order.
+    fn drain(&mut self, supervisor: &mut Supervisor, t: Duration, rec: &Recorder) {
+        while let Some(output) = supervisor.poll_output() {
+            match output {
+                Output::Forward { to: bus, frame } | Output::Transmit { bus, frame } => {
+                    rec.sent(t, bus, &frame);
+                    if let Err(e) = self.transport.send(bus, &frame) {
+                        self.send_errors += 1;
+                        // Rate-limited: the first and every 1000th.
+                        if self.send_errors % 1000 == 1 {
+                            log::emit(
+                                t,
+                                Level::Warn,
+                                "send_failed",
+                                &[("error", &e), ("count", &self.send_errors)],
+                            );
+                        }
+                    }
+                }
+                Output::Plan(request) => {
+                    let _ = self.planner.send(request);
+                }
+                Output::Event(event) => {
+                    record_stop(t, self.marker, &event);
+                    log_event(t, supervisor, &event);
+                }
+            }
+        }
     }
 }
 
