@@ -26,10 +26,47 @@ def run(*args: str) -> subprocess.CompletedProcess[str]:
 
 
 def test_check_config_accepts_the_shipped_file() -> None:
-    r = run("--check-config", str(ROOT / "deploy" / "estop-gateway.toml"))
+    shipped = ROOT / "deploy" / "estop-gateway.toml"
+    r = run("--check-config", str(shipped))
     assert r.returncode == 0, r.stderr
-    assert "ok" in r.stdout
-    assert "command_timeout: 50ms" in r.stdout
+    assert r.stdout.startswith(f"{shipped}: ok\n")
+    # A summary for people, not a dump of the settings.
+    for line in ("buses ", "triggers ", "timing ", "stop ", "reset ", "logs "):
+        assert f"\n{line}" in r.stdout, r.stdout
+    assert "autonomy can0, vehicle can1" in r.stdout
+    assert "for 50 ms once armed" in r.stdout
+    assert "Settings {" not in r.stdout
+    # The shipped token is a warning, an error only with --strict.
+    assert "reset.token is the shipped default" in r.stderr
+    strict = run("--check-config", str(shipped), "--strict")
+    assert strict.returncode == 1
+    assert "1 warning(s) with --strict" in strict.stderr
+
+
+def test_check_config_warns_about_an_unreadable_gpio_input(tmp_path: Path) -> None:
+    value = tmp_path / "value"
+    value.write_text("1\n")
+    config = tmp_path / "gateway.toml"
+    config.write_text(f'[reset]\ntoken = 0x1234\n[trigger]\ngpio_path = "{value}"\n')
+    r = run("--check-config", str(config), "--strict")
+    assert r.returncode == 0, r.stderr
+    assert f"GPIO {value} (active low" in r.stdout
+    assert r.stderr == ""
+    missing = tmp_path / "gpio17" / "value"
+    config.write_text(f'[reset]\ntoken = 0x1234\n[trigger]\ngpio_path = "{missing}"\n')
+    r = run("--check-config", str(config))
+    assert r.returncode == 0
+    assert f"trigger.gpio_path {missing}: the gateway cannot read it" in r.stderr
+    assert run("--check-config", str(config), "--strict").returncode == 1
+    assert run("--check-config", str(config), "--loose").returncode == 2
+
+
+def test_the_systemd_unit_grants_the_gpio_group() -> None:
+    unit = (ROOT / "deploy" / "estop-gateway.service").read_text().splitlines()
+    groups = [
+        line.split("=", 1)[1].split() for line in unit if line.startswith("SupplementaryGroups=")
+    ]
+    assert ["gpio"] in groups
 
 
 @pytest.mark.parametrize(

@@ -12,6 +12,7 @@
 //! file), [`log`], [`candump`], [`journal`] and [`resume`].
 
 pub mod candump;
+pub mod check;
 pub mod config;
 pub mod io;
 pub mod journal;

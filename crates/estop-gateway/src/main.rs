@@ -3,14 +3,16 @@
 //! ```text
 //! estop-gateway --config FILE            run on the SocketCAN interfaces of FILE
 //! estop-gateway --sil 127.0.0.1:PORT     run on a socketcand server (defaults, or with --config)
-//! estop-gateway --check-config FILE      check FILE and print the settings
+//! estop-gateway --check-config FILE [--strict]   check FILE, summarise it, warn (exit 1 with
+//!                                                --strict when there are warnings)
 //! ```
 
 use std::io::BufRead;
 use std::net::SocketAddr;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
+use estop_gateway::check;
 use estop_gateway::config::{self, Config};
 use estop_gateway::shell::{self, TransportChoice};
 use estop_supervisor::codec::{self, Values};
@@ -20,7 +22,7 @@ use estop_supervisor::stop::tracking::PathTracking;
 const USAGE: &str = "usage:
   estop-gateway --config FILE [--sil 127.0.0.1:PORT]
   estop-gateway --sil 127.0.0.1:PORT
-  estop-gateway --check-config FILE
+  estop-gateway --check-config FILE [--strict]
   estop-gateway --version";
 
 enum Mode {
@@ -28,7 +30,10 @@ enum Mode {
         config: Option<PathBuf>,
         sil: Option<SocketAddr>,
     },
-    Check(PathBuf),
+    Check {
+        path: PathBuf,
+        strict: bool,
+    },
     Codec,
     Version,
     Help,
@@ -55,7 +60,18 @@ fn parse_args(args: &[String]) -> Result<Mode, String> {
             }
             "--check-config" => {
                 let file = it.next().ok_or("--check-config needs a FILE")?;
-                return Ok(Mode::Check(PathBuf::from(file)));
+                let strict = match it.next().map(String::as_str) {
+                    None => false,
+                    Some("--strict") => true,
+                    Some(other) => return Err(format!("unknown argument {other:?}")),
+                };
+                if let Some(extra) = it.next() {
+                    return Err(format!("unknown argument {extra:?}"));
+                }
+                return Ok(Mode::Check {
+                    path: PathBuf::from(file),
+                    strict,
+                });
             }
             // Hidden: the codec test interface (see tests/test_gateway_codec.py).
             "codec" if args.len() == 1 => return Ok(Mode::Codec),
@@ -82,31 +98,7 @@ fn main() -> ExitCode {
             ExitCode::SUCCESS
         }
         Ok(Mode::Codec) => codec_session(),
-        Ok(Mode::Check(path)) => match config::load(&path) {
-            Ok(config) => {
-                // Also design the gain schedule: a weight set without a stabilising LQR is an
-                // error of the file, found here rather than at start-up.
-                let checked = config.settings().and_then(|s| {
-                    PathTracking::from_settings(&s)?;
-                    Ok(s)
-                });
-                match checked {
-                    Ok(s) => {
-                        println!("{}: ok", path.display());
-                        println!("{s:#?}");
-                        ExitCode::SUCCESS
-                    }
-                    Err(e) => {
-                        eprintln!("error: {}: {e}", path.display());
-                        ExitCode::from(2)
-                    }
-                }
-            }
-            Err(e) => {
-                eprintln!("error: {e}");
-                ExitCode::from(2)
-            }
-        },
+        Ok(Mode::Check { path, strict }) => check_config(&path, strict),
         Ok(Mode::Run { config, sil }) => {
             let loaded = match &config {
                 Some(path) => config::load(path),
@@ -130,6 +122,47 @@ fn main() -> ExitCode {
         }
         Err(e) => {
             eprintln!("error: {e}\n{USAGE}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+/// `--check-config`: exit 0 when the file is valid (1 with `--strict` when there are
+/// warnings), 2 when it is not.
+fn check_config(path: &Path, strict: bool) -> ExitCode {
+    let config = match config::load(path) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    // Also design the gain schedule: a weight set without a stabilising LQR is an error of the
+    // file, found here rather than at start-up.
+    let checked = config
+        .settings()
+        .and_then(|s| PathTracking::from_settings(&s).map(|_| ()))
+        .and_then(|()| check::summary(path, &config));
+    match checked {
+        Ok(text) => {
+            print!("{text}");
+            let warnings = check::warnings(&config);
+            for w in &warnings {
+                eprintln!("warning: {}: {w}", path.display());
+            }
+            if strict && !warnings.is_empty() {
+                eprintln!(
+                    "error: {}: {} warning(s) with --strict",
+                    path.display(),
+                    warnings.len()
+                );
+                ExitCode::from(1)
+            } else {
+                ExitCode::SUCCESS
+            }
+        }
+        Err(e) => {
+            eprintln!("error: {}: {e}", path.display());
             ExitCode::from(2)
         }
     }
