@@ -7,6 +7,7 @@
 //! ├── ControlError(EstopError, ValueError)
 //! ├── EstimationError(EstopError, ValueError)
 //! ├── SimulationError(EstopError, ValueError)
+//! ├── GatewayError(EstopError, ValueError)
 //! └── SolverError(EstopError, RuntimeError)
 //! ```
 //!
@@ -44,6 +45,11 @@ static CONTROL_ERROR: Class = Class::new("ControlError", "Invalid controller inp
 static ESTIMATION_ERROR: Class =
     Class::new("EstimationError", "Invalid state-estimation input.", true);
 static SIMULATION_ERROR: Class = Class::new("SimulationError", "Invalid simulation input.", true);
+static GATEWAY_ERROR: Class = Class::new(
+    "GatewayError",
+    "Invalid input of the gateway's supervisor (configuration, frames, times).",
+    true,
+);
 static SOLVER_ERROR: Class = Class::new(
     "SolverError",
     "A numerical solver (QP, Riccati) did not reach a trustworthy solution.",
@@ -89,12 +95,13 @@ impl Class {
     }
 }
 
-const CLASSES: [&Class; 6] = [
+const CLASSES: [&Class; 7] = [
     &VEHICLE_ERROR,
     &PLANNING_ERROR,
     &CONTROL_ERROR,
     &ESTIMATION_ERROR,
     &SIMULATION_ERROR,
+    &GATEWAY_ERROR,
     &SOLVER_ERROR,
 ];
 
@@ -142,6 +149,11 @@ pub fn invalid(domain: Domain, argument: &'static str, reason: impl Into<String>
 /// The domain's invalid-argument exception with `message` as it is.
 pub fn domain_error(domain: Domain, message: String) -> PyErr {
     Python::attach(|py| domain_class(domain).err(py, message))
+}
+
+/// A `GatewayError` naming the argument (the supervisor's inputs are not a core domain).
+pub fn gateway_error(argument: &str, reason: impl std::fmt::Display) -> PyErr {
+    Python::attach(|py| GATEWAY_ERROR.err(py, format!("`{argument}`: {reason}")))
 }
 
 /// A `TypeError` naming the argument.

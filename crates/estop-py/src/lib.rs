@@ -10,6 +10,7 @@ mod control;
 mod convert;
 mod errors;
 mod estimation;
+mod gateway;
 mod planning;
 mod sim;
 mod simulate;
@@ -26,5 +27,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     simulate::register(m)?;
     control::register(m)?;
     estimation::register(m)?;
+    gateway::register(m)?;
     Ok(())
 }
