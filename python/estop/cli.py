@@ -3,12 +3,13 @@
 Commands: ``plan`` (figures and a summary of the planned stops), ``simulate`` (one closed-loop
 e-stop), ``monte-carlo`` (section 4.3's campaign), ``report`` (one self-contained HTML page with
 every figure and the results beside the paper's), ``demo`` (the plan summary and the report) and
-``monitor`` (the gateway's EstopStatus, live, from any python-can bus).
+``monitor`` (the gateway's EstopStatus, live, from any python-can bus) and ``replay`` (a
+recorded CAN log through the gateway's own supervisor, compared frame by frame with the log).
 
-``simulate`` and ``monte-carlo`` judge the stop against limits (:mod:`estop.verdicts`) and print
-PASS/FAIL per limit. Exit codes: 0 every limit passed, 1 a limit failed or the vehicle did not
-stop, 2 bad arguments or input files (a message on stderr naming the file, line or argument), 3
-an internal error.
+``simulate``, ``monte-carlo`` and ``replay`` judge the stop against limits
+(:mod:`estop.verdicts`) and print PASS/FAIL per limit. Exit codes: 0 every limit passed, 1 a
+limit failed or the vehicle did not stop, 2 bad arguments or input files (a message on stderr
+naming the file, line or argument), 3 an internal error.
 """
 
 from __future__ import annotations
@@ -676,7 +677,95 @@ def build_parser() -> argparse.ArgumentParser:
     )
     add_monitor_arguments(mon)
     mon.set_defaults(func=cmd_monitor)
+
+    rp = sub.add_parser(
+        "replay",
+        help="replay a recorded CAN log through the gateway's supervisor and judge the stop",
+        description="Feed every frame of LOG (the gateway's candump log, or any log python-can "
+        "reads: candump, ASC, BLF, CSV) with its timestamp into the gateway's own supervisor, "
+        "configured by the gateway's TOML. With the gateway's journal beside the log "
+        "(LOG.journal) the replay makes the run's very calls at their recorded microseconds and "
+        "compares every output frame with the log's. Writes DIR/summary.json, "
+        "DIR/timeline.csv and DIR/report.html.",
+        epilog=verdicts.EXIT_CODES_TEXT,
+        formatter_class=formatter,
+    )
+    rp.add_argument("log", metavar="LOG", help="the CAN log")
+    rp.add_argument(
+        "--config",
+        required=True,
+        metavar="FILE",
+        help="the gateway's TOML (the one the run used)",
+    )
+    rp.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    group = rp.add_mutually_exclusive_group()
+    group.add_argument(
+        "--journal", metavar="FILE", help="the gateway's journal (default: LOG.journal if present)"
+    )
+    group.add_argument(
+        "--no-journal",
+        action="store_true",
+        help="ignore the journal: tick at the deadlines and deliver each plan at once",
+    )
+    _add_limit_arguments(rp, replay_limits())
+    rp.set_defaults(func=cmd_replay)
     return parser
+
+
+def replay_limits() -> tuple[verdicts.Limit, ...]:
+    """The limits ``estop replay`` applies."""
+    from estop.replay import REPLAY_LIMITS
+
+    return REPLAY_LIMITS
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    """Replay LOG through the supervisor; summary.json, timeline.csv, report.html, verdict."""
+    from estop import replay
+
+    config = Path(args.config)
+    try:
+        config_text = config.read_text()
+    except OSError as e:
+        raise _UsageError(f"--config {args.config}: {e.strerror}") from e
+    except UnicodeDecodeError as e:
+        raise _UsageError(f"--config {args.config}: not text ({e.reason})") from e
+    out = _output_directory(args.out)
+    limits = verdicts.resolve_limits(
+        {lim.key: getattr(args, lim.key) for lim in replay_limits()}, replay_limits()
+    )
+    journal = "" if args.no_journal else args.journal
+    result = replay.replay(args.log, config_text, journal=journal)
+    command = "estop " + " ".join(shlex.quote(a) for a in args.argv)
+    measured, judged = result.write(out, limits, command=command)
+    reasons = measured["reasons"]
+    recording = result.recording
+    match = result.compare()
+
+    def show(key: str, scale: float = 1.0, unit: str = "") -> str:
+        v = measured.get(key)
+        if v is None:
+            return f"— ({reasons.get(key, 'not measured')})"
+        return f"{scale * v:.3f} {unit}".rstrip() if isinstance(v, float) else str(v)
+
+    text = (
+        f"replay of {recording.path} ({recording.format}, "
+        f"{'with' if recording.journal is not None else 'without'} journal)\n"
+        f"  frames in {measured['frames_in']}, out {measured['frames_out']}\n"
+        f"  armed at           {show('armed_at', unit='s')}\n"
+        f"  triggered at       {show('triggered_at', unit='s')}  cause {show('cause')}, "
+        f"stop {show('plan_source')}\n"
+        f"  reaction time      {show('reaction_time', 1e3, 'ms')}\n"
+        f"  max path deviation {show('max_path_deviation', 1e2, 'cm')}\n"
+        f"  stop position err  {show('stop_position_error', unit='m')}\n"
+        f"  stopped at         {show('stopped_at', unit='s')}\n"
+        f"  match: {match.line()}\n"
+        + "".join(f"  problem: {p}\n" for p in result.problems)
+        + "".join(line + "\n" for line in judged.lines())
+    )
+    sys.stdout.write(text)
+    sys.stdout.write(f"wrote summary.json, timeline.csv, report.html to {out}\n")
+    return judged.exit_code
 
 
 def cmd_report(args: argparse.Namespace) -> int:

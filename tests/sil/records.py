@@ -22,11 +22,15 @@ def candump_path(config: Path) -> Path:
 
 
 def save_gateway_records(config: Path, name: str) -> dict[str, str]:
-    """Copies the run's candump log and configuration to ``OUT/<name>.candump.log`` and
+    """Copies the run's candump log, its replay journal and the configuration to
+    ``OUT/<name>.candump.log``, ``OUT/<name>.candump.log.journal`` and
     ``OUT/<name>.gateway.toml``; returns their names in ``OUT`` (for the test's JSON)."""
     OUT.mkdir(parents=True, exist_ok=True)
     log = OUT / f"{name}.candump.log"
+    journal = OUT / f"{name}.candump.log.journal"
     toml = OUT / f"{name}.gateway.toml"
-    shutil.copyfile(candump_path(config), log)
+    source = candump_path(config)
+    shutil.copyfile(source, log)
+    shutil.copyfile(source.with_name(source.name + ".journal"), journal)
     shutil.copyfile(config, toml)
-    return {"candump": log.name, "config": toml.name}
+    return {"candump": log.name, "journal": journal.name, "config": toml.name}

@@ -25,6 +25,7 @@ import pytest
 
 import estop
 import estop.scenarios
+from estop import replay
 from tests.sil import can_io
 from tests.sil.binary import aarch64_command, gateway_binary
 from tests.sil.can_io import Frame, decode, frame_id
@@ -435,8 +436,27 @@ def test_autonomy_silence_on_the_lane_change_stops_along_the_safe_path(
     figures["attempts"] = attempt
     figures["discarded_runs"] = discarded
     figures.update(save_gateway_records(config, f"lane_change_stop_{variant}"))
+    figures["replay"] = replay_matches(OUT / figures["candump"], OUT / figures["config"])
     OUT.mkdir(parents=True, exist_ok=True)
     (OUT / f"lane_change_stop_{variant}.json").write_text(json.dumps(figures, indent=2) + "\n")
+
+
+def replay_matches(log: Path, config: Path) -> dict[str, Any]:
+    """The saved run replayed through the supervisor with its journal (estop.replay): every
+    output frame of the gateway again, bit for bit and at the same microsecond."""
+    result = replay.replay(log, config)
+    match = result.compare()
+    assert result.problems == [], result.problems
+    assert match.logged > 1000
+    assert match.identical, match.line()
+    assert match.same_times, "the replay produced the frames at other times"
+    measured = result.measure()
+    assert measured["plan_source"] == "safe_path"
+    return {
+        "frames_out": match.logged,
+        "identical": True,
+        **{k: measured[k] for k in ("reaction_time", "max_path_deviation", "stop_position_error")},
+    }
 
 
 def latest_pose(run: Run) -> tuple[int, float, float, float] | None:
