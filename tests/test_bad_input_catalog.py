@@ -45,7 +45,9 @@ import numpy as np
 import estop
 import estop.can
 import estop.cli
+import estop.gateway
 import estop.inputs
+import estop.replay
 import estop.scenarios
 
 W = estop.scenarios.lane_change()
@@ -652,6 +654,73 @@ def _payloads() -> list[Case]:
         Case("None", None, "reject"),
         Case("bytearray", bytearray(8), "accept"),
         Case("list", [0] * 8, "reject"),
+    ]
+
+
+def _times() -> list[Case]:
+    """A supervisor time, s: finite, >= 0, at most 1e9."""
+    return [*_reals(), Case("negative", -0.5, "reject"), Case("zero", 0.0, "accept")]
+
+
+def _configs() -> list[Case]:
+    """The gateway's TOML (text, or the path of a .toml file)."""
+    return [
+        Case("empty", "", "accept"),
+        Case("unknown key", "[timming]\n", "reject"),
+        Case("invalid value", '[planning]\nprofile = "aggressive"\n', "reject"),
+        Case("negative", "[timing]\ncommand_timeout_s = -5.0\n", "reject"),
+        Case("not TOML", "[timing\n", "reject"),
+        Case("missing file", "/nonexistent/gateway.toml", "reject"),
+        Case("int", 3, "reject"),
+        Case("None", None, "reject"),
+        Case("bytes", b"", "reject"),
+    ]
+
+
+def _frame_data() -> list[Case]:
+    return [
+        Case("9 bytes", bytes(9), "reject"),
+        Case("empty", b"", "accept"),
+        Case("str", "01", "reject"),
+        Case("int", 1, "reject"),
+        Case("None", None, "reject"),
+        Case("list", [1], "either"),
+        Case("bytearray", bytearray(1), "either"),
+    ]
+
+
+def _valid_log() -> Path:
+    """A small gateway candump log (no journal beside it)."""
+    _TMP.mkdir(parents=True, exist_ok=True)
+    path = _TMP / "valid.candump.log"
+    path.write_text("(1.000000) autonomy-rx 123#01\n(1.000000) vehicle-tx 123#01\n")
+    return path
+
+
+def _logs() -> list[Case]:
+    """A CAN log: the gateway's candump log or any python-can format."""
+    return [
+        Case("missing", _TMP / "missing.log", "reject"),
+        Case("directory", "DIRECTORY", "reject"),
+        Case("empty file", "FILE:", "reject"),
+        Case("binary", "FILE:\x00\xff\xfe garbage \x00", "reject"),
+        Case("not a log", "FILE:0,0\n1,1\n", "reject"),
+        Case("bad line", "FILE:(1.000000) autonomy-rx 123#01\nnonsense\n", "reject"),
+        Case("unknown channel", "FILE:(1.000000) chassis 123#01\n", "reject"),
+        Case("None", None, "reject"),
+        Case("int", 3, "reject"),
+    ]
+
+
+def _journals(*, optional: bool = True) -> list[Case]:
+    return [
+        Case("missing", _TMP / "missing.journal", "reject"),
+        Case("empty file", "FILE:", "reject"),
+        Case("no start", "FILE:12 0 tick\n", "reject"),
+        Case("bad call", "FILE:start 1\n12 0 jump\n", "reject"),
+        Case("bad number", "FILE:start 1\nx 0 tick\n", "reject"),
+        Case("int", 3, "reject"),
+        Case("None", None, "accept" if optional else "reject"),
     ]
 
 
@@ -1270,6 +1339,64 @@ ENTRIES: list[Entry] = [
     ),
     Entry("can.database", lambda: estop.can.database, {}),
     Entry("can.dbc_path", lambda: estop.can.dbc_path, {}),
+    # The gateway's supervisor (estop.gateway) and the replay of a CAN log (estop.replay).
+    Entry("gateway.Supervisor", lambda: estop.gateway.Supervisor, {"config": Arg("", _configs())}),
+    Entry(
+        "gateway.Supervisor.handle_frame",
+        lambda: estop.gateway.Supervisor("").handle_frame,
+        {
+            "t": Arg(0.5, _times()),
+            "bus": Arg("autonomy", _choices("autonomy")),
+            "id": Arg(0x123, _ints(big=2**29)),
+            "data": Arg(b"\x01", _frame_data()),
+            "extended": Arg(False, _bools()),
+            "remote": Arg(False, _bools()),
+        },
+    ),
+    Entry(
+        "gateway.Supervisor.handle_tick",
+        lambda: estop.gateway.Supervisor("").handle_tick,
+        {"t": Arg(0.5, _times())},
+    ),
+    Entry(
+        "gateway.Supervisor.handle_local_trigger",
+        lambda: estop.gateway.Supervisor("").handle_local_trigger,
+        {"t": Arg(0.5, _times()), "trigger": Arg("signal", _choices("signal"))},
+    ),
+    Entry(
+        "gateway.Supervisor.deliver_plan",
+        # No planning job is waiting on a new supervisor: every id is refused, by name.
+        lambda: estop.gateway.Supervisor("").deliver_plan,
+        {
+            "t": Arg(0.5, [c for c in _times() if c.label not in ("numpy scalar", "zero")]),
+            "id": Arg(0, [*_ints(), Case("no such job", 7, "reject")]),
+        },
+    ),
+    Entry("gateway.Supervisor.poll_output", lambda: estop.gateway.Supervisor("").poll_output, {}),
+    Entry("gateway.Supervisor.poll_timeout", lambda: estop.gateway.Supervisor("").poll_timeout, {}),
+    Entry(
+        "replay.replay",
+        lambda: estop.replay.replay,
+        {
+            "log": Arg(_valid_log(), _logs()),
+            "config": Arg("", [c for c in _configs() if c.label != "empty"]),
+            "journal": Arg(None, _journals()),
+        },
+    ),
+    Entry(
+        "replay.read_log",
+        lambda: estop.replay.read_log,
+        {
+            "log": Arg(_valid_log(), _logs()),
+            "config_text": Arg("", [Case("int", 3, "reject"), Case("bytes", b"", "reject")]),
+            "journal": Arg(None, _journals()),
+        },
+    ),
+    Entry(
+        "replay.read_journal",
+        lambda: estop.replay.read_journal,
+        {"journal": Arg(None, _journals(optional=False))},
+    ),
 ]
 
 #: Public classes whose constructor is internal (results built by the package itself) or that
@@ -1319,6 +1446,12 @@ def public_names() -> list[str]:
     functions("scenarios.", estop.scenarios)
     functions("inputs.", estop.inputs)
     functions("can.", estop.can)
+    functions("replay.", estop.replay)
+    names.append("gateway.Supervisor")
+    for m in vars(estop.gateway.Supervisor):
+        raw = vars(estop.gateway.Supervisor)[m]
+        if not m.startswith("_") and callable(raw) and type(raw).__name__ != "getset_descriptor":
+            names.append(f"gateway.Supervisor.{m}")
     names.append("cli.main")
     return sorted(set(names))
 

@@ -119,7 +119,9 @@ def _gateway_frames(path: Path, lines: Sequence[str]) -> list[LoggedFrame] | Non
         m = _GATEWAY_LINE.match(line.strip())
         if m is None:
             if frames:
-                raise ReplayError(f"{path}:{number}: not a line of the gateway's log: {line!r}")
+                raise ReplayError(
+                    f"`log`: {path}:{number}: not a line of the gateway's log: {line!r}"
+                )
             return None
         secs, micros, bus, direction, ident, body = m.groups()
         remote = body.startswith("R")
@@ -158,7 +160,7 @@ def _python_can_frames(path: Path, config_text: str) -> list[LoggedFrame]:
     try:
         reader = can.LogReader(str(path))
     except (ValueError, OSError) as e:
-        raise ReplayError(f"{path}: python-can cannot read it: {e}") from e
+        raise ReplayError(f"`log`: {path}: python-can cannot read it: {e}") from e
     with reader:
         for n, msg in enumerate(reader, 1):
             frames.append(_python_can_frame(path, n, msg, names))
@@ -175,8 +177,8 @@ def _python_can_frame(path: Path, n: int, msg: Any, names: Mapping[str, str]) ->
     if bus is None:
         interfaces = sorted(k for k in names if k not in ("autonomy", "vehicle"))
         raise ReplayError(
-            f"{path}: frame {n} is on channel {channel!r}, neither bus (autonomy, vehicle, or "
-            f"the [buses] interfaces {interfaces})"
+            f"`log`: {path}: frame {n} is on channel {channel!r}, neither bus (autonomy, "
+            f"vehicle, or the [buses] interfaces {interfaces})"
         )
     return LoggedFrame(
         t_us=round(float(msg.timestamp) * 1e6),
@@ -189,11 +191,20 @@ def _python_can_frame(path: Path, n: int, msg: Any, names: Mapping[str, str]) ->
     )
 
 
-def read_journal(path: Path) -> tuple[int, list[JournalCall]]:
-    """The last run of a journal: its origin (µs since the epoch) and its calls."""
+def read_journal(journal: str | Path) -> tuple[int, list[JournalCall]]:
+    """The last run of a gateway journal: its origin (µs since the epoch) and its calls."""
+    if not isinstance(journal, str | Path):
+        raise TypeError(f"`journal`: expected a path, got {type(journal).__name__}")
+    path = Path(journal)
+    try:
+        text = path.read_text()
+    except OSError as e:
+        raise ReplayError(f"`journal`: {path}: {e.strerror}") from e
+    except UnicodeDecodeError as e:
+        raise ReplayError(f"`journal`: {path}: not text ({e.reason})") from e
     origin: int | None = None
     calls: list[JournalCall] = []
-    for number, line in enumerate(path.read_text().splitlines(), 1):
+    for number, line in enumerate(text.splitlines(), 1):
         words = line.split()
         if not words:
             continue
@@ -204,27 +215,34 @@ def read_journal(path: Path) -> tuple[int, list[JournalCall]]:
             t_us, rx, kind = int(words[0]), int(words[1]), words[2]
             argument = words[3] if len(words) > 3 else ""
         except (ValueError, IndexError):
-            raise ReplayError(f"{path}:{number}: not a journal line: {line!r}") from None
+            raise ReplayError(f"`journal`: {path}:{number}: not a journal line: {line!r}") from None
         if kind not in ("tick", "plan", "local") or (kind != "tick") != (len(words) == 4):
-            raise ReplayError(f"{path}:{number}: not a journal line: {line!r}")
+            raise ReplayError(f"`journal`: {path}:{number}: not a journal line: {line!r}")
         calls.append(JournalCall(t_us, rx, kind, argument, number))
     if origin is None:
-        raise ReplayError(f"{path}: no `start` line: not a gateway journal")
+        raise ReplayError(f"`journal`: {path}: no `start` line: not a gateway journal")
     return origin, calls
 
 
 def read_log(
-    path: str | Path, config_text: str = "", journal: str | Path | None = None
+    log: str | Path, config_text: str = "", journal: str | Path | None = None
 ) -> Recording:
     """Reads a CAN log (and the gateway's journal beside it, ``<log>.journal``, when present).
 
-    ``journal``: another journal file; ``""`` ignores the journal (a replay as from a foreign
-    log)."""
-    path = Path(path)
+    ``config_text``: the gateway's TOML, for the names of its interfaces (``[buses]``) in a
+    python-can log. ``journal``: another journal file; ``""`` ignores the journal (a replay as
+    from a foreign log)."""
+    if not isinstance(log, str | Path):
+        raise TypeError(f"`log`: expected a path, got {type(log).__name__}")
+    if not isinstance(config_text, str):
+        raise TypeError(f"`config_text`: expected TOML text, got {type(config_text).__name__}")
+    if journal is not None and not isinstance(journal, str | Path):
+        raise TypeError(f"`journal`: expected a path, got {type(journal).__name__}")
+    path = Path(log)
     try:
         raw = path.read_bytes()
     except OSError as e:
-        raise ReplayError(f"{path}: {e.strerror}") from e
+        raise ReplayError(f"`log`: {path}: {e.strerror}") from e
     frames: list[LoggedFrame] | None = None
     try:
         frames = _gateway_frames(path, raw.decode("utf-8").splitlines())
@@ -235,7 +253,7 @@ def read_log(
         frames = _python_can_frames(path, config_text)
         fmt = f"python-can ({path.suffix or 'log'})"
     if not frames:
-        raise ReplayError(f"{path}: holds no frames")
+        raise ReplayError(f"`log`: {path}: holds no frames")
     journal_path = path.with_name(path.name + ".journal") if journal is None else Path(journal)
     calls: list[JournalCall] | None = None
     origin = frames[0].t_us
@@ -244,7 +262,7 @@ def read_log(
         # The run the journal describes: a log appended to by earlier runs holds theirs too.
         frames = [f for f in frames if f.t_us >= origin]
     elif journal not in (None, ""):
-        raise ReplayError(f"{journal_path}: no such journal")
+        raise ReplayError(f"`journal`: {journal_path}: no such journal")
     return Recording(path, frames, origin, calls, fmt)
 
 
@@ -508,7 +526,8 @@ def _drive(recording: Recording, config_text: str) -> Replay:
 
 
 def _config_text(config: str | Path) -> str:
-    """The gateway's TOML: a path to read, or the text itself."""
+    """The gateway's TOML: a path to read (a Path, or a one-line str ending in .toml), or the
+    text itself."""
     if isinstance(config, Path) or (
         isinstance(config, str) and "\n" not in config and config.endswith(".toml")
     ):
@@ -531,16 +550,12 @@ def replay(log: str | Path, config: str | Path, *, journal: str | Path | None = 
     without it, as for a foreign log). Raises :class:`ReplayError` for a log, journal or
     configuration that cannot be used.
     """
-    if not isinstance(log, str | Path):
-        raise TypeError(f"`log`: expected a path, got {type(log).__name__}")
-    if journal is not None and not isinstance(journal, str | Path):
-        raise TypeError(f"`journal`: expected a path, got {type(journal).__name__}")
     text = _config_text(config)
     recording = read_log(log, text, journal)
     try:
         return _drive(recording, text)
     except EstopError as e:
-        raise ReplayError(f"`config`: {e}") from e
+        raise ReplayError(str(e)) from e
 
 
 def _deliver_now(d: _Driver, t_us: int) -> None:

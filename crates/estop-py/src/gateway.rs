@@ -20,6 +20,7 @@ use numpy::PyArray2;
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict, PyTuple};
 
+use crate::convert::{integer, real};
 use crate::errors::gateway_error;
 
 /// Largest supervisor time accepted, s (about 31 years in microseconds fits u64 easily; this
@@ -51,8 +52,16 @@ impl PySupervisor {
         self.inner.get_mut().unwrap_or_else(PoisonError::into_inner)
     }
 
+    /// Checks and converts a time argument, and makes it the latest time.
+    fn time(&mut self, t: &Bound<'_, PyAny>) -> PyResult<Duration> {
+        let d = self.check_time(t)?;
+        self.last = d;
+        Ok(d)
+    }
+
     /// Checks and converts a time argument.
-    fn time(&mut self, t: f64) -> PyResult<Duration> {
+    fn check_time(&self, t: &Bound<'_, PyAny>) -> PyResult<Duration> {
+        let t = real(t, "t")?;
         if !t.is_finite() || !(0.0..=MAX_TIME).contains(&t) {
             return Err(value_error(
                 "t",
@@ -70,7 +79,6 @@ impl PySupervisor {
                 ),
             ));
         }
-        self.last = d;
         Ok(d)
     }
 
@@ -212,9 +220,9 @@ impl PySupervisor {
     #[pyo3(signature = (t, bus, id, data, extended = false, remote = false))]
     fn handle_frame(
         &mut self,
-        t: f64,
+        t: &Bound<'_, PyAny>,
         bus: &str,
-        id: u32,
+        #[pyo3(from_py_with = integer)] id: i128,
         data: &[u8],
         extended: bool,
         remote: bool,
@@ -223,7 +231,7 @@ impl PySupervisor {
             value_error("bus", format!("{bus:?} is not \"autonomy\" or \"vehicle\""))
         })?;
         let can_id = if extended {
-            CanId::extended(id)
+            u32::try_from(id).ok().and_then(CanId::extended)
         } else {
             u16::try_from(id).ok().and_then(CanId::standard)
         }
@@ -231,7 +239,7 @@ impl PySupervisor {
             value_error(
                 "id",
                 format!(
-                    "{id:#x} does not fit in {} bits",
+                    "{id} does not fit in {} bits",
                     if extended { 29 } else { 11 }
                 ),
             )
@@ -249,14 +257,14 @@ impl PySupervisor {
     }
 
     /// The clock: call once `t` reaches `poll_timeout()`.
-    fn handle_tick(&mut self, t: f64) -> PyResult<()> {
+    fn handle_tick(&mut self, t: &Bound<'_, PyAny>) -> PyResult<()> {
         let now = self.time(t)?;
         self.sup().handle_tick(now);
         Ok(())
     }
 
     /// A local trigger at `t`: "signal" (SIGUSR1), "gpio" or "resume".
-    fn handle_local_trigger(&mut self, t: f64, trigger: &str) -> PyResult<()> {
+    fn handle_local_trigger(&mut self, t: &Bound<'_, PyAny>, trigger: &str) -> PyResult<()> {
         let input = match trigger {
             "signal" => LocalTrigger::Signal,
             "gpio" => LocalTrigger::Gpio,
@@ -280,16 +288,17 @@ impl PySupervisor {
     fn deliver_plan<'py>(
         &mut self,
         py: Python<'py>,
-        t: f64,
-        id: u64,
+        t: &Bound<'_, PyAny>,
+        #[pyo3(from_py_with = integer)] id: i128,
     ) -> PyResult<Option<Bound<'py, PyArray2<f64>>>> {
-        let Some(request) = self.pending.remove(&id) else {
+        let now = self.check_time(t)?;
+        let Some(request) = u64::try_from(id).ok().and_then(|k| self.pending.remove(&k)) else {
             return Err(value_error(
                 "id",
                 format!("no planning job {id} is waiting"),
             ));
         };
-        let now = self.time(t)?;
+        self.last = now;
         let outcome = py.detach(|| request.execute());
         let samples = outcome.result.as_ref().ok().map(|plan| {
             let traj = &plan.trajectory;
@@ -306,7 +315,8 @@ impl PySupervisor {
         });
         self.sup().handle_plan(now, outcome);
         // Jobs older than this one are never answered (the supervisor answers the newest).
-        self.pending.retain(|&k, _| k > id);
+        let answered = request.id;
+        self.pending.retain(|&k, _| k > answered);
         match samples {
             Some(rows) => Ok(Some(
                 PyArray2::from_vec2(py, &rows).map_err(|e| value_error("plan", e))?,
