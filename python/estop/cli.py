@@ -757,7 +757,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
         f"stop {show('plan_source')}\n"
         f"  reaction time      {show('reaction_time', 1e3, 'ms')}\n"
         f"  max path deviation {show('max_path_deviation', 1e2, 'cm')}\n"
-        f"  stop position err  {show('stop_position_error', unit='m')}\n"
+        f"  stop position err  {show('stop_position_error', 1e2, 'cm')}\n"
         f"  stopped at         {show('stopped_at', unit='s')}\n"
         f"  match: {match.line()}\n"
         + "".join(f"  problem: {p}\n" for p in result.problems)

@@ -1075,7 +1075,7 @@ def _report_html(
             ["stop", fmt("plan_source", "")],
             ["reaction time", fmt("reaction_time", "ms", 1e3)],
             ["max path deviation", fmt("max_path_deviation", "cm", 1e2)],
-            ["stop position error", fmt("stop_position_error", "m")],
+            ["stop position error", fmt("stop_position_error", "cm", 1e2)],
             ["stopped at", fmt("stopped_at", "s")],
             ["replans", fmt("replans", "")],
         ],

@@ -59,9 +59,11 @@ class Limit:
         return "--" + self.key.replace("_", "-")
 
     def format(self, value: float, digits: int = 3) -> str:
-        """``value`` in the limit's display unit (cm below a metre)."""
+        """``value`` in the limit's display unit (cm below a metre, ms below a second)."""
         if self.unit == "m" and abs(value) < 1.0:
             return f"{100 * value:.{max(digits - 1, 0)}f} cm"
+        if self.unit == "s" and abs(value) < 1.0:
+            return f"{1000 * value:.{max(digits - 1, 0)}f} ms"
         if self.unit:
             return f"{value:.{digits}f} {self.unit}"
         return f"{value:.{digits}f}"
