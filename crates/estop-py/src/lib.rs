@@ -11,6 +11,7 @@ mod control;
 mod convert;
 mod errors;
 mod estimation;
+mod gateway;
 mod monte_carlo;
 mod planning;
 mod plant;
@@ -30,5 +31,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     schema::register(m)?;
     control::register(m)?;
     estimation::register(m)?;
+    gateway::register(m)?;
     Ok(())
 }
