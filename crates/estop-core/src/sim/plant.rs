@@ -73,7 +73,6 @@
 use super::actuator::Actuator;
 use super::parameters::PlantParameters;
 use super::tire::{TireModel, rear_slip_angle, wheel_slip_angle};
-use crate::GRAVITY;
 use crate::control::Command;
 use crate::error::{Domain, Error, Result, finite};
 use crate::planning::Point;
@@ -274,7 +273,7 @@ impl Plant {
         finite(d, "wheel_torque", initial.wheel_torque)?;
         let v = &params.vehicle;
         let l = v.wheelbase();
-        let weight = v.m * GRAVITY;
+        let (fz_front, fz_rear) = v.static_axle_loads();
         let eta = v.brake_efficiency;
         let ig = &params.integration;
         let derived = Derived {
@@ -282,8 +281,8 @@ impl Plant {
             inv_relaxation: 1.0 / ig.kinematic_relaxation,
             inv_m: 1.0 / v.m,
             inv_iz: 1.0 / v.iz,
-            fz_front: weight * v.b / l,
-            fz_rear: weight * v.a / l,
+            fz_front,
+            fz_rear,
             transfer: v.cg_height / l,
             brake_front: eta * v.front_brake_share / v.wheel_radius,
             brake_rear: eta * (1.0 - v.front_brake_share) / v.wheel_radius,

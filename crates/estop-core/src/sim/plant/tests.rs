@@ -3,7 +3,7 @@
 //! convergence, and properties for bounded inputs.
 
 use super::*;
-use crate::Vehicle;
+use crate::{GRAVITY, Vehicle};
 use crate::sim::actuator::ActuatorSettings;
 use crate::sim::parameters::{Integration, Stream, Table3, trial_rng};
 use approx::assert_relative_eq;
