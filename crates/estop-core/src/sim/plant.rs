@@ -76,6 +76,7 @@ use super::tire::{TireModel, rear_slip_angle, wheel_slip_angle};
 use crate::control::Command;
 use crate::error::{Domain, Error, Result, finite};
 use crate::planning::Point;
+use crate::planning::friction::axle_utilization;
 
 /// Longest step accepted by [`Plant::step`], s.
 pub const MAX_DT: f64 = 1.0;
@@ -219,16 +220,6 @@ struct Evaluation {
     rear: [f64; 4],
 }
 
-/// Eq. (20) as [`crate::planning::friction::axle_utilization`], with `sqrt` for `hypot` (tyre forces are far from the
-/// range where squaring overflows, and this runs at every recorded step).
-fn utilization(fx: f64, fy: f64, fz: f64, mu: f64) -> f64 {
-    if fz <= 0.0 {
-        f64::INFINITY
-    } else {
-        (fx * fx + fy * fy).sqrt() / (mu * fz)
-    }
-}
-
 impl Evaluation {
     fn forces(&self, mu: f64) -> TireForces {
         let axle = |[fx, fy, fz, slip_angle]: [f64; 4]| AxleForces {
@@ -236,7 +227,7 @@ impl Evaluation {
             fy,
             fz,
             slip_angle,
-            utilization: utilization(fx, fy, fz, mu),
+            utilization: axle_utilization(fx, fy, fz, mu),
         };
         TireForces {
             front: axle(self.front),

@@ -3,9 +3,9 @@
 //! convergence, and properties for bounded inputs.
 
 use super::*;
-use crate::{GRAVITY, Vehicle};
 use crate::sim::actuator::ActuatorSettings;
 use crate::sim::parameters::{Integration, Stream, Table3, trial_rng};
+use crate::{GRAVITY, Vehicle};
 use approx::assert_relative_eq;
 use proptest::prelude::*;
 
