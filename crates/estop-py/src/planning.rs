@@ -242,6 +242,7 @@ fn plan_stop(
         mu,
         vehicle: or_mkz(vehicle.as_ref()),
         solver: solver.parse::<Solver>().py()?,
+        ..StopOptions::default()
     };
     let inner = py.detach(|| core::plan_stop(&w, speed, &options)).py()?;
     Ok(PyPlan {

@@ -152,6 +152,76 @@ pub fn loaded_axle_utilization(
     }
 }
 
+/// One axle's friction circle per unit vehicle mass, with the longitudinal load transfer of
+/// [`loaded_axle_utilization`]: a planned acceleration (a_x along the path, a_y across it) uses
+///
+/// ```text
+///     u = √((σ a_x)² + (β a_y)²) / (μ (g β + τ a_x))
+/// ```
+///
+/// of it, with σ the axle's brake share, β its share of the lateral force and of the static
+/// weight (b/L front, a/L rear) and τ its load transfer per unit a_x (−h/L front, +h/L rear). The
+/// speed-profile optimiser and the utilisation bound write the circle in this form: for a fixed
+/// u it is a second-order cone in (a_x, a_y).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AxleCircle {
+    /// Share of the braking force, σ.
+    pub brake_share: f64,
+    /// Share of the lateral force and of the static weight, β.
+    pub load_share: f64,
+    /// Normal load per unit mass gained per unit longitudinal acceleration, τ.
+    pub transfer: f64,
+}
+
+impl AxleCircle {
+    /// The (front, rear) circles of `vehicle`.
+    pub fn of(vehicle: &Vehicle) -> [AxleCircle; 2] {
+        let l = vehicle.wheelbase();
+        let transfer = vehicle.cg_height / l;
+        [
+            AxleCircle {
+                brake_share: vehicle.front_brake_share,
+                load_share: vehicle.b / l,
+                transfer: -transfer,
+            },
+            AxleCircle {
+                brake_share: 1.0 - vehicle.front_brake_share,
+                load_share: vehicle.a / l,
+                transfer,
+            },
+        ]
+    }
+
+    /// Normal load per unit mass at longitudinal acceleration `longitudinal`, m/s²:
+    /// g β + τ a_x.
+    pub fn normal_load(&self, longitudinal: f64) -> f64 {
+        GRAVITY * self.load_share + self.transfer * longitudinal
+    }
+
+    /// Utilisation of the circle on a road of friction `mu`; infinite if the axle is unloaded.
+    pub fn utilization(&self, longitudinal: f64, lateral: f64, mu: f64) -> f64 {
+        let load = self.normal_load(longitudinal);
+        if load <= 0.0 {
+            return f64::INFINITY;
+        }
+        let (x, y) = (self.brake_share * longitudinal, self.load_share * lateral);
+        (x * x + y * y).sqrt() / (mu * load)
+    }
+}
+
+/// Utilisation of the more loaded axle's circle ([`AxleCircle`]) at one planned acceleration.
+pub fn worse_axle_utilization(
+    circles: &[AxleCircle; 2],
+    longitudinal: f64,
+    lateral: f64,
+    mu: f64,
+) -> f64 {
+    let [front, rear] = circles;
+    front
+        .utilization(longitudinal, lateral, mu)
+        .max(rear.utilization(longitudinal, lateral, mu))
+}
+
 /// Peaks of a plan's acceleration demands and friction utilisation.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FrictionReport {
@@ -218,9 +288,15 @@ impl FrictionReport {
         })
     }
 
-    /// True if the plan asks for more than the road can give (peak |a| > μ g).
+    /// Peak utilisation of the worse axle with the longitudinal load transfer.
+    pub fn worse_axle_loaded(&self) -> f64 {
+        self.peak_axle_loaded.front.max(self.peak_axle_loaded.rear)
+    }
+
+    /// True if the plan asks for more than the road can give: peak |a| > μ g, or the worse
+    /// axle beyond its circle with the load transfer.
     pub fn exceeds_friction(&self) -> bool {
-        self.peak_utilization > 1.0
+        self.peak_utilization > 1.0 || self.worse_axle_loaded() > 1.0
     }
 }
 

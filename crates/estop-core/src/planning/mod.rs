@@ -10,18 +10,22 @@
 //! * [`friction`]: the friction circle of eq. (20) applied to a plan;
 //! * [`stop`]: `plan_stop`, the constant and friction-aware stop plans of section 4.2.
 
+pub mod bound;
 pub mod cubic;
 pub mod friction;
 pub mod min_jerk;
+pub mod optimal;
 pub mod polynomial;
 pub mod stop;
 pub mod timing;
 pub mod trajectory;
 pub mod waypoints;
 
+pub use bound::{UtilizationBound, max_entry_speed, utilization_bound, utilization_bound_on};
 pub use cubic::cubic_spline;
 pub use friction::{AxleUtilization, FrictionReport};
 pub use min_jerk::{BoundaryConditions, Solver, min_jerk, min_jerk_with};
+pub use optimal::{OptimalDetails, OptimalSettings};
 pub use stop::{
     FallbackReason, FrictionAwareDetails, FrictionAwareOutcome, Profile, StopOptions, StopPlan,
     plan_stop,

@@ -23,6 +23,7 @@ use std::str::FromStr;
 use super::friction::loaded_axle_utilization;
 use super::friction::{FrictionReport, check_mu};
 use super::min_jerk::{BoundaryConditions, MAX_ACCELERATION, Solver, min_jerk_with};
+use super::optimal::{OptimalDetails, OptimalSettings};
 use super::timing::{BrakingPhase, SpeedProfile};
 use super::trajectory::Trajectory;
 use super::waypoints::{Point, Waypoints};
@@ -37,6 +38,9 @@ pub enum Profile {
     Constant,
     /// Section 4.2: two phases split at the peak lateral demand.
     FrictionAware,
+    /// The profile that asks least of the worse axle's friction circle within the brakes,
+    /// the jerk bound and the steering actuator ([`super::optimal`]).
+    Optimal,
 }
 
 impl Profile {
@@ -45,6 +49,7 @@ impl Profile {
         match self {
             Profile::Constant => "constant",
             Profile::FrictionAware => "friction_aware",
+            Profile::Optimal => "optimal",
         }
     }
 }
@@ -62,10 +67,13 @@ impl FromStr for Profile {
         match s {
             "constant" => Ok(Profile::Constant),
             "friction_aware" | "friction-aware" => Ok(Profile::FrictionAware),
+            "optimal" => Ok(Profile::Optimal),
             other => Err(Error::invalid(
                 Domain::Planning,
                 "profile",
-                format!("unknown profile {other:?}; expected \"constant\" or \"friction_aware\""),
+                format!(
+                    "unknown profile {other:?}; expected \"constant\", \"friction_aware\" or \"optimal\""
+                ),
             )),
         }
     }
@@ -87,6 +95,8 @@ pub struct StopOptions {
     pub vehicle: Vehicle,
     /// Solver of eq. (13).
     pub solver: Solver,
+    /// Settings of the optimal profile.
+    pub optimal: OptimalSettings,
 }
 
 impl Default for StopOptions {
@@ -98,6 +108,7 @@ impl Default for StopOptions {
             mu: 1.0,
             vehicle: Vehicle::mkz(),
             solver: Solver::default(),
+            optimal: OptimalSettings::default(),
         }
     }
 }
@@ -195,8 +206,10 @@ pub struct StopPlan {
     pub constant_acceleration: f64,
     /// Peaks and friction utilisation of the returned trajectory.
     pub friction: FrictionReport,
-    /// Details of the friction-aware profile (None for the constant profile).
+    /// Details of the friction-aware profile (None for the other profiles).
     pub friction_aware: Option<FrictionAwareDetails>,
+    /// Details of the optimal profile (None for the other profiles).
+    pub optimal: Option<OptimalDetails>,
 }
 
 impl StopPlan {
@@ -292,10 +305,30 @@ pub fn plan_stop(waypoints: &Waypoints, speed: f64, options: &StopOptions) -> Re
         constant_acceleration,
         friction,
         friction_aware: None,
+        optimal: None,
     };
     match options.profile {
         Profile::Constant => Ok(plan),
         Profile::FrictionAware => friction_aware(plan, waypoints, &options.vehicle, &solve),
+        Profile::Optimal => {
+            let optimal = super::optimal::plan(
+                waypoints,
+                &plan.trajectory,
+                speed,
+                heading,
+                mu,
+                &options.vehicle,
+                &options.optimal,
+            )?;
+            let friction = FrictionReport::of(&optimal.trajectory, &options.vehicle, mu)?;
+            Ok(StopPlan {
+                trajectory: optimal.trajectory,
+                speed_profile: optimal.speed_profile,
+                friction,
+                optimal: Some(optimal.details),
+                ..plan
+            })
+        }
     }
 }
 
@@ -556,7 +589,11 @@ mod tests {
         assert!(!plan(15.0, Profile::Constant).exceeds_friction());
         assert!(!plan(15.0, Profile::FrictionAware).exceeds_friction());
         assert!(plan(20.0, Profile::Constant).exceeds_friction());
-        assert!(!plan(20.0, Profile::FrictionAware).exceeds_friction());
+        // At 20 m/s the friction-aware plan keeps ‖a‖ below μg (0.96) but its rear axle,
+        // unloaded by the braking, is beyond its circle (1.10 with brake efficiency 0.85).
+        let f = plan(20.0, Profile::FrictionAware);
+        assert!(f.friction.peak_utilization < 1.0 && f.friction.worse_axle_loaded() > 1.0);
+        assert!(f.exceeds_friction());
     }
 
     #[test]

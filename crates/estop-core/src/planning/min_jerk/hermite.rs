@@ -70,6 +70,24 @@ pub(crate) fn segment_gram(t: f64) -> [[f64; NC]; NC] {
     g
 }
 
+/// Weights w_d of the end states in the `order`-th derivative (0, 1 or 2) at σ = τ/T of a
+/// segment of duration `t`: p⁽ᵒʳᵈᵉʳ⁾(τ) = Σ_d w_d e_d with e = (p₀, p′₀, p″₀, p₁, p′₁, p″₁).
+pub(crate) fn derivative_weights(order: usize, sigma: f64, t: f64) -> [f64; NC] {
+    let mut w = [0.0; NC];
+    for ((wd, basis), power) in w.iter_mut().zip(&HERMITE).zip(DATUM_POWER) {
+        // d^order/dσ^order of Σ_k basis_k σ^k.
+        let mut value = 0.0;
+        let mut sigma_power = 1.0;
+        for (k, &c) in basis.iter().enumerate().skip(order) {
+            let falling: f64 = (0..order).map(|j| (k - j) as f64).product();
+            value += c * falling * sigma_power;
+            sigma_power *= sigma;
+        }
+        *wd = value * t.powi(power - order as i32);
+    }
+    w
+}
+
 /// Ascending τ-coefficients of the quintic with end states `ends` = (p₀, p′₀, p″₀, p₁, p′₁, p″₁)
 /// over duration `t`.
 pub(crate) fn monomial(ends: &[f64; NC], t: f64) -> Quintic {
@@ -118,6 +136,17 @@ mod tests {
             }
             let exact = jerk_cost(&c, t);
             assert!((quad - exact).abs() < 1e-9 * exact, "{quad} vs {exact}");
+            for sigma in [0.0, 0.3, 1.0] {
+                let d = derivatives(&c, sigma * t);
+                for (order, &want) in d.iter().enumerate().take(3) {
+                    let w = derivative_weights(order, sigma, t);
+                    let got: f64 = w.iter().zip(&ends).map(|(w, e)| w * e).sum();
+                    assert!(
+                        (got - want).abs() < 1e-9 * (1.0 + want.abs()),
+                        "{order}: {got} vs {want}"
+                    );
+                }
+            }
         }
     }
 }

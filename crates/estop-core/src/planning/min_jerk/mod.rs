@@ -22,7 +22,7 @@
 
 mod banded;
 mod clarabel_qp;
-mod hermite;
+pub(crate) mod hermite;
 
 use std::fmt;
 use std::str::FromStr;
@@ -199,13 +199,31 @@ pub fn min_jerk_with(
             [qp.solve(&x)?, qp.solve(&y)?]
         }
     };
-    let segments: Vec<Segment> = durations
-        .iter()
+    assemble(waypoints, knot_times, boundary, &ex, &ey)
+}
+
+/// The trajectory with every segment's end states `ex`, `ey` (x and y), checked against every
+/// equality constraint of eq. (13).
+pub(crate) fn assemble(
+    waypoints: &Waypoints,
+    knot_times: &[f64],
+    boundary: &BoundaryConditions,
+    ex: &[EndStates],
+    ey: &[EndStates],
+) -> Result<Trajectory> {
+    let segments: Vec<Segment> = knot_times
+        .windows(2)
         .zip(ex.iter().zip(ey.iter()))
-        .map(|(&duration, (x, y))| Segment {
-            duration,
-            x: hermite::monomial(x, duration),
-            y: hermite::monomial(y, duration),
+        .map(|(pair, (x, y))| {
+            let duration = match pair {
+                [t0, t1] => t1 - t0,
+                _ => 0.0,
+            };
+            Segment {
+                duration,
+                x: hermite::monomial(x, duration),
+                y: hermite::monomial(y, duration),
+            }
         })
         .collect();
     let trajectory = Trajectory::new(knot_times.to_vec(), segments)?;

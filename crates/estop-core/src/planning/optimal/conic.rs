@@ -1,0 +1,315 @@
+//! The small conic programs of the optimal profile, assembled row by row and solved by clarabel:
+//!
+//! ```text
+//!     minimise   ½ xᵀ P x + qᵀ x
+//!     subject to A x + s = b,   s ∈ K = ℝ₊ᵐ × SOC(3) × … × SOC(3)
+//! ```
+//!
+//! Constraints are written as affine expressions e(x) = c + Σ wⱼ xⱼ: a linear inequality
+//! e(x) ≤ 0 is the row s = −e(x) of the nonnegative cone, a second-order cone (r, p, q) with
+//! r ≥ ‖(p, q)‖ three rows s = (r, p, q). Every solver status but `Solved` is an error naming the
+//! status: a program that does not converge is never taken for a solution.
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+};
+
+use crate::error::{Domain, Error, Result};
+
+/// Most variables one affine expression of these programs involves.
+const TERMS: usize = 10;
+
+/// A program that was not solved: the error, and whether clarabel certified it infeasible.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Failure {
+    /// Primal infeasible (possibly at reduced accuracy).
+    pub infeasible: bool,
+    /// The error naming the status.
+    pub error: Error,
+}
+
+/// An affine expression c + Σ wⱼ xⱼ in at most [`TERMS`] variables.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Affine {
+    /// Constant part c.
+    pub constant: f64,
+    terms: [(usize, f64); TERMS],
+    len: usize,
+}
+
+impl Affine {
+    /// The constant `c`.
+    pub fn constant(c: f64) -> Self {
+        Affine {
+            constant: c,
+            terms: [(0, 0.0); TERMS],
+            len: 0,
+        }
+    }
+
+    /// The variable `x_index` times `weight`.
+    pub fn variable(index: usize, weight: f64) -> Self {
+        Affine::constant(0.0).plus_term(index, weight)
+    }
+
+    /// Adds `weight` x_index (merging a repeated variable).
+    pub fn plus_term(mut self, index: usize, weight: f64) -> Self {
+        if let Some(slot) = self.terms.iter_mut().take(self.len).find(|t| t.0 == index) {
+            slot.1 += weight;
+            return self;
+        }
+        match self.terms.get_mut(self.len) {
+            Some(slot) => {
+                *slot = (index, weight);
+                self.len += 1;
+            }
+            // More terms than any expression of these programs has: a construction error,
+            // caught by the tests; the term is dropped rather than panicking.
+            None => debug_assert!(false, "affine expression with more than {TERMS} terms"),
+        }
+        self
+    }
+
+    /// The terms (variable index, weight).
+    pub fn terms(&self) -> &[(usize, f64)] {
+        self.terms.get(..self.len).unwrap_or(&[])
+    }
+
+    /// self + k · other.
+    pub fn plus(self, k: f64, other: &Affine) -> Self {
+        let mut out = self;
+        out.constant += k * other.constant;
+        for &(j, w) in other.terms() {
+            out = out.plus_term(j, k * w);
+        }
+        out
+    }
+
+    /// k · self.
+    pub fn scaled(self, k: f64) -> Self {
+        Affine::constant(0.0).plus(k, &self)
+    }
+
+    /// Value at `x` (variables out of range count as zero).
+    pub fn value(&self, x: &[f64]) -> f64 {
+        self.terms()
+            .iter()
+            .map(|&(j, w)| w * x.get(j).copied().unwrap_or(0.0))
+            .sum::<f64>()
+            + self.constant
+    }
+}
+
+/// A conic program under construction: the linear inequalities first, then the cones of
+/// dimension 3 (clarabel takes the cones in row order).
+#[derive(Debug, Default)]
+pub(crate) struct ConicProgram {
+    variables: usize,
+    /// Upper-triangle entries of P (row ≤ column).
+    p: Vec<(usize, usize, f64)>,
+    q: Vec<f64>,
+    linear: Vec<Affine>,
+    cones: Vec<[Affine; 3]>,
+}
+
+impl ConicProgram {
+    /// An empty program in `variables` unknowns.
+    pub fn new(variables: usize) -> Self {
+        ConicProgram {
+            variables,
+            q: vec![0.0; variables],
+            ..ConicProgram::default()
+        }
+    }
+
+    /// Adds `weight` · x_j to the objective.
+    pub fn add_linear_cost(&mut self, j: usize, weight: f64) {
+        if let Some(q) = self.q.get_mut(j) {
+            *q += weight;
+        }
+    }
+
+    /// Adds `weight` · e(x)² to the objective.
+    pub fn add_square(&mut self, weight: f64, e: &Affine) {
+        self.add_product(weight, e, e);
+    }
+
+    /// Adds `weight` · e₁(x) e₂(x) to the objective (the caller keeps the total convex).
+    pub fn add_product(&mut self, weight: f64, e1: &Affine, e2: &Affine) {
+        for &(j, wj) in e1.terms() {
+            self.add_linear_cost(j, weight * e2.constant * wj);
+            for &(l, wl) in e2.terms() {
+                // ½ xᵀPx = weight (w₁ᵀx)(w₂ᵀx): P = weight (w₁w₂ᵀ + w₂w₁ᵀ); each product
+                // w₁ⱼ w₂ₗ lands once in the upper triangle, twice on the diagonal.
+                let factor = if j == l { 2.0 } else { 1.0 };
+                self.p.push((j.min(l), j.max(l), factor * weight * wj * wl));
+            }
+        }
+        for &(l, wl) in e2.terms() {
+            self.add_linear_cost(l, weight * e1.constant * wl);
+        }
+    }
+
+    /// Adds the constraint e(x) ≤ 0.
+    pub fn add_at_most_zero(&mut self, e: Affine) {
+        self.linear.push(e);
+    }
+
+    /// Adds the cone r(x) ≥ ‖(p(x), q(x))‖.
+    pub fn add_cone(&mut self, r: Affine, p: Affine, q: Affine) {
+        self.cones.push([r, p, q]);
+    }
+
+    /// Number of constraint rows.
+    pub fn rows(&self) -> usize {
+        self.linear.len() + 3 * self.cones.len()
+    }
+
+    /// Solves the program with `settings`; `what` names it in errors. Returns x.
+    pub fn solve(&self, what: &'static str, settings: DefaultSettings<f64>) -> Result<Vec<f64>> {
+        self.solve_or_infeasible(what, settings)
+            .map_err(|f| f.error)
+    }
+
+    /// [`ConicProgram::solve`], telling an infeasible program (a certificate, possibly at
+    /// reduced accuracy) from every other failure.
+    pub fn solve_or_infeasible(
+        &self,
+        what: &'static str,
+        settings: DefaultSettings<f64>,
+    ) -> std::result::Result<Vec<f64>, Failure> {
+        let n = self.variables;
+        let m = self.rows();
+        let (mut ai, mut aj, mut av) = (Vec::new(), Vec::new(), Vec::new());
+        let mut b = Vec::with_capacity(m);
+        let mut row = 0;
+        // Nonnegative cone: s = −e(x) ≥ 0, i.e. A = w, b = −c.
+        for e in &self.linear {
+            for &(j, w) in e.terms() {
+                ai.push(row);
+                aj.push(j);
+                av.push(w);
+            }
+            b.push(-e.constant);
+            row += 1;
+        }
+        // Second-order cones: s = e(x), i.e. A = −w, b = c.
+        for cone in &self.cones {
+            for e in cone {
+                for &(j, w) in e.terms() {
+                    ai.push(row);
+                    aj.push(j);
+                    av.push(-w);
+                }
+                b.push(e.constant);
+                row += 1;
+            }
+        }
+        let a = CscMatrix::new_from_triplets(m, n, ai, aj, av);
+        let (pi, pj, pv) = self.p.iter().fold(
+            (Vec::new(), Vec::new(), Vec::new()),
+            |(mut i, mut j, mut v), &(r, c, x)| {
+                i.push(r);
+                j.push(c);
+                v.push(x);
+                (i, j, v)
+            },
+        );
+        let p = CscMatrix::new_from_triplets(n, n, pi, pj, pv);
+        let mut cones = Vec::with_capacity(1 + self.cones.len());
+        if !self.linear.is_empty() {
+            cones.push(SupportedConeT::NonnegativeConeT(self.linear.len()));
+        }
+        cones.extend(
+            self.cones
+                .iter()
+                .map(|_| SupportedConeT::SecondOrderConeT(3)),
+        );
+        let mut solver =
+            DefaultSolver::new(&p, &self.q, &a, &b, &cones, settings).map_err(|e| Failure {
+                infeasible: false,
+                error: Error::solver(Domain::Planning, what, e.to_string()),
+            })?;
+        solver.solve();
+        let status = solver.solution.status;
+        let iterations = solver.solution.iterations;
+        let failure = |infeasible: bool| Failure {
+            infeasible,
+            error: Error::solver(
+                Domain::Planning,
+                what,
+                format!("solver status {status:?} after {iterations} iterations"),
+            ),
+        };
+        match status {
+            SolverStatus::Solved => Ok(std::mem::take(&mut solver.solution.x)),
+            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
+                Err(failure(true))
+            }
+            SolverStatus::Unsolved
+            | SolverStatus::DualInfeasible
+            | SolverStatus::AlmostSolved
+            | SolverStatus::AlmostDualInfeasible
+            | SolverStatus::MaxIterations
+            | SolverStatus::MaxTime
+            | SolverStatus::NumericalError
+            | SolverStatus::InsufficientProgress
+            | SolverStatus::CallbackTerminated => Err(failure(false)),
+        }
+    }
+}
+
+/// Clarabel's settings for these programs: quiet, tolerances 1e-8 (its defaults) and at most
+/// `max_iter` iterations.
+pub(crate) fn settings(max_iter: u32) -> DefaultSettings<f64> {
+    DefaultSettingsBuilder::default()
+        .verbose(false)
+        .max_iter(max_iter)
+        .build()
+        .unwrap_or_default()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_small_socp_matches_its_closed_form() {
+        // minimise x₀ + x₁ subject to ‖(x₀ − 1, x₁ − 2)‖ ≤ 1 and x₀ ≤ 0.5:
+        // on the circle, the point nearest to (−1, −1)/√2 direction allowed by x₀ ≤ 0.5.
+        let mut p = ConicProgram::new(2);
+        p.add_linear_cost(0, 1.0);
+        p.add_linear_cost(1, 1.0);
+        p.add_cone(
+            Affine::constant(1.0),
+            Affine::variable(0, 1.0).plus(1.0, &Affine::constant(-1.0)),
+            Affine::variable(1, 1.0).plus(1.0, &Affine::constant(-2.0)),
+        );
+        p.add_at_most_zero(Affine::variable(0, 1.0).plus(1.0, &Affine::constant(-0.5)));
+        let x = p.solve("test SOCP", settings(50)).unwrap();
+        let r = 0.5f64.sqrt();
+        assert!(
+            (x[0] - (1.0 - r)).abs() < 1e-5 && (x[1] - (2.0 - r)).abs() < 1e-5,
+            "{x:?}"
+        );
+        // A least-squares term: minimise (x₀ − 3)² + (x₀ + x₁)² + x₁ subject to x₁ ≥ 0: on x₁ = 0
+        // the minimum of (x₀ − 3)² + x₀² is x₀ = 1.5, and the x₁-derivative there is 2·1.5 + 1 > 0.
+        let mut p = ConicProgram::new(2);
+        p.add_square(
+            1.0,
+            &Affine::variable(0, 1.0).plus(1.0, &Affine::constant(-3.0)),
+        );
+        p.add_square(1.0, &Affine::variable(0, 1.0).plus_term(1, 1.0));
+        p.add_linear_cost(1, 1.0);
+        p.add_at_most_zero(Affine::variable(1, -1.0));
+        let x = p.solve("test QP", settings(50)).unwrap();
+        assert!((x[0] - 1.5).abs() < 1e-6 && x[1].abs() < 1e-6, "{x:?}");
+        // An infeasible program is an error naming the status.
+        let mut p = ConicProgram::new(1);
+        p.add_at_most_zero(Affine::variable(0, 1.0).plus(1.0, &Affine::constant(1.0)));
+        p.add_at_most_zero(Affine::variable(0, -1.0).plus(1.0, &Affine::constant(1.0)));
+        let e = p.solve("test infeasible", settings(50)).unwrap_err();
+        assert!(e.to_string().contains("Infeasible"), "{e}");
+    }
+}
