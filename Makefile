@@ -103,10 +103,11 @@ gateway-aarch64: cross-deps ## build the gateway for the Pi Zero 2 (aarch64, Cor
 cross-build: cross-deps
 	$(CROSS_CARGO) build --release --locked --target $(CROSS_TARGET) -p estop-gateway --bins
 	$(CROSS_CARGO) test --no-run --release --locked --target $(CROSS_TARGET) \
-		-p estop-gateway -p estop-core --lib --bins
+		-p estop-gateway -p estop-supervisor -p estop-core --lib --bins
 
-test-aarch64: cross-build ## the gateway's and estop-core's tests under qemu-aarch64-static
-	$(CROSS_CARGO) test --release --locked --target $(CROSS_TARGET) -p estop-gateway -p estop-core --lib --bins
+test-aarch64: cross-build ## the gateway's, the supervisor's and estop-core's tests under qemu-aarch64-static
+	$(CROSS_CARGO) test --release --locked --target $(CROSS_TARGET) \
+		-p estop-gateway -p estop-supervisor -p estop-core --lib --bins
 
 stubtest: build ## check python/estop/_core.pyi against the extension
 	$(PY) -m mypy.stubtest estop._core
@@ -193,10 +194,10 @@ soak: build ## long soak: 10 h simulated driving (supervisor), 10 min of the gat
 # boundary tests with the thorough profile.
 FUZZ_CASES ?= 1000000
 FUZZ_TARGETS := \
-	estop-gateway:fuzz_frames:fuzz_decode_every_message \
-	estop-gateway:fuzz_frames:fuzz_encode_every_message \
-	estop-gateway:fuzz_frames:fuzz_socketcand_protocol \
-	estop-gateway:fuzz_supervisor:fuzz_supervisor \
+	estop-supervisor:fuzz_frames:fuzz_decode_every_message \
+	estop-supervisor:fuzz_frames:fuzz_encode_every_message \
+	estop-gateway:fuzz_socketcand:fuzz_socketcand_protocol \
+	estop-supervisor:fuzz_supervisor:fuzz_supervisor \
 	estop-gateway:fuzz_config:fuzz_config_mutations \
 	estop-gateway:fuzz_config:fuzz_config_bytes \
 	estop-core:fuzz_plan_stop:fuzz_plan_stop
@@ -208,8 +209,8 @@ fuzz: fuzz-rust fuzz-python ## every fuzz target for FUZZ_CASES (10^6) execution
 
 fuzz-rust: ## the Rust fuzz targets, FUZZ_CASES executions each (release build)
 	@# Built per package, as the runs below build them (one package's features, not two's).
-	cargo test --release --locked --no-run -p estop-gateway \
-		--test fuzz_frames --test fuzz_supervisor --test fuzz_config
+	cargo test --release --locked --no-run -p estop-supervisor --test fuzz_frames --test fuzz_supervisor
+	cargo test --release --locked --no-run -p estop-gateway --test fuzz_socketcand --test fuzz_config
 	cargo test --release --locked --no-run -p estop-core --test fuzz_plan_stop
 	for t in $(FUZZ_TARGETS); do \
 		IFS=: read -r pkg file name <<< "$$t"; \
@@ -221,3 +222,48 @@ fuzz-rust: ## the Rust fuzz targets, FUZZ_CASES executions each (release build)
 
 fuzz-python: build ## hypothesis at the Python boundary, thorough profile (1000 examples each)
 	HYPOTHESIS_PROFILE=thorough $(BIN)/pytest -q -p no:cacheprovider tests/test_fuzz_boundary.py
+
+# ---- Reliability: mutation testing (RELIABILITY.md) ------------------------------------------
+# cargo-mutants over the supervisor's decision logic (rules, watchdog, plan scheduler, takeover,
+# timers: .cargo/mutants.toml) with the supervisor's unit tests, not part of `make test`. It is installed at a pinned version into
+# target/tools. The mutants are split into MUTANTS_SHARDS round-robin shards of a few minutes
+# each; `make mutants` runs them all one after another, `make mutants MUTANTS_SHARD=k` runs
+# shard k only (0-based). Builds go to target/mutants (one build directory reused by every
+# shard; a lock lets one shard at a time use it: two runs building the same packages from two
+# copies of the tree into one directory would test each other's binaries); results to
+# $(OUT)/mutants/shard-k. Fails on any surviving mutant.
+MUTANTS_VERSION := 27.1.0
+MUTANTS_ROOT := $(CURDIR)/target/tools
+MUTANTS := $(MUTANTS_ROOT)/bin/cargo-mutants
+MUTANTS_SHARDS ?= 8
+MUTANTS_SHARD ?=
+MUTANTS_OUT := $(OUT)/mutants
+# Proptest draws the same cases in every run, so that a mutant is judged the same way twice.
+MUTANTS_ENV := CARGO_TARGET_DIR=$(CURDIR)/target/mutants PROPTEST_RNG_SEED=20231217 \
+	PROPTEST_DISABLE_FAILURE_PERSISTENCE=1
+
+.PHONY: mutants mutants-tool
+
+$(MUTANTS):
+	cargo install --locked --version $(MUTANTS_VERSION) --root $(MUTANTS_ROOT) cargo-mutants
+
+mutants-tool: $(MUTANTS) ## install cargo-mutants (pinned) into target/tools
+
+mutants: $(MUTANTS) ## mutation testing of the supervisor's decision logic (sharded; not in make test)
+	mkdir -p $(MUTANTS_OUT)
+	shards="$(if $(MUTANTS_SHARD),$(MUTANTS_SHARD),$$(seq 0 $$(($(MUTANTS_SHARDS) - 1))))"; \
+	status=0; \
+	for k in $$shards; do \
+		rm -rf $(MUTANTS_OUT)/shard-$$k; \
+		start=$$(date +%s); \
+		$(MUTANTS_ENV) flock $(CURDIR)/target/mutants.lock \
+			$(MUTANTS) mutants --no-shuffle --shard $$k/$(MUTANTS_SHARDS) \
+			--sharding round-robin --output $(MUTANTS_OUT)/shard-$$k || status=$$?; \
+		echo "== mutants shard $$k/$(MUTANTS_SHARDS): $$(( $$(date +%s) - start )) s"; \
+	done; \
+	results() { for k in $$shards; do cat $(MUTANTS_OUT)/shard-$$k/mutants.out/$$1.txt 2>/dev/null; done; }; \
+	for kind in caught missed timeout unviable; do \
+		printf '%-9s %s\n' "$$kind" "$$(results $$kind | wc -l)"; \
+	done | tee $(MUTANTS_OUT)/summary.txt; \
+	results missed | sort | tee $(MUTANTS_OUT)/missed.txt; \
+	exit $$status
