@@ -11,6 +11,7 @@
 //! the input triggers on the edge to its active level (`0` when `gpio_active_low`). Wire a
 //! normally-closed e-stop loop so that a broken wire also triggers.
 
+use estop_supervisor::planning::Verdict;
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -202,7 +203,7 @@ pub fn run(config: &Config, choice: &TransportChoice) -> Result<(), ShellError> 
                     }
                 }
                 Output::Plan(request) => {
-                    let _ = planner.send(request);
+                    let _ = planner.send(*request);
                 }
                 Output::Event(event) => {
                     record_stop(t, &marker, &event);
@@ -303,7 +304,19 @@ fn log_event(t: Duration, supervisor: &Supervisor, event: &Event) {
             "path_rejected",
             &[("seq", seq), ("reason", &"unknown or old pose stamp")],
         ),
-        Event::PlanReady { id } => log::emit(t, Level::Debug, "plan_ready", &[("id", id)]),
+        Event::PlanReady { id, verdict, peak } => log::emit(
+            t,
+            match verdict {
+                Verdict::Feasible => Level::Debug,
+                Verdict::Marginal | Verdict::Infeasible => Level::Warn,
+            },
+            "plan_ready",
+            &[
+                ("id", id),
+                ("verdict", verdict),
+                ("peak", &format!("{peak:.3}")),
+            ],
+        ),
         Event::PlanFailed { id, error } => log::emit(
             t,
             Level::Warn,

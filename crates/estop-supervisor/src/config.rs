@@ -220,7 +220,7 @@ pub struct Planning {
     pub path_max_age_s: f64,
     /// Road friction coefficient.
     pub mu: f64,
-    /// "constant" or "friction_aware".
+    /// "constant", "friction_aware" or "optimal".
     pub profile: String,
 }
 
@@ -631,6 +631,18 @@ mod tests {
             .unwrap();
         assert_eq!(s.vehicle.max_brake_torque, 2800.0);
         assert_eq!(s.plan_options.vehicle.max_brake_torque, 2800.0);
+        // Every profile of the planner is accepted, the optimal one too.
+        for (name, profile) in [
+            ("constant", Profile::Constant),
+            ("friction_aware", Profile::FrictionAware),
+            ("optimal", Profile::Optimal),
+        ] {
+            let s = parse(&format!("[planning]\nprofile = \"{name}\"\n"))
+                .unwrap()
+                .settings()
+                .unwrap();
+            assert_eq!(s.plan_options.profile, profile);
+        }
     }
 
     #[test]

@@ -12,6 +12,9 @@ use std::time::Duration;
 
 use estop_core::planning::{Point, StopOptions, StopPlan, Waypoints, plan_stop};
 
+/// A plan's verdict (feasible, marginal or infeasible), as logged with each ready plan.
+pub use estop_core::planning::Verdict;
+
 /// A planning job.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlanRequest {

@@ -19,6 +19,7 @@ pub mod polynomial;
 pub mod stop;
 pub mod timing;
 pub mod trajectory;
+pub mod verdict;
 pub mod waypoints;
 
 pub use bound::{UtilizationBound, max_entry_speed, utilization_bound, utilization_bound_on};
@@ -32,6 +33,7 @@ pub use stop::{
 };
 pub use timing::{BrakingPhase, SpeedProfile, arrival_times, constant_acceleration};
 pub use trajectory::{Segment, Trajectory, TrajectoryState};
+pub use verdict::{DEFAULT_MARGIN, SteeringDemand, Verdict};
 pub use waypoints::{Point, Waypoints, path_ahead};
 
 /// Largest speed any planner accepts, m/s (360 km/h): anything above is a units error.

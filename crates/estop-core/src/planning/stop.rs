@@ -26,6 +26,7 @@ use super::min_jerk::{BoundaryConditions, MAX_ACCELERATION, Solver, min_jerk_wit
 use super::optimal::{OptimalDetails, OptimalSettings};
 use super::timing::{BrakingPhase, SpeedProfile};
 use super::trajectory::Trajectory;
+use super::verdict::{DEFAULT_MARGIN, SteeringDemand, Verdict, check_margin};
 use super::waypoints::{Point, Waypoints};
 use crate::error::{Domain, Error, Result, finite};
 use crate::vehicle::Vehicle;
@@ -97,6 +98,8 @@ pub struct StopOptions {
     pub solver: Solver,
     /// Settings of the optimal profile.
     pub optimal: OptimalSettings,
+    /// The worse axle's peak utilisation up to which a plan is feasible (its verdict).
+    pub margin: f64,
 }
 
 impl Default for StopOptions {
@@ -109,6 +112,7 @@ impl Default for StopOptions {
             vehicle: Vehicle::mkz(),
             solver: Solver::default(),
             optimal: OptimalSettings::default(),
+            margin: DEFAULT_MARGIN,
         }
     }
 }
@@ -210,6 +214,10 @@ pub struct StopPlan {
     pub friction_aware: Option<FrictionAwareDetails>,
     /// Details of the optimal profile (None for the other profiles).
     pub optimal: Option<OptimalDetails>,
+    /// Road-wheel steering the trajectory demands.
+    pub steering: SteeringDemand,
+    /// Feasible, marginal or infeasible ([`super::verdict`]).
+    pub verdict: Verdict,
 }
 
 impl StopPlan {
@@ -254,7 +262,26 @@ pub const MAX_STOP_DURATION: f64 = 1e6;
 ///
 /// A path too short for the speed is planned and flagged, not rejected: the plan's
 /// [`StopPlan::exceeds_friction`] says the road cannot give the deceleration it needs.
+///
+/// Every plan carries its steering demand and its [`Verdict`]: the optimal plan is flagged too
+/// when the actuator limits could not be met.
 pub fn plan_stop(waypoints: &Waypoints, speed: f64, options: &StopOptions) -> Result<StopPlan> {
+    let margin = check_margin(options.margin)?;
+    let mut plan = plan_profile(waypoints, speed, options)?;
+    plan.steering = SteeringDemand::of(&plan.trajectory, &options.vehicle);
+    plan.verdict = Verdict::of(
+        plan.friction.worse_axle_loaded(),
+        &plan.steering,
+        &options.vehicle,
+        margin,
+    );
+    if plan.optimal.is_some_and(|d| !d.actuator_limits_met) {
+        plan.verdict = Verdict::Infeasible;
+    }
+    Ok(plan)
+}
+
+fn plan_profile(waypoints: &Waypoints, speed: f64, options: &StopOptions) -> Result<StopPlan> {
     options.vehicle.validate()?;
     let mu = check_mu(options.mu)?;
     let heading = match options.heading {
@@ -306,6 +333,8 @@ pub fn plan_stop(waypoints: &Waypoints, speed: f64, options: &StopOptions) -> Re
         friction,
         friction_aware: None,
         optimal: None,
+        steering: SteeringDemand::default(),
+        verdict: Verdict::Feasible,
     };
     match options.profile {
         Profile::Constant => Ok(plan),

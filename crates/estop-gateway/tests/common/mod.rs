@@ -536,7 +536,7 @@ impl World {
                         self.deliver(frame, true, takeover);
                     }
                 }
-                Output::Plan(request) => self.plans.push_back((self.now + PLAN_LATENCY, request)),
+                Output::Plan(request) => self.plans.push_back((self.now + PLAN_LATENCY, *request)),
                 Output::Event(e) => match e {
                     Event::Triggered { .. } => self.stats.triggers += 1,
                     Event::Stopped => self.stats.stops += 1,

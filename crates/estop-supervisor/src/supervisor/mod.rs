@@ -185,6 +185,10 @@ pub enum Event {
     PlanReady {
         /// Request id.
         id: u64,
+        /// Its verdict (an infeasible plan is still kept: it is the best there is).
+        verdict: crate::planning::Verdict,
+        /// Its worse axle's peak loaded utilisation.
+        peak: f64,
     },
     /// Planning failed.
     PlanFailed {
@@ -236,8 +240,9 @@ pub enum Output {
         /// The frame.
         frame: CanFrame,
     },
-    /// Run a planning job off the frame path and hand back the outcome.
-    Plan(PlanRequest),
+    /// Run a planning job off the frame path and hand back the outcome (boxed: it carries the
+    /// planner's options).
+    Plan(Box<PlanRequest>),
     /// Log.
     Event(Event),
 }
@@ -447,7 +452,7 @@ impl Supervisor {
         if self.state == State::Passive
             && let Some(request) = self.scheduler.poll_request(now, &self.s, &self.meas)
         {
-            self.out.push_back(Output::Plan(request));
+            self.out.push_back(Output::Plan(Box::new(request)));
         }
     }
 
@@ -472,8 +477,9 @@ impl Supervisor {
         };
         match (self.state, ready) {
             (State::Passive, Ok(plan)) => {
+                let (verdict, peak) = (plan.plan.verdict, plan.plan.friction.worse_axle_loaded());
                 self.scheduler.keep(Some(plan));
-                self.event(Event::PlanReady { id });
+                self.event(Event::PlanReady { id, verdict, peak });
             }
             (State::Passive, Err(e)) => {
                 self.scheduler.keep(None);
@@ -649,7 +655,7 @@ impl Supervisor {
                         lateral_error: r.lateral_error,
                         heading_error: r.heading_error,
                     });
-                    self.out.push_back(Output::Plan(r.request));
+                    self.out.push_back(Output::Plan(Box::new(r.request)));
                 }
                 command
             }

@@ -457,7 +457,7 @@ fn keeps_a_plan_ready_and_reports_the_source() {
     let req = outs
         .iter()
         .find_map(|o| match o {
-            Output::Plan(r) => Some(r.clone()),
+            Output::Plan(r) => Some((**r).clone()),
             _ => None,
         })
         .unwrap();
@@ -859,7 +859,7 @@ fn tracking_harness() -> (Harness, PlanRequest) {
     let request = outs
         .iter()
         .find_map(|o| match o {
-            Output::Plan(r) => Some(r.clone()),
+            Output::Plan(r) => Some((**r).clone()),
             _ => None,
         })
         .unwrap();
@@ -871,7 +871,7 @@ fn tracking_harness() -> (Harness, PlanRequest) {
 fn plan_requests(outs: &[Output]) -> Vec<PlanRequest> {
     outs.iter()
         .filter_map(|o| match o {
-            Output::Plan(r) => Some(r.clone()),
+            Output::Plan(r) => Some((**r).clone()),
             _ => None,
         })
         .collect()
