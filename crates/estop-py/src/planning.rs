@@ -220,7 +220,7 @@ fn cubic_spline(
 #[pyfunction]
 #[pyo3(signature = (
     waypoints, speed, *, heading = None, acceleration = 0.0, profile = "constant", mu = 1.0,
-    vehicle = None, solver = "banded",
+    vehicle = None, solver = "banded", margin = core::DEFAULT_MARGIN,
 ))]
 #[allow(clippy::too_many_arguments)]
 fn plan_stop(
@@ -233,6 +233,7 @@ fn plan_stop(
     mu: f64,
     vehicle: Option<PyVehicle>,
     solver: &str,
+    margin: f64,
 ) -> PyResult<PyPlan> {
     let speed = crate::convert::real(speed, "speed")?;
     let w = self::waypoints(waypoints)?;
@@ -243,6 +244,7 @@ fn plan_stop(
         mu,
         vehicle: or_mkz(vehicle.as_ref()),
         solver: solver.parse::<Solver>().py()?,
+        margin,
         ..StopOptions::default()
     };
     let inner = py.detach(|| core::plan_stop(&w, speed, &options)).py()?;
@@ -250,6 +252,56 @@ fn plan_stop(
         inner,
         vehicle: options.vehicle,
     })
+}
+
+/// The lowest peak utilisation any speed profile reaches while stopping by the end of the
+/// path through `waypoints` from `speed`: (worse axle loaded, point mass ‖a‖/μg), by bisection
+/// on a forward max-braking pass (independent of the optimal profile). Infinite when the
+/// brakes cannot stop the vehicle within the path.
+///
+/// Raises
+/// ------
+/// PlanningError
+///     On bad input; the message names the argument.
+#[pyfunction]
+#[pyo3(signature = (waypoints, speed, *, mu = 1.0, vehicle = None))]
+fn utilization_bound(
+    py: Python<'_>,
+    waypoints: &Bound<'_, PyAny>,
+    speed: &Bound<'_, PyAny>,
+    mu: f64,
+    vehicle: Option<PyVehicle>,
+) -> PyResult<(f64, f64)> {
+    let speed = crate::convert::real(speed, "speed")?;
+    let w = self::waypoints(waypoints)?;
+    let vehicle = or_mkz(vehicle.as_ref());
+    let b = py
+        .detach(|| core::utilization_bound(&w, speed, mu, &vehicle))
+        .py()?;
+    Ok((b.axle, b.point_mass))
+}
+
+/// The highest entry speed, m/s, from which a stop along `waypoints` keeps the worse axle
+/// inside its circle: of any profile (`profile=None`, the bound) or of `profile`'s plan.
+///
+/// Raises
+/// ------
+/// PlanningError
+///     On bad input; the message names the argument.
+#[pyfunction]
+#[pyo3(signature = (waypoints, *, mu = 1.0, vehicle = None, profile = None))]
+fn max_entry_speed(
+    py: Python<'_>,
+    waypoints: &Bound<'_, PyAny>,
+    mu: f64,
+    vehicle: Option<PyVehicle>,
+    profile: Option<&str>,
+) -> PyResult<f64> {
+    let w = self::waypoints(waypoints)?;
+    let vehicle = or_mkz(vehicle.as_ref());
+    let profile = profile.map(|p| p.parse::<Profile>()).transpose().py()?;
+    py.detach(|| core::max_entry_speed(&w, mu, &vehicle, profile))
+        .py()
 }
 
 /// Eq. (20) for one axle: √(fx² + fy²) / (μ fz).
@@ -622,6 +674,27 @@ impl PyPlan {
     fn peak_loaded_rear_utilization(&self) -> f64 {
         self.inner.friction.peak_axle_loaded.rear
     }
+    /// Peak utilisation of the worse axle with the longitudinal load transfer.
+    #[getter]
+    fn peak_worse_axle_utilization(&self) -> f64 {
+        self.inner.friction.worse_axle_loaded()
+    }
+    /// Peak road-wheel steering angle the plan demands, rad.
+    #[getter]
+    fn peak_steering_angle(&self) -> f64 {
+        self.inner.steering.peak_angle
+    }
+    /// Peak road-wheel steering rate the plan demands, rad/s.
+    #[getter]
+    fn peak_steering_rate(&self) -> f64 {
+        self.inner.steering.peak_rate
+    }
+    /// "feasible" (worse axle within the margin), "marginal" (within its circle) or
+    /// "infeasible" (beyond it, or beyond the steering limits).
+    #[getter]
+    fn verdict(&self) -> &'static str {
+        self.inner.verdict.name()
+    }
     /// Friction-aware details (None for the constant profile).
     #[getter]
     fn friction_aware(&self) -> Option<PyFrictionAware> {
@@ -684,6 +757,8 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(min_jerk, m)?)?;
     m.add_function(wrap_pyfunction!(cubic_spline, m)?)?;
     m.add_function(wrap_pyfunction!(plan_stop, m)?)?;
+    m.add_function(wrap_pyfunction!(utilization_bound, m)?)?;
+    m.add_function(wrap_pyfunction!(max_entry_speed, m)?)?;
     m.add_function(wrap_pyfunction!(axle_utilization, m)?)?;
     m.add_function(wrap_pyfunction!(static_axle_utilization, m)?)?;
     m.add_function(wrap_pyfunction!(loaded_axle_utilization, m)?)?;

@@ -39,6 +39,13 @@ pub(crate) struct Affine {
 }
 
 impl Affine {
+    /// Largest |wⱼ| (0 for a constant).
+    pub fn largest_coefficient(&self) -> f64 {
+        self.terms()
+            .iter()
+            .fold(0.0f64, |m, &(_, w)| m.max(w.abs()))
+    }
+
     /// The constant `c`.
     pub fn constant(c: f64) -> Self {
         Affine {
@@ -151,14 +158,30 @@ impl ConicProgram {
         }
     }
 
-    /// Adds the constraint e(x) ≤ 0.
+    /// Adds the constraint e(x) ≤ 0, scaled so that its largest coefficient is 1 (rows of
+    /// very different sizes, a sharp turn's steering rows beside the brakes', are what make
+    /// an interior-point method lose accuracy).
     pub fn add_at_most_zero(&mut self, e: Affine) {
-        self.linear.push(e);
+        let scale = e.largest_coefficient();
+        self.linear.push(if scale > 0.0 {
+            e.scaled(1.0 / scale)
+        } else {
+            e
+        });
     }
 
-    /// Adds the cone r(x) ≥ ‖(p(x), q(x))‖.
+    /// Adds the cone r(x) ≥ ‖(p(x), q(x))‖, scaled as [`ConicProgram::add_at_most_zero`].
     pub fn add_cone(&mut self, r: Affine, p: Affine, q: Affine) {
-        self.cones.push([r, p, q]);
+        let scale = r
+            .largest_coefficient()
+            .max(p.largest_coefficient())
+            .max(q.largest_coefficient());
+        if scale > 0.0 {
+            let k = 1.0 / scale;
+            self.cones.push([r.scaled(k), p.scaled(k), q.scaled(k)]);
+        } else {
+            self.cones.push([r, p, q]);
+        }
     }
 
     /// Number of constraint rows.

@@ -170,6 +170,9 @@ const FIT_BRAKE_SHARE: f64 = 0.997;
 /// A trajectory within this fraction above the brake limit is within the brakes.
 const BRAKE_TOLERANCE: f64 = 1e-3;
 
+/// Largest peak a Dinkelbach step starts from (a stop this far beyond the circle is hopeless).
+const MAX_UTILIZATION: f64 = 100.0;
+
 /// Samples per segment when checking a trajectory against its profile.
 const CHECK_SAMPLES: usize = 24;
 
@@ -260,7 +263,9 @@ pub(crate) fn plan(
                 brake_factor: &brake_factor,
                 actuators,
             };
-            let lambda = problem.peak(&b).1;
+            // A previous profile that unloads an axle has an infinite peak: start the step
+            // from the largest utilisation worth looking at instead.
+            let lambda = problem.peak(&b).1.min(MAX_UTILIZATION);
             b = match problem.step(&b, lambda) {
                 Ok(b) => b,
                 // The tightening of a later iteration left no profile: keep the best so far.
@@ -554,6 +559,24 @@ mod tests {
         assert!(bound.axle > 1.0, "{}", bound.axle);
         assert!(plan.friction.exceeds_friction());
         assert!(plan.trajectory.state(plan.trajectory.end_time()).speed() < 1e-6);
+    }
+
+    #[test]
+    fn a_heading_far_off_the_path_is_planned_and_flagged() {
+        // The path must turn sharply at the start: the programs stay well conditioned.
+        let w = crate::scenario::lane_change(15).unwrap();
+        for heading in [1.0, -1.0, std::f64::consts::PI] {
+            let o = StopOptions {
+                heading: Some(heading),
+                ..options(Profile::Optimal, Vehicle::mkz(), 1.0)
+            };
+            let plan = plan_stop(&w, 15.0, &o).unwrap();
+            assert_eq!(
+                plan.verdict,
+                crate::planning::Verdict::Infeasible,
+                "{heading}"
+            );
+        }
     }
 
     #[test]

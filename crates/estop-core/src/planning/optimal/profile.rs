@@ -214,7 +214,11 @@ impl ProfileProblem<'_> {
                 let r = a
                     .scaled(c * lambda * circle.transfer)
                     .plus(c * lambda * static_load, &Affine::constant(1.0))
-                    .plus_term(self.t(), c * circle.normal_load(a_prev));
+                    .plus_term(
+                        self.t(),
+                        // The previous profile's load, kept positive if it unloaded the axle.
+                        c * circle.normal_load(a_prev).max(0.1 * static_load),
+                    );
                 let p = a.scaled(circle.brake_share);
                 let q = self.b(i).scaled(circle.load_share * curvature(i).abs());
                 program.add_cone(r, p, q);
