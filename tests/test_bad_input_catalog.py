@@ -724,10 +724,32 @@ ENTRIES: list[Entry] = [
             "speed": SPEED,
             "heading": Arg(None, _optional_reals(bounded=False)),
             "acceleration": Arg(0.0, _reals()),
-            "profile": Arg("friction_aware", _choices("friction_aware")),
+            # The optimal profile: its programs see every bad waypoint set, speed and vehicle.
+            "profile": Arg("optimal", _choices("optimal")),
             "mu": Arg(1.0, _reals(positive=True)),
             "vehicle": OPT_VEHICLE,
             "solver": Arg("banded", _choices("banded")),
+            "margin": Arg(0.9, _reals(positive=True)),
+        },
+    ),
+    Entry(
+        "utilization_bound",
+        lambda: estop.utilization_bound,
+        {
+            "waypoints": Arg(W, _points(W)),
+            "speed": SPEED,
+            "mu": Arg(1.0, _reals(positive=True)),
+            "vehicle": OPT_VEHICLE,
+        },
+    ),
+    Entry(
+        "max_entry_speed",
+        lambda: estop.max_entry_speed,
+        {
+            "waypoints": Arg(W, _points(W)),
+            "mu": Arg(1.0, _reals(positive=True)),
+            "vehicle": OPT_VEHICLE,
+            "profile": Arg(None, [c for c in _choices("optimal") if c.label != "None"]),
         },
     ),
     Entry(

@@ -22,10 +22,15 @@ def test_demo_writes_the_plan_summary_and_the_report(
         assert (tmp_path / name).stat().st_size > 0
     rows = json.loads((tmp_path / "summary.json").read_text())
     assert {(r["speed"], r["profile"]) for r in rows} == {
-        (s, p) for s in (13.4, 15.0, 20.0) for p in ("constant", "friction_aware")
+        (s, p) for s in (13.4, 15.0, 20.0) for p in ("constant", "friction_aware", "optimal")
     }
+    # With brake efficiency 0.85 the friction-aware plan's rear axle is beyond its loaded
+    # circle at 20 m/s (its |a| stays below mu g); the optimal plan's axles stay inside.
     exceeding = {(r["speed"], r["profile"]) for r in rows if r["exceeds_friction"]}
-    assert exceeding == {(20.0, "constant")}
+    assert exceeding == {(20.0, "constant"), (20.0, "friction_aware")}
+    verdict = {(r["speed"], r["profile"]): r["verdict"] for r in rows}
+    assert verdict[(15.0, "optimal")] == "feasible"
+    assert verdict[(20.0, "friction_aware")] == "infeasible"
     page = (tmp_path / "report.html").read_text(encoding="utf-8")
     # One self-contained page: every figure embedded, nothing fetched.
     assert page.count("data:image/png;base64,") == 11

@@ -32,15 +32,25 @@ def test_at_15_m_s_both_profiles_stay_inside_the_friction_circle(
     assert plan.peak_friction_utilization < 1.0
 
 
-def test_at_20_m_s_only_the_friction_aware_plan_stays_inside(
+def test_at_20_m_s_only_the_optimal_plan_keeps_both_axles_inside(
     lane_change: npt.NDArray[np.float64],
 ) -> None:
     constant = estop.plan_stop(lane_change, 20.0)
     aware = estop.plan_stop(lane_change, 20.0, profile="friction_aware")
+    optimal = estop.plan_stop(lane_change, 20.0, profile="optimal")
     assert constant.exceeds_friction
     assert constant.peak_acceleration > G
-    assert not aware.exceeds_friction
+    # The friction-aware plan keeps |a| below mu g, but with brake efficiency 0.85 its rear
+    # axle, unloaded by the braking, is beyond its circle.
     assert aware.peak_acceleration < G
+    assert aware.peak_worse_axle_utilization > 1.0
+    assert aware.exceeds_friction
+    assert aware.verdict == "infeasible"
+    assert not optimal.exceeds_friction
+    assert optimal.peak_worse_axle_utilization < aware.peak_worse_axle_utilization
+    assert optimal.peak_worse_axle_utilization == max(
+        optimal.peak_loaded_front_utilization, optimal.peak_loaded_rear_utilization
+    )
     details = aware.friction_aware
     assert details is not None
     assert details.outcome == "split"
@@ -154,3 +164,23 @@ def test_default_heading_is_the_first_segment() -> None:
     w = np.array([[0.0, 0.0], [3.0, 4.0], [6.0, 8.0]])
     plan = estop.plan_stop(w, 10.0)
     assert plan.heading == pytest.approx(np.arctan2(4, 3))
+
+
+@pytest.mark.parametrize("speed", [13.4, 15.0, 18.0, 20.0])
+def test_the_optimal_plan_is_within_5_percent_of_the_bound(
+    lane_change: npt.NDArray[np.float64], speed: float
+) -> None:
+    # The paper's vehicle (brake efficiency 1): the bound by bisection on a forward
+    # max-braking pass, computed independently of the optimal profile's programs.
+    vehicle = estop.Vehicle.paper()
+    axle, point_mass = estop.utilization_bound(lane_change, speed, vehicle=vehicle)
+    plan = estop.plan_stop(lane_change, speed, profile="optimal", vehicle=vehicle)
+    aware = estop.plan_stop(lane_change, speed, profile="friction_aware", vehicle=vehicle)
+    assert 0.98 * axle <= plan.peak_worse_axle_utilization <= 1.05 * axle
+    assert plan.peak_friction_utilization >= 0.98 * point_mass
+    assert plan.peak_worse_axle_utilization <= aware.peak_worse_axle_utilization
+    assert plan.verdict == ("feasible" if plan.peak_worse_axle_utilization <= 0.9 else "marginal")
+    # The bound's entry speed: the bound reaches the circle there.
+    top = estop.max_entry_speed(lane_change, vehicle=vehicle)
+    at_top, _ = estop.utilization_bound(lane_change, top, vehicle=vehicle)
+    assert at_top == pytest.approx(1.0, abs=2e-3)

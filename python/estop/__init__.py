@@ -52,12 +52,14 @@ from estop._core import (
     default_lqr_weights,
     loaded_axle_utilization,
     lqr_gain,
+    max_entry_speed,
     min_jerk,
     path_model,
     plan_stop,
     sample_plant_parameters,
     static_axle_utilization,
     steering_feedforward,
+    utilization_bound,
 )
 from estop.simulation import (
     MonteCarloResult,
@@ -100,6 +102,7 @@ __all__ = [
     "default_lqr_weights",
     "loaded_axle_utilization",
     "lqr_gain",
+    "max_entry_speed",
     "min_jerk",
     "monte_carlo",
     "path_model",
@@ -110,4 +113,5 @@ __all__ = [
     "static_axle_utilization",
     "steering_feedforward",
     "trial_chunks",
+    "utilization_bound",
 ]

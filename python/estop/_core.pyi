@@ -37,6 +37,7 @@ __all__ = [
     "default_lqr_weights",
     "loaded_axle_utilization",
     "lqr_gain",
+    "max_entry_speed",
     "min_jerk",
     "path_model",
     "plan_stop",
@@ -45,6 +46,7 @@ __all__ = [
     "sample_plant_parameters",
     "static_axle_utilization",
     "steering_feedforward",
+    "utilization_bound",
 ]
 __version__: str
 
@@ -222,6 +224,14 @@ class Plan:
     @property
     def peak_loaded_rear_utilization(self) -> float: ...
     @property
+    def peak_worse_axle_utilization(self) -> float: ...
+    @property
+    def peak_steering_angle(self) -> float: ...
+    @property
+    def peak_steering_rate(self) -> float: ...
+    @property
+    def verdict(self) -> str: ...
+    @property
     def friction_aware(self) -> FrictionAwareDetails | None: ...
     def axle_utilization(
         self, t: npt.ArrayLike, *, load_transfer: bool = False
@@ -250,7 +260,22 @@ def plan_stop(
     mu: float = 1.0,
     vehicle: Vehicle | None = None,
     solver: str = "banded",
+    margin: float = 0.9,
 ) -> Plan: ...
+def utilization_bound(
+    waypoints: npt.ArrayLike,
+    speed: float,
+    *,
+    mu: float = 1.0,
+    vehicle: Vehicle | None = None,
+) -> tuple[float, float]: ...
+def max_entry_speed(
+    waypoints: npt.ArrayLike,
+    *,
+    mu: float = 1.0,
+    vehicle: Vehicle | None = None,
+    profile: str | None = None,
+) -> float: ...
 def axle_utilization(fx: float, fy: float, fz: float, mu: float) -> float: ...
 def loaded_axle_utilization(
     vehicle: Vehicle, longitudinal: float, lateral: float, mu: float = 1.0

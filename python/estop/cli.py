@@ -77,11 +77,15 @@ def _limit(value: str) -> float:
     return v
 
 
+#: The profiles ``estop plan`` compares.
+PLAN_PROFILES = ("constant", "friction_aware", "optimal")
+
+
 def _plan_summary(speeds: Sequence[float], mu: float) -> list[dict[str, object]]:
     waypoints = scenarios.lane_change()
     rows: list[dict[str, object]] = []
     for speed in speeds:
-        for profile in ("constant", "friction_aware"):
+        for profile in PLAN_PROFILES:
             plan = plan_stop(waypoints, speed, profile=profile, mu=mu)
             details = plan.friction_aware
             rows.append(
@@ -94,7 +98,10 @@ def _plan_summary(speeds: Sequence[float], mu: float) -> list[dict[str, object]]
                     "peak_friction_utilization": plan.peak_friction_utilization,
                     "peak_front_utilization": plan.peak_front_utilization,
                     "peak_rear_utilization": plan.peak_rear_utilization,
+                    "peak_worse_axle_utilization": plan.peak_worse_axle_utilization,
+                    "peak_steering_rate": plan.peak_steering_rate,
                     "exceeds_friction": plan.exceeds_friction,
+                    "verdict": plan.verdict,
                     "duration": plan.trajectory.duration,
                     "transition_speed": details.transition_speed if details else None,
                 }
@@ -107,17 +114,23 @@ def _format_summary(rows: list[dict[str, object]], mu: float) -> str:
         f"Planned e-stop on the paper's 4 m single lane change (mu = {mu:g})",
         "",
         f"{'speed':>6} {'profile':<15} {'outcome':<10} {'peak a_lat':>10} {'peak |a|':>9} "
-        f"{'|a|/mu g':>9} {'front':>6} {'rear':>6}  inside?",
+        f"{'|a|/mu g':>9} {'front':>6} {'rear':>6} {'loaded':>6}  verdict",
     ]
     for r in rows:
         lines.append(
             f"{r['speed']:>6} {r['profile']!s:<15} {r['outcome'] or '-'!s:<10} "
             f"{r['peak_lateral_acceleration']:>10.3f} {r['peak_acceleration']:>9.3f} "
             f"{r['peak_friction_utilization']:>9.3f} {r['peak_front_utilization']:>6.3f} "
-            f"{r['peak_rear_utilization']:>6.3f}  {'no' if r['exceeds_friction'] else 'yes'}"
+            f"{r['peak_rear_utilization']:>6.3f} {r['peak_worse_axle_utilization']:>6.3f}  "
+            f"{r['verdict']}"
         )
     lines.append("")
-    lines.append("Accelerations in m/s^2; front/rear: per-axle utilisation with static loads.")
+    lines.append(
+        "Accelerations in m/s^2; front/rear: per-axle utilisation with static loads; loaded: the\n"
+        "worse axle with the longitudinal load transfer. Verdict: feasible (loaded <= 0.9),\n"
+        "marginal (<= 1: no margin left for transients), infeasible (beyond the circle or the\n"
+        "steering limits)."
+    )
     return "\n".join(lines) + "\n"
 
 
@@ -129,11 +142,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     figures.min_jerk_vs_cubic(waypoints, speeds, mu=args.mu).savefig(
         out / "fig5_min_jerk_vs_cubic.png", dpi=110
     )
-    plans = [
-        plan_stop(waypoints, s, profile=p, mu=args.mu)
-        for s in speeds
-        for p in ("constant", "friction_aware")
-    ]
+    plans = [plan_stop(waypoints, s, profile=p, mu=args.mu) for s in speeds for p in PLAN_PROFILES]
     figures.speed_profiles(plans).savefig(out / "speed_profiles.png", dpi=110)
     rows = _plan_summary(speeds, args.mu)
     (out / "summary.json").write_text(json.dumps(rows, indent=2) + "\n")
@@ -217,7 +226,7 @@ def _add_scenario_arguments(p: argparse.ArgumentParser, *, profile: str) -> None
     p.add_argument("--speed", type=float, help="speed at the trigger, m/s")
     p.add_argument(
         "--profile",
-        choices=("constant", "friction-aware", "friction_aware"),
+        choices=("constant", "friction-aware", "friction_aware", "optimal"),
         help=f"braking profile (default: {profile.replace('_', '-')}, or the scenario's)",
     )
     p.add_argument("--mu", type=float, help="road friction coefficient (default 1.0)")
@@ -317,6 +326,9 @@ def _plan_summary_of(plan: Any) -> dict[str, Any]:
     findings = verdicts.plan_findings(plan)
     return {
         "feasible": not findings,
+        "verdict": plan.verdict,
+        "peak_worse_axle_utilization": plan.peak_worse_axle_utilization,
+        "peak_steering_rate_rad_s": plan.peak_steering_rate,
         "exceeds_friction": plan.exceeds_friction,
         "exceeds_brake_limit": plan.exceeds_brake_limit,
         "peak_friction_utilization": plan.peak_friction_utilization,
@@ -364,6 +376,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         f"  peak utilisation   front {r['max_front_utilization']:.3f}, "
         f"rear {r['max_rear_utilization']:.3f}"
         f"{'  (OUTSIDE the friction circle)' if r['violated'] else ''}\n"
+        f"  plan               {result.plan.verdict} (worse axle loaded "
+        f"{result.plan.peak_worse_axle_utilization:.3f} of its circle)\n"
         f"  fallbacks {r['fallbacks']}, timed out: {'yes' if r['timed_out'] else 'no'}\n"
         + "".join(line + "\n" for line in verdict.lines())
     )

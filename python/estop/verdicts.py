@@ -273,14 +273,17 @@ def resolve_limits(
 
 
 def plan_findings(plan: Plan) -> list[Finding]:
-    """What makes a plan infeasible, in words: more than μ g, or more than the brakes give."""
+    """What makes a plan infeasible, in words: more than μ g or more than the worse axle's
+    loaded circle, or more than the brakes give."""
     out: list[Finding] = []
     if plan.exceeds_friction:
         out.append(
             Finding(
                 "exceeds_friction",
                 f"infeasible plan: it asks {plan.peak_friction_utilization:.2f} of the road's "
-                f"friction (mu = {plan.mu:g}) at its peak; the tyres cannot give it",
+                f"friction (mu = {plan.mu:g}) at its peak and its worse axle "
+                f"{plan.peak_worse_axle_utilization:.2f} of its circle with the load transfer; "
+                "the tyres cannot give it",
             )
         )
     if plan.exceeds_brake_limit:

@@ -220,7 +220,7 @@ fn cubic_spline(
 #[pyfunction]
 #[pyo3(signature = (
     waypoints, speed, *, heading = None, acceleration = 0.0, profile = "constant", mu = 1.0,
-    vehicle = None, solver = "banded", margin = core::DEFAULT_MARGIN,
+    vehicle = None, solver = "banded", margin = 0.9,
 ))]
 #[allow(clippy::too_many_arguments)]
 fn plan_stop(
