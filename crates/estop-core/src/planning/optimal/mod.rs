@@ -35,7 +35,7 @@ pub(crate) mod fit;
 pub(crate) mod path;
 pub(crate) mod profile;
 
-use self::fit::{FitTarget, fit};
+use self::fit::{Fit, FitTarget, fit};
 use self::path::PathGrid;
 use self::profile::{ProfileLimits, ProfileProblem, arrival_times, interval_accelerations};
 use crate::error::{Domain, Error, Result, positive};
@@ -314,7 +314,16 @@ pub(crate) fn plan(
             circles,
             min_speed,
         };
-        let fitted = fit(waypoints, &times, &boundary, &target, &unconstrained)?;
+        let fitted = match fit(waypoints, &times, &boundary, &target, &unconstrained) {
+            Ok(fitted) => fitted,
+            // Far beyond the circle (a stop no profile can keep inside it) the constrained fit
+            // can lose accuracy; the plan is infeasible whatever its fit, and the trajectory
+            // at the profile's times is the best there is (flagged: not converged).
+            Err(_) if peak > 1.0 => Fit {
+                trajectory: unconstrained.clone(),
+            },
+            Err(e) => return Err(e),
+        };
         let check = evaluate(&fitted.trajectory, &circles, mu);
         let within_brakes = check.deceleration <= a_limit * (1.0 + BRAKE_TOLERANCE);
         let converged = within_brakes && check.peak <= peak * (1.0 + settings.tolerance);
@@ -558,6 +567,10 @@ mod tests {
         let plan = plan_stop(&w, 25.0, &options(Profile::Optimal, vehicle, 1.0)).unwrap();
         assert!(bound.axle > 1.0, "{}", bound.axle);
         assert!(plan.friction.exceeds_friction());
+        assert_eq!(plan.verdict, crate::planning::Verdict::Infeasible);
+        // Far beyond it (60 m/s on the 70 m path) too.
+        let hopeless = plan_stop(&w, 60.0, &options(Profile::Optimal, vehicle, 1.0)).unwrap();
+        assert_eq!(hopeless.verdict, crate::planning::Verdict::Infeasible);
         assert!(plan.trajectory.state(plan.trajectory.end_time()).speed() < 1e-6);
     }
 
