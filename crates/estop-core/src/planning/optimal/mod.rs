@@ -20,8 +20,10 @@
 //!    or [`OptimalSettings::max_iterations`] have run. The best trajectory found is returned,
 //!    with [`OptimalDetails::converged`] saying whether the tolerance was met.
 //!
-//! A program clarabel does not solve is a [`crate::Error::SolverFailed`] naming its status:
-//! there is no silent fallback. When no profile can meet the actuator limits at all (the
+//! A program clarabel does not solve in the first iteration is a
+//! [`crate::Error::SolverFailed`] naming its status: there is no silent fallback. In a later
+//! iteration the best trajectory found so far (its peak measured) is returned with
+//! [`OptimalDetails::converged`] false. When no profile can meet the actuator limits at all (the
 //! program is certified infeasible: a path too sharp for the steering at this speed, or too
 //! short for the brakes), the limits are dropped, the plan is computed without them and
 //! [`OptimalDetails::actuator_limits_met`] is false; the plan's verdict then says infeasible.
@@ -268,8 +270,9 @@ pub(crate) fn plan(
             let lambda = problem.peak(&b).1.min(MAX_UTILIZATION);
             b = match problem.step(&b, lambda) {
                 Ok(b) => b,
-                // The tightening of a later iteration left no profile: keep the best so far.
-                Err(f) if f.infeasible && best.is_some() => break 'iterations,
+                // The tightening of a later iteration left no profile, or its program lost
+                // accuracy: keep the best trajectory so far (measured; not converged).
+                Err(_) if best.is_some() => break 'iterations,
                 Err(f) if f.infeasible && actuators => {
                     // No profile meets the actuator limits: drop them, and the taper of the
                     // brake limit before the end (see the module).
@@ -322,6 +325,7 @@ pub(crate) fn plan(
             Err(_) if peak > 1.0 => Fit {
                 trajectory: unconstrained.clone(),
             },
+            Err(_) if best.is_some() => break 'iterations,
             Err(e) => return Err(e),
         };
         let check = evaluate(&fitted.trajectory, &circles, mu);
