@@ -57,12 +57,14 @@ from estop._core import (
     default_lqr_weights,
     loaded_axle_utilization,
     lqr_gain,
+    max_entry_speed,
     min_jerk,
     path_model,
     plan_stop,
     sample_plant_parameters,
     static_axle_utilization,
     steering_feedforward,
+    utilization_bound,
 )
 from estop.simulation import (
     MonteCarloResult,
@@ -108,6 +110,7 @@ __all__ = [
     "default_lqr_weights",
     "loaded_axle_utilization",
     "lqr_gain",
+    "max_entry_speed",
     "min_jerk",
     "monte_carlo",
     "path_model",
@@ -119,4 +122,5 @@ __all__ = [
     "steering_feedforward",
     "tails",
     "trial_chunks",
+    "utilization_bound",
 ]

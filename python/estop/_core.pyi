@@ -47,6 +47,7 @@ __all__ = [
     "lane_change",
     "loaded_axle_utilization",
     "lqr_gain",
+    "max_entry_speed",
     "min_jerk",
     "path_model",
     "plan_stop",
@@ -57,6 +58,7 @@ __all__ = [
     "static_axle_utilization",
     "steering_feedforward",
     "straight",
+    "utilization_bound",
 ]
 __version__: str
 
@@ -249,6 +251,14 @@ class Plan:
     @property
     def peak_loaded_rear_utilization(self) -> float: ...
     @property
+    def peak_worse_axle_utilization(self) -> float: ...
+    @property
+    def peak_steering_angle(self) -> float: ...
+    @property
+    def peak_steering_rate(self) -> float: ...
+    @property
+    def verdict(self) -> str: ...
+    @property
     def friction_aware(self) -> FrictionAwareDetails | None: ...
     def axle_utilization(
         self, t: npt.ArrayLike, *, load_transfer: bool = False
@@ -277,7 +287,22 @@ def plan_stop(
     mu: float = 1.0,
     vehicle: Vehicle | None = None,
     solver: str = "banded",
+    margin: float = 0.9,
 ) -> Plan: ...
+def utilization_bound(
+    waypoints: npt.ArrayLike,
+    speed: float,
+    *,
+    mu: float = 1.0,
+    vehicle: Vehicle | None = None,
+) -> tuple[float, float]: ...
+def max_entry_speed(
+    waypoints: npt.ArrayLike,
+    *,
+    mu: float = 1.0,
+    vehicle: Vehicle | None = None,
+    profile: str | None = None,
+) -> float: ...
 def axle_utilization(fx: float, fy: float, fz: float, mu: float) -> float: ...
 def loaded_axle_utilization(
     vehicle: Vehicle, longitudinal: float, lateral: float, mu: float = 1.0

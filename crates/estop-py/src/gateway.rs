@@ -121,8 +121,10 @@ fn event_fields<'py>(
             d.set_item("seq", seq)?;
             "path_rejected"
         }
-        Event::PlanReady { id } => {
+        Event::PlanReady { id, verdict, peak } => {
             d.set_item("id", id)?;
+            d.set_item("verdict", verdict.name())?;
+            d.set_item("peak", peak)?;
             "plan_ready"
         }
         Event::PlanFailed { id, error } => {

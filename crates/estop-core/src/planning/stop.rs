@@ -23,8 +23,10 @@ use std::str::FromStr;
 use super::friction::loaded_axle_utilization;
 use super::friction::{FrictionReport, check_mu};
 use super::min_jerk::{BoundaryConditions, MAX_ACCELERATION, Solver, min_jerk_with};
+use super::optimal::{OptimalDetails, OptimalSettings};
 use super::timing::{BrakingPhase, SpeedProfile};
 use super::trajectory::Trajectory;
+use super::verdict::{DEFAULT_MARGIN, SteeringDemand, Verdict, check_margin};
 use super::waypoints::{Point, Waypoints};
 use crate::error::{Domain, Error, Result, finite};
 use crate::vehicle::Vehicle;
@@ -37,6 +39,9 @@ pub enum Profile {
     Constant,
     /// Section 4.2: two phases split at the peak lateral demand.
     FrictionAware,
+    /// The profile that asks least of the worse axle's friction circle within the brakes,
+    /// the jerk bound and the steering actuator ([`super::optimal`]).
+    Optimal,
 }
 
 impl Profile {
@@ -45,6 +50,7 @@ impl Profile {
         match self {
             Profile::Constant => "constant",
             Profile::FrictionAware => "friction_aware",
+            Profile::Optimal => "optimal",
         }
     }
 }
@@ -62,10 +68,13 @@ impl FromStr for Profile {
         match s {
             "constant" => Ok(Profile::Constant),
             "friction_aware" | "friction-aware" => Ok(Profile::FrictionAware),
+            "optimal" => Ok(Profile::Optimal),
             other => Err(Error::invalid(
                 Domain::Planning,
                 "profile",
-                format!("unknown profile {other:?}; expected \"constant\" or \"friction_aware\""),
+                format!(
+                    "unknown profile {other:?}; expected \"constant\", \"friction_aware\" or \"optimal\""
+                ),
             )),
         }
     }
@@ -87,6 +96,10 @@ pub struct StopOptions {
     pub vehicle: Vehicle,
     /// Solver of eq. (13).
     pub solver: Solver,
+    /// Settings of the optimal profile.
+    pub optimal: OptimalSettings,
+    /// The worse axle's peak utilisation up to which a plan is feasible (its verdict).
+    pub margin: f64,
 }
 
 impl Default for StopOptions {
@@ -98,6 +111,8 @@ impl Default for StopOptions {
             mu: 1.0,
             vehicle: Vehicle::mkz(),
             solver: Solver::default(),
+            optimal: OptimalSettings::default(),
+            margin: DEFAULT_MARGIN,
         }
     }
 }
@@ -195,8 +210,14 @@ pub struct StopPlan {
     pub constant_acceleration: f64,
     /// Peaks and friction utilisation of the returned trajectory.
     pub friction: FrictionReport,
-    /// Details of the friction-aware profile (None for the constant profile).
+    /// Details of the friction-aware profile (None for the other profiles).
     pub friction_aware: Option<FrictionAwareDetails>,
+    /// Details of the optimal profile (None for the other profiles).
+    pub optimal: Option<OptimalDetails>,
+    /// Road-wheel steering the trajectory demands.
+    pub steering: SteeringDemand,
+    /// Feasible, marginal or infeasible ([`super::verdict`]).
+    pub verdict: Verdict,
 }
 
 impl StopPlan {
@@ -241,7 +262,26 @@ pub const MAX_STOP_DURATION: f64 = 1e6;
 ///
 /// A path too short for the speed is planned and flagged, not rejected: the plan's
 /// [`StopPlan::exceeds_friction`] says the road cannot give the deceleration it needs.
+///
+/// Every plan carries its steering demand and its [`Verdict`]: the optimal plan is flagged too
+/// when the actuator limits could not be met.
 pub fn plan_stop(waypoints: &Waypoints, speed: f64, options: &StopOptions) -> Result<StopPlan> {
+    let margin = check_margin(options.margin)?;
+    let mut plan = plan_profile(waypoints, speed, options)?;
+    plan.steering = SteeringDemand::of(&plan.trajectory, &options.vehicle);
+    plan.verdict = Verdict::of(
+        plan.friction.worse_axle_loaded(),
+        &plan.steering,
+        &options.vehicle,
+        margin,
+    );
+    if plan.optimal.is_some_and(|d| !d.actuator_limits_met) {
+        plan.verdict = Verdict::Infeasible;
+    }
+    Ok(plan)
+}
+
+fn plan_profile(waypoints: &Waypoints, speed: f64, options: &StopOptions) -> Result<StopPlan> {
     options.vehicle.validate()?;
     let mu = check_mu(options.mu)?;
     let heading = match options.heading {
@@ -292,10 +332,32 @@ pub fn plan_stop(waypoints: &Waypoints, speed: f64, options: &StopOptions) -> Re
         constant_acceleration,
         friction,
         friction_aware: None,
+        optimal: None,
+        steering: SteeringDemand::default(),
+        verdict: Verdict::Feasible,
     };
     match options.profile {
         Profile::Constant => Ok(plan),
         Profile::FrictionAware => friction_aware(plan, waypoints, &options.vehicle, &solve),
+        Profile::Optimal => {
+            let optimal = super::optimal::plan(
+                waypoints,
+                &plan.trajectory,
+                speed,
+                heading,
+                mu,
+                &options.vehicle,
+                &options.optimal,
+            )?;
+            let friction = FrictionReport::of(&optimal.trajectory, &options.vehicle, mu)?;
+            Ok(StopPlan {
+                trajectory: optimal.trajectory,
+                speed_profile: optimal.speed_profile,
+                friction,
+                optimal: Some(optimal.details),
+                ..plan
+            })
+        }
     }
 }
 
@@ -556,7 +618,11 @@ mod tests {
         assert!(!plan(15.0, Profile::Constant).exceeds_friction());
         assert!(!plan(15.0, Profile::FrictionAware).exceeds_friction());
         assert!(plan(20.0, Profile::Constant).exceeds_friction());
-        assert!(!plan(20.0, Profile::FrictionAware).exceeds_friction());
+        // At 20 m/s the friction-aware plan keeps ‖a‖ below μg (0.96) but its rear axle,
+        // unloaded by the braking, is beyond its circle (1.10 with brake efficiency 0.85).
+        let f = plan(20.0, Profile::FrictionAware);
+        assert!(f.friction.peak_utilization < 1.0 && f.friction.worse_axle_loaded() > 1.0);
+        assert!(f.exceeds_friction());
     }
 
     #[test]
