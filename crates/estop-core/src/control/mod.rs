@@ -7,24 +7,36 @@
 //! * [`path_model`]: the error model of eq. (5)-(10) and Table 2;
 //! * [`riccati`]: the continuous algebraic Riccati equation (matrix sign function + Newton);
 //! * [`lqr`]: the LQR of eq. (15) on the steering input, with the default weights;
+//! * [`discrete_riccati`]: the discrete Riccati equation (doubling) for the larger models;
+//! * [`lag_model`]: eq. (5)-(10) augmented with the steering actuator, its steady state;
+//! * [`lag_lqr`]: the LQR on the lag-augmented model, commanding the steering rate;
+//! * [`law`]: which law the controller runs;
 //! * [`gain_schedule`]: K over a speed grid, cubic Hermite interpolation with exact slopes;
 //! * [`reference`]: closest point, heading and curvature on the spline (eq. 16-17), error states;
 //! * [`feedforward`]: the steady-state steering of eq. (18)-(19) in curvature;
 //! * [`steering`]: angle and rate limits, steering-wheel angle;
 //! * [`longitudinal`]: eq. (12) feed-forward + PID to brake torque;
 //! * [`straight_stop`]: the jerk-limited straight stop of every fallback;
+//! * [`tracking_loss`]: when tracking counts as lost, and the stop then ends straight;
 //! * [`controller`]: the per-step controller tying them together.
 
 pub mod controller;
+pub mod discrete_riccati;
 pub mod feedforward;
 pub mod gain_schedule;
+pub mod lag_lqr;
+pub mod lag_model;
+pub mod law;
 pub mod longitudinal;
 pub mod lqr;
+pub mod mpc;
 pub mod path_model;
 pub mod reference;
 pub mod riccati;
 pub mod steering;
+pub mod steering_identification;
 pub mod straight_stop;
+pub mod tracking_loss;
 
 #[cfg(test)]
 mod closed_loop_check;
@@ -32,6 +44,9 @@ mod closed_loop_check;
 pub use controller::{Controller, ControllerConfig, Fault, Status};
 pub use feedforward::{steering_feedforward, steering_feedforward_checked};
 pub use gain_schedule::{GainSchedule, default_speeds};
+pub use lag_lqr::{LagLqrSchedule, LagLqrWeights, lag_lqr_gain};
+pub use lag_model::{LagModel, SteeringActuatorModel};
+pub use law::Law;
 pub use longitudinal::{
     LongitudinalCommand, LongitudinalConfig, LongitudinalController, SpeedPidGains,
 };
@@ -43,6 +58,7 @@ pub use reference::{
 pub use riccati::{CareSolution, solve_care};
 pub use steering::{SteeringLimiter, SteeringLimits, steering_wheel_angle};
 pub use straight_stop::{StraightStop, StraightStopSettings};
+pub use tracking_loss::{LossCause, TrackingLossMonitor, TrackingLossSettings};
 
 use crate::planning::Point;
 
