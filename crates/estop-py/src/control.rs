@@ -3,7 +3,6 @@
 
 use estop_core::control::{
     self as core, Command, Controller, ControllerConfig, GainSchedule, LqrWeights, Measurement,
-    Status,
 };
 use estop_core::planning::{Point, Trajectory};
 use estop_core::{Domain, Vehicle};
@@ -172,9 +171,12 @@ pub struct PyCommand {
     brake_torque: f64,
     /// Throttle (0 during a stop).
     throttle: f64,
-    /// "tracking", "standstill", "large_deviation", "estimator_fault" or "fallback".
+    /// "tracking", "standstill", "large_deviation", "estimator_fault", "fallback",
+    /// "tracking_lost" or "solver_fallback".
     status: &'static str,
-    /// The rejected field of a fallback ("now", "position", …), else None.
+    /// Why: the rejected field of a fallback ("now", "position", …), the symptom of lost
+    /// tracking ("deviation", "stalled", "overrun") or why the MPC's solve was not used
+    /// ("iteration_limit", "numerical"), else None.
     fault: Option<&'static str>,
     /// Trajectory time of the closest point, s.
     reference_time: f64,
@@ -203,10 +205,7 @@ pub struct PyCommand {
 impl From<&Command> for PyCommand {
     fn from(c: &Command) -> Self {
         let t = &c.tracking;
-        let fault = match c.status {
-            Status::Fallback(f) => Some(f.name()),
-            _ => None,
-        };
+        let fault = c.status.reason();
         PyCommand {
             steering_angle: c.steering_angle,
             steering_wheel_angle: c.steering_wheel_angle,

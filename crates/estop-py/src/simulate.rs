@@ -315,12 +315,14 @@ fn scenario(
 }
 
 /// Status codes of the `status` column, in order.
-const STATUS_NAMES: [&str; 5] = [
+const STATUS_NAMES: [&str; 7] = [
     "tracking",
     "standstill",
     "large_deviation",
     "estimator_fault",
     "fallback",
+    "tracking_lost",
+    "solver_fallback",
 ];
 
 fn status_code(s: &Sample) -> f64 {

@@ -31,6 +31,18 @@
 //! any computed command value be non-finite (not expected for validated inputs), the same
 //! fallback is returned with [`Fault::Numerical`].
 //!
+//! # A stop always ends at standstill
+//!
+//! Whatever the lateral law does, the stop ends at rest. A [`TrackingLossMonitor`] watches
+//! every tracked step ([`super::tracking_loss`]): |e₁| above `max_lateral_error` for longer
+//! than a debounce, a closest point that no longer advances while the vehicle moves, or a
+//! vehicle still moving well after the plan's end. Any of these latches the *lost-tracking
+//! stop* for the rest of the stop (a replan does not undo it): the straight stop continuing
+//! from the deceleration being commanded, to the fallback deceleration or the plan's if
+//! harder, with the steering held but bounded by the friction circle at the current speed
+//! (moving to that bound at the rate limit), and [`Status::TrackingLost`] naming the symptom.
+//! The estimator and the closest point keep running so the tracking state stays reported.
+//!
 //! # Brake efficiency
 //!
 //! The controller's feed-forward and its fallback convert deceleration to brake torque with the
@@ -39,10 +51,19 @@
 //! plant applies its own true vehicle's.
 
 use super::gain_schedule::GainSchedule;
+use super::lag_lqr::{LagLqrSchedule, LagLqrWeights};
+use super::lag_model::{SteeringActuatorModel, Vector6, steady_state_vector};
+use super::law::Law;
 use super::longitudinal::{LongitudinalConfig, LongitudinalController};
-use super::reference::{ReferenceConfig, ReferenceTracker, error_states};
+use super::mpc::{Mpc, MpcInput, MpcPlan, MpcSettings, SolveFailure};
+use super::reference::{
+    ErrorStates, PathPoint, ReferenceConfig, ReferenceTracker, error_states, path_point,
+};
 use super::steering::{SteeringLimiter, SteeringLimits, steering_wheel_angle};
 use super::straight_stop::{StraightStop, StraightStopSettings};
+use super::tracking_loss::{
+    LossCause, TrackingLossMonitor, TrackingLossSettings, TrackingSample, friction_limited_steering,
+};
 use super::{Command, Measurement, Tracking, feedforward::steering_feedforward};
 use crate::error::{Domain, Error, Result, positive};
 use crate::estimation::{KalmanConfig, LateralVelocityFilter};
@@ -56,6 +77,40 @@ const MAX_COORDINATE: f64 = 1e7;
 const MIN_SPEED: f64 = -1.0;
 /// Times earlier than the last step by more than this count as running backwards, s.
 const TIME_TOLERANCE: f64 = 1e-9;
+/// Share of the friction circle's lateral room (beside the braking) that the steering held by
+/// the lost-tracking stop may use.
+const LOST_TRACKING_FRICTION_SHARE: f64 = 0.8;
+
+/// What a step knows before the law runs: the estimate, the closest point and the errors.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Observation {
+    /// Measured speed, ≥ 0, m/s.
+    speed: f64,
+    point: PathPoint,
+    errors: ErrorStates,
+    lateral_velocity: f64,
+    /// Tracking or estimator fault.
+    status: Status,
+}
+
+impl Observation {
+    fn tracking(&self, feedforward: f64) -> Tracking {
+        let (point, errors) = (&self.point, &self.errors);
+        Tracking {
+            reference_time: point.time,
+            reference_position: point.position,
+            reference_heading: point.heading,
+            reference_curvature: point.curvature,
+            reference_speed: point.speed,
+            e1: errors.e1,
+            e1_rate: errors.e1_rate,
+            e2: errors.e2,
+            e2_rate: errors.e2_rate,
+            feedforward,
+            lateral_velocity: self.lateral_velocity,
+        }
+    }
+}
 
 /// What the controller did this step.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -73,6 +128,12 @@ pub enum Status {
     /// The measurement or time was rejected: steering held, braking at the fallback
     /// deceleration.
     Fallback(Fault),
+    /// Tracking was lost (see [`super::tracking_loss`]): braking straight to standstill for
+    /// the rest of the stop, the steering held within the friction circle.
+    TrackingLost(LossCause),
+    /// The model-predictive law's solve failed (or did not converge in its bound): this
+    /// step's command is the fallback law's ([`super::mpc::MpcSettings::fallback`]).
+    SolverFallback(SolveFailure),
 }
 
 impl Status {
@@ -81,8 +142,13 @@ impl Status {
         matches!(self, Status::Fallback(_))
     }
 
+    /// True for [`Status::TrackingLost`].
+    pub fn is_tracking_lost(&self) -> bool {
+        matches!(self, Status::TrackingLost(_))
+    }
+
     /// Short name ("tracking", "standstill", "large_deviation", "estimator_fault",
-    /// "fallback").
+    /// "fallback", "tracking_lost").
     pub fn name(&self) -> &'static str {
         match self {
             Status::Tracking => "tracking",
@@ -90,6 +156,20 @@ impl Status {
             Status::LargeDeviation => "large_deviation",
             Status::EstimatorFault => "estimator_fault",
             Status::Fallback(_) => "fallback",
+            Status::TrackingLost(_) => "tracking_lost",
+            Status::SolverFallback(_) => "solver_fallback",
+        }
+    }
+
+    /// Why, for the statuses that carry a reason: the rejected field of a fallback
+    /// ([`Fault::name`]), the symptom of lost tracking ([`LossCause::name`]) or the failure of
+    /// the MPC's solve ([`SolveFailure::name`]).
+    pub fn reason(&self) -> Option<&'static str> {
+        match self {
+            Status::Fallback(f) => Some(f.name()),
+            Status::TrackingLost(c) => Some(c.name()),
+            Status::SolverFallback(f) => Some(f.name()),
+            _ => None,
         }
     }
 }
@@ -154,6 +234,20 @@ pub struct ControllerConfig {
     /// Use the filtered yaw and yaw rate in the error states (default true); false uses the
     /// raw measurements (the filter still provides v_y).
     pub use_filtered_heading: bool,
+    /// When tracking counts as lost (default [`TrackingLossSettings::default`]).
+    pub tracking_loss: TrackingLossSettings,
+    /// Road friction μ the controller assumes (the plan's; default 1.0, dry asphalt). Bounds
+    /// the steering of the lost-tracking stop.
+    pub mu: f64,
+    /// The path-tracking law (default [`Law::Lqr`]).
+    pub law: Law,
+    /// The steering actuator the lag-aware laws assume (default
+    /// [`SteeringActuatorModel::dbw`]).
+    pub steering_actuator: SteeringActuatorModel,
+    /// Weights of [`Law::LagLqr`] (default [`LagLqrWeights::mkz`]).
+    pub lag_lqr: LagLqrWeights,
+    /// Settings of [`Law::Mpc`] (default [`MpcSettings::mkz`]).
+    pub mpc: MpcSettings,
 }
 
 impl Default for ControllerConfig {
@@ -168,6 +262,12 @@ impl Default for ControllerConfig {
             max_yaw_rate: 3.0,
             max_lateral_error: 2.0,
             use_filtered_heading: true,
+            tracking_loss: TrackingLossSettings::default(),
+            mu: 1.0,
+            law: Law::default(),
+            steering_actuator: SteeringActuatorModel::dbw(),
+            lag_lqr: LagLqrWeights::mkz(),
+            mpc: MpcSettings::mkz(),
         }
     }
 }
@@ -206,6 +306,23 @@ impl ControllerConfig {
         positive(d, "max_step", self.max_step)?;
         positive(d, "max_yaw_rate", self.max_yaw_rate)?;
         positive(d, "max_lateral_error", self.max_lateral_error)?;
+        self.tracking_loss.validate()?;
+        self.steering_actuator
+            .validate(["steering_time_constant", "steering_delay"])?;
+        self.lag_lqr.validate()?;
+        self.mpc.validate()?;
+        positive(d, "mu", self.mu)?;
+        if self.mu > crate::planning::friction::MAX_MU {
+            return Err(Error::invalid(
+                d,
+                "mu",
+                format!(
+                    "must be at most {}, got {}",
+                    crate::planning::friction::MAX_MU,
+                    self.mu
+                ),
+            ));
+        }
         Ok(())
     }
 }
@@ -224,8 +341,18 @@ pub struct Controller {
     last_time: Option<f64>,
     last_position: Option<Point>,
     last_command: Command,
-    /// The straight stop while measurements are rejected (None while tracking).
+    /// The straight stop while measurements are rejected or tracking is lost (None while
+    /// tracking).
     straight_stop: Option<StraightStop>,
+    monitor: TrackingLossMonitor,
+    /// Set once tracking is lost: the rest of the stop is the lost-tracking stop.
+    lost: Option<LossCause>,
+    /// The lag-augmented gains (for [`Law::LagLqr`]).
+    lag: Option<LagLqrSchedule>,
+    /// The steady-state command of the last lag-augmented step.
+    lag_steady: Option<f64>,
+    /// The model-predictive law's state (for [`Law::Mpc`]; boxed: its tables and workspace).
+    mpc: Option<Box<Mpc>>,
 }
 
 impl Controller {
@@ -249,6 +376,26 @@ impl Controller {
         let tracker = ReferenceTracker::new(&trajectory, config.reference)?;
         let filter = LateralVelocityFilter::new(&vehicle, config.estimator)?;
         let longitudinal = LongitudinalController::new(config.longitudinal, &vehicle)?;
+        let needs_lag = config.law == Law::LagLqr
+            || (config.law == Law::Mpc && config.mpc.fallback == Law::LagLqr);
+        let lag = if needs_lag {
+            Some(LagLqrSchedule::new(
+                &vehicle,
+                &config.steering_actuator,
+                &config.lag_lqr,
+            )?)
+        } else {
+            None
+        };
+        let mpc = match config.law {
+            Law::Mpc => Some(Box::new(Mpc::new(
+                config.mpc,
+                &vehicle,
+                config.mu,
+                &config.steering_actuator,
+            )?)),
+            _ => None,
+        };
         Ok(Controller {
             vehicle,
             schedule,
@@ -262,6 +409,11 @@ impl Controller {
             last_position: None,
             last_command: Command::default(),
             straight_stop: None,
+            monitor: TrackingLossMonitor::new(config.tracking_loss),
+            lost: None,
+            lag,
+            lag_steady: None,
+            mpc,
         })
     }
 
@@ -298,7 +450,8 @@ impl Controller {
     /// Follows `trajectory` from now on (a replan after the trigger). The closest-point search
     /// restarts over the whole new trajectory from the last measured position (or its start);
     /// the filter, the steering limiter and the speed integral carry over. May allocate; not
-    /// meant for every step. A trajectory without segments is ignored.
+    /// meant for every step. A trajectory without segments is ignored. A lost-tracking stop
+    /// stays one: the new trajectory is tracked (for the reported state) but not followed.
     pub fn replace_trajectory(&mut self, trajectory: Trajectory) {
         if trajectory.segments().is_empty() {
             return;
@@ -311,6 +464,11 @@ impl Controller {
             }
             self.tracker = tracker;
             self.trajectory = trajectory;
+            self.monitor.restart_progress();
+            self.lag_steady = None;
+            if let Some(mpc) = self.mpc.as_deref_mut() {
+                mpc.reset();
+            }
         }
     }
 
@@ -323,7 +481,28 @@ impl Controller {
         if let Err(fault) = self.check(measurement) {
             return self.fallback(fault, measurement);
         }
-        let command = self.control(dt, measurement);
+        if self.lost.is_none() {
+            // A fallback episode is over: tracking resumes.
+            self.straight_stop = None;
+        }
+        let observation = self.observe(dt, measurement);
+        if self.lost.is_none() {
+            let sample = TrackingSample {
+                now,
+                speed: measurement.speed,
+                reference_time: observation.point.time,
+                end_time: self.trajectory.end_time(),
+                large_deviation: observation.errors.e1.abs() > self.config.max_lateral_error,
+            };
+            self.lost = self.monitor.update(&sample);
+        }
+        let command = match self.lost {
+            Some(cause) => {
+                let tracking = observation.tracking(0.0);
+                self.lost_tracking_stop(now, dt, cause, measurement, tracking)
+            }
+            None => self.follow(now, dt, measurement, &observation),
+        };
         let finite = [
             command.steering_angle,
             command.steering_wheel_angle,
@@ -336,10 +515,50 @@ impl Controller {
         if !finite {
             return self.fallback(Fault::Numerical, measurement);
         }
-        self.straight_stop = None;
         self.last_position = Some(measurement.position);
         self.last_command = command;
         command
+    }
+
+    /// The lost-tracking stop (see the module documentation): the straight stop's
+    /// deceleration, the steering held within the friction circle at the current speed.
+    fn lost_tracking_stop(
+        &mut self,
+        now: f64,
+        dt: f64,
+        cause: LossCause,
+        m: &Measurement,
+        tracking: Tracking,
+    ) -> Command {
+        let speed = m.speed.max(0.0);
+        let mut stop = match self.straight_stop {
+            Some(stop) => stop,
+            None => self.start_straight_stop(now, speed, m.steering_angle),
+        };
+        let deceleration = stop.step(now, speed);
+        self.straight_stop = Some(stop);
+        let bound = friction_limited_steering(
+            &self.vehicle,
+            self.config.mu,
+            speed,
+            deceleration,
+            LOST_TRACKING_FRICTION_SHARE,
+        );
+        let held = self.limiter.last().unwrap_or(stop.steering_angle());
+        let steering = self.limiter.apply(held.clamp(-bound, bound), dt).angle;
+        let brake_torque = self
+            .vehicle
+            .brake_torque_for(deceleration)
+            .clamp(0.0, self.config.longitudinal.max_brake_torque);
+        Command {
+            steering_angle: steering,
+            steering_wheel_angle: steering_wheel_angle(&self.vehicle, steering),
+            wheel_torque: -brake_torque,
+            brake_torque,
+            throttle: 0.0,
+            tracking,
+            status: Status::TrackingLost(cause),
+        }
     }
 
     /// dt since the last step (0 at the first), clamped to `max_step`.
@@ -385,14 +604,12 @@ impl Controller {
         Ok(())
     }
 
-    /// The control law on a validated measurement.
-    fn control(&mut self, dt: f64, m: &Measurement) -> Command {
+    /// Estimation, closest point and error states on a validated measurement.
+    fn observe(&mut self, dt: f64, m: &Measurement) -> Observation {
         if self.limiter.last().is_none() {
             self.limiter.seed(m.steering_angle);
         }
         let speed = m.speed.max(0.0);
-
-        // Estimation.
         let mut status = Status::Tracking;
         let mut estimate_ok = true;
         if self.filter.is_initialized() && dt > 0.0 {
@@ -410,8 +627,6 @@ impl Controller {
             status = Status::EstimatorFault;
             (0.0, m.yaw_rate, m.heading)
         };
-
-        // Reference and error states.
         let point = self.tracker.update(&self.trajectory, &m.position);
         let errors = error_states(
             &point,
@@ -421,23 +636,51 @@ impl Controller {
             lateral_velocity,
             yaw_rate,
         );
-        let x = Vector4::new(errors.e1, errors.e1_rate, errors.e2, errors.e2_rate);
+        Observation {
+            speed,
+            point,
+            errors,
+            lateral_velocity,
+            status,
+        }
+    }
 
-        // Steering: eq. (15) feedback plus eq. (18-19) feed-forward.
-        let gain = self.schedule.gain(speed);
-        let feedforward = steering_feedforward(&self.vehicle, speed, point.curvature, gain.z);
-        let desired = if speed < self.config.steering_hold_speed {
-            self.limiter.last().unwrap_or(m.steering_angle)
-        } else {
-            -(gain * x).x + feedforward
-        };
-        let steering = self.limiter.apply(desired, dt);
+    /// The configured law on an observation: steering, braking and status.
+    fn follow(&mut self, now: f64, dt: f64, m: &Measurement, o: &Observation) -> Command {
+        let (speed, point, errors) = (o.speed, &o.point, &o.errors);
+        let mut status = o.status;
 
-        // Braking: eq. (12).
+        // Eq. (12) runs at every step (its state stays current for the laws that use it).
         let at_end = point.time >= self.trajectory.end_time() - TIME_TOLERANCE;
         let longitudinal =
             self.longitudinal
                 .step(dt, point.speed, point.acceleration, speed, at_end);
+        let mut brake_torque = longitudinal.brake_torque;
+
+        let (desired, feedforward) = match self.config.law {
+            Law::Mpc if speed >= self.config.mpc.min_speed => match self.mpc_plan(now, dt, m, o) {
+                Ok(plan) => {
+                    if !longitudinal.standstill {
+                        brake_torque = self
+                            .vehicle
+                            .brake_torque_for(plan.deceleration)
+                            .clamp(0.0, self.config.longitudinal.max_brake_torque);
+                    }
+                    (plan.command_at(now), 0.0)
+                }
+                Err(failure) => {
+                    status = Status::SolverFallback(failure);
+                    self.steering_law(self.config.mpc.fallback, dt, m, o)
+                }
+            },
+            Law::Mpc => self.steering_law(self.config.mpc.fallback, dt, m, o),
+            law => self.steering_law(law, dt, m, o),
+        };
+        let steering = self.limiter.apply(desired, dt);
+        if let Some(mpc) = self.mpc.as_deref_mut() {
+            let deceleration = self.vehicle.deceleration_from(brake_torque);
+            mpc.record(now, steering.angle, m.steering_angle, deceleration);
+        }
 
         if longitudinal.standstill {
             status = Status::Standstill;
@@ -447,23 +690,98 @@ impl Controller {
         Command {
             steering_angle: steering.angle,
             steering_wheel_angle: steering_wheel_angle(&self.vehicle, steering.angle),
-            wheel_torque: longitudinal.wheel_torque,
-            brake_torque: longitudinal.brake_torque,
+            wheel_torque: -brake_torque,
+            brake_torque,
             throttle: 0.0,
-            tracking: Tracking {
-                reference_time: point.time,
-                reference_position: point.position,
-                reference_heading: point.heading,
-                reference_curvature: point.curvature,
-                reference_speed: point.speed,
-                e1: errors.e1,
-                e1_rate: errors.e1_rate,
-                e2: errors.e2,
-                e2_rate: errors.e2_rate,
-                feedforward,
-                lateral_velocity,
-            },
+            tracking: o.tracking(feedforward),
             status,
+        }
+    }
+
+    /// The MPC's plan for this step: a new solve when one is due, else the plan in force.
+    fn mpc_plan(
+        &mut self,
+        now: f64,
+        dt: f64,
+        m: &Measurement,
+        o: &Observation,
+    ) -> std::result::Result<MpcPlan, SolveFailure> {
+        let held = self.limiter.last().unwrap_or(m.steering_angle);
+        let max_curvature = self.config.reference.max_curvature;
+        let Some(mpc) = self.mpc.as_deref_mut() else {
+            return Err(SolveFailure::Numerical);
+        };
+        if !mpc.due(now)
+            && let Some(plan) = mpc.plan()
+        {
+            return Ok(*plan);
+        }
+        let input = MpcInput {
+            now,
+            errors: [o.errors.e1, o.errors.e1_rate, o.errors.e2, o.errors.e2_rate],
+            steering: m.steering_angle,
+            command: held,
+            speed: o.speed,
+            reference_time: o.point.time,
+        };
+        let mut plan = mpc.solve(&input, &self.trajectory, max_curvature, o.point.tangent)?;
+        // The command sent now already moves by the rate over the step just ended, as the
+        // rate limiter counts it (the other laws do the same).
+        plan.command = held + plan.rate * dt;
+        mpc.set_plan(plan);
+        Ok(plan)
+    }
+
+    /// The steering angle asked by `law` (the LQR or the lag-augmented LQR) before the limits,
+    /// and its feed-forward part.
+    fn steering_law(&mut self, law: Law, dt: f64, m: &Measurement, o: &Observation) -> (f64, f64) {
+        let (speed, point, errors) = (o.speed, &o.point, &o.errors);
+        let hold = speed < self.config.steering_hold_speed;
+        let held = self.limiter.last().unwrap_or(m.steering_angle);
+        match (law, &self.lag) {
+            (Law::LagLqr, Some(lag)) => {
+                // Eq. (15) on the lag-augmented model: the command's rate, integrated.
+                let x = Vector6::from_column_slice(&[
+                    errors.e1,
+                    errors.e1_rate,
+                    errors.e2,
+                    errors.e2_rate,
+                    m.steering_angle,
+                    held,
+                ]);
+                let lead = self.config.steering_actuator.lumped_lag();
+                let ahead = path_point(
+                    &self.trajectory,
+                    point.time + lead,
+                    self.config.reference.max_curvature,
+                    point.tangent,
+                );
+                let steady =
+                    steady_state_vector(&self.vehicle, speed, point.curvature, ahead.curvature);
+                // The steady-state command's own motion is fed forward.
+                let command = steady.get(5).copied().unwrap_or(0.0);
+                let moved = self.lag_steady.map_or(0.0, |previous| command - previous);
+                self.lag_steady = Some(command);
+                let desired = if hold {
+                    held
+                } else {
+                    held + moved + lag.rate(speed, &x, &steady) * dt
+                };
+                (desired, command)
+            }
+            _ => {
+                // Eq. (15) feedback plus eq. (18-19) feed-forward.
+                let x = Vector4::new(errors.e1, errors.e1_rate, errors.e2, errors.e2_rate);
+                let gain = self.schedule.gain(speed);
+                let feedforward =
+                    steering_feedforward(&self.vehicle, speed, point.curvature, gain.z);
+                let desired = if hold {
+                    held
+                } else {
+                    -(gain * x).x + feedforward
+                };
+                (desired, feedforward)
+            }
         }
     }
 
@@ -491,6 +809,13 @@ impl Controller {
             .brake_torque
             .clamp(0.0, self.config.longitudinal.max_brake_torque);
         command.wheel_torque = -command.brake_torque;
+        if self.lost.is_some()
+            && let Some(angle) = self.limiter.last()
+        {
+            // The lost-tracking stop has been moving the held angle: keep its last value.
+            command.steering_angle = angle;
+            command.steering_wheel_angle = steering_wheel_angle(&self.vehicle, angle);
+        }
         self.straight_stop = Some(stop);
         self.last_command = command;
         command
@@ -675,6 +1000,85 @@ mod tests {
         c.replace_trajectory(lane_change(10.0));
         let cmd = c.step(1.0, &m);
         assert!(cmd.tracking.reference_time > 0.9 * c.trajectory().end_time());
+    }
+
+    /// Far off the path for longer than the debounce: the lost-tracking stop takes over for
+    /// good, braking at the jerk limit from the deceleration being commanded, the steering
+    /// moving at the rate limit to within the friction-circle bound.
+    #[test]
+    fn lost_tracking_brakes_straight_to_rest() {
+        let mut c = controller();
+        let v = Vehicle::mkz();
+        let config = ControllerConfig::default();
+        let off = |speed: f64| Measurement {
+            position: Point::new(0.0, 3.0),
+            steering_angle: 0.3,
+            ..on_path(speed)
+        };
+        let dt = 0.01;
+        let mut previous: Option<Command> = None;
+        let mut lost_at = None;
+        let mut speed = 15.0;
+        for k in 0..800 {
+            let t = k as f64 * dt;
+            let cmd = c.step(t, &off(speed));
+            if let Some(p) = previous
+                && cmd.status.is_tracking_lost()
+            {
+                lost_at.get_or_insert(t);
+                assert_eq!(cmd.status, Status::TrackingLost(LossCause::Deviation));
+                assert_eq!(cmd.status.reason(), Some("deviation"));
+                let (a0, a1) = (
+                    v.deceleration_from(p.brake_torque),
+                    v.deceleration_from(cmd.brake_torque),
+                );
+                assert!(
+                    (a1 - a0).abs() <= config.fallback.jerk * dt + 1e-9,
+                    "{a0} → {a1}"
+                );
+                let rate = (cmd.steering_angle - p.steering_angle).abs() / dt;
+                assert!(rate <= v.max_steering_rate + 1e-9);
+                assert_eq!(cmd.throttle, 0.0);
+                speed = (speed - a1 * dt).max(0.0);
+            }
+            previous = Some(cmd);
+        }
+        let lost_at = lost_at.unwrap();
+        // |e₁| = 3 m > 2 m from the first step; lost after the 0.3 s debounce.
+        assert!((lost_at - 0.31).abs() < 0.015, "{lost_at}");
+        let last = previous.unwrap();
+        assert!(last.status.is_tracking_lost(), "latched");
+        let a = v.deceleration_from(last.brake_torque);
+        assert!(a >= config.fallback.deceleration - 1e-9, "braking at {a}");
+        assert!(speed == 0.0, "{speed}");
+        // Back on the path: still the lost-tracking stop (latched, even after a replan).
+        c.replace_trajectory(lane_change(10.0));
+        let cmd = c.step(8.5, &on_path(0.0));
+        assert!(cmd.status.is_tracking_lost());
+    }
+
+    #[test]
+    fn lost_tracking_steering_is_bounded_at_speed() {
+        let mut c = controller();
+        let v = Vehicle::mkz();
+        let off = Measurement {
+            position: Point::new(20.0, 6.0),
+            steering_angle: 0.5,
+            ..on_path(15.0)
+        };
+        let mut cmd = c.step(0.0, &off);
+        for k in 1..300 {
+            cmd = c.step(0.01 * k as f64, &off);
+        }
+        assert!(cmd.status.is_tracking_lost());
+        let a = v.deceleration_from(cmd.brake_torque);
+        let bound = friction_limited_steering(&v, 1.0, 15.0, a, LOST_TRACKING_FRICTION_SHARE);
+        assert!(bound < 0.2, "{bound}");
+        assert!(
+            (cmd.steering_angle.abs() - bound).abs() < 1e-9,
+            "{}",
+            cmd.steering_angle
+        );
     }
 
     #[test]
