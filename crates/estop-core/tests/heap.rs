@@ -7,7 +7,7 @@
 // Test set-up only (fixed, valid inputs).
 #![allow(clippy::unwrap_used)]
 
-use estop_core::control::{Controller, ControllerConfig, GainSchedule, Measurement};
+use estop_core::control::{Controller, ControllerConfig, GainSchedule, Law, Measurement};
 use estop_core::planning::{Point, Profile, StopOptions, Waypoints, plan_stop};
 use peak_alloc::PeakAlloc;
 
@@ -60,15 +60,9 @@ fn plan_heap_peak_and_allocation_free_control_step() {
     );
 
     // Controller::step over the whole stop (and one second at rest after it), then a bad
-    // measurement that takes the fallback path: not one byte allocated.
+    // measurement that takes the fallback path: not one byte allocated, whatever the law (the
+    // model-predictive law's QP, tables and warm start are allocated at construction).
     let vehicle = StopOptions::default().vehicle;
-    let mut controller = Controller::new(
-        vehicle,
-        GainSchedule::for_vehicle(&vehicle).unwrap(),
-        plan.trajectory.clone(),
-        ControllerConfig::for_vehicle(&vehicle),
-    )
-    .unwrap();
     let end = plan.trajectory.end_time();
     let measurements: Vec<Measurement> = (0..)
         .map(|k| f64::from(k) * 0.002)
@@ -88,15 +82,34 @@ fn plan_heap_peak_and_allocation_free_control_step() {
         speed: f64::NAN,
         ..measurements[0]
     };
-    let (checked, step_peak) = heap_of(|| {
-        let mut n = 0;
-        for (k, m) in measurements.iter().enumerate() {
-            let c = controller.step(k as f64 * 0.002, m);
-            n += usize::from(c.steering_angle.is_finite());
-        }
-        let c = controller.step(measurements.len() as f64 * 0.002, &bad);
-        n + usize::from(c.status.is_fallback())
-    });
-    assert_eq!(checked, measurements.len() + 1);
-    assert_eq!(step_peak, 0, "Controller::step allocated");
+    for law in Law::ALL {
+        // The model-predictive law solves a QP every 20 ms: half a second of it at 50 Hz (25
+        // warm-started solves, the steady state) keeps this debug-build test short.
+        let (period, steps) = match law {
+            Law::Mpc => (0.02, 25),
+            _ => (0.002, measurements.len()),
+        };
+        let mut controller = Controller::new(
+            vehicle,
+            GainSchedule::for_vehicle(&vehicle).unwrap(),
+            plan.trajectory.clone(),
+            ControllerConfig {
+                law,
+                ..ControllerConfig::for_vehicle(&vehicle)
+            },
+        )
+        .unwrap();
+        let stride = (period / 0.002f64).round() as usize;
+        let (checked, step_peak) = heap_of(|| {
+            let mut n = 0;
+            for (k, m) in measurements.iter().step_by(stride).take(steps).enumerate() {
+                let c = controller.step(k as f64 * period, m);
+                n += usize::from(c.steering_angle.is_finite());
+            }
+            let c = controller.step(steps as f64 * period, &bad);
+            n + usize::from(c.status.is_fallback())
+        });
+        assert_eq!(checked, steps + 1, "{law:?}");
+        assert_eq!(step_peak, 0, "Controller::step allocated ({law:?})");
+    }
 }

@@ -650,8 +650,13 @@ impl Controller {
         let (speed, point, errors) = (o.speed, &o.point, &o.errors);
         let mut status = o.status;
 
-        // Eq. (12) runs at every step (its state stays current for the laws that use it).
+        // Eq. (12) runs at every step (its state stays current for the laws that use it); while
+        // the MPC brakes, its integral is held at zero, so that it takes over cleanly.
         let at_end = point.time >= self.trajectory.end_time() - TIME_TOLERANCE;
+        let mpc_brakes = self.config.law == Law::Mpc && speed >= self.config.mpc.min_speed;
+        if mpc_brakes {
+            self.longitudinal.reset();
+        }
         let longitudinal =
             self.longitudinal
                 .step(dt, point.speed, point.acceleration, speed, at_end);

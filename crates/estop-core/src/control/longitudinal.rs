@@ -185,6 +185,15 @@ impl LongitudinalController {
         self.integral
     }
 
+    /// Forgets the integral and the derivative's history (when eq. (12) takes over the
+    /// braking from another law, its integral of a speed error it did not act on is
+    /// meaningless).
+    pub fn reset(&mut self) {
+        self.integral = 0.0;
+        self.previous_error = None;
+        self.derivative = 0.0;
+    }
+
     /// One step: planned speed `reference_speed` and acceleration `reference_acceleration` at
     /// the closest point, measured `speed`, time since the last step `dt` (s, ≥ 0), and whether
     /// the reference has reached the end of the plan. Inputs must be finite.

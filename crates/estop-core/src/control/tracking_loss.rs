@@ -12,8 +12,8 @@
 //! * **stalled**: the closest point has not advanced by `progress_step` of trajectory time for
 //!   `stall_time` while the vehicle moves faster than `stall_speed` (a car moving away from
 //!   the path, or circling, has a reference that no longer advances);
-//! * **overrun**: the vehicle still moves (faster than `stall_speed`) `overrun_time` after the
-//!   plan's end time.
+//! * **overrun**: the vehicle still moves (faster than `overrun_speed`, a creep counts)
+//!   `overrun_time` after the plan's end time.
 //!
 //! The first symptom latches the controller into the lost-tracking stop (see
 //! [`super::Controller`]): estop's one straight-stop law ([`super::StraightStop`]) continuing
@@ -67,6 +67,9 @@ pub struct TrackingLossSettings {
     pub stall_speed: f64,
     /// How long after the plan's end time the vehicle may still move, s. Default 2 s.
     pub overrun_time: f64,
+    /// Above this speed the vehicle counts as moving for the overrun, m/s. Default 0.1 m/s
+    /// (the longitudinal controller's standstill speed): a stop that creeps on is not over.
+    pub overrun_speed: f64,
 }
 
 impl Default for TrackingLossSettings {
@@ -77,6 +80,7 @@ impl Default for TrackingLossSettings {
             progress_step: 0.05,
             stall_speed: 1.0,
             overrun_time: 2.0,
+            overrun_speed: 0.1,
         }
     }
 }
@@ -90,6 +94,7 @@ impl TrackingLossSettings {
         positive(d, "tracking_loss.progress_step", self.progress_step)?;
         positive(d, "tracking_loss.stall_speed", self.stall_speed)?;
         positive(d, "tracking_loss.overrun_time", self.overrun_time)?;
+        positive(d, "tracking_loss.overrun_speed", self.overrun_speed)?;
         Ok(())
     }
 }
@@ -144,10 +149,10 @@ impl TrackingLossMonitor {
         } else {
             self.deviation_since = None;
         }
-        let moving = s.speed > cfg.stall_speed;
-        if moving && s.now > s.end_time + cfg.overrun_time {
+        if s.speed > cfg.overrun_speed && s.now > s.end_time + cfg.overrun_time {
             return Some(LossCause::Overrun);
         }
+        let moving = s.speed > cfg.stall_speed;
         match self.progress {
             Some((at, reference)) if moving && s.reference_time < reference + cfg.progress_step => {
                 if s.now - at > cfg.stall_time {
@@ -251,19 +256,22 @@ mod tests {
             let t = k as f64 * 0.01;
             assert_eq!(m.update(&sample(t, 0.5, t.min(1.0), false)), None);
         }
-        // Overrun: still moving 2 s after the plan's end (reference advancing: a slow plan).
-        let mut m = TrackingLossMonitor::new(s);
-        let mut lost = None;
-        for k in 0..1000 {
-            let t = k as f64 * 0.01;
-            if let Some(c) = m.update(&sample(t, 2.0, 0.5 * t, false)) {
-                lost = Some((t, c));
-                break;
+        // Overrun: still moving 2 s after the plan's end (reference advancing: a slow plan),
+        // even creeping at walking pace, slower than the stall speed.
+        for speed in [2.0, 0.3] {
+            let mut m = TrackingLossMonitor::new(s);
+            let mut lost = None;
+            for k in 0..1000 {
+                let t = k as f64 * 0.01;
+                if let Some(c) = m.update(&sample(t, speed, 0.5 * t, false)) {
+                    lost = Some((t, c));
+                    break;
+                }
             }
+            let (t, c) = lost.unwrap();
+            assert_eq!(c, LossCause::Overrun);
+            assert!((t - 7.0).abs() < 0.011, "{t}");
         }
-        let (t, c) = lost.unwrap();
-        assert_eq!(c, LossCause::Overrun);
-        assert!((t - 7.0).abs() < 0.011, "{t}");
     }
 
     #[test]

@@ -350,6 +350,10 @@ pub struct Mpc {
     preview: Vec<PathPoint>,
     /// The last solution, if the last solve succeeded.
     plan: Option<MpcPlan>,
+    /// When `predicted` was solved (the last successful solve), s.
+    solved_at: Option<f64>,
+    /// When the QP's iterates were last computed (successful or not), s.
+    attempted_at: Option<f64>,
     /// Estimate of the actual deceleration (the brake model run on the commands), m/s².
     deceleration: f64,
     /// The deceleration commanded since `last_update`, m/s².
@@ -395,6 +399,8 @@ impl Mpc {
             bar: vec![Vector8::zeros(); n + 1],
             preview: Vec::with_capacity(n + 1),
             plan: None,
+            solved_at: None,
+            attempted_at: None,
             deceleration: 0.0,
             commanded: 0.0,
             last_update: None,
@@ -414,6 +420,8 @@ impl Mpc {
     /// Forgets the solution (after a replan): the next solve starts cold.
     pub fn reset(&mut self) {
         self.plan = None;
+        self.solved_at = None;
+        self.attempted_at = None;
     }
 
     /// Replaces the plan in force (the controller adjusts the command it sends).
@@ -529,8 +537,15 @@ impl Mpc {
             input.speed.max(0.0),
             self.deceleration,
         ]);
-        // Linearisation trajectory: the last prediction shifted to now, else the plan.
-        let warm = self.plan.map(|p| ((input.now - p.time) / h).max(0.0));
+        // Linearisation trajectory: the last prediction shifted to now (also after a failed
+        // solve: it is the last plan the QP solved), else the plan. A prediction older than
+        // the horizon is no guide: cold start.
+        let horizon = n as f64 * h;
+        let warm = self
+            .solved_at
+            .map(|at| (input.now - at).max(0.0))
+            .filter(|age| *age < horizon)
+            .map(|age| age / h);
         match warm {
             Some(shift) => {
                 for k in 0..=n {
@@ -549,7 +564,11 @@ impl Mpc {
                 if let Some(first) = self.bar.first_mut() {
                     *first = x0;
                 }
-                self.qp_shift(shift);
+                // The iterates, from wherever the last attempt left them.
+                let since = self
+                    .attempted_at
+                    .map_or(0.0, |at| (input.now - at).max(0.0));
+                self.qp_shift(since / h);
             }
             None => {
                 for b in self.bar.iter_mut() {
@@ -576,6 +595,7 @@ impl Mpc {
             self.qp.keep_rho(false);
         }
         let outcome = self.qp.solve(&s.admm);
+        self.attempted_at = Some(input.now);
         self.qp.keep_rho(true);
         let iterations = match outcome {
             SolveOutcome::Solved { iterations } => iterations,
@@ -608,6 +628,7 @@ impl Mpc {
             return Err(SolveFailure::Numerical);
         }
         let max_rate = self.vehicle.max_steering_rate;
+        self.solved_at = Some(input.now);
         let plan = MpcPlan {
             time: input.now,
             command: input.command,
