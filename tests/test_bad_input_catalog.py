@@ -576,6 +576,7 @@ def _scenario_args(*, monte_carlo: bool) -> dict[str, Arg]:
         "record_every": Arg(
             50, [Case(c.label, c.value, "either") if c.label == "absurd" else c for c in _ints()]
         ),
+        "law": Arg("lqr", _choices("lag_lqr")),
     }
     if monte_carlo:
         args["seed"] = Arg(0, [c for c in _ints(big=2**64) if c.label != "absurd"])
@@ -778,6 +779,27 @@ ENTRIES: list[Entry] = [
         check=_finite,
     ),
     Entry(
+        "lag_lqr_gain",
+        lambda: estop.lag_lqr_gain,
+        {
+            "vehicle": VEHICLE,
+            "speed": SPEED,
+            "steering_time_constant": Arg(0.05, _reals()),
+            "steering_delay": Arg(0.02, _reals()),
+            "q": Arg(
+                None,
+                [c for c in _vector(6) if c.label not in ("None", "list")]
+                + [
+                    Case("None", None, "accept"),
+                    Case("list", [30.0, 0.0, 1.0, 1.0, 0.0, 1.0], "accept"),
+                    Case("negative", [30.0, 0.0, -1.0, 1.0, 0.0, 1.0], "reject"),
+                ],
+            ),
+            "r": Arg(None, _optional_reals(positive=True)),
+        },
+        check=_finite,
+    ),
+    Entry(
         "steering_feedforward",
         lambda: estop.steering_feedforward,
         {
@@ -843,6 +865,8 @@ ENTRIES: list[Entry] = [
             "fallback_deceleration": Arg(None, _optional_reals(positive=True)),
             "steering_hold_speed": Arg(None, _optional_reals()),
             "use_filtered_heading": Arg(True, _bools()),
+            "law": Arg("mpc", _choices("mpc")),
+            "mu": Arg(1.0, _reals(positive=True)),
         },
     ),
     Entry(

@@ -35,6 +35,7 @@ __all__ = [
     "constant_acceleration",
     "cubic_spline",
     "default_lqr_weights",
+    "lag_lqr_gain",
     "loaded_axle_utilization",
     "lqr_gain",
     "min_jerk",
@@ -372,6 +373,15 @@ def lqr_gain(
     q: npt.ArrayLike | None = None,
     r: npt.ArrayLike | None = None,
 ) -> _FloatArray: ...
+def lag_lqr_gain(
+    vehicle: Vehicle,
+    speed: float,
+    *,
+    steering_time_constant: float = 0.05,
+    steering_delay: float = 0.02,
+    q: npt.ArrayLike | None = None,
+    r: float | None = None,
+) -> _FloatArray: ...
 def steering_feedforward(vehicle: Vehicle, speed: float, curvature: float, k3: float) -> float: ...
 def default_lqr_weights() -> tuple[_FloatArray, float]: ...
 
@@ -452,6 +462,8 @@ class Controller:
         fallback_deceleration: float | None = None,
         steering_hold_speed: float | None = None,
         use_filtered_heading: bool = True,
+        law: str = "lqr",
+        mu: float = 1.0,
     ) -> Controller: ...
     def step(
         self,
@@ -467,6 +479,8 @@ class Controller:
     def trajectory(self) -> Trajectory: ...
     @property
     def schedule(self) -> GainSchedule: ...
+    @property
+    def law(self) -> str: ...
     @property
     def vehicle(self) -> Vehicle: ...
 
@@ -552,6 +566,7 @@ def run_closed_loop(
     control_rate: float = 500.0,
     timeout: float = 10.0,
     record_every: int = 1,
+    law: str = "lqr",
 ) -> dict[str, Any]: ...
 def run_monte_carlo(
     waypoints: npt.ArrayLike,
@@ -569,4 +584,5 @@ def run_monte_carlo(
     traces: bool = False,
     record_every: int = 20,
     threads: int | None = None,
+    law: str = "lqr",
 ) -> dict[str, Any]: ...

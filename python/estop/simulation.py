@@ -314,6 +314,7 @@ def simulate(
     control_rate: float = 500.0,
     timeout: float = 10.0,
     record_every: int = 1,
+    law: str = "lqr",
 ) -> SimResult:
     """Simulate one e-stop in closed loop.
 
@@ -344,6 +345,8 @@ def simulate(
         A vehicle still moving this long after the plan's end is a failed run, s.
     record_every : int
         Record every n-th control step (the summary always uses every step).
+    law : {"lqr", "lag_lqr", "mpc"}
+        The path-tracking law (see :class:`estop.Controller`).
 
     Raises
     ------
@@ -364,6 +367,7 @@ def simulate(
         control_rate=control_rate,
         timeout=timeout,
         record_every=record_every,
+        law=law,
     )
     return SimResult(raw, speed=speed, profile=profile.replace("-", "_"), mu=mu)
 
@@ -657,6 +661,7 @@ def monte_carlo(
     threads: int | None = None,
     control_rate: float = 500.0,
     timeout: float = 10.0,
+    law: str = "lqr",
 ) -> MonteCarloResult:
     """Section 4.3's Monte Carlo: the e-stop of :func:`simulate` on plants drawn from Table 3.
 
@@ -695,6 +700,7 @@ def monte_carlo(
         traces=traces,
         record_every=record_every,
         threads=threads,
+        law=law,
     )
     scenario = Campaign(
         waypoints=np.asarray(waypoints, dtype=float),

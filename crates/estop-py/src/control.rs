@@ -2,7 +2,7 @@
 //! step-at-a-time controller.
 
 use estop_core::control::{
-    self as core, Command, Controller, ControllerConfig, GainSchedule, LqrWeights, Measurement,
+    self as core, Command, Controller, ControllerConfig, GainSchedule, Law, LqrWeights, Measurement,
 };
 use estop_core::planning::{Point, Trajectory};
 use estop_core::{Domain, Vehicle};
@@ -57,6 +57,60 @@ fn lqr_gain<'py>(
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let w = weights(q, r)?;
     let k = core::lqr_gain(&vehicle.inner, speed, &w).py()?;
+    Ok(to_matrix(py, &k))
+}
+
+/// The lag-augmented LQR gain K (1, 6) on [e1, ė1, e2, ė2, δ, δ_c] at `speed`: the steering
+/// command's rate is −K (x − x_ss), designed with the steering actuator's lag
+/// `steering_time_constant` + `steering_delay` (s) and the weights `q` (the diagonal, 6) and `r`
+/// (defaults: the controller's).
+#[pyfunction]
+#[pyo3(signature = (
+    vehicle, speed, *, steering_time_constant = 0.05, steering_delay = 0.02, q = None, r = None,
+))]
+fn lag_lqr_gain<'py>(
+    py: Python<'py>,
+    vehicle: PyVehicle,
+    speed: f64,
+    steering_time_constant: f64,
+    steering_delay: f64,
+    q: Option<&Bound<'py, PyAny>>,
+    r: Option<f64>,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let default = core::LagLqrWeights::mkz();
+    let q = match q {
+        Some(q) => {
+            let m = matrix::<6, 1>(q, "q", D)?;
+            let mut diagonal = [0.0; 6];
+            for (d, v) in diagonal.iter_mut().zip(m.iter()) {
+                *d = *v;
+            }
+            diagonal
+        }
+        None => default.q,
+    };
+    let weights = core::LagLqrWeights {
+        q,
+        r: r.unwrap_or(default.r),
+    };
+    // Named as this function spells them.
+    if q.iter().any(|w| !(w.is_finite() && *w >= 0.0)) {
+        return Err(invalid(D, "q", "must be finite and >= 0"));
+    }
+    if !(weights.r.is_finite() && weights.r > 0.0) {
+        return Err(invalid(
+            D,
+            "r",
+            format!("must be finite and > 0, got {}", weights.r),
+        ));
+    }
+    let actuator = core::SteeringActuatorModel {
+        time_constant: steering_time_constant,
+        delay: steering_delay,
+    };
+    let k = py
+        .detach(|| core::lag_lqr_gain(&vehicle.inner, speed, &actuator, &weights))
+        .py()?;
     Ok(to_matrix(py, &k))
 }
 
@@ -284,6 +338,7 @@ impl PyController {
     #[pyo3(signature = (
         trajectory, vehicle = None, schedule = None, *, kp = None, ki = None, kd = None,
         fallback_deceleration = None, steering_hold_speed = None, use_filtered_heading = true,
+        law = "lqr", mu = 1.0,
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -297,6 +352,8 @@ impl PyController {
         fallback_deceleration: Option<f64>,
         steering_hold_speed: Option<f64>,
         use_filtered_heading: bool,
+        law: &str,
+        mu: f64,
     ) -> PyResult<Self> {
         let trajectory = trajectory_of(trajectory, "trajectory")?;
         let v = vehicle_of(vehicle.as_ref());
@@ -323,7 +380,11 @@ impl PyController {
             config.steering_hold_speed = s;
         }
         config.use_filtered_heading = use_filtered_heading;
-        let inner = Controller::new(v, schedule, trajectory, config).py()?;
+        config.law = law.parse::<Law>().py()?;
+        config.mu = mu;
+        let inner = py
+            .detach(|| Controller::new(v, schedule, trajectory, config))
+            .py()?;
         Ok(PyController { inner })
     }
 
@@ -373,6 +434,12 @@ impl PyController {
         }
     }
 
+    /// The path-tracking law ("lqr", "lag_lqr" or "mpc").
+    #[getter]
+    fn law(&self) -> &'static str {
+        self.inner.config().law.name()
+    }
+
     /// The controller's vehicle.
     #[getter]
     fn vehicle(&self) -> PyVehicle {
@@ -396,6 +463,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyController>()?;
     m.add_function(wrap_pyfunction!(path_model, m)?)?;
     m.add_function(wrap_pyfunction!(lqr_gain, m)?)?;
+    m.add_function(wrap_pyfunction!(lag_lqr_gain, m)?)?;
     m.add_function(wrap_pyfunction!(steering_feedforward, m)?)?;
     m.add_function(wrap_pyfunction!(default_lqr_weights, m)?)?;
     Ok(())

@@ -2,7 +2,8 @@
 //! `run_monte_carlo` (wrapped by `estop.simulate` and `estop.monte_carlo`).
 
 use estop_core::Domain;
-use estop_core::planning::{Profile, Solver, StopOptions};
+use estop_core::control::{ControllerConfig, GainSchedule, Law};
+use estop_core::planning::{Profile, Solver, StopOptions, plan_stop};
 use estop_core::sim::{
     ActuatorSettings, ClosedLoop, Integration, LoopSettings, MonteCarlo, PlantParameters, Sample,
     SensorNoise, TireModel, TrialResult,
@@ -283,6 +284,7 @@ fn scenario(
     plant: Option<&PyPlantSettings>,
     noise: Option<&Bound<'_, PyAny>>,
     settings: LoopSettings,
+    law: &str,
 ) -> PyResult<Scenario> {
     let w = waypoints(waypoints_arg)?;
     let vehicle = or_mkz(vehicle);
@@ -293,10 +295,19 @@ fn scenario(
         solver: Solver::default(),
         ..StopOptions::default()
     };
-    // Planning arguments first (PlanningError), then the simulation's.
-    let closed_loop = py
-        .detach(|| ClosedLoop::new(&w, speed, &options, settings))
-        .py()?;
+    let law = law.parse::<Law>().py()?;
+    // Planning arguments first (PlanningError), then the simulation's. The controller tracks
+    // with `law` and assumes the plan's μ.
+    settings.validate().py()?;
+    let plan = py.detach(|| plan_stop(&w, speed, &options)).py()?;
+    let schedule = py.detach(|| GainSchedule::for_vehicle(&vehicle)).py()?;
+    let controller = ControllerConfig {
+        law,
+        mu,
+        ..ControllerConfig::for_vehicle(&vehicle)
+    };
+    let closed_loop =
+        ClosedLoop::from_parts(plan, vehicle, schedule, controller, &w, settings).py()?;
     // `noise=None` is the paper's sensor noise, as `noise=True`.
     let noise = match noise {
         Some(n) => sensor_noise(n)?,
@@ -447,7 +458,7 @@ fn loop_settings(control_rate: f64, timeout: f64, record_every: i128) -> PyResul
 #[pyfunction]
 #[pyo3(signature = (
     waypoints, speed, *, profile = "constant", mu = 1.0, vehicle = None, plant = None, seed = 0,
-    noise = None, control_rate = 500.0, timeout = 10.0, record_every = 1,
+    noise = None, control_rate = 500.0, timeout = 10.0, record_every = 1, law = "lqr",
 ))]
 #[allow(clippy::too_many_arguments)]
 fn run_closed_loop<'py>(
@@ -463,6 +474,7 @@ fn run_closed_loop<'py>(
     control_rate: f64,
     timeout: f64,
     #[pyo3(from_py_with = crate::convert::integer)] record_every: i128,
+    law: &str,
 ) -> PyResult<Bound<'py, PyDict>> {
     let seed = index(seed, "seed")?;
     let settings = loop_settings(control_rate, timeout, record_every)?;
@@ -476,6 +488,7 @@ fn run_closed_loop<'py>(
         plant.as_ref(),
         noise,
         settings,
+        law,
     )?;
     let run = py.detach(|| {
         let mut trace = sc.closed_loop.trace_buffer();
@@ -556,7 +569,7 @@ fn trial_indices(trials: &Bound<'_, PyAny>) -> PyResult<Vec<u64>> {
 #[pyo3(signature = (
     waypoints, speed, *, trials = None, seed = 0, profile = "friction_aware", mu = 1.0,
     vehicle = None, plant = None, noise = None, control_rate = 500.0, timeout = 10.0,
-    traces = false, record_every = 20, threads = None,
+    traces = false, record_every = 20, threads = None, law = "lqr",
 ))]
 #[allow(clippy::too_many_arguments)]
 fn run_monte_carlo<'py>(
@@ -575,6 +588,7 @@ fn run_monte_carlo<'py>(
     traces: bool,
     #[pyo3(from_py_with = crate::convert::integer)] record_every: i128,
     #[pyo3(from_py_with = optional_integer)] threads: Option<i128>,
+    law: &str,
 ) -> PyResult<Bound<'py, PyDict>> {
     let seed = index(seed, "seed")?;
     let indices = match trials {
@@ -592,6 +606,7 @@ fn run_monte_carlo<'py>(
         plant.as_ref(),
         noise,
         settings,
+        law,
     )?;
     let pool = match threads {
         None => None,
