@@ -1,7 +1,8 @@
 """Instruction counts of one plan and one control step, for the Pi Zero 2 estimate.
 
-Runs `examples/one_plan_one_step` in its four modes (see its documentation) and takes
-differences: plan = `plan` − `setup`, step = (`steps N` − `measurements N`) / N.
+Runs `examples/one_plan_one_step` in its modes (see its documentation) and takes
+differences: plan = `plan` − `setup`, step = (`steps N` − `measurements N`) / N, and the
+model-predictive law's step (one QP solve at 50 Hz) = (`mpc_steps M` − `mpc_measurements M`) / M.
 
 * x86-64 (the release build): valgrind's callgrind, instructions retired (Ir);
 * aarch64 (the Cortex-A53 cross build, `make`'s cross toolchain): Debian's qemu-user 7.2 is
@@ -29,6 +30,9 @@ CROSS = ROOT / "target" / "cross" / "aarch64-unknown-linux-gnu" / "release"
 AARCH64 = CROSS / "examples" / "one_plan_one_step"
 STEPS = 500
 MODES = (["setup"], ["plan"], ["measurements", str(STEPS)], ["steps", str(STEPS)])
+#: MPC steps (20 ms apart: the first 2 s of the stop, each one solve).
+MPC_STEPS = 100
+MPC_MODES = (["mpc_measurements", str(MPC_STEPS)], ["mpc_steps", str(MPC_STEPS)])
 SIZES = (5, 10, 30, 100)
 
 
@@ -105,10 +109,16 @@ def differences(counts: list[int]) -> dict[str, float]:
     }
 
 
+def mpc_step(counts: list[int]) -> float:
+    measurements, steps = counts
+    return (steps - measurements) / MPC_STEPS
+
+
 def main() -> None:
-    out: dict[str, object] = {"steps": STEPS}
+    out: dict[str, object] = {"steps": STEPS, "mpc_steps": MPC_STEPS}
     if shutil.which("valgrind") and X86.exists():
         out["x86_64_callgrind"] = differences([callgrind(m) for m in MODES])
+        out["x86_64_mpc_step"] = mpc_step([callgrind(m) for m in MPC_MODES])
         out["x86_64_plan_parts"] = plan_breakdown()
         out["x86_64_min_jerk"] = {
             str(n): float(callgrind(["min_jerk", str(n)]) - callgrind(["timing", str(n)]))
@@ -116,6 +126,7 @@ def main() -> None:
         }
     if AARCH64.exists():
         out["aarch64_qemu"] = differences([qemu(m) for m in MODES])
+        out["aarch64_mpc_step"] = mpc_step([qemu(m) for m in MPC_MODES])
     write_result(out)
 
 

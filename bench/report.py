@@ -343,6 +343,17 @@ def main() -> None:
             f"| 4 | `Controller::step` ≤ 2 µs | {fmt_time(step['median'])} | "
             f"{met(step['median'] <= 2e-6)} |"
         )
+    mpc = next((v for k, v in c.items() if k.startswith("Controller::step MPC")), None)
+    if mpc:
+        body += [
+            "",
+            'The model-predictive law (`law="mpc"`), one step at 50 Hz on the same lane change: '
+            "one warm-started QP solve (24 stages, ADMM with a Riccati x-update): "
+            f"{fmt_time(mpc['median'])} (95 % CI {fmt_time(mpc['lo'])}–{fmt_time(mpc['hi'])}, "
+            f"{spread(mpc)}).",
+        ]
+        ok = mpc["median"] <= 200e-6
+        summary.append(f"| 4 | MPC step ≤ 200 µs | {fmt_time(mpc['median'])} | {met(ok)} |")
     body.append("")
 
     # 5. Monte Carlo.
@@ -520,6 +531,20 @@ def main() -> None:
                     f"| 7 | Pi control step vs 700 Hz | {fmt_time(t)} → "
                     f"{1 / t:,.0f} Hz possible ({1 / t / PAPER_RATE_HZ:.0f}× 700 Hz) | estimate |"
                 )
+        mpc_n = insn.get("aarch64_mpc_step") or insn.get("x86_64_mpc_step")
+        if mpc_n:
+            t = mpc_n / (PI_IPC * PI_HZ)
+            t_low = mpc_n / (PI_IPC_LOW * PI_HZ)
+            body.append(
+                f"| one MPC step (one QP solve, mean of the first {insn.get('mpc_steps', 0)} "
+                f"steps at 50 Hz) | {insn.get('x86_64_mpc_step', 0):,.0f} | "
+                f"{insn.get('aarch64_mpc_step', 0):,.0f} | {fmt_time(t)} ({fmt_time(t_low)}) | "
+                "20 ms period (50 Hz) |"
+            )
+            summary.append(
+                f"| 7 | Pi MPC step ≤ 2 ms | {fmt_time(t)} ({fmt_time(t_low)} at IPC "
+                f"{PI_IPC_LOW}) | estimate, {met(t <= 2e-3)} |"
+            )
         if not arm:
             body.append("")
             body.append("aarch64 count not available in this run: the time uses the x86 count.")

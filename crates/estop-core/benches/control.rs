@@ -1,5 +1,6 @@
-//! Benchmarks of the control loop: one `Controller::step` on the canonical lane change, the
-//! CARE solve behind one LQR gain, a gain-schedule lookup, and the full schedule build.
+//! Benchmarks of the control loop: one `Controller::step` on the canonical lane change (the
+//! LQR at 500 Hz, the model-predictive law at 50 Hz with one QP solve per step), the CARE solve
+//! behind one LQR gain, a gain-schedule lookup, and the full schedule build.
 
 // Benchmark set-up only (fixed, valid inputs); never part of the shipped code.
 #![allow(clippy::expect_used)]
@@ -9,7 +10,7 @@ use std::hint::black_box;
 use criterion::{Criterion, criterion_group, criterion_main};
 use estop_core::Vehicle;
 use estop_core::control::{
-    Controller, ControllerConfig, GainSchedule, LqrWeights, Measurement, lqr_gain,
+    Controller, ControllerConfig, GainSchedule, Law, LqrWeights, Measurement, lqr_gain,
 };
 use estop_core::planning::{Point, StopOptions, Trajectory, plan_stop};
 
@@ -52,6 +53,40 @@ fn bench(c: &mut Criterion) {
             black_box(controller.step(black_box(t), black_box(&m)))
         })
     });
+    // The model-predictive law at the gateway's 50 Hz: every step is one warm-started QP solve.
+    let mut mpc = Controller::new(
+        vehicle,
+        schedule.clone(),
+        trajectory.clone(),
+        ControllerConfig {
+            law: Law::Mpc,
+            ..ControllerConfig::default()
+        },
+    )
+    .expect("controller");
+    let steps = (trajectory.end_time() / 0.02) as u64;
+    let mut k: u64 = 0;
+    c.bench_function(
+        "Controller::step MPC (lane change, 50 Hz, one solve)",
+        |b| {
+            b.iter(|| {
+                if k.is_multiple_of(steps) {
+                    mpc.replace_trajectory(trajectory.clone());
+                }
+                let t = (k % steps) as f64 * 0.02;
+                k += 1;
+                let s = trajectory.state(t);
+                let m = Measurement {
+                    position: s.position + Point::new(0.0, 0.2),
+                    heading: s.velocity.y.atan2(s.velocity.x),
+                    yaw_rate: 0.0,
+                    speed: s.speed(),
+                    steering_angle: 0.0,
+                };
+                black_box(mpc.step(black_box(t), black_box(&m)))
+            })
+        },
+    );
     let weights = LqrWeights::mkz();
     c.bench_function("CARE solve / lqr_gain at 15 m/s", |b| {
         b.iter(|| lqr_gain(black_box(&vehicle), black_box(15.0), black_box(&weights)))

@@ -6,16 +6,19 @@
 //! * `measurements N`: the plan, the nominal gain schedule, a controller and N measurements
 //!   along the plan (0.2 m left of it, 500 Hz), without stepping;
 //! * `steps N`: the same, then N `Controller::step` calls on those measurements;
+//! * `mpc_measurements N`, `mpc_steps N`: the same with the model-predictive law at 50 Hz (N
+//!   measurements 20 ms apart; each step is one warm-started QP solve);
 //! * `timing N`: the knot times of the N-waypoint lane change (constant deceleration);
 //! * `min_jerk N`: the same, then one banded eq. (13) solve (both axes).
 //!
-//! plan − setup is one plan; (steps − measurements) / N is one control step; min_jerk − timing
+//! plan − setup is one plan; (steps − measurements) / N is one control step (and
+//! (mpc_steps − mpc_measurements) / N one MPC step); min_jerk − timing
 //! is one eq. (13) solve of N waypoints. Prints a checksum
 //! so that nothing is optimised away.
 
 use std::hint::black_box;
 
-use estop_core::control::{Controller, ControllerConfig, GainSchedule, Measurement};
+use estop_core::control::{Controller, ControllerConfig, GainSchedule, Law, Measurement};
 use estop_core::planning::{
     BoundaryConditions, Point, Profile, Solver, StopOptions, StopPlan, Waypoints, arrival_times,
     constant_acceleration, min_jerk_with, plan_stop,
@@ -54,18 +57,27 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
         }
         "plan" => checksum += plan(&waypoints)?.trajectory.end_time(),
-        "measurements" | "steps" => {
+        "measurements" | "steps" | "mpc_measurements" | "mpc_steps" => {
             let p = plan(&waypoints)?;
             let vehicle = StopOptions::default().vehicle;
+            let mpc = mode.starts_with("mpc");
+            let (law, period) = if mpc {
+                (Law::Mpc, 0.02)
+            } else {
+                (Law::Lqr, 0.002)
+            };
             let mut controller = Controller::new(
                 vehicle,
                 GainSchedule::for_vehicle(&vehicle)?,
                 p.trajectory.clone(),
-                ControllerConfig::for_vehicle(&vehicle),
+                ControllerConfig {
+                    law,
+                    ..ControllerConfig::for_vehicle(&vehicle)
+                },
             )?;
             let measurements: Vec<Measurement> = (0..n)
                 .map(|k| {
-                    let s = p.trajectory.state(k as f64 * 0.002);
+                    let s = p.trajectory.state(k as f64 * period);
                     Measurement {
                         position: s.position + Point::new(0.0, 0.2),
                         heading: s.velocity.y.atan2(s.velocity.x),
@@ -76,9 +88,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 })
                 .collect();
             checksum += black_box(&measurements).len() as f64;
-            if mode == "steps" {
+            if mode.ends_with("steps") {
                 for (k, m) in measurements.iter().enumerate() {
-                    let c = controller.step(black_box(k as f64 * 0.002), black_box(m));
+                    let c = controller.step(black_box(k as f64 * period), black_box(m));
                     checksum += c.steering_angle + c.wheel_torque;
                 }
             }

@@ -8,12 +8,20 @@
 //!    with the measured road-wheel angle and speed, update with the yaw and yaw rate;
 //! 3. finds the closest point on the trajectory ([`super::reference`]) and the error states
 //!    x = [e₁, ė₁, e₂, ė₂] from the filtered yaw, yaw rate and v_y;
-//! 4. steering: δ = −K(v) x + δ_ff(v, κ, k₃) (eq. 15, 18-19) with K from the
-//!    [`GainSchedule`], limited in angle and rate ([`super::steering`]) and converted to the
+//! 4. steering and braking by the law of `ControllerConfig::law` ([`Law`]):
+//!    * [`Law::Lqr`] (the default): δ = −K(v) x + δ_ff(v, κ, k₃) (eq. 15, 18-19) with K from
+//!      the [`GainSchedule`]; braking by eq. (12) on the planned speed and acceleration at the
+//!      closest point ([`super::longitudinal`]);
+//!    * [`Law::LagLqr`]: the command's rate from the lag-augmented LQR ([`super::lag_lqr`]);
+//!      braking by eq. (12);
+//!    * [`Law::Mpc`]: the command's rate and the deceleration from the model-predictive law
+//!      ([`super::mpc`], one solve every `mpc.period`, the plan in force in between); a step
+//!      whose solve failed takes the fallback law's command ([`Status::SolverFallback`]), and
+//!      below `mpc.min_speed` the fallback law and eq. (12) finish the stop;
+//!
+//!    the steering limited in angle and rate ([`super::steering`]) and converted to the
 //!    steering-wheel angle; below `steering_hold_speed` the steering is held (at standstill it
-//!    moves nothing but the tyres);
-//! 5. braking: eq. (12) on the planned speed and acceleration at the closest point
-//!    ([`super::longitudinal`]), zero throttle.
+//!    moves nothing but the tyres); zero throttle.
 //!
 //! `step` reads no clock (time is the argument, seconds since the trigger — the trajectory's
 //! t = 0), works on fixed-size matrices only, never allocates and never panics.
@@ -55,7 +63,7 @@ use super::lag_lqr::{LagLqrSchedule, LagLqrWeights};
 use super::lag_model::{SteeringActuatorModel, Vector6, steady_state_vector};
 use super::law::Law;
 use super::longitudinal::{LongitudinalConfig, LongitudinalController};
-use super::mpc::{Mpc, MpcInput, MpcPlan, MpcSettings, SolveFailure};
+use super::mpc::{Mpc, MpcInput, MpcPlan, MpcSettings, MpcTables, SolveFailure};
 use super::reference::{
     ErrorStates, PathPoint, ReferenceConfig, ReferenceTracker, error_states, path_point,
 };
@@ -357,12 +365,47 @@ pub struct Controller {
 
 impl Controller {
     /// A controller for `vehicle` following `trajectory` (t = 0 at the trigger) with the gains
-    /// of `schedule`.
+    /// of `schedule`. With [`Law::Mpc`] this builds the MPC's tables (about 1 ms on x86): see
+    /// [`Controller::with_mpc_tables`] to build them once.
     pub fn new(
         vehicle: Vehicle,
         schedule: GainSchedule,
         trajectory: Trajectory,
         config: ControllerConfig,
+    ) -> Result<Controller> {
+        let tables = match config.law {
+            Law::Mpc => {
+                config.validate()?;
+                Some(MpcTables::new(
+                    &config.mpc,
+                    &vehicle,
+                    &config.steering_actuator,
+                )?)
+            }
+            _ => None,
+        };
+        Self::build(vehicle, schedule, trajectory, config, tables)
+    }
+
+    /// As [`Controller::new`] with the MPC's tables built beforehand ([`MpcTables::new`] for
+    /// this vehicle and `config`): what a gateway does, so that the trigger only copies the
+    /// trajectory. Tables that do not fit `config` are an error (argument `mpc_tables`).
+    pub fn with_mpc_tables(
+        vehicle: Vehicle,
+        schedule: GainSchedule,
+        trajectory: Trajectory,
+        config: ControllerConfig,
+        tables: &MpcTables,
+    ) -> Result<Controller> {
+        Self::build(vehicle, schedule, trajectory, config, Some(tables.clone()))
+    }
+
+    fn build(
+        vehicle: Vehicle,
+        schedule: GainSchedule,
+        trajectory: Trajectory,
+        config: ControllerConfig,
+        tables: Option<MpcTables>,
     ) -> Result<Controller> {
         vehicle.validate()?;
         config.validate()?;
@@ -387,8 +430,15 @@ impl Controller {
         } else {
             None
         };
-        let mpc = match config.law {
-            Law::Mpc => Some(Box::new(Mpc::new(
+        let mpc = match (config.law, tables) {
+            (Law::Mpc, Some(tables)) => Some(Box::new(Mpc::with_tables(
+                config.mpc,
+                &vehicle,
+                config.mu,
+                &config.steering_actuator,
+                tables,
+            )?)),
+            (Law::Mpc, None) => Some(Box::new(Mpc::new(
                 config.mpc,
                 &vehicle,
                 config.mu,
@@ -1084,6 +1134,75 @@ mod tests {
             "{}",
             cmd.steering_angle
         );
+    }
+
+    /// The MPC's tables, built once, serve any number of controllers; tables built for
+    /// another vehicle are refused, naming the argument. A failed solve (here: one ADMM
+    /// iteration allowed) gives the LQR's command for that step, finite, with the status saying
+    /// why.
+    #[test]
+    fn mpc_tables_are_shared_and_a_failed_solve_falls_back_to_the_lqr() {
+        let vehicle = Vehicle::mkz();
+        let config = ControllerConfig {
+            law: Law::Mpc,
+            ..ControllerConfig::default()
+        };
+        let tables = MpcTables::new(&config.mpc, &vehicle, &config.steering_actuator).unwrap();
+        let schedule = GainSchedule::mkz().unwrap();
+        let mut a = Controller::with_mpc_tables(
+            vehicle,
+            schedule.clone(),
+            lane_change(15.0),
+            config,
+            &tables,
+        )
+        .unwrap();
+        let mut lqr = controller();
+        let m = on_path(15.0);
+        let (ca, cl) = (a.step(0.0, &m), lqr.step(0.0, &m));
+        assert_eq!(ca.status, Status::Tracking);
+        assert!(ca.brake_torque > 0.0 && cl.brake_torque > 0.0);
+        let heavier = Vehicle {
+            m: 2000.0,
+            ..vehicle
+        };
+        let err = Controller::with_mpc_tables(
+            heavier,
+            schedule.clone(),
+            lane_change(15.0),
+            config,
+            &tables,
+        )
+        .unwrap_err();
+        assert_eq!(err.argument(), Some("mpc_tables"));
+        let starved = ControllerConfig {
+            mpc: MpcSettings {
+                admm: super::super::mpc::stage_qp::AdmmSettings {
+                    max_iterations: 1,
+                    eps_abs: 1e-12,
+                    eps_rel: 1e-12,
+                    ..config.mpc.admm
+                },
+                ..config.mpc
+            },
+            ..config
+        };
+        let mut b =
+            Controller::with_mpc_tables(vehicle, schedule, lane_change(15.0), starved, &tables)
+                .unwrap();
+        let off = Measurement {
+            position: Point::new(5.0, 0.3),
+            ..on_path(15.0)
+        };
+        let (cb, cl) = (b.step(0.0, &off), controller().step(0.0, &off));
+        assert_eq!(
+            cb.status,
+            Status::SolverFallback(SolveFailure::IterationLimit)
+        );
+        assert_eq!(cb.status.reason(), Some("iteration_limit"));
+        // The LQR's steering (same measurement, seeded alike) and eq. (12)'s braking.
+        assert!((cb.steering_angle - cl.steering_angle).abs() < 1e-12);
+        assert!(cb.steering_angle.is_finite() && cb.brake_torque.is_finite());
     }
 
     #[test]

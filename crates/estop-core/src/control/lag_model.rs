@@ -14,7 +14,7 @@
 //!         ⎣  0      0        0   ⎦       ⎣1⎦       ⎣  0  ⎦
 //! ```
 //!
-//! with A, B₁, B₂ of eq. (9)-(10) ([`super::path_model`]), δ the actual (measured) road-wheel
+//! with A, B₁, B₂ of eq. (9)-(10) ([`mod@super::path_model`]), δ the actual (measured) road-wheel
 //! angle and δ_c the commanded one, whose rate u is the input. The delay is lumped into the lag,
 //! T_e = T + τ_d (the first-order approximation of e^{−τ_d s}: its phase at the loop's
 //! crossover, well below 1/τ_d, is what matters). Because the input is the command's rate, the

@@ -11,6 +11,8 @@
 //! * [`lag_model`]: eq. (5)-(10) augmented with the steering actuator, its steady state;
 //! * [`lag_lqr`]: the LQR on the lag-augmented model, commanding the steering rate;
 //! * [`law`]: which law the controller runs;
+//! * [`mpc`]: the unified model-predictive law (its QP solver, prediction model and tables);
+//! * [`steering_identification`]: the steering actuator's lag identified during the stop;
 //! * [`gain_schedule`]: K over a speed grid, cubic Hermite interpolation with exact slopes;
 //! * [`reference`]: closest point, heading and curvature on the spline (eq. 16-17), error states;
 //! * [`feedforward`]: the steady-state steering of eq. (18)-(19) in curvature;
@@ -51,6 +53,7 @@ pub use longitudinal::{
     LongitudinalCommand, LongitudinalConfig, LongitudinalController, SpeedPidGains,
 };
 pub use lqr::{Gain, LqrDesign, LqrWeights, lqr_design, lqr_gain};
+pub use mpc::{MpcSettings, MpcTables, MpcWeights, SolveFailure};
 pub use path_model::{PathModel, path_model};
 pub use reference::{
     ErrorStates, PathPoint, ReferenceConfig, ReferenceTracker, error_states, path_point,

@@ -26,9 +26,20 @@
 //! state one lumped lag further on (the command leads the wheels). The model is linearised
 //! about the previous solution shifted to now (the first solve: the plan).
 //!
+//! # The steering lag it plans with
+//!
+//! The lag of the steering actuator decides whether a predictive law helps or hurts: planned
+//! with a 0.07 s lag, a 0.25 s actuator makes the MPC oscillate by a metre; planned with the
+//! right lag, it tracks within centimetres. The law therefore identifies the lumped lag
+//! during the stop from the commands it sent and the measured road-wheel angle
+//! ([`crate::control::steering_identification`]) and plans with the nearest of six tabulated
+//! models (0.03-0.30 s); until the commands have moved the wheels (on the straight before a
+//! curve) it assumes the configured actuator (the DBW estimate, 0.07 s).
+//!
 //! # The friction circle, and braking harder than planned
 //!
-//! Each axle's circle √(F_x² + F_y²) ≤ μ F_z (with the load transfer) is replaced, at each
+//! Each axle's circle √(F_x² + F_y²) ≤ μ F_z (with the load transfer; the forces are what the
+//! motion needs, [`model`]) is replaced, at each
 //! stage, by the two facets of a polygon inscribed in `friction_share` × the circle whose
 //! normals lie `FACET_SPREAD` either side of the predicted force's direction: locally an
 //! inner approximation, exact where the force points. The rows are soft (a penalty of
@@ -52,6 +63,8 @@
 
 pub mod model;
 pub mod stage_qp;
+
+use std::sync::Arc;
 
 use nalgebra::SVector;
 
@@ -331,6 +344,67 @@ impl MpcPlan {
     }
 }
 
+/// The prediction model's tables ([`LateralTable`]: one per candidate lag of the
+/// identification, or the configured actuator's only), computed once and shared: cloning is
+/// cheap (an `Arc`). Building them takes ~1 ms on x86 (six tables of 32 matrix exponentials),
+/// so a gateway builds them at start-up, not at the trigger
+/// ([`crate::control::Controller::with_mpc_tables`]).
+#[derive(Debug, Clone)]
+pub struct MpcTables {
+    tables: Arc<Vec<LateralTable>>,
+    vehicle: Vehicle,
+    actuator: SteeringActuatorModel,
+    stage_length: f64,
+    identification: bool,
+}
+
+impl MpcTables {
+    /// The tables for `vehicle`, the assumed steering `actuator` and `settings`.
+    pub fn new(
+        settings: &MpcSettings,
+        vehicle: &Vehicle,
+        actuator: &SteeringActuatorModel,
+    ) -> Result<Self> {
+        settings.validate()?;
+        vehicle.validate()?;
+        actuator.validate(["steering_time_constant", "steering_delay"])?;
+        let tables = if settings.identification.enabled {
+            CANDIDATE_LAGS
+                .iter()
+                .map(|&lag| {
+                    let candidate = SteeringActuatorModel {
+                        time_constant: lag,
+                        delay: 0.0,
+                    };
+                    LateralTable::new(vehicle, &candidate, settings.stage_length)
+                })
+                .collect::<Result<Vec<_>>>()?
+        } else {
+            vec![LateralTable::new(vehicle, actuator, settings.stage_length)?]
+        };
+        Ok(MpcTables {
+            tables: Arc::new(tables),
+            vehicle: *vehicle,
+            actuator: *actuator,
+            stage_length: settings.stage_length,
+            identification: settings.identification.enabled,
+        })
+    }
+
+    /// True if the tables are the ones `settings`, `vehicle` and `actuator` need.
+    pub fn fits(
+        &self,
+        settings: &MpcSettings,
+        vehicle: &Vehicle,
+        actuator: &SteeringActuatorModel,
+    ) -> bool {
+        self.vehicle == *vehicle
+            && self.stage_length == settings.stage_length
+            && self.identification == settings.identification.enabled
+            && (self.identification || self.actuator == *actuator)
+    }
+}
+
 /// The model-predictive law's state: tables, QP workspace, the last solution.
 #[derive(Debug, Clone)]
 pub struct Mpc {
@@ -338,8 +412,7 @@ pub struct Mpc {
     vehicle: Vehicle,
     mu: f64,
     actuator: SteeringActuatorModel,
-    /// One table per candidate lag of the identification (or the configured actuator's only).
-    tables: Vec<LateralTable>,
+    tables: MpcTables,
     identifier: SteeringIdentifier,
     qp: StageQp<STATES, INPUTS, ROWS>,
     /// The predicted trajectory of the last solve (unscaled), stages 0..=N.
@@ -362,29 +435,35 @@ pub struct Mpc {
 }
 
 impl Mpc {
-    /// The law for `vehicle` on a road of friction `mu` with the assumed steering `actuator`.
+    /// The law for `vehicle` on a road of friction `mu` with the assumed steering `actuator`
+    /// (builds its tables: see [`MpcTables`]).
     pub fn new(
         settings: MpcSettings,
         vehicle: &Vehicle,
         mu: f64,
         actuator: &SteeringActuatorModel,
     ) -> Result<Self> {
+        let tables = MpcTables::new(&settings, vehicle, actuator)?;
+        Self::with_tables(settings, vehicle, mu, actuator, tables)
+    }
+
+    /// As [`Mpc::new`] with precomputed `tables` (an error if they do not fit).
+    pub fn with_tables(
+        settings: MpcSettings,
+        vehicle: &Vehicle,
+        mu: f64,
+        actuator: &SteeringActuatorModel,
+        tables: MpcTables,
+    ) -> Result<Self> {
         settings.validate()?;
         vehicle.validate()?;
-        let tables = if settings.identification.enabled {
-            CANDIDATE_LAGS
-                .iter()
-                .map(|&lag| {
-                    let candidate = SteeringActuatorModel {
-                        time_constant: lag,
-                        delay: 0.0,
-                    };
-                    LateralTable::new(vehicle, &candidate, settings.stage_length)
-                })
-                .collect::<Result<Vec<_>>>()?
-        } else {
-            vec![LateralTable::new(vehicle, actuator, settings.stage_length)?]
-        };
+        if !tables.fits(&settings, vehicle, actuator) {
+            return Err(Error::invalid(
+                Domain::Control,
+                "mpc_tables",
+                "were built for another vehicle, actuator or stage length",
+            ));
+        }
         let identifier = SteeringIdentifier::new(settings.identification, actuator.lumped_lag());
         let n = settings.stages;
         Ok(Mpc {
@@ -684,7 +763,7 @@ impl Mpc {
         } else {
             0
         };
-        let Some(table) = self.tables.get(index) else {
+        let Some(table) = self.tables.tables.get(index) else {
             return;
         };
         let state_weights = [
