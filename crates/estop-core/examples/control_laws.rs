@@ -25,9 +25,21 @@ fn lane_change() -> Result<Waypoints> {
     estop_core::scenario::lane_change(estop_core::scenario::LANE_CHANGE_WAYPOINTS)
 }
 
+/// The LQR gains of `law`: the core's, or with `lqr_gateway` the gateway's softer weights
+/// diag(0.3, 0, 1, 0.5) (crates/estop-gateway/src/stop/tracking.rs).
+fn schedule(law: &str, vehicle: &Vehicle) -> estop_core::Result<GainSchedule> {
+    if law == "lqr_gateway" {
+        let q = nalgebra::Matrix4::from_diagonal(&nalgebra::Vector4::new(0.3, 0.0, 1.0, 0.5));
+        let w = estop_core::control::LqrWeights { q, r: 1.0 };
+        GainSchedule::with_weights(vehicle, &estop_core::control::default_speeds(), &w)
+    } else {
+        GainSchedule::for_vehicle(vehicle)
+    }
+}
+
 /// The controller settings of `law` for a plan at `mu`.
 fn config(law: &str, vehicle: &Vehicle, mu: f64) -> std::result::Result<ControllerConfig, String> {
-    let law: Law = law.parse().map_err(|e| format!("{e}"))?;
+    let law: Law = law.trim_end_matches("_gateway").parse().map_err(|e| format!("{e}"))?;
     let mut config = ControllerConfig {
         mu,
         law,
@@ -97,6 +109,12 @@ fn config(law: &str, vehicle: &Vehicle, mu: f64) -> std::result::Result<Controll
             };
         }
     }
+    if let Some(x) = env("ESTOP_MPC_PENALTY") {
+        m.friction_penalty = x;
+    }
+    if let Some(x) = env("ESTOP_MPC_MAXIT") {
+        m.admm.max_iterations = x as usize;
+    }
     if let Some(x) = env("ESTOP_MPC_SHARE") {
         m.friction_share = x;
     }
@@ -128,11 +146,10 @@ fn closed_loop_with(
         ..StopOptions::default()
     };
     let plan = plan_stop(&waypoints, speed, &options)?;
-    let schedule = GainSchedule::for_vehicle(&vehicle)?;
     Ok(ClosedLoop::from_parts(
         plan,
         vehicle,
-        schedule,
+        schedule(law, &vehicle)?,
         config(law, &vehicle, mu)?,
         &waypoints,
         settings,
@@ -392,7 +409,7 @@ fn closed_loop_actuator(
         ..StopOptions::default()
     };
     let plan = plan_stop(&waypoints, speed, &options)?;
-    let schedule = GainSchedule::for_vehicle(&vehicle)?;
+    let schedule = schedule(law, &vehicle)?;
     let mut c = config(law, &vehicle, mu)?;
     c.steering_actuator.time_constant = lag;
     c.steering_actuator.delay = delay;
@@ -646,6 +663,58 @@ fn timing(law: &str) -> std::result::Result<(), Box<dyn std::error::Error>> {
     Ok(())
 }
 
+/// The gateway's loop: 50 Hz, 1 cm position noise and the paper's heading noise, the lane change
+/// at 13.4 m/s on Fiala tyres with the DBW actuators and two slower steering systems (the runs
+/// behind the gateway's LQR weights). `law` may also be `lqr_gateway`: the LQR with the
+/// gateway's softer weights diag(0.3, 0, 1, 0.5).
+fn gateway(law: &str) -> std::result::Result<(), Box<dyn std::error::Error>> {
+    let vehicle = Vehicle::mkz();
+    let waypoints = lane_change()?;
+    let noise = SensorNoise {
+        position: 0.01,
+        ..SensorNoise::PAPER
+    };
+    let settings = LoopSettings {
+        control_rate: 50.0,
+        ..LoopSettings::default()
+    };
+    let schedule = schedule(law, &vehicle)?;
+    println!("| {law} at 50 Hz | nominal DBW | lag 0.15 s + delay 0.04 s | lag 0.1 s + delay 0.06 s |");
+    println!("|---|---|---|---|");
+    for profile in [Profile::Constant, Profile::FrictionAware] {
+        let options = StopOptions {
+            profile,
+            vehicle,
+            ..StopOptions::default()
+        };
+        let plan = plan_stop(&waypoints, 13.4, &options)?;
+        let cl = ClosedLoop::from_parts(
+            plan,
+            vehicle,
+            schedule.clone(),
+            config(law, &vehicle, 1.0)?,
+            &waypoints,
+            settings,
+        )?;
+        let mut row = format!("| {profile:?} |");
+        for (t, d) in [(0.05, 0.02), (0.15, 0.04), (0.1, 0.06)] {
+            let mut plant = dbw(TireModel::Fiala);
+            plant.steering.time_constant = t;
+            plant.steering.delay = d;
+            let mut worst: f64 = 0.0;
+            let mut stopped = true;
+            for seed in 0..5 {
+                let s = cl.simulate(&plant, noise, seed, None)?;
+                worst = worst.max(s.max_lateral_error);
+                stopped &= !s.timed_out;
+            }
+            row += &format!(" {worst:.3} m{} |", if stopped { "" } else { " (not stopped)" });
+        }
+        println!("{row}");
+    }
+    Ok(())
+}
+
 fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let mode = args.first().map_or("cases", String::as_str);
@@ -660,6 +729,7 @@ fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
         "grid" => grid(law),
         "tune" => tune(law),
         "timing" => timing(law),
+        "gateway" => gateway(law),
         "table" => {
             let v = Vehicle::mkz();
             let start = std::time::Instant::now();
