@@ -304,6 +304,10 @@ SPEED = 13.4
 # receive it and plan before the car gets there (generous, for qemu on a loaded machine).
 PATH_LEAD = 2.5  # s
 MAX_DISTANCE_TO_PATH = 0.15  # m, the paper's live figure
+# The gateway's path-tracking laws (`control.law`) run through the binary: the LQR, and the
+# model-predictive law, held to 5 cm.
+LAWS = ("lqr", "mpc")
+MAX_DISTANCE_TO_PATH_OF = {"lqr": MAX_DISTANCE_TO_PATH, "mpc": 0.05}
 
 
 def distance_to_path(
@@ -396,16 +400,20 @@ def harness_overload(run: Run) -> str | None:
     return None
 
 
+@pytest.mark.parametrize("law", LAWS)
 @pytest.mark.parametrize("variant", variants())
 def test_autonomy_silence_on_the_lane_change_stops_along_the_safe_path(
-    variant: str, tmp_path: Path
+    variant: str, law: str, tmp_path: Path
 ) -> None:
     discarded: list[str] = []
     for attempt in range(1, MAX_ATTEMPTS + 1):
         directory = tmp_path / f"run{attempt}"
         directory.mkdir()
         config = directory / "gateway.toml"
-        config.write_text(f'[log]\nlevel = "info"\ncandump = "{directory / "frames.log"}"\n')
+        config.write_text(
+            f'[log]\nlevel = "info"\ncandump = "{directory / "frames.log"}"\n'
+            f'[control]\nlaw = "{law}"\n'
+        )
         plant = EstopPlant(speed=SPEED)
         failure: AssertionError | None = None
         with Gateway(command_for(variant), config) as gw:

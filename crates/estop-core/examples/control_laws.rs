@@ -39,7 +39,10 @@ fn schedule(law: &str, vehicle: &Vehicle) -> estop_core::Result<GainSchedule> {
 
 /// The controller settings of `law` for a plan at `mu`.
 fn config(law: &str, vehicle: &Vehicle, mu: f64) -> std::result::Result<ControllerConfig, String> {
-    let law: Law = law.trim_end_matches("_gateway").parse().map_err(|e| format!("{e}"))?;
+    let law: Law = law
+        .trim_end_matches("_gateway")
+        .parse()
+        .map_err(|e| format!("{e}"))?;
     let mut config = ControllerConfig {
         mu,
         law,
@@ -679,7 +682,9 @@ fn gateway(law: &str) -> std::result::Result<(), Box<dyn std::error::Error>> {
         ..LoopSettings::default()
     };
     let schedule = schedule(law, &vehicle)?;
-    println!("| {law} at 50 Hz | nominal DBW | lag 0.15 s + delay 0.04 s | lag 0.1 s + delay 0.06 s |");
+    println!(
+        "| {law} at 50 Hz | nominal DBW | lag 0.15 s + delay 0.04 s | lag 0.1 s + delay 0.06 s |"
+    );
     println!("|---|---|---|---|");
     for profile in [Profile::Constant, Profile::FrictionAware] {
         let options = StopOptions {
@@ -708,7 +713,10 @@ fn gateway(law: &str) -> std::result::Result<(), Box<dyn std::error::Error>> {
                 worst = worst.max(s.max_lateral_error);
                 stopped &= !s.timed_out;
             }
-            row += &format!(" {worst:.3} m{} |", if stopped { "" } else { " (not stopped)" });
+            row += &format!(
+                " {worst:.3} m{} |",
+                if stopped { "" } else { " (not stopped)" }
+            );
         }
         println!("{row}");
     }

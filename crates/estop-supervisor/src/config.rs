@@ -10,12 +10,13 @@
 
 use std::time::Duration;
 
+use estop_core::control::Law;
 use estop_core::planning::Profile;
 use serde::Deserialize;
 
 use crate::settings::{
-    ControlSettings, FallbackSettings, GATEWAY_LQR_Q, GATEWAY_LQR_R, ReplanSettings, Settings,
-    SettingsError,
+    ControlSettings, FallbackSettings, GATEWAY_LAW, GATEWAY_LQR_Q, GATEWAY_LQR_R, ReplanSettings,
+    Settings, SettingsError,
 };
 
 /// The whole file.
@@ -241,6 +242,8 @@ impl Default for Planning {
 pub struct Control {
     /// Follow the planned stop along the SafePath (false: every stop is the fallback).
     pub path_tracking: bool,
+    /// The path-tracking law: "lqr", "lag_lqr" or "mpc" (estop-core's `Law`).
+    pub law: String,
     /// Diagonal of the LQR weight Q on [e₁, ė₁, e₂, ė₂] (eq. 15).
     pub lqr_q: [f64; 4],
     /// LQR weight R on the steering angle.
@@ -253,6 +256,7 @@ impl Default for Control {
     fn default() -> Self {
         Control {
             path_tracking: true,
+            law: GATEWAY_LAW.name().into(),
             lqr_q: GATEWAY_LQR_Q,
             lqr_r: GATEWAY_LQR_R,
             steering_hold_speed: ControlSettings::default().steering_hold_speed,
@@ -515,6 +519,14 @@ impl Config {
                 field: "planning.profile",
                 reason: e.to_string(),
             })?;
+        let law: Law = self
+            .control
+            .law
+            .parse()
+            .map_err(|e: estop_core::Error| SettingsError {
+                field: "control.law",
+                reason: e.to_string(),
+            })?;
         let f = &self.fallback;
         let s = Settings {
             command_timeout: seconds("timing.command_timeout_s", self.timing.command_timeout_s)?,
@@ -555,6 +567,7 @@ impl Config {
             forward_when_active: self.active.forward_ids.clone(),
             control: ControlSettings {
                 path_tracking: self.control.path_tracking,
+                law,
                 weights: estop_core::control::LqrWeights {
                     q: nalgebra::Matrix4::from_diagonal(&nalgebra::Vector4::from(
                         self.control.lqr_q,
@@ -617,6 +630,15 @@ mod tests {
         assert_eq!(s2.control.weights.q[(0, 0)], 2.0);
         assert_eq!(s2.control.weights.r, 3.0);
         assert_eq!(s2.replan.interval, Duration::from_secs(1));
+        assert_eq!(s.control.law, GATEWAY_LAW);
+        for (text, law) in [
+            ("lqr", Law::Lqr),
+            ("LAG-LQR", Law::LagLqr),
+            ("mpc", Law::Mpc),
+        ] {
+            let c = parse(&format!("[control]\nlaw = \"{text}\"\n")).unwrap();
+            assert_eq!(c.settings().unwrap().control.law, law);
+        }
         assert_eq!(s.reset_token, 0xDEAD_BEEF);
         assert_eq!(s.vehicle.m, 2000.0);
         assert_eq!(s.plan_options.vehicle.m, 2000.0);
@@ -645,6 +667,13 @@ mod tests {
         assert!(e.to_string().contains("timing.control_rate"), "{e}");
         let e = parse("[planning]\nprofile = \"wild\"\n").unwrap_err();
         assert!(e.to_string().contains("planning.profile"), "{e}");
+        for bad in ["\"pid\"", "\"\"", "1"] {
+            let e = parse(&format!("[control]\nlaw = {bad}\n")).unwrap_err();
+            assert!(
+                e.to_string().contains("control.law") || bad == "1",
+                "{bad}: {e}"
+            );
+        }
         let e = parse("[control]\nlqr_q = [1.0, 0.0, -1.0, 0.0]\n").unwrap_err();
         assert!(e.to_string().contains("control.lqr_q"), "{e}");
         let e = parse("[control]\nlqr_q = [1.0, 0.0]\n").unwrap_err();

@@ -1,10 +1,14 @@
-//! The path-tracking stop: estop-core's [`Controller`] (LQR steering of eq. 15 with the
-//! feed-forward of eq. 18-19, braking of eq. 12) following the pre-planned [`StopPlan`].
+//! The path-tracking stop: estop-core's [`Controller`] following the pre-planned [`StopPlan`]
+//! with the law of `control.law` ([`Law`]): the LQR steering of eq. 15 with the feed-forward
+//! of eq. 18-19 and the braking of eq. 12, the lag-augmented LQR, or the model-predictive law
+//! (steering and braking in one problem, with the LQR as its fallback).
 //!
 //! * [`PathTracking`] is the [`TrackerFactory`]: it designs the [`GainSchedule`] once, at
 //!   start-up, from the configured vehicle and LQR weights (24 CARE solves, far too slow for
-//!   the trigger). At the trigger it only builds a [`Controller`] around the ready plan (a copy
-//!   of the trajectory and an `Arc` of the schedule): no planning, no gain design.
+//!   the trigger), and for the model-predictive law its [`MpcTables`] (the prediction model's
+//!   discretisations). At the trigger it only builds a [`Controller`] around the ready plan (a
+//!   copy of the trajectory, an `Arc` of the schedule and of the tables, the MPC's workspace):
+//!   no planning, no gain design, no discretisation.
 //! * [`PathTracker`] is the [`StopController`]. Its clock: trajectory time t = 0 at the plan's
 //!   start state, the pose it was planned from, which is up to one PASSIVE replanning period
 //!   before the trigger. The tracker calls `Controller::step` with t = now − origin, so the
@@ -22,33 +26,38 @@ use std::time::Duration;
 
 use estop_core::Vehicle;
 use estop_core::control::{
-    Command, Controller, ControllerConfig, GainSchedule, LongitudinalConfig, Measurement,
-    default_speeds,
+    Command, Controller, ControllerConfig, GainSchedule, Law, LongitudinalConfig, Measurement,
+    MpcTables, default_speeds,
 };
 
 use super::{ReadyPlan, StopController, TrackerFactory};
 use crate::settings::{ControlSettings, Settings, SettingsError};
 
-/// Builds [`PathTracker`]s; holds the gain schedule designed at start-up.
+/// Builds [`PathTracker`]s; holds the gain schedule (and the MPC's tables) made at start-up.
 #[derive(Debug, Clone)]
 pub struct PathTracking {
     vehicle: Vehicle,
     schedule: GainSchedule,
     config: ControllerConfig,
+    mpc_tables: Option<MpcTables>,
 }
 
 impl PathTracking {
     /// Designs the gain schedule for `vehicle` with `control`'s weights on the default speed
-    /// grid, and the controller settings with the brake limits of the gateway. Slow (one CARE
-    /// and one Lyapunov solve per grid speed): call once, at start-up.
+    /// grid, the controller settings with `control`'s law, the road's friction `mu` (the
+    /// planner's) and the brake limits of the gateway, and for the model-predictive law its
+    /// tables. Slow (one CARE and one Lyapunov solve per grid speed): call once, at start-up.
     pub fn new(
         vehicle: &Vehicle,
         control: &ControlSettings,
+        mu: f64,
         max_brake_torque: f64,
     ) -> Result<Self, estop_core::Error> {
         let schedule = GainSchedule::with_weights(vehicle, &default_speeds(), &control.weights)?;
         let mkz = LongitudinalConfig::mkz();
         let config = ControllerConfig {
+            law: control.law,
+            mu,
             steering_hold_speed: control.steering_hold_speed,
             longitudinal: LongitudinalConfig {
                 max_brake_torque,
@@ -58,10 +67,19 @@ impl PathTracking {
             ..ControllerConfig::for_vehicle(vehicle)
         };
         config.validate()?;
+        let mpc_tables = match config.law {
+            Law::Mpc => Some(MpcTables::new(
+                &config.mpc,
+                vehicle,
+                &config.steering_actuator,
+            )?),
+            _ => None,
+        };
         Ok(PathTracking {
             vehicle: *vehicle,
             schedule,
             config,
+            mpc_tables,
         })
     }
 
@@ -74,6 +92,7 @@ impl PathTracking {
         Self::new(
             &settings.vehicle,
             &settings.control,
+            settings.plan_options.mu,
             settings.max_brake_torque,
         )
         .map(Some)
@@ -95,12 +114,14 @@ impl PathTracking {
 
     /// A tracker for `plan` (None if the controller rejects its trajectory).
     pub fn build(&self, plan: &ReadyPlan) -> Option<PathTracker> {
-        Controller::new(
-            self.vehicle,
-            self.schedule.clone(),
-            plan.plan.trajectory.clone(),
-            self.config,
-        )
+        let trajectory = plan.plan.trajectory.clone();
+        let schedule = self.schedule.clone();
+        match &self.mpc_tables {
+            Some(tables) => {
+                Controller::with_mpc_tables(self.vehicle, schedule, trajectory, self.config, tables)
+            }
+            None => Controller::new(self.vehicle, schedule, trajectory, self.config),
+        }
         .ok()
         .map(|controller| PathTracker {
             controller,
@@ -240,7 +261,7 @@ mod tests {
     #[test]
     fn the_schedule_uses_the_configured_weights() {
         let v = Vehicle::mkz();
-        let t = PathTracking::new(&v, &ControlSettings::default(), 3250.0).unwrap();
+        let t = PathTracking::new(&v, &ControlSettings::default(), 1.0, 3250.0).unwrap();
         // K(v) against a direct LQR design at a grid speed and between grid speeds.
         for speed in [0.5, 7.3, 13.4, 40.0] {
             let direct =
@@ -257,7 +278,42 @@ mod tests {
             steering_hold_speed: -1.0,
             ..ControlSettings::default()
         };
-        assert!(PathTracking::new(&v, &bad, 3250.0).is_err());
+        assert!(PathTracking::new(&v, &bad, 1.0, 3250.0).is_err());
+    }
+
+    /// Every law of `control.law` gives a tracker that brakes along the plan; the MPC's tables
+    /// are made once, by the factory, and shared by its trackers.
+    #[test]
+    fn every_law_tracks_and_the_mpc_tables_are_made_at_start_up() {
+        let v = Vehicle::mkz();
+        for law in Law::ALL {
+            let control = ControlSettings {
+                law,
+                ..ControlSettings::default()
+            };
+            let f = PathTracking::new(&v, &control, 0.9, 3250.0).unwrap();
+            assert_eq!(f.config().law, law);
+            assert_eq!(f.config().mu, 0.9);
+            assert_eq!(f.mpc_tables.is_some(), law == Law::Mpc, "{law:?}");
+            let t0 = Duration::from_secs(1);
+            let p = plan(t0, t0, Point::new(0.0, 0.0), 13.4);
+            let mut tracker = f.build(&p).unwrap();
+            assert_eq!(tracker.controller().config().law, law);
+            let mut c = Command::default();
+            for i in 0..25_u64 {
+                let now = t0 + Duration::from_millis(20 * i);
+                let x = 13.4 * 0.02 * i as f64;
+                c = tracker.step(now, &measurement(x, 13.4));
+            }
+            assert_eq!(c.status, Status::Tracking, "{law:?}");
+            assert!(c.brake_torque > 0.0, "{law:?}: {c:?}");
+            assert!(c.steering_angle.is_finite(), "{law:?}: {c:?}");
+        }
+        let bad = ControlSettings {
+            law: Law::Mpc,
+            ..ControlSettings::default()
+        };
+        assert!(PathTracking::new(&v, &bad, f64::NAN, 3250.0).is_err());
     }
 
     /// The plan was made 0.2 s before the trigger: the first step runs at t = 0.2 s of the
@@ -265,7 +321,7 @@ mod tests {
     #[test]
     fn starts_at_the_plan_time_of_the_trigger() {
         let v = Vehicle::mkz();
-        let mut f = PathTracking::new(&v, &ControlSettings::default(), 3250.0).unwrap();
+        let mut f = PathTracking::new(&v, &ControlSettings::default(), 1.0, 3250.0).unwrap();
         let planned_at = Duration::from_millis(10_000);
         let p = plan(planned_at, planned_at, Point::new(-2.68, 0.0), 13.4);
         let now = planned_at + Duration::from_millis(200);
@@ -288,7 +344,7 @@ mod tests {
     #[test]
     fn replans_keep_one_clock() {
         let v = Vehicle::mkz();
-        let f = PathTracking::new(&v, &ControlSettings::default(), 3250.0).unwrap();
+        let f = PathTracking::new(&v, &ControlSettings::default(), 1.0, 3250.0).unwrap();
         let t0 = Duration::from_secs(5);
         let mut tracker = f.build(&plan(t0, t0, Point::new(0.0, 0.0), 13.4)).unwrap();
         let now = t0 + Duration::from_secs(1);
