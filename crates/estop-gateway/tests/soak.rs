@@ -21,6 +21,8 @@ mod common;
 use std::time::{Duration, Instant};
 
 use common::{CRUISE, Dice, MS, Stalls, TOKEN, World, rss_kib};
+use estop_core::control::Law;
+use estop_supervisor::settings::ControlSettings;
 use estop_supervisor::supervisor::{Settings, State};
 
 fn sim_seconds() -> u64 {
@@ -34,7 +36,22 @@ fn sim_seconds() -> u64 {
 fn soak_repeated_stop_cycles_keep_every_invariant() {
     let target = Duration::from_secs(sim_seconds());
     let wall = Instant::now();
-    let mut w = World::new(Settings::default());
+    // Unoptimised (`make test`) the LQR tracks the stops: there one model-predictive step
+    // costs some 50 times the LQR's (600 s simulated: 230 s against 30 s), and this soak is of
+    // the supervisor's cycles. Optimised (`make soak`) it runs the default law, the MPC, which
+    // `make test` soaks through the release binary (tests/sil/test_soak.py).
+    let law = if cfg!(debug_assertions) {
+        Law::Lqr
+    } else {
+        ControlSettings::default().law
+    };
+    let mut w = World::new(Settings {
+        control: ControlSettings {
+            law,
+            ..ControlSettings::default()
+        },
+        ..Settings::default()
+    });
     // A loaded Pi: the gateway is descheduled for 1-8 ms about 5 times a second.
     w.stalls = Some(Stalls {
         probability: 0.005,
