@@ -68,9 +68,9 @@ test-rust: ## Rust unit and property tests
 	cargo test --workspace --locked
 
 # The gateway's codec, CLI and SIL tests run the x86-64 release build and the aarch64 release
-# build under qemu: the model-predictive tracking stop (`control.law = "mpc"`, the default) does
-# not keep the 50 Hz command period in an unoptimised build (its pose goes stale and the stop
-# falls back), so the binary tested is the one shipped.
+# build under qemu: the model-predictive tracking stop (`control.law = "mpc"`) does not keep the
+# 50 Hz command period in an unoptimised build (its pose goes stale and the stop falls back),
+# so the binary tested is the one shipped.
 test-python: build gateway-aarch64 ## pytest + hypothesis (+ the gateway's codec, CLI and SIL tests)
 	cargo build --release --locked -p estop-gateway
 	ESTOP_GATEWAY=$(CURDIR)/target/release/estop-gateway ESTOP_GATEWAY_AARCH64=$(GATEWAY_AARCH64) \

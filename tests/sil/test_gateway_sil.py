@@ -400,8 +400,26 @@ def harness_overload(run: Run) -> str | None:
     return None
 
 
-@pytest.mark.parametrize("law", LAWS)
-@pytest.mark.parametrize("variant", variants())
+def lane_change_cases() -> list[Any]:
+    """(variant, law): every law on every binary. The MPC on the aarch64 binary under qemu
+    does not hold: at the trigger its first solves stall the loop long enough for the INS pose
+    to look like a jump, and the stop is handed to the straight fallback (`pose_jump`)."""
+    cases = []
+    for v in variants():
+        for law in LAWS:
+            marks = list(v.marks)
+            if v.values[0] == "aarch64" and law == "mpc":
+                marks.append(
+                    pytest.mark.xfail(
+                        strict=True,
+                        reason="under qemu the MPC's first solves stall the loop: pose_jump",
+                    )
+                )
+            cases.append(pytest.param(v.values[0], law, id=f"{v.id}-{law}", marks=marks))
+    return cases
+
+
+@pytest.mark.parametrize(("variant", "law"), lane_change_cases())
 def test_autonomy_silence_on_the_lane_change_stops_along_the_safe_path(
     variant: str, law: str, tmp_path: Path
 ) -> None:
@@ -424,7 +442,7 @@ def test_autonomy_silence_on_the_lane_change_stops_along_the_safe_path(
             autonomy.start()
             run = Run(variant, gw, dbw, autonomy, plant)
             try:
-                figures = lane_change_stop(run, config)
+                figures = lane_change_stop(run, config, law)
             except AssertionError as e:
                 failure = e
             finally:
@@ -442,9 +460,12 @@ def test_autonomy_silence_on_the_lane_change_stops_along_the_safe_path(
         discarded.append(f"{overload}: {str(failure).splitlines()[0]}")
     figures["attempts"] = attempt
     figures["discarded_runs"] = discarded
-    figures.update(save_gateway_records(config, f"lane_change_stop_{variant}"))
+    # The default law's records keep their names (the report reads them).
+    name = f"lane_change_stop_{variant}" + ("" if law == "lqr" else f"_{law}")
+    figures["law"] = law
+    figures.update(save_gateway_records(config, name))
     OUT.mkdir(parents=True, exist_ok=True)
-    (OUT / f"lane_change_stop_{variant}.json").write_text(json.dumps(figures, indent=2) + "\n")
+    (OUT / f"{name}.json").write_text(json.dumps(figures, indent=2) + "\n")
 
 
 def latest_pose(run: Run) -> tuple[int, float, float, float] | None:
@@ -457,7 +478,7 @@ def plant_state(run: Run) -> VehicleState:
         return run.plant.state()
 
 
-def lane_change_stop(run: Run, config: Path) -> dict[str, Any]:
+def lane_change_stop(run: Run, config: Path, law: str) -> dict[str, Any]:
     # PASSIVE: the autonomy drives straight at 13.4 m/s and the gateway arms.
     assert wait_for(lambda: status_is(run, STATE=0, ARMED=1), 30.0), run.gateway.log[-20:]
     # The autonomy streams the canonical lane change, starting PATH_LEAD s ahead of the car.
@@ -530,7 +551,7 @@ def lane_change_stop(run: Run, config: Path) -> dict[str, Any]:
         }
     )
     print(json.dumps(figures, indent=2))
-    assert figures["max_abs_e1_m"] < MAX_DISTANCE_TO_PATH, figures
+    assert figures["max_abs_e1_m"] < MAX_DISTANCE_TO_PATH_OF[law], figures
     # Stopped at the end of the path (loose: a behaviour bound, the measured figure is ~1 cm).
     assert stop_error < 1.0, figures
     return figures

@@ -38,8 +38,7 @@ fn soak_repeated_stop_cycles_keep_every_invariant() {
     let wall = Instant::now();
     // Unoptimised (`make test`) the LQR tracks the stops: there one model-predictive step
     // costs some 50 times the LQR's (600 s simulated: 230 s against 30 s), and this soak is of
-    // the supervisor's cycles. Optimised (`make soak`) it runs the default law, the MPC, which
-    // `make test` soaks through the release binary (tests/sil/test_soak.py).
+    // the supervisor's cycles. Optimised (`make soak`) it runs the default law.
     let law = if cfg!(debug_assertions) {
         Law::Lqr
     } else {

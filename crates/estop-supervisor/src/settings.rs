@@ -188,34 +188,36 @@ pub const GATEWAY_LQR_Q: [f64; 4] = [0.3, 0.0, 1.0, 0.5];
 /// The gateway's LQR steering weight R.
 pub const GATEWAY_LQR_R: f64 = 1.0;
 
-/// The gateway's path-tracking law (`control.law`): the model-predictive law, with estop-core's
-/// tuning (`MpcSettings::mkz`, the same in the core, the CLI and the gateway) and the LQR of
-/// [`GATEWAY_LQR_Q`] as its fallback (a failed solve, and below 2 m/s).
+/// The gateway's path-tracking law (`control.law`): the LQR of [`GATEWAY_LQR_Q`], with the
+/// model-predictive law (estop-core's tuning, `MpcSettings::mkz`, the same in the core, the
+/// CLI and the gateway; this LQR as its fallback) selectable as `"mpc"`.
 ///
-/// Through the gateway binary (the SIL lane change at 13.4 m/s, Fiala tyres, the DBW
-/// actuators, `tests/sil/test_gateway_sil.py`) the MPC's peak distance to the path was 0.020 m,
-/// the LQR's 0.039 m. On the realistic plant's 1000-trial Monte Carlo (Fiala tyres, DBW
-/// actuators, brake efficiency 0.85, friction_aware plans) the LQR with the core's weights
-/// leaves the path by more than 0.3 m in 22 (13.4 m/s) and 114 (15 m/s) trials, the MPC in
-/// none (worst 0.031 and 0.043 m); where the plan asks more than the friction circle the MPC
-/// trades speed for path inside it, which no LQR does. The loop of the table of
-/// [`GATEWAY_LQR_Q`] (50 Hz, 1 cm position and the paper's heading noise, worst of 5 seeds):
+/// The MPC is the more robust tracker where it keeps its period: through the x86-64 gateway binary
+/// (the SIL lane change at 13.4 m/s, Fiala tyres, the DBW actuators,
+/// `tests/sil/test_gateway_sil.py`) its peak distance to the path was 0.020 and 0.042 m in two
+/// runs, the LQR's 0.032 to 0.039 m in three; on the realistic plant's 1000-trial Monte Carlo (Fiala tyres, DBW actuators,
+/// brake efficiency 0.85, friction_aware plans) the LQR with the core's weights leaves the
+/// path by more than 0.3 m in 22 (13.4 m/s) and 114 (15 m/s) trials, the MPC in none (worst
+/// 0.031 and 0.043 m). It is not the default because the aarch64 binary under qemu does not
+/// keep it: at the trigger the first solves stall the loop long enough for the INS pose to
+/// look like a jump, and the stop is handed to the straight fallback (`pose_jump`), where the
+/// LQR tracks within 0.038 m. The loop of the table of [`GATEWAY_LQR_Q`] (50 Hz, 1 cm
+/// position and the paper's heading noise, worst of 5 seeds):
 ///
 /// | law | plan | nominal DBW | lag 0.15 s + delay 0.04 s | lag 0.1 s + delay 0.06 s |
 /// |---|---|---|---|---|
 /// | LQR, core weights | constant | 18.9 m | 18.5 m | 18.2 m |
 /// | LQR, core weights | friction_aware | 11.4 m | 13.5 m | 13.6 m |
-/// | LQR, [`GATEWAY_LQR_Q`] | constant | 0.026 m | 0.076 m | 0.057 m |
-/// | LQR, [`GATEWAY_LQR_Q`] | friction_aware | 0.022 m | 0.027 m | 0.020 m |
+/// | **LQR, [`GATEWAY_LQR_Q`]** | constant | **0.026 m** | **0.076 m** | **0.057 m** |
+/// | **LQR, [`GATEWAY_LQR_Q`]** | friction_aware | **0.022 m** | **0.027 m** | **0.020 m** |
 /// | lag-augmented LQR | constant | 0.027 m | 15.0 m | 14.7 m |
 /// | lag-augmented LQR | friction_aware | 0.013 m | 0.019 m | 9.0 m |
-/// | **MPC** | constant | **0.032 m** | **0.087 m** | **0.143 m** |
-/// | **MPC** | friction_aware | **0.020 m** | **0.044 m** | **0.067 m** |
+/// | MPC | constant | 0.032 m | 0.087 m | 0.143 m |
+/// | MPC | friction_aware | 0.020 m | 0.044 m | 0.067 m |
 ///
 /// (`cargo run --release -p estop-core --example control_laws -- gateway <law>`, with
-/// `lqr_gateway` for the LQR with [`GATEWAY_LQR_Q`].) With the slowest steering systems the
-/// gateway's softer LQR is the tighter of the two; the MPC stays within the paper's 0.15 m.
-pub const GATEWAY_LAW: Law = Law::Mpc;
+/// `lqr_gateway` for the LQR with [`GATEWAY_LQR_Q`].)
+pub const GATEWAY_LAW: Law = Law::Lqr;
 
 impl ControlSettings {
     /// The LQR weights of [`GATEWAY_LQR_Q`] and [`GATEWAY_LQR_R`].
