@@ -45,6 +45,7 @@ __all__ = [
     "cubic_spline",
     "default_lqr_weights",
     "lane_change",
+    "lag_lqr_gain",
     "loaded_axle_utilization",
     "lqr_gain",
     "max_entry_speed",
@@ -424,6 +425,15 @@ def lqr_gain(
     q: npt.ArrayLike | None = None,
     r: npt.ArrayLike | None = None,
 ) -> _FloatArray: ...
+def lag_lqr_gain(
+    vehicle: Vehicle,
+    speed: float,
+    *,
+    steering_time_constant: float = 0.05,
+    steering_delay: float = 0.02,
+    q: npt.ArrayLike | None = None,
+    r: float | None = None,
+) -> _FloatArray: ...
 def steering_feedforward(vehicle: Vehicle, speed: float, curvature: float, k3: float) -> float: ...
 def default_lqr_weights() -> tuple[_FloatArray, float]: ...
 
@@ -504,6 +514,8 @@ class Controller:
         fallback_deceleration: float | None = None,
         steering_hold_speed: float | None = None,
         use_filtered_heading: bool = True,
+        law: str = "lqr",
+        mu: float = 1.0,
     ) -> Controller: ...
     def step(
         self,
@@ -519,6 +531,8 @@ class Controller:
     def trajectory(self) -> Trajectory: ...
     @property
     def schedule(self) -> GainSchedule: ...
+    @property
+    def law(self) -> str: ...
     @property
     def vehicle(self) -> Vehicle: ...
 
@@ -633,6 +647,7 @@ def run_closed_loop(
     timeout: float | None = None,
     record_every: int | None = None,
     path_tolerance: float | None = None,
+    law: str | None = None,
 ) -> dict[str, Any]: ...
 def run_monte_carlo(
     waypoints: npt.ArrayLike,
@@ -653,6 +668,7 @@ def run_monte_carlo(
     worst: int | None = None,
     sample_traces: int | None = None,
     path_tolerance: float | None = None,
+    law: str | None = None,
 ) -> dict[str, Any]: ...
 def run_trial(
     waypoints: npt.ArrayLike,
@@ -669,6 +685,7 @@ def run_trial(
     timeout: float | None = None,
     record_every: int | None = None,
     path_tolerance: float | None = None,
+    law: str | None = None,
 ) -> dict[str, Any]: ...
 def lane_change(
     offset: float | None = None,

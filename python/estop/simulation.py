@@ -250,6 +250,7 @@ def simulate(
     record_every: int | None = None,
     path_tolerance: float | None = None,
     trial: int | None = None,
+    law: str | None = None,
 ) -> SimResult:
     """Simulate one e-stop in closed loop.
 
@@ -288,6 +289,9 @@ def simulate(
         (its drawn plant, noise, speed and trigger point) alone, with its full trace: the
         summary equals that trial's fields in the campaign. ``estop simulate --trial
         SEED:INDEX`` does this.
+    law : {"lqr", "lag_lqr", "mpc"}, optional
+        The path-tracking law (see :class:`estop.Controller`); None takes
+        ``estop.DEFAULTS["law"]``.
 
     Raises
     ------
@@ -311,6 +315,7 @@ def simulate(
             timeout=timeout,
             record_every=record_every,
             path_tolerance=path_tolerance,
+            law=law,
         )
         summary = raw["summary"]
         plan: Plan = raw["plan"]
@@ -344,6 +349,7 @@ def simulate(
         timeout=timeout,
         record_every=record_every,
         path_tolerance=path_tolerance,
+        law=law,
     )
     return SimResult(raw, speed=speed, profile=raw["plan"].profile, mu=raw["plan"].mu)
 
@@ -897,6 +903,7 @@ def monte_carlo(
     worst: int | None = None,
     sample_traces: int | None = None,
     path_tolerance: float | None = None,
+    law: str | None = None,
     executor: Any = None,
     chunk: int | None = None,
     progress: Callable[[int], None] | None = None,
@@ -952,6 +959,7 @@ def monte_carlo(
         "worst": worst,
         "sample_traces": sample_traces,
         "path_tolerance": path_tolerance,
+        "law": law,
     }
     if executor is not None or chunk is not None:
         return _chunked(waypoints, speed, indices, spec, executor, chunk, progress)

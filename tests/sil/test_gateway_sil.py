@@ -305,6 +305,10 @@ SPEED = 13.4
 # receive it and plan before the car gets there (generous, for qemu on a loaded machine).
 PATH_LEAD = 2.5  # s
 MAX_DISTANCE_TO_PATH = 0.15  # m, the paper's live figure
+# The gateway's path-tracking laws (`control.law`) run through the binary: the LQR, and the
+# model-predictive law, held to 5 cm.
+LAWS = ("lqr", "mpc")
+MAX_DISTANCE_TO_PATH_OF = {"lqr": MAX_DISTANCE_TO_PATH, "mpc": 0.05}
 
 
 def distance_to_path(
@@ -397,16 +401,38 @@ def harness_overload(run: Run) -> str | None:
     return None
 
 
-@pytest.mark.parametrize("variant", variants())
+def lane_change_cases() -> list[Any]:
+    """(variant, law): every law on every binary. The MPC on the aarch64 binary under qemu
+    does not hold: at the trigger its first solves stall the loop long enough for the INS pose
+    to look like a jump, and the stop is handed to the straight fallback (`pose_jump`)."""
+    cases = []
+    for v in variants():
+        for law in LAWS:
+            marks = list(v.marks)
+            if v.values[0] == "aarch64" and law == "mpc":
+                marks.append(
+                    pytest.mark.xfail(
+                        strict=True,
+                        reason="under qemu the MPC's first solves stall the loop: pose_jump",
+                    )
+                )
+            cases.append(pytest.param(v.values[0], law, id=f"{v.id}-{law}", marks=marks))
+    return cases
+
+
+@pytest.mark.parametrize(("variant", "law"), lane_change_cases())
 def test_autonomy_silence_on_the_lane_change_stops_along_the_safe_path(
-    variant: str, tmp_path: Path
+    variant: str, law: str, tmp_path: Path
 ) -> None:
     discarded: list[str] = []
     for attempt in range(1, MAX_ATTEMPTS + 1):
         directory = tmp_path / f"run{attempt}"
         directory.mkdir()
         config = directory / "gateway.toml"
-        config.write_text(f'[log]\nlevel = "info"\ncandump = "{directory / "frames.log"}"\n')
+        config.write_text(
+            f'[log]\nlevel = "info"\ncandump = "{directory / "frames.log"}"\n'
+            f'[control]\nlaw = "{law}"\n'
+        )
         plant = EstopPlant(speed=SPEED)
         failure: AssertionError | None = None
         with Gateway(command_for(variant), config) as gw:
@@ -417,7 +443,7 @@ def test_autonomy_silence_on_the_lane_change_stops_along_the_safe_path(
             autonomy.start()
             run = Run(variant, gw, dbw, autonomy, plant)
             try:
-                figures = lane_change_stop(run, config)
+                figures = lane_change_stop(run, config, law)
             except AssertionError as e:
                 failure = e
             finally:
@@ -435,10 +461,13 @@ def test_autonomy_silence_on_the_lane_change_stops_along_the_safe_path(
         discarded.append(f"{overload}: {str(failure).splitlines()[0]}")
     figures["attempts"] = attempt
     figures["discarded_runs"] = discarded
-    figures.update(save_gateway_records(config, f"lane_change_stop_{variant}"))
+    # The default law's records keep their names (the report reads them).
+    name = f"lane_change_stop_{variant}" + ("" if law == "lqr" else f"_{law}")
+    figures["law"] = law
+    figures.update(save_gateway_records(config, name))
     figures["replay"] = replay_matches(OUT / figures["candump"], OUT / figures["config"])
     OUT.mkdir(parents=True, exist_ok=True)
-    (OUT / f"lane_change_stop_{variant}.json").write_text(json.dumps(figures, indent=2) + "\n")
+    (OUT / f"{name}.json").write_text(json.dumps(figures, indent=2) + "\n")
 
 
 def replay_matches(log: Path, config: Path) -> dict[str, Any]:
@@ -469,7 +498,7 @@ def plant_state(run: Run) -> VehicleState:
         return run.plant.state()
 
 
-def lane_change_stop(run: Run, config: Path) -> dict[str, Any]:
+def lane_change_stop(run: Run, config: Path, law: str) -> dict[str, Any]:
     # PASSIVE: the autonomy drives straight at 13.4 m/s and the gateway arms.
     assert wait_for(lambda: status_is(run, STATE=0, ARMED=1), 30.0), run.gateway.log[-20:]
     # The autonomy streams the canonical lane change, starting PATH_LEAD s ahead of the car.
@@ -542,7 +571,7 @@ def lane_change_stop(run: Run, config: Path) -> dict[str, Any]:
         }
     )
     print(json.dumps(figures, indent=2))
-    assert figures["max_abs_e1_m"] < MAX_DISTANCE_TO_PATH, figures
+    assert figures["max_abs_e1_m"] < MAX_DISTANCE_TO_PATH_OF[law], figures
     # Stopped at the end of the path (loose: a behaviour bound, the measured figure is ~1 cm).
     assert stop_error < 1.0, figures
     return figures

@@ -5,6 +5,7 @@
 //! `ActuatorSettings::IDEAL`, `Integration::default`).
 
 use estop_core::Domain;
+use estop_core::control::{ControllerConfig, Law};
 use estop_core::planning::{Profile, Solver, StopOptions};
 use estop_core::sim::schema::{Kind, STATUS_NAMES, TRACE_COLUMNS, TRIAL_FIELDS, Value};
 use estop_core::sim::{
@@ -308,8 +309,9 @@ pub fn sensor_noise(noise: Option<&Bound<'_, PyAny>>) -> PyResult<SensorNoise> {
 }
 
 /// The e-stop of a scenario: the path, speed, profile (None: `default_profile`), μ (None:
-/// `StopOptions::default`'s) and controller vehicle, planned once. Its plan carries the
-/// profile and μ it was planned with.
+/// `StopOptions::default`'s), controller vehicle and tracking law (None: the controller's
+/// default), planned once. Its plan carries the profile and μ it was planned with; the
+/// controller assumes the plan's μ.
 #[allow(clippy::too_many_arguments)]
 pub fn plan_closed_loop(
     py: Python<'_>,
@@ -319,9 +321,12 @@ pub fn plan_closed_loop(
     default_profile: Profile,
     mu: Option<f64>,
     vehicle: estop_core::Vehicle,
+    law: Option<&str>,
     settings: LoopSettings,
 ) -> PyResult<ClosedLoop> {
     let w = waypoints(waypoints_arg)?;
+    let defaults_controller = ControllerConfig::for_vehicle(&vehicle);
+    let law = law.map_or(Ok(defaults_controller.law), |l| l.parse::<Law>().py())?;
     let defaults = StopOptions::default();
     let options = StopOptions {
         profile: profile.map_or(Ok(default_profile), |p| p.parse::<Profile>().py())?,
@@ -330,8 +335,13 @@ pub fn plan_closed_loop(
         solver: Solver::default(),
         ..defaults
     };
+    let controller = ControllerConfig {
+        law,
+        mu: options.mu,
+        ..defaults_controller
+    };
     // Planning arguments first (PlanningError), then the simulation's.
-    py.detach(|| ClosedLoop::new(&w, speed, &options, settings))
+    py.detach(|| ClosedLoop::with_controller(&w, speed, &options, controller, settings))
         .py()
 }
 
@@ -489,7 +499,7 @@ pub fn run_dict<'py>(
 #[pyo3(signature = (
     waypoints, speed, *, profile = None, mu = None, vehicle = None, plant = None, seed = 0,
     noise = None, control_rate = None, timeout = None, record_every = None,
-    path_tolerance = None,
+    path_tolerance = None, law = None,
 ))]
 #[allow(clippy::too_many_arguments)]
 fn run_closed_loop<'py>(
@@ -506,6 +516,7 @@ fn run_closed_loop<'py>(
     timeout: Option<f64>,
     #[pyo3(from_py_with = crate::convert::optional_integer)] record_every: Option<i128>,
     path_tolerance: Option<f64>,
+    law: Option<&str>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let speed = crate::convert::real(speed, "speed")?;
     let seed = index(seed, "seed")?;
@@ -527,6 +538,7 @@ fn run_closed_loop<'py>(
         defaults.profile,
         mu,
         vehicle,
+        law,
         settings,
     )?;
     let noise = sensor_noise(noise)?;

@@ -213,6 +213,7 @@ fn campaign(
     vehicle: Option<&PyVehicle>,
     plant: Option<&Bound<'_, PyAny>>,
     noise: Option<&Bound<'_, PyAny>>,
+    law: Option<&str>,
     settings: LoopSettings,
 ) -> PyResult<MonteCarlo> {
     let vehicle = or_mkz(vehicle);
@@ -225,6 +226,7 @@ fn campaign(
         DEFAULT_PROFILE,
         mu,
         vehicle,
+        law,
         settings,
     )?;
     let mu = mu.unwrap_or(StopOptions::default().mu);
@@ -327,7 +329,7 @@ fn describe<'py>(py: Python<'py>, mc: &MonteCarlo) -> PyResult<Bound<'py, PyDict
     waypoints, speed, *, trials = None, seed = 0, profile = None, mu = None,
     vehicle = None, plant = None, noise = None, control_rate = None, timeout = None,
     traces = false, record_every = None, threads = None, worst = None, sample_traces = None,
-    path_tolerance = None,
+    path_tolerance = None, law = None,
 ))]
 #[allow(clippy::too_many_arguments)]
 fn run_monte_carlo<'py>(
@@ -349,6 +351,7 @@ fn run_monte_carlo<'py>(
     #[pyo3(from_py_with = optional_integer)] worst: Option<i128>,
     #[pyo3(from_py_with = optional_integer)] sample_traces: Option<i128>,
     path_tolerance: Option<f64>,
+    law: Option<&str>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let speed = crate::convert::real(speed, "speed")?;
     let seed = index(seed, "seed")?;
@@ -379,6 +382,7 @@ fn run_monte_carlo<'py>(
         vehicle.as_ref(),
         plant,
         noise,
+        law,
         settings,
     )?;
     let pool = match threads {
@@ -432,7 +436,7 @@ fn run_monte_carlo<'py>(
 #[pyo3(signature = (
     waypoints, speed, *, trial, seed = 0, profile = None, mu = None,
     vehicle = None, plant = None, noise = None, control_rate = None, timeout = None,
-    record_every = None, path_tolerance = None,
+    record_every = None, path_tolerance = None, law = None,
 ))]
 #[allow(clippy::too_many_arguments)]
 fn run_trial<'py>(
@@ -450,6 +454,7 @@ fn run_trial<'py>(
     timeout: Option<f64>,
     #[pyo3(from_py_with = optional_integer)] record_every: Option<i128>,
     path_tolerance: Option<f64>,
+    law: Option<&str>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let speed = crate::convert::real(speed, "speed")?;
     let seed = index(seed, "seed")?;
@@ -471,6 +476,7 @@ fn run_trial<'py>(
         vehicle.as_ref(),
         plant,
         noise,
+        law,
         settings,
     )?;
     let result: TrialResult = py.detach(|| mc.trial(trial, true)).py()?;

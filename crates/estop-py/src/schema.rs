@@ -3,6 +3,7 @@
 //! gravity, the defaults of every simulation setting (the core's `Default`s and constants), and
 //! the canonical scenarios (`estop_core::scenario`).
 
+use estop_core::control::ControllerConfig;
 use estop_core::planning::Point;
 use estop_core::planning::StopOptions;
 use estop_core::scenario::{LaneChange, straight_points};
@@ -27,6 +28,7 @@ fn defaults<'py>(py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
     out.set_item("profile", o.profile.name())?;
     out.set_item("mu", o.mu)?;
     out.set_item("monte_carlo_profile", DEFAULT_PROFILE.name())?;
+    out.set_item("law", ControllerConfig::default().law.name())?;
     let l = LoopSettings::default();
     out.set_item("control_rate", l.control_rate)?;
     out.set_item("timeout", l.timeout)?;

@@ -123,12 +123,14 @@ pub const PLANT_COLUMNS: [PlantColumn; 18] = [
 ];
 
 /// The controller statuses in the order of their codes (the `status` column).
-pub const STATUS_NAMES: [&str; 5] = [
+pub const STATUS_NAMES: [&str; 7] = [
     "tracking",
     "standstill",
     "large_deviation",
     "estimator_fault",
     "fallback",
+    "tracking_lost",
+    "solver_fallback",
 ];
 
 /// The code of `status` in [`STATUS_NAMES`].
@@ -139,6 +141,8 @@ pub fn status_code(status: &Status) -> u8 {
         Status::LargeDeviation => 2,
         Status::EstimatorFault => 3,
         Status::Fallback(_) => 4,
+        Status::TrackingLost(_) => 5,
+        Status::SolverFallback(_) => 6,
     }
 }
 
@@ -457,13 +461,18 @@ mod tests {
 
     #[test]
     fn status_codes_index_the_names() {
-        use crate::control::Fault;
+        use crate::control::{Fault, LossCause, SolveFailure};
         for (status, name) in [
             (Status::Tracking, "tracking"),
             (Status::Standstill, "standstill"),
             (Status::LargeDeviation, "large_deviation"),
             (Status::EstimatorFault, "estimator_fault"),
             (Status::Fallback(Fault::Speed), "fallback"),
+            (Status::TrackingLost(LossCause::Deviation), "tracking_lost"),
+            (
+                Status::SolverFallback(SolveFailure::Numerical),
+                "solver_fallback",
+            ),
         ] {
             assert_eq!(STATUS_NAMES[usize::from(status_code(&status))], name);
             assert_eq!(status.name(), name);
