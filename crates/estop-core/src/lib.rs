@@ -24,7 +24,7 @@ pub mod sim;
 pub mod vehicle;
 
 pub use error::{Domain, Error, Result};
-pub use vehicle::Vehicle;
+pub use vehicle::{SingleTrack, Vehicle};
 
 /// Standard gravity (m/s²).
 pub const GRAVITY: f64 = 9.806_65;

@@ -174,6 +174,60 @@ impl Vehicle {
     pub fn understeer_gradient(&self) -> f64 {
         self.m / self.wheelbase() * (self.b / self.c_af - self.a / self.c_ar)
     }
+
+    /// The single-track model's lateral coefficients at longitudinal speed `speed` (m/s, > 0;
+    /// eq. (5)-(6) with linear tyres), shared by the path-error model of Table 2 and the
+    /// lateral-velocity Kalman filter.
+    pub fn single_track(&self, speed: f64) -> SingleTrack {
+        let Vehicle {
+            a,
+            b,
+            m,
+            iz,
+            c_af,
+            c_ar,
+            ..
+        } = *self;
+        let v = speed;
+        SingleTrack {
+            lateral_stiffness: (c_af + c_ar) / m,
+            yaw_coupling: (a * c_af - b * c_ar) / iz,
+            vy_vy: -(c_af + c_ar) / (m * v),
+            vy_yaw_rate: -(a * c_af - b * c_ar) / (m * v),
+            yaw_vy: -(a * c_af - b * c_ar) / (iz * v),
+            yaw_yaw_rate: -(a * a * c_af + b * b * c_ar) / (iz * v),
+            vy_steering: c_af / m,
+            yaw_steering: a * c_af / iz,
+        }
+    }
+}
+
+/// Coefficients of the single-track lateral dynamics at one speed v (linear tyres):
+///
+/// ```text
+///     v̇_y = vy_vy v_y + (vy_yaw_rate − v) ψ̇ + vy_steering δ
+///     ψ̈   = yaw_vy v_y + yaw_yaw_rate ψ̇ + yaw_steering δ
+/// ```
+///
+/// and, for the path-error form of Table 2, the speed-independent heading-error terms.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SingleTrack {
+    /// (C_αf + C_αr) / m, 1/s² per m/s of speed (Table 2's a₂₃).
+    pub lateral_stiffness: f64,
+    /// (a C_αf − b C_αr) / I_z, 1/s² (Table 2's a₄₃).
+    pub yaw_coupling: f64,
+    /// −(C_αf + C_αr) / (m v), 1/s.
+    pub vy_vy: f64,
+    /// −(a C_αf − b C_αr) / (m v), m/s (the −v of the moving frame not included).
+    pub vy_yaw_rate: f64,
+    /// −(a C_αf − b C_αr) / (I_z v), 1/(m s).
+    pub yaw_vy: f64,
+    /// −(a² C_αf + b² C_αr) / (I_z v), 1/s.
+    pub yaw_yaw_rate: f64,
+    /// C_αf / m, m/s² per rad.
+    pub vy_steering: f64,
+    /// a C_αf / I_z, 1/s² per rad.
+    pub yaw_steering: f64,
 }
 
 #[cfg(test)]
@@ -190,6 +244,26 @@ mod tests {
         let (f, r) = v.static_axle_loads();
         assert!((f + r - v.m * crate::GRAVITY).abs() < 1e-9);
         assert!(v.understeer_gradient() > 0.0, "the MKZ understeers");
+    }
+
+    #[test]
+    fn single_track_steady_state_is_the_understeer_closed_form() {
+        // Steady cornering: A [v_y, ψ̇] = −B δ gives ψ̇/δ = v / (L + K_us v²).
+        let v = Vehicle::paper();
+        for speed in [2.0, 8.0, 13.4, 20.0, 35.0] {
+            let st = v.single_track(speed);
+            let (a11, a12) = (st.vy_vy, st.vy_yaw_rate - speed);
+            let (a21, a22) = (st.yaw_vy, st.yaw_yaw_rate);
+            let det = a11 * a22 - a12 * a21;
+            let yaw_rate = -(a11 * st.yaw_steering - a21 * st.vy_steering) / det;
+            let closed_form = speed / (v.wheelbase() + v.understeer_gradient() * speed * speed);
+            assert!(
+                (yaw_rate - closed_form).abs() <= 1e-12 * closed_form,
+                "{speed} m/s: {yaw_rate} vs {closed_form}"
+            );
+            assert!((st.lateral_stiffness + st.vy_vy * speed).abs() < 1e-9);
+            assert!((st.yaw_coupling + st.yaw_vy * speed).abs() < 1e-9);
+        }
     }
 
     #[test]

@@ -52,26 +52,17 @@ impl PathModel {
 
     /// Table 2 without argument checks (the caller guarantees a valid vehicle and speed > 0).
     pub(crate) fn unchecked(vehicle: &Vehicle, speed: f64) -> Self {
-        let Vehicle {
-            a,
-            b,
-            m,
-            iz,
-            c_af,
-            c_ar,
-            ..
-        } = *vehicle;
-        let v = speed;
+        let st = vehicle.single_track(speed);
         // Table 2.
-        let a22 = -(c_af + c_ar) / (m * v);
-        let a23 = (c_af + c_ar) / m;
-        let a24 = -(a * c_af - b * c_ar) / (m * v);
-        let a42 = -(a * c_af - b * c_ar) / (iz * v);
-        let a43 = (a * c_af - b * c_ar) / iz;
-        let a44 = -(a * a * c_af + b * b * c_ar) / (iz * v);
-        let b21 = c_af / m;
-        let b22 = a24 - v;
-        let b41 = a * c_af / iz;
+        let a22 = st.vy_vy;
+        let a23 = st.lateral_stiffness;
+        let a24 = st.vy_yaw_rate;
+        let a42 = st.yaw_vy;
+        let a43 = st.yaw_coupling;
+        let a44 = st.yaw_yaw_rate;
+        let b21 = st.vy_steering;
+        let b22 = a24 - speed;
+        let b41 = st.yaw_steering;
         let b42 = a44;
         #[rustfmt::skip]
         let a_matrix = Matrix4::new(

@@ -284,23 +284,15 @@ impl LateralVelocityFilter {
     /// A(v_x) and B of the module documentation (v_x clamped to
     /// [`KalmanConfig::min_model_speed`, 100 m/s]).
     pub fn continuous_model(&self, speed: f64) -> (Matrix3<f64>, Vector3<f64>) {
-        let Vehicle {
-            a,
-            b,
-            m,
-            iz,
-            c_af,
-            c_ar,
-            ..
-        } = self.vehicle;
         let v = speed.clamp(self.config.min_model_speed, MAX_SPEED);
+        let st = self.vehicle.single_track(v);
         #[rustfmt::skip]
         let a_matrix = Matrix3::new(
-            -(c_af + c_ar) / (m * v), -v - (a * c_af - b * c_ar) / (m * v), 0.0,
-            -(a * c_af - b * c_ar) / (iz * v), -(a * a * c_af + b * b * c_ar) / (iz * v), 0.0,
+            st.vy_vy, st.vy_yaw_rate - v, 0.0,
+            st.yaw_vy, st.yaw_yaw_rate, 0.0,
             0.0, 1.0, 0.0,
         );
-        (a_matrix, Vector3::new(c_af / m, a * c_af / iz, 0.0))
+        (a_matrix, Vector3::new(st.vy_steering, st.yaw_steering, 0.0))
     }
 
     /// Φ, Γ and Q_d over a substep `h` with ‖[A B] h‖₁ ≤ ½, by the series of the module

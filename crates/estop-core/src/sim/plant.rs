@@ -265,6 +265,8 @@ impl Plant {
         let v = &params.vehicle;
         let l = v.wheelbase();
         let (fz_front, fz_rear) = v.static_axle_loads();
+        // The lateral model's diagonal at 1 m/s: the stiffness term is speed-independent.
+        let unit_speed = v.single_track(1.0);
         let eta = v.brake_efficiency;
         let ig = &params.integration;
         let derived = Derived {
@@ -278,7 +280,7 @@ impl Plant {
             brake_front: eta * v.front_brake_share / v.wheel_radius,
             brake_rear: eta * (1.0 - v.front_brake_share) / v.wheel_radius,
             drive: 1.0 / v.wheel_radius,
-            stiffness: (v.c_af + v.c_ar) / v.m + (v.a * v.a * v.c_af + v.b * v.b * v.c_ar) / v.iz,
+            stiffness: -(unit_speed.vy_vy + unit_speed.yaw_yaw_rate),
             inv_blend: 1.0 / (ig.dynamic_speed - ig.kinematic_speed),
         };
         let steering = Actuator::new(
