@@ -32,7 +32,7 @@
 use crate::angle::wrap_angle;
 use crate::error::{Domain, Error, Result};
 use crate::planning::polynomial::{Quintic, value_rate_acceleration};
-use crate::planning::trajectory::{Segment, cross};
+use crate::planning::trajectory::{Segment, clamp_ratio, cross, signed_curvature};
 use crate::planning::{Point, Trajectory};
 use crate::vehicle::Vehicle;
 
@@ -292,10 +292,7 @@ impl Geometry {
             if speed <= VANISHING * self.scale {
                 return None;
             }
-            return Some((
-                v / speed,
-                clamp_ratio(cross(&v, &a), speed.powi(3), max_curvature),
-            ));
+            return Some((v / speed, signed_curvature(&v, &a, speed, max_curvature)));
         }
         let m = e.order?;
         // w(σ) = Σ_{k≥m} d_k σ^{k−m} and w′(σ).
@@ -322,15 +319,6 @@ impl Geometry {
 /// at a segment end (see the module documentation). None when the segment is stationary.
 fn segment_geometry(s: &Segment, tau: f64, max_curvature: f64) -> Option<(Point, f64)> {
     Geometry::of(s)?.at(tau, max_curvature)
-}
-
-/// n/d clamped to ±limit, without dividing when the ratio would exceed the limit (d ≥ 0).
-fn clamp_ratio(n: f64, d: f64, limit: f64) -> f64 {
-    if n.abs() >= limit * d {
-        if n == 0.0 { 0.0 } else { limit.copysign(n) }
-    } else {
-        n / d
-    }
 }
 
 /// The trajectory at `t` from the segment search hint `hint`: the segment, the time, position,

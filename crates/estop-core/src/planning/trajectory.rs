@@ -70,13 +70,31 @@ impl TrajectoryState {
         if s < STANDSTILL_SPEED {
             0.0
         } else {
-            cross(&self.velocity, &self.acceleration) / (s * s * s)
+            signed_curvature(&self.velocity, &self.acceleration, s, f64::INFINITY)
         }
     }
 
     /// Magnitude of the acceleration vector, m/s² (the quantity of eq. 20 per unit mass).
     pub fn acceleration_magnitude(&self) -> f64 {
         self.acceleration.norm()
+    }
+}
+
+/// Eq. (17) as 1/R: the signed curvature (v × a)/|v|³ of a motion with velocity `velocity`
+/// (of norm `speed` > 0) and acceleration `acceleration`, positive to the left, 1/m, clamped to
+/// ±`limit` (infinite: not clamped) without dividing where the ratio would exceed it. The
+/// tracking reference and the planned trajectory's states share it.
+pub fn signed_curvature(velocity: &Point, acceleration: &Point, speed: f64, limit: f64) -> f64 {
+    clamp_ratio(cross(velocity, acceleration), speed * speed * speed, limit)
+}
+
+/// n / d clamped to ±`limit` (d ≥ 0), the sign of n, without the division when it would
+/// exceed the limit (d may underflow to 0 where the velocity vanishes).
+pub fn clamp_ratio(n: f64, d: f64, limit: f64) -> f64 {
+    if n.abs() >= limit * d {
+        if n == 0.0 { 0.0 } else { limit.copysign(n) }
+    } else {
+        n / d
     }
 }
 
