@@ -158,7 +158,7 @@ def tail_tables(tails: dict[str, Any], summary: list[str]) -> list[str]:
         "### The realistic campaign at scale",
         "",
         f"`{tails['command']}`: each campaign in its own process through the Python API "
-        "(chunks of trials, the worst 10 and 500 sampled traces kept), so its peak resident "
+        "(chunks of trials, the worst 10 and 200 sampled traces kept), so its peak resident "
         "memory is its own. A stop fails when it leaves the path by more than 0.3 m, an axle "
         "reaches its friction circle or it is still moving at the timeout; intervals are "
         "95 %.",

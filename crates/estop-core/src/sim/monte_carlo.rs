@@ -54,8 +54,10 @@ pub const DEFAULT_RECORD_EVERY: usize = 20;
 /// The worst trials whose traces a campaign keeps, unless asked otherwise.
 pub const DEFAULT_WORST: usize = 10;
 
-/// Trials in a campaign's uniform sample of traces, unless asked otherwise.
-pub const DEFAULT_SAMPLE_TRACES: usize = 500;
+/// Trials in a campaign's uniform sample of traces, unless asked otherwise: enough to draw the
+/// spread of the runs, few enough that the kept traces stay about 150 MB even when the failed
+/// trials' traces run to the timeout (500 traces put a realistic campaign near 600 MB).
+pub const DEFAULT_SAMPLE_TRACES: usize = 200;
 
 /// A peak utilisation at or above this is an axle at or beyond its friction circle: the
 /// linear tyre exceeds 1, the Fiala tyre saturates at 1 (up to rounding, hence the margin).
