@@ -537,3 +537,23 @@ def test_estop_monitor_command_line_errors(capsys: pytest.CaptureFixture[str]) -
     )
     assert code == 1
     assert "no EstopStatus received" in capsys.readouterr().err
+
+
+def test_the_model_predictive_law_keeps_a_hard_realistic_stop_on_the_path(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # 18 m/s friction-aware on the realistic plant (Fiala tyres, drive-by-wire actuators): the
+    # plan is feasible (0.74 of the worse axle's circle) but the LQR, which knows nothing of
+    # the steering lag and delay, spins off the path; the MPC stays on it and stops.
+    base = ["simulate", "--speed", "18", "--plant", "realistic", "--profile", "friction-aware"]
+    base += ["--no-noise", "--no-figures"]
+    assert cli.main([*base, "--law", "lqr", "--out", str(tmp_path / "lqr")]) == 1
+    lqr = strict_load(tmp_path / "lqr" / "summary.json")
+    assert lqr["settings"]["law"] == "lqr"
+    assert lqr["results"]["max_lateral_error_m"] > 1.0
+    assert cli.main([*base, "--law", "mpc", "--out", str(tmp_path / "mpc")]) == 0
+    mpc = strict_load(tmp_path / "mpc" / "summary.json")
+    assert mpc["settings"]["law"] == "mpc"
+    assert mpc["results"]["max_lateral_error_m"] < 0.15
+    assert mpc["results"]["stop_error_m"] < 0.1
+    assert "verdict: PASS" in capsys.readouterr().out

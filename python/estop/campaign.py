@@ -33,6 +33,8 @@ class Setup:
     seed: int
     noise: bool
     plant: PlantArgument
+    #: The path-tracking law (None: ``estop.DEFAULTS["law"]``).
+    law: str | None = None
 
 
 class Progress:
@@ -109,6 +111,7 @@ def run_campaign(
         threads=threads,
         worst=worst,
         sample_traces=sample_traces,
+        law=setup.law,
         executor=executor,
         chunk=chunk,
         progress=progress,

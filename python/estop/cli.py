@@ -264,6 +264,7 @@ def _setup(args: argparse.Namespace, *, default_profile: str, default_speed: flo
         seed=int(seed),
         noise=noise,
         plant=_plant(args, vehicle),
+        law=None if getattr(args, "law", None) is None else str(args.law).replace("-", "_"),
     )
 
 
@@ -286,6 +287,13 @@ def _add_scenario_arguments(p: argparse.ArgumentParser, *, profile: str) -> None
     )
     p.add_argument(
         "--mu", type=float, help=f"road friction coefficient (default {DEFAULTS['mu']:g})"
+    )
+    p.add_argument(
+        "--law",
+        choices=("lqr", "lag-lqr", "mpc"),
+        help="path-tracking law: the paper's LQR, the steering-lag-aware LQR or the "
+        f"model-predictive stop control (default {str(DEFAULTS['law']).replace('_', '-')}; "
+        "mpc stays on the path where the actuators or the tyres are near their limits)",
     )
     p.add_argument("--seed", type=int, help="noise (and Monte Carlo) seed (default 0)")
     p.add_argument("--no-noise", action="store_true", help="exact measurements")
@@ -368,6 +376,7 @@ def _describe(setup: Setup) -> dict[str, Any]:
         "mu": setup.mu,
         "seed": setup.seed,
         "noise": setup.noise,
+        "law": setup.law if setup.law is not None else DEFAULTS["law"],
         "waypoints": len(setup.waypoints),
     }
     if isinstance(plant, RealisticPlant):
@@ -425,6 +434,7 @@ def _run_simulation(setup: Setup, trial: int | None = None) -> SimResult:
         seed=setup.seed,
         noise=setup.noise,
         trial=trial,
+        law=setup.law,
     )
 
 
@@ -543,6 +553,8 @@ def _rerun_command(args: argparse.Namespace, setup: Setup, trial: str) -> str:
     """The `estop simulate --trial` line that re-runs one trial of this campaign alone."""
     argv = ["estop", "simulate", "--trial", trial, "--speed", f"{setup.speed!r}"]
     argv += ["--profile", setup.profile, "--mu", f"{setup.mu!r}", "--plant", _plant_kind(args)]
+    if setup.law is not None:
+        argv += ["--law", setup.law.replace("_", "-")]
     for name in ("waypoints", "scenario"):
         if getattr(args, name) is not None:
             argv += [f"--{name}", str(getattr(args, name))]
