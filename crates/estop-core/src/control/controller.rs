@@ -702,7 +702,11 @@ impl Controller {
 
         // Eq. (12) runs at every step (its state stays current for the laws that use it); while
         // the MPC brakes, its integral is held at zero, so that it takes over cleanly.
-        let at_end = point.time >= self.trajectory.end_time() - TIME_TOLERANCE;
+        // At the end of the plan: its closest point is, or its time is over (a vehicle that
+        // came to rest a little short of the end, where the plan still moves, holds the brake
+        // instead of creeping: the brake-only law cannot drive it on).
+        let at_end = point.time >= self.trajectory.end_time() - TIME_TOLERANCE
+            || now >= self.trajectory.end_time();
         let mpc_brakes = self.config.law == Law::Mpc && speed >= self.config.mpc.min_speed;
         if mpc_brakes {
             self.longitudinal.reset();
@@ -1055,6 +1059,51 @@ mod tests {
         c.replace_trajectory(lane_change(10.0));
         let cmd = c.step(1.0, &m);
         assert!(cmd.tracking.reference_time > 0.9 * c.trajectory().end_time());
+    }
+
+    /// At rest a little short of the end once the plan's time is over, where the plan still
+    /// asks for motion: every law holds the brake (standstill) instead of letting it creep.
+    #[test]
+    fn at_rest_short_of_the_end_after_the_plan_holds_the_brake() {
+        for law in Law::ALL {
+            let mut c = Controller::new(
+                Vehicle::mkz(),
+                GainSchedule::mkz().unwrap(),
+                lane_change(10.0),
+                ControllerConfig {
+                    law,
+                    ..ControllerConfig::default()
+                },
+            )
+            .unwrap();
+            let end_time = c.trajectory().end_time();
+            // Short of the end, where the plan's speed is still above standstill.
+            let mut t_short = end_time;
+            while c.trajectory().state(t_short).speed() < 0.15 {
+                t_short -= 0.01;
+            }
+            let short = c.trajectory().state(t_short);
+            assert!(short.speed() > 0.1, "{law:?}: {}", short.speed());
+            let m = Measurement {
+                position: short.position,
+                heading: short.velocity.y.atan2(short.velocity.x),
+                yaw_rate: 0.0,
+                speed: 0.003,
+                steering_angle: 0.0,
+            };
+            let before = c.step(end_time - 0.5, &m);
+            assert_ne!(
+                before.status,
+                Status::Standstill,
+                "{law:?} before the plan's end"
+            );
+            let mut cmd = before;
+            for k in 0..20 {
+                cmd = c.step(end_time + 0.01 * f64::from(k), &m);
+            }
+            assert_eq!(cmd.status, Status::Standstill, "{law:?}");
+            assert!(cmd.brake_torque >= 1000.0, "{law:?}: {}", cmd.brake_torque);
+        }
     }
 
     /// Far off the path for longer than the debounce: the lost-tracking stop takes over for
