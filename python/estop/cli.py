@@ -684,8 +684,9 @@ def build_parser() -> argparse.ArgumentParser:
         "plan",
         help="plan the canonical lane change, write figures and a summary",
         description="Plan the stop on the paper's 4 m single lane change at each speed, with "
-        "the constant and the friction-aware braking profiles; write Figure 5, the planned "
-        "speed profiles and a summary (peak accelerations in m/s², friction utilisation).",
+        "the constant, the friction-aware and the optimal braking profiles; write Figure 5, the "
+        "planned speed profiles and a summary (peak accelerations in m/s², friction utilisation, "
+        "the verdict).",
     )
     p.add_argument(
         "--speeds",
