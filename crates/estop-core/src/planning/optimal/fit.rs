@@ -12,10 +12,20 @@
 //! cos(π/K) of the radius, so the polygon lies inside the circle):
 //!
 //! ```text
-//!     minimise   J(x)/J_ref + ρ (s_c + s_b)
+//!     minimise   J(x)/J_ref + ρ (s_c + s_b + s_r)
 //!     subject to σ a_x cos θ_k + β a_y sin θ_k ≤ cos(π/K) u* μ (g β + τ a_x) + s_c μ g β
-//!                −a_x ≤ a_brake + s_b a_brake,   a_x ≤ s_b a_brake,   s_c, s_b ≥ 0
+//!                −a_x ≤ a_brake + s_b a_brake,   a_x ≤ s_b a_brake,
+//!                |δ̇(x)| ≤ δ̇_fit (1 + s_r),   s_c, s_b, s_r ≥ 0
 //! ```
+//!
+//! The road-wheel steering the verdict measures is δ = L κ + K a_y = w(|v|) (v × a) with
+//! w(v) = L/v³ + K/v, whose rate is δ̇ = w′(|v|) (v·a/|v|) (v × a) + w(|v|) (v × j). Holding the
+//! velocity v and the speed's rate v·a/|v| at the reference's (the trajectory of the round in
+//! which the row enters) makes δ̇ linear in the unknowns: a and j at a sample are. The constraint
+//! keeps the steering actuator's rate where the profile's grid alone does not: the fitted quintics
+//! bend the path between the waypoints to keep the circles and the brakes, and that bending is
+//! fast (at 18 m/s on the lane change with η = 0.85 it asked 0.71 rad/s of a 0.59 rad/s actuator,
+//! where the unconstrained quintics at the same times ask 0.38 rad/s).
 //!
 //! J is eq. (13)'s squared jerk, J_ref that of the unconstrained solution; the slacks keep the
 //! program feasible when no trajectory with these knot times meets the target and measure by
@@ -31,11 +41,14 @@ use crate::error::Result;
 use crate::planning::friction::AxleCircle;
 use crate::planning::min_jerk::hermite::{NC, derivative_weights, segment_gram};
 use crate::planning::min_jerk::{BoundaryConditions, EndStates, assemble};
-use crate::planning::trajectory::{Trajectory, TrajectoryState};
+use crate::planning::trajectory::{Trajectory, TrajectoryState, cross};
 use crate::planning::waypoints::{Point, Waypoints};
 
 /// Sample intervals per segment.
 pub(crate) const SAMPLES: usize = 8;
+/// Sample intervals per segment of the steering-rate rows: the rate the fitted quintics ask
+/// peaks sharply between the circles' samples.
+pub(crate) const STEERING_SAMPLES: usize = 32;
 /// Facets of the inscribed polygon of each circle.
 pub(crate) const FACETS: usize = 32;
 /// Facets on each side of the expected force direction that enter the program.
@@ -51,6 +64,9 @@ const MAX_ROUNDS: usize = 4;
 const VIOLATION: f64 = 1e-3;
 /// Iteration limit of one QP.
 const MAX_ITERATIONS: u32 = 80;
+/// A sample's steering-rate row enters the first round when the reference's rate is at least
+/// this fraction of the limit.
+const STEERING_ACTIVE_FRACTION: f64 = 0.9;
 
 /// What the fitted trajectory must respect.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -65,6 +81,46 @@ pub(crate) struct FitTarget {
     pub circles: [AxleCircle; 2],
     /// Slower samples than this have no direction of motion to constrain, m/s.
     pub min_speed: f64,
+    /// The steering actuator's rate limit, if it applies.
+    pub steering: Option<SteeringTarget>,
+}
+
+/// The steering-rate limit of the fit (see the module).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct SteeringTarget {
+    /// Wheelbase L, m.
+    pub wheelbase: f64,
+    /// Understeer gradient K, rad·s²/m.
+    pub understeer: f64,
+    /// Largest road-wheel angle rate the fit aims at, rad/s.
+    pub max_rate: f64,
+    /// Slower samples than this ask nothing of the steering (the verdict skips them), m/s.
+    pub min_speed: f64,
+}
+
+impl SteeringTarget {
+    /// w(v) = L/v³ + K/v and its derivative w′(v).
+    fn weight(&self, v: f64) -> (f64, f64) {
+        let (l, k) = (self.wheelbase, self.understeer);
+        (
+            l / (v * v * v) + k / v,
+            -3.0 * l / (v * v * v * v) - k / (v * v),
+        )
+    }
+
+    /// The exact δ̇ of a state (see the module); None below the speed that counts.
+    fn rate(&self, state: &TrajectoryState) -> Option<f64> {
+        let v = state.speed();
+        if v < self.min_speed.max(f64::MIN_POSITIVE) {
+            return None;
+        }
+        let (w, dw) = self.weight(v);
+        let speed_rate = state.velocity.dot(&state.acceleration) / v;
+        Some(
+            dw * speed_rate * cross(&state.velocity, &state.acceleration)
+                + w * cross(&state.velocity, &state.jerk),
+        )
+    }
 }
 
 /// The constrained fit.
@@ -72,6 +128,9 @@ pub(crate) struct FitTarget {
 pub(crate) struct Fit {
     /// The trajectory.
     pub trajectory: Trajectory,
+    /// The steering-rate slack s_r: positive when no trajectory at these knot times keeps
+    /// the rate (the profile must then be slower where the rate is asked).
+    pub steering_slack: f64,
 }
 
 /// One sample point of the program.
@@ -201,13 +260,26 @@ pub(crate) fn fit(
             })
         })
         .collect();
+    let steering_samples: Vec<Sample> = if target.steering.is_some() {
+        (0..layout.durations.len())
+            .flat_map(|segment| {
+                (0..STEERING_SAMPLES).map(move |j| Sample {
+                    segment,
+                    sigma: (j as f64 + 0.5) / STEERING_SAMPLES as f64,
+                })
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
     if layout.slacks() == 0 {
         // One segment: eq. (13) has no freedom left.
         return Ok(Fit {
             trajectory: reference.clone(),
+            steering_slack: 0.0,
         });
     }
-    let n = layout.slacks() + 2;
+    let n = layout.slacks() + 3;
     let mut program = ConicProgram::new(n);
     // J(x)/J_ref: the squared jerk of every segment and axis, Σ êᵀ G ê.
     let j_ref = (reference.jerk_cost() * unit.powi(5)).max(1e-12);
@@ -225,12 +297,13 @@ pub(crate) fn fit(
             }
         }
     }
-    let (circle_slack, brake_slack) = (layout.slacks(), layout.slacks() + 1);
-    program.add_linear_cost(circle_slack, PENALTY);
-    program.add_linear_cost(brake_slack, PENALTY);
-    program.add_at_most_zero(Affine::variable(circle_slack, -1.0));
-    program.add_at_most_zero(Affine::variable(brake_slack, -1.0));
-    let mut constrained = vec![[false; 3]; samples.len()];
+    let (circle_slack, brake_slack, steering_slack) =
+        (layout.slacks(), layout.slacks() + 1, layout.slacks() + 2);
+    for slack in [circle_slack, brake_slack, steering_slack] {
+        program.add_linear_cost(slack, PENALTY);
+        program.add_at_most_zero(Affine::variable(slack, -1.0));
+    }
+    let mut constrained = vec![[false; 4]; samples.len()];
     // First round: the reference's active samples.
     for (&sample, active) in samples.iter().zip(constrained.iter_mut()) {
         let state = reference.segment_state(
@@ -239,6 +312,13 @@ pub(crate) fn fit(
         );
         if let Some(state) = state {
             add_sample_rows(&mut program, &layout, target, sample, &state, active, false);
+        }
+    }
+    let mut steering_constrained = vec![[false; 4]; steering_samples.len()];
+    for (&sample, active) in steering_samples.iter().zip(steering_constrained.iter_mut()) {
+        let t = sample.sigma * layout.duration(sample.segment) * unit;
+        if let Some(state) = reference.segment_state(sample.segment, t) {
+            add_steering_rows(&mut program, &layout, target, sample, &state, active, false);
         }
     }
     let mut rounds = 0;
@@ -255,9 +335,11 @@ pub(crate) fn fit(
             &layout.ends(&x, 0),
             &layout.ends(&x, 1),
         )?;
-        let (s_c, s_b) = (
-            x.get(circle_slack).copied().unwrap_or(0.0).max(0.0),
-            x.get(brake_slack).copied().unwrap_or(0.0).max(0.0),
+        let slack = |j: usize| x.get(j).copied().unwrap_or(0.0).max(0.0);
+        let (s_c, s_b, s_r) = (
+            slack(circle_slack),
+            slack(brake_slack),
+            slack(steering_slack),
         );
         let mut added = false;
         if rounds < MAX_ROUNDS {
@@ -266,7 +348,7 @@ pub(crate) fn fit(
                 let Some(state) = trajectory.segment_state(sample.segment, t) else {
                     continue;
                 };
-                if violates(target, &state, s_c, s_b) {
+                if violates(target, &state, s_c, s_b, s_r) {
                     added |= add_sample_rows(
                         &mut program,
                         &layout,
@@ -279,8 +361,30 @@ pub(crate) fn fit(
                 }
             }
         }
+        if rounds < MAX_ROUNDS {
+            for (&sample, active) in steering_samples.iter().zip(steering_constrained.iter_mut()) {
+                let t = sample.sigma * layout.duration(sample.segment) * unit;
+                let Some(state) = trajectory.segment_state(sample.segment, t) else {
+                    continue;
+                };
+                if violates_steering(target, &state, s_r) {
+                    added |= add_steering_rows(
+                        &mut program,
+                        &layout,
+                        target,
+                        sample,
+                        &state,
+                        active,
+                        true,
+                    );
+                }
+            }
+        }
         if !added {
-            return Ok(Fit { trajectory });
+            return Ok(Fit {
+                trajectory,
+                steering_slack: s_r,
+            });
         }
     }
 }
@@ -295,8 +399,12 @@ fn frame(state: &TrajectoryState) -> Option<(Point, Point)> {
     Some((t, Point::new(-t.y, t.x)))
 }
 
-/// True if `state` leaves a circle at the target (plus the slack) or the brake range.
-fn violates(target: &FitTarget, state: &TrajectoryState, s_c: f64, s_b: f64) -> bool {
+/// True if `state` leaves a circle at the target (plus the slack), the brake range or the
+/// steering rate.
+fn violates(target: &FitTarget, state: &TrajectoryState, s_c: f64, s_b: f64, s_r: f64) -> bool {
+    if violates_steering(target, state, s_r) {
+        return true;
+    }
     if state.speed() < target.min_speed {
         return false;
     }
@@ -313,9 +421,18 @@ fn violates(target: &FitTarget, state: &TrajectoryState, s_c: f64, s_b: f64) -> 
     circles || -lon > brake || lon > target.max_deceleration * s_b + VIOLATION
 }
 
+/// True if `state` asks more than the steering rate (plus the slack).
+fn violates_steering(target: &FitTarget, state: &TrajectoryState, s_r: f64) -> bool {
+    target.steering.is_some_and(|st| {
+        st.rate(state)
+            .is_some_and(|r| r.abs() > st.max_rate * (1.0 + s_r) * (1.0 + VIOLATION))
+    })
+}
+
 /// Adds the rows of one sample: each circle's facets around the force direction `state`
 /// implies (where its utilisation is near the target, or every circle when `all`), and the brake
-/// and throttle rows. `done` marks what this sample already has (front, rear, longitudinal).
+/// and throttle rows, and the steering-rate rows (where the rate is near the limit, or always when
+/// `all`). `done` marks what this sample already has (front, rear, longitudinal, steering).
 /// Returns true if a row was added.
 fn add_sample_rows(
     program: &mut ConicProgram,
@@ -323,14 +440,15 @@ fn add_sample_rows(
     target: &FitTarget,
     sample: Sample,
     state: &TrajectoryState,
-    done: &mut [bool; 3],
+    done: &mut [bool; 4],
     all: bool,
 ) -> bool {
+    let mut added = add_steering_rows(program, layout, target, sample, state, done, all);
     if state.speed() < target.min_speed {
-        return false;
+        return added;
     }
     let Some((tangent, normal)) = frame(state) else {
-        return false;
+        return added;
     };
     let ax = layout.derivative(sample, 0, 2);
     let ay = layout.derivative(sample, 1, 2);
@@ -341,7 +459,6 @@ fn add_sample_rows(
         state.lateral_acceleration(),
     );
     let slack = layout.slacks();
-    let mut added = false;
     let inscribed = (std::f64::consts::PI / FACETS as f64).cos();
     let (u, mu) = (target.utilization, target.mu);
     for (circle, flag) in target.circles.iter().zip(done.iter_mut()) {
@@ -384,4 +501,56 @@ fn add_sample_rows(
         }
     }
     added
+}
+
+/// Adds the steering-rate rows −δ̇_fit (1 + s_r) ≤ δ̇(x) ≤ δ̇_fit (1 + s_r) of one sample, linearised
+/// about `state` (see the module), unless it has them or its rate is far from the limit.
+fn add_steering_rows(
+    program: &mut ConicProgram,
+    layout: &Layout<'_>,
+    target: &FitTarget,
+    sample: Sample,
+    state: &TrajectoryState,
+    done: &mut [bool; 4],
+    all: bool,
+) -> bool {
+    let Some(steering) = target.steering else {
+        return false;
+    };
+    let Some(flag) = done.get_mut(3) else {
+        return false;
+    };
+    let Some(rate) = steering.rate(state) else {
+        return false;
+    };
+    if *flag || !(all || rate.abs() >= STEERING_ACTIVE_FRACTION * steering.max_rate) {
+        return false;
+    }
+    *flag = true;
+    let v = state.speed();
+    let (w, dw) = steering.weight(v);
+    let speed_rate = state.velocity.dot(&state.acceleration) / v;
+    let (vx, vy) = (state.velocity.x, state.velocity.y);
+    // v × e = v_x e_y − v_y e_x for the acceleration and the jerk.
+    let cross_with = |order: usize| {
+        layout
+            .derivative(sample, 1, order)
+            .scaled(vx)
+            .plus(-vy, &layout.derivative(sample, 0, order))
+    };
+    let rate = cross_with(2)
+        .scaled(dw * speed_rate)
+        .plus(w, &cross_with(3));
+    let limit = steering.max_rate;
+    let slack = layout.slacks() + 2;
+    program.add_at_most_zero(
+        rate.plus(-limit, &Affine::constant(1.0))
+            .plus_term(slack, -limit),
+    );
+    program.add_at_most_zero(
+        rate.scaled(-1.0)
+            .plus(-limit, &Affine::constant(1.0))
+            .plus_term(slack, -limit),
+    );
+    true
 }

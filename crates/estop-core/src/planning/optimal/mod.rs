@@ -37,7 +37,7 @@ pub(crate) mod fit;
 pub(crate) mod path;
 pub(crate) mod profile;
 
-use self::fit::{Fit, FitTarget, fit};
+use self::fit::{Fit, FitTarget, SteeringTarget, fit};
 use self::path::PathGrid;
 use self::profile::{ProfileLimits, ProfileProblem, arrival_times, interval_accelerations};
 use crate::error::{Domain, Error, Result, positive};
@@ -45,6 +45,7 @@ use crate::planning::friction::{AxleCircle, worse_axle_utilization};
 use crate::planning::min_jerk::{BoundaryConditions, Solver, min_jerk_with};
 use crate::planning::timing::{BrakingPhase, SpeedProfile};
 use crate::planning::trajectory::Trajectory;
+use crate::planning::verdict::{STEERING_MIN_SPEED, SteeringDemand};
 use crate::planning::waypoints::Waypoints;
 use crate::vehicle::Vehicle;
 
@@ -158,10 +159,14 @@ pub(crate) struct OptimalPlan {
     pub details: OptimalDetails,
 }
 
-/// Utilisation and deceleration of a trajectory at its samples, with their arc length.
+/// Utilisation, deceleration and steering demand of a trajectory at its samples, with their
+/// arc length.
 struct Evaluation {
     /// (arc length, worse-axle utilisation, deceleration).
     samples: Vec<(f64, f64, f64)>,
+    /// (arc length, |δ| / δ_max, |δ̇| / δ̇_max) between consecutive samples faster than
+    /// [`STEERING_MIN_SPEED`] (the demand of [`SteeringDemand`], relative to the limits).
+    steering: Vec<(f64, f64, f64)>,
     peak: f64,
     deceleration: f64,
 }
@@ -169,6 +174,17 @@ struct Evaluation {
 /// Share of the brake limit the constrained fit may use at its samples (the rest covers what
 /// the quintics do between them).
 const FIT_BRAKE_SHARE: f64 = 0.997;
+/// Share of the steering rate limit the constrained fit may use at its samples (the verdict
+/// samples the rate more finely).
+const FIT_STEERING_SHARE: f64 = 0.97;
+/// Lowest share of the steering rate limit the fit aims at.
+const MIN_FIT_STEERING_SHARE: f64 = 0.85;
+/// A fit whose steering-rate slack is above this asks more than the rate at some knot times.
+const STEERING_SLACK: f64 = 1e-3;
+/// Share of the steering angle and rate limits a trajectory's coarse check
+/// ([`CHECK_SAMPLES`]) aims at when it tightens the profile's steering rows (the verdict samples
+/// the demand more finely, [`SteeringDemand`]).
+const STEERING_SHARE: f64 = 0.98;
 /// A trajectory within this fraction above the brake limit is within the brakes.
 const BRAKE_TOLERANCE: f64 = 1e-3;
 
@@ -178,14 +194,26 @@ const MAX_UTILIZATION: f64 = 100.0;
 /// Samples per segment when checking a trajectory against its profile.
 const CHECK_SAMPLES: usize = 24;
 
-fn evaluate(trajectory: &Trajectory, circles: &[AxleCircle; 2], mu: f64) -> Evaluation {
-    let mut samples = Vec::with_capacity(trajectory.segments().len() * CHECK_SAMPLES + 1);
+fn evaluate(
+    trajectory: &Trajectory,
+    circles: &[AxleCircle; 2],
+    mu: f64,
+    vehicle: &Vehicle,
+) -> Evaluation {
+    let count = trajectory.segments().len() * CHECK_SAMPLES + 1;
+    let mut samples = Vec::with_capacity(count);
+    let mut steering = Vec::with_capacity(count);
     let (mut s, mut previous_speed, mut peak, mut deceleration) = (0.0, None, 0.0f64, 0.0f64);
+    // (arc length, angle) of the previous sample fast enough for a steering demand.
+    let mut previous_angle: Option<(f64, f64)> = None;
+    let (wheelbase, understeer) = (vehicle.wheelbase(), vehicle.understeer_gradient());
+    let (max_angle, max_rate) = (vehicle.max_steering_angle, vehicle.max_steering_rate);
     for (i, segment) in trajectory.segments().iter().enumerate() {
         let h = segment.duration / CHECK_SAMPLES as f64;
         let first = if i == 0 { 0 } else { 1 };
         for k in first..=CHECK_SAMPLES {
             let Some(state) = trajectory.segment_state(i, h * k as f64) else {
+                previous_angle = None;
                 continue;
             };
             let v = state.speed();
@@ -201,10 +229,26 @@ fn evaluate(trajectory: &Trajectory, circles: &[AxleCircle; 2], mu: f64) -> Eval
             peak = peak.max(u);
             deceleration = deceleration.max(-lon);
             samples.push((s, u, -lon));
+            if v < STEERING_MIN_SPEED {
+                previous_angle = None;
+                continue;
+            }
+            let angle = wheelbase * state.curvature() + understeer * lat;
+            if let Some((s0, a0)) = previous_angle
+                && h > 0.0
+            {
+                steering.push((
+                    0.5 * (s0 + s),
+                    angle.abs().max(a0.abs()) / max_angle,
+                    ((angle - a0) / h).abs() / max_rate,
+                ));
+            }
+            previous_angle = Some((s, angle));
         }
     }
     Evaluation {
         samples,
+        steering,
         peak,
         deceleration,
     }
@@ -243,6 +287,10 @@ pub(crate) fn plan(
         limits.max_deceleration = 1.05 * needed;
     }
     let mut circle_factor = vec![1.0; intervals + 1];
+    let mut steering_factor = vec![1.0; intervals + 1];
+    // The share of the rate limit the fit aims at on its samples; lowered by the overshoot the
+    // verdict's finer sampling measures between them.
+    let mut fit_steering_share = FIT_STEERING_SHARE;
     let mut brake_factor = terminal_envelope(&PathGrid::of(reference, intervals));
     let mut path = reference.clone();
     let mut grid = PathGrid::of(&path, intervals);
@@ -250,7 +298,7 @@ pub(crate) fn plan(
         .map(|i| speed * speed * (1.0 - grid.distance(i) / grid.length()))
         .collect();
     let min_speed = (0.02 * speed).max(0.5);
-    let mut best: Option<(f64, bool, OptimalPlan)> = None;
+    let mut best: Option<(f64, (bool, bool), OptimalPlan)> = None;
     'iterations: for iteration in 0..settings.max_iterations {
         let steps = if iteration == 0 { 2 } else { 1 };
         let mut peak = 0.0;
@@ -263,6 +311,7 @@ pub(crate) fn plan(
                 limits,
                 circle_factor: &circle_factor,
                 brake_factor: &brake_factor,
+                steering_factor: &steering_factor,
                 actuators,
             };
             // A previous profile that unloads an axle has an infinite peak: start the step
@@ -316,6 +365,12 @@ pub(crate) fn plan(
             mu,
             circles,
             min_speed,
+            steering: actuators.then_some(SteeringTarget {
+                wheelbase: vehicle.wheelbase(),
+                understeer: vehicle.understeer_gradient(),
+                max_rate: fit_steering_share * vehicle.max_steering_rate,
+                min_speed: STEERING_MIN_SPEED,
+            }),
         };
         let fitted = match fit(waypoints, &times, &boundary, &target, &unconstrained) {
             Ok(fitted) => fitted,
@@ -324,13 +379,21 @@ pub(crate) fn plan(
             // at the profile's times is the best there is (flagged: not converged).
             Err(_) if peak > 1.0 => Fit {
                 trajectory: unconstrained.clone(),
+                steering_slack: 0.0,
             },
             Err(_) if best.is_some() => break 'iterations,
             Err(e) => return Err(e),
         };
-        let check = evaluate(&fitted.trajectory, &circles, mu);
+        let steering_slack = fitted.steering_slack;
+        let check = evaluate(&fitted.trajectory, &circles, mu, vehicle);
         let within_brakes = check.deceleration <= a_limit * (1.0 + BRAKE_TOLERANCE);
-        let converged = within_brakes && check.peak <= peak * (1.0 + settings.tolerance);
+        // The steering limits as the verdict measures them (when they apply).
+        let demand = SteeringDemand::of(&fitted.trajectory, vehicle);
+        let within_steering = !actuators
+            || (demand.peak_rate <= vehicle.max_steering_rate
+                && demand.peak_angle <= vehicle.max_steering_angle);
+        let converged =
+            within_brakes && within_steering && check.peak <= peak * (1.0 + settings.tolerance);
         let speed_profile = speed_profile(speed, &b, grid.spacing)?;
         let candidate = OptimalPlan {
             trajectory: fitted.trajectory,
@@ -345,15 +408,16 @@ pub(crate) fn plan(
                 initial_deceleration: -initial,
             },
         };
+        // Within the actuators first (steering and brakes, then brakes alone), then the peak.
+        let rank = (within_brakes && within_steering, within_brakes);
         let better = match &best {
             None => true,
-            Some((best_peak, best_brakes, _)) => {
-                (within_brakes && !best_brakes)
-                    || (within_brakes == *best_brakes && check.peak < *best_peak)
+            Some((best_peak, best_rank, _)) => {
+                rank > *best_rank || (rank == *best_rank && check.peak < *best_peak)
             }
         };
         if better {
-            best = Some((check.peak, within_brakes, candidate));
+            best = Some((check.peak, rank, candidate));
         }
         if converged {
             break;
@@ -389,6 +453,55 @@ pub(crate) fn plan(
                     *e = e.max(deceleration / a_fit);
                 }
             }
+        }
+        // The steering rows of the profile hold on its grid and path; where the trajectory's
+        // demand exceeds the limits, lower them there by the excess.
+        let mut steering_excess = vec![1.0f64; steering_factor.len()];
+        // The fit kept its rate on its samples but not between them: aim lower, by the overshoot.
+        if actuators
+            && demand.peak_rate > vehicle.max_steering_rate
+            && steering_slack <= STEERING_SLACK
+        {
+            fit_steering_share =
+                (fit_steering_share * FIT_STEERING_SHARE * vehicle.max_steering_rate
+                    / demand.peak_rate)
+                    .max(MIN_FIT_STEERING_SHARE);
+        }
+        // Only when the fit could not keep the rate at these knot times (or the angle is beyond
+        // its limit): the profile must then be slower there.
+        let angle_exceeded = demand.peak_angle > vehicle.max_steering_angle;
+        if actuators && !within_steering && (steering_slack > STEERING_SLACK || angle_exceeded) {
+            // The coarse check can miss a little of the peak between its samples: scale it to
+            // the verdict's measure so that the peak's neighbourhood is tightened.
+            let coarse = check
+                .steering
+                .iter()
+                .fold((0.0f64, 0.0f64), |m, &(_, a, r)| (m.0.max(a), m.1.max(r)));
+            let calibrate = |fine: f64, coarse: f64| {
+                if coarse > 0.0 {
+                    (fine / coarse).max(1.0)
+                } else {
+                    1.0
+                }
+            };
+            let angle_scale = calibrate(demand.peak_angle / vehicle.max_steering_angle, coarse.0);
+            let rate_scale = calibrate(demand.peak_rate / vehicle.max_steering_rate, coarse.1);
+            for &(s, angle, rate) in &check.steering {
+                let excess = (angle * angle_scale).max(rate * rate_scale) / STEERING_SHARE;
+                if excess > 1.0 {
+                    let node = (s / grid.spacing).round() as usize;
+                    let (lo, hi) = (
+                        node.saturating_sub(1),
+                        (node + 2).min(steering_excess.len()),
+                    );
+                    for e in steering_excess.get_mut(lo..hi).into_iter().flatten() {
+                        *e = e.max(excess);
+                    }
+                }
+            }
+        }
+        for (c, e) in steering_factor.iter_mut().zip(&steering_excess) {
+            *c /= e;
         }
         for (c, e) in circle_factor.iter_mut().zip(&circle_excess) {
             *c /= e;
@@ -560,6 +673,37 @@ mod tests {
             plan.friction.peak_longitudinal_acceleration
                 <= vehicle.max_deceleration() * (1.0 + super::BRAKE_TOLERANCE)
         );
+    }
+
+    #[test]
+    fn the_fitted_trajectory_keeps_the_steering_within_its_limits() {
+        // The MKZ at η = 0.85: the brake limit moves the braking into the turns at 18 and
+        // 20 m/s, where the profile's own grid once kept the rate but the fitted trajectory
+        // asked 0.71 and 0.64 rad/s of the 0.59 rad/s actuator.
+        let w = crate::scenario::lane_change(15).unwrap();
+        for vehicle in [Vehicle::mkz(), Vehicle::paper()] {
+            for speed in [13.4, 15.0, 18.0, 20.0] {
+                let plan = plan_stop(&w, speed, &options(Profile::Optimal, vehicle, 1.0)).unwrap();
+                let bound = utilization_bound(&w, speed, 1.0, &vehicle).unwrap();
+                let details = plan.optimal.unwrap();
+                let peak = plan.friction.worse_axle_loaded();
+                let what = format!(
+                    "η {} at {speed}: peak {peak} (bound {}), {:?}, {details:?}",
+                    vehicle.brake_efficiency, bound.axle, plan.steering
+                );
+                assert!(details.converged && details.actuator_limits_met, "{what}");
+                assert!(
+                    plan.steering.peak_rate <= vehicle.max_steering_rate,
+                    "{what}"
+                );
+                assert!(
+                    plan.steering.peak_angle <= vehicle.max_steering_angle,
+                    "{what}"
+                );
+                assert_ne!(plan.verdict, crate::planning::Verdict::Infeasible, "{what}");
+                assert!(peak <= 1.05 * bound.axle, "{what}");
+            }
+        }
     }
 
     #[test]

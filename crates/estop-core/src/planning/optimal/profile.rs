@@ -29,8 +29,9 @@
 //! δ = L κ + K a_y, whose rate along the path is v dδ/ds) gives a profile whose peak λ′ < λ;
 //! the iteration converges superlinearly to the optimum. The small smoothing weight ε picks,
 //! among the profiles with the optimal peak, the one whose acceleration varies least; c_i ≤ 1
-//! and β_i ≤ 1 tighten the circle and the brake limit where the fitted trajectory asked for more
-//! than the profile (see [`super`]).
+//! and β_i ≤ 1 tighten the circle and the brake limit, and γ_i ≤ 1 the steering angle and rate
+//! limits (δ_max, δ̇_max above stand for γ_i δ_max, γ_i δ̇_max), where the fitted trajectory asked
+//! for more than the profile (see [`super`]).
 //!
 //! The unknowns are b_1 … b_{N−1} (scaled by v₀²) and t.
 
@@ -79,6 +80,8 @@ pub(crate) struct ProfileProblem<'a> {
     pub circle_factor: &'a [f64],
     /// Per-interval factor β_i ≤ 1 on the brake limit.
     pub brake_factor: &'a [f64],
+    /// Per-node factor γ_i ≤ 1 on the steering angle and rate limits.
+    pub steering_factor: &'a [f64],
     /// Which constraints apply (the actuator ones are dropped when no profile meets them).
     pub actuators: bool,
 }
@@ -175,13 +178,18 @@ impl ProfileProblem<'_> {
                     continue;
                 }
                 let (k, dk) = (curvature(i), curvature_rate(i));
+                let gamma = self.steering_factor.get(i).copied().unwrap_or(1.0);
+                let (max_angle, max_rate) = (
+                    gamma * lim.max_steering_angle,
+                    gamma * lim.max_steering_rate,
+                );
                 // δ = κ (L + K b): rows only where some speed up to v₀ could reach the limit.
-                if k.abs() * (lim.wheelbase + k_us.abs() * v0 * v0) > lim.max_steering_angle {
+                if k.abs() * (lim.wheelbase + k_us.abs() * v0 * v0) > max_angle {
                     let angle = self
                         .b(i)
                         .scaled(k * k_us)
                         .plus(1.0, &Affine::constant(k * lim.wheelbase));
-                    let bound = Affine::constant(lim.max_steering_angle);
+                    let bound = Affine::constant(max_angle);
                     program.add_at_most_zero(angle.plus(-1.0, &bound));
                     program.add_at_most_zero(angle.scaled(-1.0).plus(-1.0, &bound));
                 }
@@ -189,7 +197,7 @@ impl ProfileProblem<'_> {
                 let reach = v0
                     * (lim.wheelbase * dk.abs()
                         + k_us.abs() * (2.0 * a_max * k.abs() + v0 * v0 * dk.abs()));
-                if reach > lim.max_steering_rate {
+                if reach > max_rate {
                     let v = previous_speed(i);
                     let rate = self
                         .node_acceleration(i)
@@ -197,7 +205,7 @@ impl ProfileProblem<'_> {
                         .plus(k_us * dk, &self.b(i))
                         .plus(1.0, &Affine::constant(lim.wheelbase * dk))
                         .scaled(v);
-                    let bound = Affine::constant(lim.max_steering_rate);
+                    let bound = Affine::constant(max_rate);
                     program.add_at_most_zero(rate.plus(-1.0, &bound));
                     program.add_at_most_zero(rate.scaled(-1.0).plus(-1.0, &bound));
                 }
