@@ -184,3 +184,35 @@ def test_the_optimal_plan_is_within_5_percent_of_the_bound(
     top = estop.max_entry_speed(lane_change, vehicle=vehicle)
     at_top, _ = estop.utilization_bound(lane_change, top, vehicle=vehicle)
     assert at_top == pytest.approx(1.0, abs=2e-3)
+
+
+@pytest.mark.parametrize("speed", [18.0, 20.0])
+def test_the_optimal_plan_keeps_the_steering_rate_with_the_mkz_brakes(
+    lane_change: npt.NDArray[np.float64], speed: float
+) -> None:
+    # Brake efficiency 0.85 moves the braking into the turns; the fitted trajectory once asked
+    # 0.71 and 0.64 rad/s there of the 0.59 rad/s actuator.
+    vehicle = estop.Vehicle.mkz()
+    plan = estop.plan_stop(lane_change, speed, profile="optimal", vehicle=vehicle)
+    axle, _ = estop.utilization_bound(lane_change, speed, vehicle=vehicle)
+    assert plan.peak_steering_rate <= vehicle.max_steering_rate
+    assert plan.peak_steering_angle <= vehicle.max_steering_angle
+    assert plan.verdict != "infeasible"
+    assert plan.peak_worse_axle_utilization <= 1.05 * axle
+
+
+@pytest.mark.parametrize(
+    "vehicle", [estop.Vehicle.paper(), estop.Vehicle.mkz()], ids=["paper", "mkz"]
+)
+def test_the_optimal_max_entry_speed_at_half_friction(
+    lane_change: npt.NDArray[np.float64], vehicle: estop.Vehicle
+) -> None:
+    # The bisection probes 17.06 m/s with the paper's vehicle, where a profile program ends
+    # AlmostSolved: its point is checked against every constraint and the plan measured.
+    top = estop.max_entry_speed(lane_change, mu=0.5, vehicle=vehicle, profile="optimal")
+    bound_top = estop.max_entry_speed(lane_change, mu=0.5, vehicle=vehicle)
+    # No profile stays inside beyond the bound's speed (to the bisection's 1 mm/s and the
+    # plan's own path, see `utilization_bound`), and optimal comes within 5 % of it.
+    assert 0.95 * bound_top <= top <= 1.01 * bound_top
+    plan = estop.plan_stop(lane_change, top, mu=0.5, profile="optimal", vehicle=vehicle)
+    assert plan.peak_worse_axle_utilization <= 1.0

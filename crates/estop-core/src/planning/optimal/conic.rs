@@ -8,7 +8,13 @@
 //! Constraints are written as affine expressions e(x) = c + Σ wⱼ xⱼ: a linear inequality
 //! e(x) ≤ 0 is the row s = −e(x) of the nonnegative cone, a second-order cone (r, p, q) with
 //! r ≥ ‖(p, q)‖ three rows s = (r, p, q). Every solver status but `Solved` is an error naming the
-//! status: a program that does not converge is never taken for a solution.
+//! status: a program that does not converge is never taken for a solution. The one exception is
+//! `AlmostSolved` (clarabel met its reduced-accuracy tolerances, 1e-4 relative, but not the full
+//! ones), taken only when the point it returns is checked here to satisfy every row and cone of
+//! the program to [`ALMOST_SOLVED_RESIDUAL`] (the rows are scaled to a largest coefficient of 1):
+//! a feasible point is a valid profile or trajectory whose peak the caller measures itself, and
+//! only its optimality is less accurate. This happens on the lane change at μ = 0.5 with the
+//! paper's vehicle at 17.06 m/s, a speed the entry-speed bisection probes.
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
@@ -16,6 +22,10 @@ use clarabel::solver::{
 };
 
 use crate::error::{Domain, Error, Result};
+
+/// Largest violation of a row or a cone (after scaling) with which an `AlmostSolved` point is
+/// accepted.
+pub(crate) const ALMOST_SOLVED_RESIDUAL: f64 = 1e-6;
 
 /// Most variables one affine expression of these programs involves.
 const TERMS: usize = 10;
@@ -189,6 +199,22 @@ impl ConicProgram {
         self.linear.len() + 3 * self.cones.len()
     }
 
+    /// Largest violation at `x` of a row e(x) ≤ 0 (its value) or a cone (‖(p, q)‖ − r), zero if
+    /// `x` satisfies them all.
+    pub fn max_violation(&self, x: &[f64]) -> f64 {
+        let rows = self.linear.iter().map(|e| e.value(x));
+        let cones = self.cones.iter().map(|[r, p, q]| {
+            let (r, p, q) = (r.value(x), p.value(x), q.value(x));
+            p.hypot(q) - r
+        });
+        rows.chain(cones).fold(
+            0.0f64,
+            |m, v| {
+                if v.is_nan() { f64::INFINITY } else { m.max(v) }
+            },
+        )
+    }
+
     /// Solves the program with `settings`; `what` names it in errors. Returns x.
     pub fn solve(&self, what: &'static str, settings: DefaultSettings<f64>) -> Result<Vec<f64>> {
         self.solve_or_infeasible(what, settings)
@@ -267,6 +293,11 @@ impl ConicProgram {
         };
         match status {
             SolverStatus::Solved => Ok(std::mem::take(&mut solver.solution.x)),
+            SolverStatus::AlmostSolved
+                if self.max_violation(&solver.solution.x) <= ALMOST_SOLVED_RESIDUAL =>
+            {
+                Ok(std::mem::take(&mut solver.solution.x))
+            }
             SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
                 Err(failure(true))
             }
@@ -334,5 +365,22 @@ mod tests {
         p.add_at_most_zero(Affine::variable(0, -1.0).plus(1.0, &Affine::constant(1.0)));
         let e = p.solve("test infeasible", settings(50)).unwrap_err();
         assert!(e.to_string().contains("Infeasible"), "{e}");
+    }
+
+    #[test]
+    fn the_violation_of_a_point_is_its_largest_excess_over_a_row_or_cone() {
+        // x₀ ≤ 1 and ‖(x₀, x₁)‖ ≤ 2.
+        let mut p = ConicProgram::new(2);
+        p.add_at_most_zero(Affine::variable(0, 1.0).plus(1.0, &Affine::constant(-1.0)));
+        p.add_cone(
+            Affine::constant(2.0),
+            Affine::variable(0, 1.0),
+            Affine::variable(1, 1.0),
+        );
+        assert_eq!(p.max_violation(&[0.5, 0.5]), 0.0);
+        assert!((p.max_violation(&[1.5, 0.0]) - 0.5).abs() < 1e-12);
+        assert!((p.max_violation(&[0.0, 3.0]) - 1.0).abs() < 1e-12);
+        assert!((p.max_violation(&[1.2, 3.0]) - (1.2f64.hypot(3.0) - 2.0)).abs() < 1e-12);
+        assert_eq!(p.max_violation(&[f64::NAN, 0.0]), f64::INFINITY);
     }
 }

@@ -16,12 +16,17 @@
 //!    cannot follow every turn of the profile between waypoints), the profile's circle (or its
 //!    brake limit) is tightened there and the path is re-sampled from the new trajectory;
 //!    steps 2-4 repeat until the trajectory's sampled peak is within
-//!    [`OptimalSettings::tolerance`] of the profile's and its deceleration within the brakes,
+//!    [`OptimalSettings::tolerance`] of the profile's, its deceleration within the brakes and its
+//!    steering within the angle and rate limits as the verdict measures them ([`fit`] bounds
+//!    the rate; where it cannot at the profile's times, the profile's steering limits are
+//!    lowered there),
 //!    or [`OptimalSettings::max_iterations`] have run. The best trajectory found is returned,
 //!    with [`OptimalDetails::converged`] saying whether the tolerance was met.
 //!
 //! A program clarabel does not solve in the first iteration is a
-//! [`crate::Error::SolverFailed`] naming its status: there is no silent fallback. In a later
+//! [`crate::Error::SolverFailed`] naming its status: there is no silent fallback (a point
+//! clarabel returns `AlmostSolved` is taken only when it satisfies every constraint, checked
+//! in [`conic`]). In a later
 //! iteration the best trajectory found so far (its peak measured) is returned with
 //! [`OptimalDetails::converged`] false. When no profile can meet the actuator limits at all (the
 //! program is certified infeasible: a path too sharp for the steering at this speed, or too
@@ -704,6 +709,29 @@ mod tests {
                 assert!(peak <= 1.05 * bound.axle, "{what}");
             }
         }
+    }
+
+    #[test]
+    fn a_profile_solved_to_reduced_accuracy_is_checked_and_planned() {
+        // The paper's vehicle at μ = 0.5, 17.0588 m/s (a speed the entry-speed bisection
+        // probes): clarabel ends one profile SOCP AlmostSolved; its point satisfies every
+        // cone and row (see `conic`) and the plan is measured like any other.
+        let w = crate::scenario::lane_change(15).unwrap();
+        let vehicle = Vehicle::paper();
+        let speed = 17.058788299560547;
+        let plan = plan_stop(&w, speed, &options(Profile::Optimal, vehicle, 0.5)).unwrap();
+        let bound = utilization_bound(&w, speed, 0.5, &vehicle).unwrap();
+        let details = plan.optimal.unwrap();
+        let peak = plan.friction.worse_axle_loaded();
+        assert!(
+            details.converged && details.actuator_limits_met,
+            "{details:?}"
+        );
+        assert!(
+            peak <= 1.05 * bound.axle && peak >= 0.98 * bound.axle,
+            "{peak} vs {}",
+            bound.axle
+        );
     }
 
     #[test]
