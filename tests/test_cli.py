@@ -41,7 +41,7 @@ def test_demo_writes_the_plan_summary_and_the_report(
     assert verdict[(20.0, "friction_aware")] == "infeasible"
     page = (tmp_path / "report.html").read_text(encoding="utf-8")
     # One self-contained page: every figure embedded, nothing fetched.
-    assert page.count("data:image/png;base64,") == 12
+    assert page.count("data:image/png;base64,") == 13
     assert 'src="http' not in page
     assert "<script" not in page
     for fig in ("Figure 5", "Figure 7", "Figure 8", "Figure 10", "Figure 11", "Figure 12"):

@@ -108,3 +108,27 @@ def test_monte_carlo_figures_use_one_collection_per_layer(runs: dict[str, object
     paths = figures.monte_carlo_paths(mc).axes[0]
     (lines,) = [c for c in paths.collections if isinstance(c, LineCollection)]
     assert len(lines.get_segments()) == mc.trials
+
+
+def test_plan_comparison_shows_the_three_profiles_and_the_bound_for_each_vehicle() -> None:
+    lane = estop.scenarios.lane_change()
+    vehicles = [("paper", estop.Vehicle.paper()), ("MKZ", estop.Vehicle.mkz())]
+    fig = figures.plan_comparison(lane, 20.0, vehicles)
+    assert _render(fig) > 1000
+    # Row-major: the speed row, then the utilisation row.
+    speed_axes, utilisation_axes = fig.axes[:2], fig.axes[2:]
+    assert len(speed_axes) == len(utilisation_axes) == 2
+    for (_, vehicle), ax in zip(vehicles, utilisation_axes, strict=True):
+        bound, _ = estop.utilization_bound(lane, 20.0, vehicle=vehicle)
+        labels = [line.get_label() for line in ax.get_lines()]
+        for profile in figures.PROFILES:
+            plan = estop.plan_stop(lane, 20.0, profile=profile, vehicle=vehicle)
+            # Each curve's peak is the plan's (to the figure's sampling) and says its verdict.
+            (line,) = [x for x in ax.get_lines() if str(x.get_label()).startswith(f"{profile}:")]
+            assert np.max(line.get_ydata()) == pytest.approx(
+                plan.peak_worse_axle_utilization, rel=2e-2
+            )
+            assert str(line.get_label()).endswith(plan.verdict)
+        assert f"bound {bound:.3f}" in labels
+    with pytest.raises(ValueError, match="vehicles"):
+        figures.plan_comparison(lane, 20.0, [])

@@ -9,7 +9,8 @@ from pathlib import Path
 
 from matplotlib.figure import Figure
 
-from estop.paper_report import _sil_section
+import estop
+from estop.paper_report import _optimal_planning, _sil_section
 from estop.report import Row, Section, render
 
 
@@ -113,3 +114,20 @@ def test_the_sil_section_shows_what_the_sil_tests_wrote(tmp_path: Path) -> None:
         "   ... 6 more lines like these",
         monitor[-1],
     ]
+
+
+def test_the_optimal_planning_section_shows_every_profile_and_the_bound_for_both_vehicles() -> None:
+    lane = estop.scenarios.lane_change()
+    section = _optimal_planning(lane)
+    assert [row[0] for row in section.cells] == ["paper"] * 4 + ["MKZ"] * 4
+    assert all(len(row) == len(section.columns) == 6 for row in section.cells)
+    mkz_20 = section.cells[-1]
+    bound, _ = estop.utilization_bound(lane, 20.0, vehicle=estop.Vehicle.mkz())
+    plan = estop.plan_stop(lane, 20.0, profile="optimal", vehicle=estop.Vehicle.mkz())
+    assert mkz_20[2] == f"{bound:.3f}"
+    assert mkz_20[5] == (
+        f"{plan.peak_worse_axle_utilization:.3f}, {plan.peak_steering_rate:.2f} rad/s, "
+        f"{plan.verdict}"
+    )
+    assert plan.verdict != "infeasible"
+    assert len(section.figures) == 1

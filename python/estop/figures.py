@@ -14,7 +14,15 @@ import numpy.typing as npt
 from matplotlib.figure import Figure
 
 from estop import tails
-from estop._core import GRAVITY, Plan, Trajectory, cubic_spline, plan_stop
+from estop._core import (
+    GRAVITY,
+    Plan,
+    Trajectory,
+    Vehicle,
+    cubic_spline,
+    plan_stop,
+    utilization_bound,
+)
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -101,6 +109,52 @@ def speed_profiles(plans: Sequence[Plan]) -> Figure:
     ax_a.set(xlabel="time (s)", ylabel=r"$|a| / \mu g$", title="Friction utilisation (eq. 20)")
     ax_v.legend(fontsize="small")
     ax_a.legend(fontsize="small")
+    return fig
+
+
+#: The three stop profiles, in the order the planning figures show them.
+PROFILES = ("constant", "friction_aware", "optimal")
+
+
+def plan_comparison(
+    waypoints: npt.ArrayLike,
+    speed: float,
+    vehicles: Sequence[tuple[str, Vehicle]],
+    *,
+    mu: float = 1.0,
+) -> Figure:
+    """The three profiles side by side, one column per vehicle: planned speed (top) and the worse
+    axle's loaded utilisation (bottom) over time, with the lowest peak any profile can reach
+    (:func:`estop.utilization_bound`, dashed) and each plan's peak, steering-rate peak and verdict
+    in its label.
+    """
+    if not vehicles:
+        raise ValueError("`vehicles`: expected at least one (name, Vehicle) pair")
+    fig = Figure(figsize=(5.5 * len(vehicles), 6.0), layout="constrained")
+    grid = fig.subplots(2, len(vehicles), sharex="col", squeeze=False)
+    for column, (name, vehicle) in enumerate(vehicles):
+        ax_v, ax_u = grid[0][column], grid[1][column]
+        bound, _ = utilization_bound(waypoints, speed, mu=mu, vehicle=vehicle)
+        for profile in PROFILES:
+            plan = plan_stop(waypoints, speed, profile=profile, mu=mu, vehicle=vehicle)
+            t = _times(plan.trajectory)
+            front, rear = plan.axle_utilization(t, load_transfer=True)
+            label = (
+                f"{profile}: {plan.peak_worse_axle_utilization:.3f}, "
+                f"{plan.peak_steering_rate:.2f} rad/s, {plan.verdict}"
+            )
+            ax_v.plot(t, plan.trajectory.speed(t), label=profile)
+            ax_u.plot(t, np.maximum(front, rear), label=label)
+        ax_u.axhline(bound, color="k", lw=0.9, ls="--", label=f"bound {bound:.3f}")
+        ax_u.axhline(1.0, color="r", lw=0.8, ls=":")
+        ax_v.set(
+            ylabel="speed (m/s)",
+            title=f"{name} (brake efficiency {vehicle.brake_efficiency:g}), {speed:g} m/s",
+        )
+        ax_u.set(xlabel="time (s)", ylabel="worse axle, loaded")
+        ax_v.legend(fontsize="small")
+        ax_u.legend(fontsize="x-small", loc="upper right")
+    fig.suptitle(f"Stop profiles against the bound (μ = {mu:g}; peak, steering-rate peak, verdict)")
     return fig
 
 

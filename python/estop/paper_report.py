@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from estop import figures, scenarios, verdicts
-from estop._core import PlantSettings, Vehicle, plan_stop
+from estop._core import PlantSettings, Vehicle, plan_stop, utilization_bound
 from estop.campaign import Setup, run_campaign
 from estop.report import Row, Section, render
 from estop.simulation import MonteCarloResult, SimResult, simulate
@@ -80,6 +80,53 @@ def _realistic() -> PlantSettings:
     """The realistic plant: Fiala tyres, the drive-by-wire actuator estimates, the MKZ's brake
     efficiency 0.85."""
     return PlantSettings.dbw(MKZ, tire="fiala")
+
+
+OPTIMAL_TEXT = (
+    "The three profiles on the canonical lane change at μ = 1, for the paper's design vehicle "
+    "(brake efficiency 1, brake limit 5.24 m/s²) and the MKZ as simulated (brake efficiency "
+    "0.85, 4.45 m/s²). The bound is the lowest worse-axle loaded peak any speed profile can "
+    "reach while stopping by the end of the path (estop.utilization_bound, bisection on a "
+    "forward max-braking pass, independent of the optimiser); the optimal profile minimises that "
+    "peak subject to the brakes, a jerk bound and the steering actuator's angle and rate. The "
+    "verdict is feasible at or below a 0.9 peak, marginal up to 1, infeasible beyond the circle "
+    "or the steering limits (max steering rate 0.59 rad/s). The bound does not limit the "
+    "steering, so a plan that keeps the steering rate may lie a little above it."
+)
+
+
+def _optimal_planning(lane: Any) -> Section:
+    """The three profiles against the bound and the verdict, for both vehicles."""
+    vehicles = (("paper", PAPER), ("MKZ", MKZ))
+    cells = []
+    for name, vehicle in vehicles:
+        for speed in (13.4, 15.0, 18.0, 20.0):
+            bound, _ = utilization_bound(lane, speed, vehicle=vehicle)
+            row = [name, f"{speed:g}", f"{bound:.3f}"]
+            for profile in figures.PROFILES:
+                plan = plan_stop(lane, speed, profile=profile, vehicle=vehicle)
+                row.append(
+                    f"{plan.peak_worse_axle_utilization:.3f}, "
+                    f"{plan.peak_steering_rate:.2f} rad/s, {plan.verdict}"
+                )
+            cells.append(row)
+    return Section(
+        "Planning: the optimal profile against the bound",
+        OPTIMAL_TEXT,
+        columns=[
+            "vehicle",
+            "entry speed (m/s)",
+            "bound (worse axle, loaded)",
+            *(f"{p}: peak, steering rate, verdict" for p in figures.PROFILES),
+        ],
+        cells=cells,
+        figures=[
+            (
+                "The three profiles at 20 m/s against the bound, both vehicles",
+                figures.plan_comparison(lane, 20.0, vehicles),
+            )
+        ],
+    )
 
 
 def _both_plants(lane: Any) -> Section:
@@ -421,6 +468,8 @@ def build_report(
             ],
         )
     )
+
+    sections.append(_optimal_planning(lane))
 
     # Baseline (section 4.1).
     base = simulate(lane, 15.0, noise=False, vehicle=PAPER)
