@@ -470,8 +470,12 @@ impl ClosedLoop {
         summary.stop_position = last.position;
         summary.stop_error = (last.position - self.end).norm();
         summary.stop_time = plant.stop_time().unwrap_or(k as f64 * dt);
+        // The rest state counts too: a vehicle that slid on after its last control instant
+        // ends further off the path than any instant measured.
+        let (lateral_error, heading_error) = true_errors(&last, &tracking);
+        summary.max_lateral_error = summary.max_lateral_error.max(lateral_error.abs());
+        summary.max_heading_error = summary.max_heading_error.max(heading_error.abs());
         if let Some(t) = trace {
-            let (lateral_error, heading_error) = true_errors(&last, &tracking);
             t.samples.push(Sample {
                 time: summary.stop_time,
                 state: last,
