@@ -402,22 +402,12 @@ def harness_overload(run: Run) -> str | None:
 
 
 def lane_change_cases() -> list[Any]:
-    """(variant, law): every law on every binary. The MPC on the aarch64 binary under qemu
-    does not hold: at the trigger its first solves stall the loop long enough for the INS pose
-    to look like a jump, and the stop is handed to the straight fallback (`pose_jump`)."""
-    cases = []
-    for v in variants():
-        for law in LAWS:
-            marks = list(v.marks)
-            if v.values[0] == "aarch64" and law == "mpc":
-                marks.append(
-                    pytest.mark.xfail(
-                        strict=True,
-                        reason="under qemu the MPC's first solves stall the loop: pose_jump",
-                    )
-                )
-            cases.append(pytest.param(v.values[0], law, id=f"{v.id}-{law}", marks=marks))
-    return cases
+    """(variant, law): every law on every binary."""
+    return [
+        pytest.param(v.values[0], law, id=f"{v.id}-{law}", marks=v.marks)
+        for v in variants()
+        for law in LAWS
+    ]
 
 
 @pytest.mark.parametrize(("variant", "law"), lane_change_cases())

@@ -198,11 +198,14 @@ pub const GATEWAY_LQR_R: f64 = 1.0;
 /// runs, the LQR's 0.032 to 0.039 m in three; on the realistic plant's 1000-trial Monte Carlo (Fiala tyres, DBW actuators,
 /// brake efficiency 0.85, friction_aware plans) the LQR with the core's weights leaves the
 /// path by more than 0.3 m in 22 (13.4 m/s) and 114 (15 m/s) trials, the MPC in none (worst
-/// 0.031 and 0.043 m). It is not the default because the aarch64 binary under qemu does not
-/// keep it: at the trigger the first solves stall the loop long enough for the INS pose to
-/// look like a jump, and the stop is handed to the straight fallback (`pose_jump`), where the
-/// LQR tracks within 0.038 m. The loop of the table of [`GATEWAY_LQR_Q`] (50 Hz, 1 cm
-/// position and the paper's heading noise, worst of 5 seeds):
+/// 0.031 and 0.043 m). Through the aarch64 binary under qemu it holds too since its first
+/// solve is made when the plan becomes ready (`PathTracking`'s prepared tracker): 0.017 and
+/// 0.018 m (before, the cold first solves at the trigger stalled the loop by 55 ms, the INS
+/// pose looked like a jump and the stop went to the straight fallback). It is not the default
+/// because the gateway's loop below does not favour it: with a slower steering actuator than
+/// the drive-by-wire estimate the LQR with these weights tracks constant plans closer. The
+/// loop of the table of [`GATEWAY_LQR_Q`] (50 Hz, 1 cm position and the paper's heading noise,
+/// worst of 5 seeds):
 ///
 /// | law | plan | nominal DBW | lag 0.15 s + delay 0.04 s | lag 0.1 s + delay 0.06 s |
 /// |---|---|---|---|---|

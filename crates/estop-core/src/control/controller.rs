@@ -497,6 +497,40 @@ impl Controller {
         &self.last_command
     }
 
+    /// The model-predictive law's plan in force ([`Law::Mpc`]; None before its first solve,
+    /// after a failed one and for the other laws).
+    pub fn mpc_in_force(&self) -> Option<&MpcPlan> {
+        self.mpc.as_deref().and_then(Mpc::plan)
+    }
+
+    /// Prepares the model-predictive law ([`Law::Mpc`]) before the stop: one solve at the
+    /// trajectory's start, from `measurement` taken as on the plan (zero path errors, its
+    /// speed and road-wheel angle), kept as the warm start of the first step (see
+    /// [`Mpc::prepare`]). Nothing else changes (the first step is still the first: no time,
+    /// filter or tracking state is set). False for the other laws, a measurement that is not
+    /// finite and a solve that failed.
+    pub fn prepare(&mut self, measurement: &Measurement) -> bool {
+        let start = self.trajectory.start_time();
+        let max_curvature = self.config.reference.max_curvature;
+        let finite = measurement.speed.is_finite() && measurement.steering_angle.is_finite();
+        let Some(mpc) = self.mpc.as_deref_mut() else {
+            return false;
+        };
+        if !finite || measurement.speed < self.config.mpc.min_speed {
+            return false;
+        }
+        let point = path_point(&self.trajectory, start, max_curvature, Point::new(1.0, 0.0));
+        let input = MpcInput {
+            now: start,
+            errors: [0.0; 4],
+            steering: measurement.steering_angle,
+            command: measurement.steering_angle,
+            speed: measurement.speed,
+            reference_time: start,
+        };
+        mpc.prepare(&input, &self.trajectory, max_curvature, point.tangent)
+    }
+
     /// Follows `trajectory` from now on (a replan after the trigger). The closest-point search
     /// restarts over the whole new trajectory from the last measured position (or its start);
     /// the filter, the steering limiter and the speed integral carry over. May allocate; not

@@ -57,6 +57,11 @@ pub trait TrackerFactory: Send {
         true
     }
 
+    /// Prepares the tracker of `plan` before a trigger (PASSIVE, when the plan becomes ready;
+    /// `measurement` is the latest): the work that would otherwise fall on the trigger's
+    /// first step. The default prepares nothing.
+    fn prepare(&mut self, _plan: &ReadyPlan, _measurement: &Measurement) {}
+
     /// A controller following `plan` from `measurement` at `now`, or None when the plan cannot
     /// be followed (the supervisor then uses the fallback and reports why). Called at the
     /// trigger: it must not plan or design gains (that work is done before).

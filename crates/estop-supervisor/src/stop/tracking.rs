@@ -8,7 +8,12 @@
 //!   the trigger), and for the model-predictive law its [`MpcTables`] (the prediction model's
 //!   discretisations). At the trigger it only builds a [`Controller`] around the ready plan (a
 //!   copy of the trajectory, an `Arc` of the schedule and of the tables, the MPC's workspace):
-//!   no planning, no gain design, no discretisation.
+//!   no planning, no gain design, no discretisation. For the model-predictive law the
+//!   tracker of each ready plan is built when the plan becomes ready, in PASSIVE, and its
+//!   first solve made there ([`Controller::prepare`]): at the trigger the first step is
+//!   warm-started and costs what a steady step costs (a cold first solve cost up to 50 times
+//!   more, and stalled the aarch64 gateway under qemu long enough for its INS pose to look
+//!   like a jump).
 //! * [`PathTracker`] is the [`StopController`]. Its clock: trajectory time t = 0 at the plan's
 //!   start state, the pose it was planned from, which is up to one PASSIVE replanning period
 //!   before the trigger. The tracker calls `Controller::step` with t = now − origin, so the
@@ -40,6 +45,8 @@ pub struct PathTracking {
     schedule: GainSchedule,
     config: ControllerConfig,
     mpc_tables: Option<MpcTables>,
+    /// The tracker prepared for the ready plan (its id and origin), model-predictive law only.
+    prepared: Option<(u64, Duration, PathTracker)>,
 }
 
 impl PathTracking {
@@ -80,6 +87,7 @@ impl PathTracking {
             schedule,
             config,
             mpc_tables,
+            prepared: None,
         })
     }
 
@@ -112,6 +120,15 @@ impl PathTracking {
         &self.config
     }
 
+    /// The tracker for `plan` at the trigger: the one prepared for it
+    /// ([`TrackerFactory::prepare`]), else one built now ([`PathTracking::build`]).
+    pub fn take(&mut self, plan: &ReadyPlan) -> Option<PathTracker> {
+        match self.prepared.take() {
+            Some((id, origin, tracker)) if id == plan.id && origin == plan.origin => Some(tracker),
+            _ => self.build(plan),
+        }
+    }
+
     /// A tracker for `plan` (None if the controller rejects its trajectory).
     pub fn build(&self, plan: &ReadyPlan) -> Option<PathTracker> {
         let trajectory = plan.plan.trajectory.clone();
@@ -131,13 +148,24 @@ impl PathTracking {
 }
 
 impl TrackerFactory for PathTracking {
+    fn prepare(&mut self, plan: &ReadyPlan, measurement: &Measurement) {
+        self.prepared = None;
+        if self.mpc_tables.is_none() {
+            return;
+        }
+        if let Some(mut tracker) = self.build(plan) {
+            tracker.controller.prepare(measurement);
+            self.prepared = Some((plan.id, plan.origin, tracker));
+        }
+    }
+
     fn tracker(
         &mut self,
         plan: &ReadyPlan,
         _now: Duration,
         _measurement: &Measurement,
     ) -> Option<Box<dyn StopController>> {
-        self.build(plan)
+        self.take(plan)
             .map(|t| Box::new(t) as Box<dyn StopController>)
     }
 }
@@ -367,5 +395,62 @@ mod tests {
         assert!((tracker.controller().trajectory().start_time() - 1.0).abs() < 1e-9);
         let c = tracker.step(later + Duration::from_millis(2), &measurement(12.05, 12.0));
         assert_eq!(c.status, Status::Tracking);
+    }
+
+    /// With the model-predictive law the tracker of a ready plan is prepared before the
+    /// trigger: the first step after it is warm-started (no more ADMM iterations than a steady
+    /// step, where a cold one takes twice as many), its command the MPC's; a trigger on
+    /// another plan builds its tracker then, as before.
+    #[test]
+    fn the_first_model_predictive_step_after_the_trigger_is_warm() {
+        let v = Vehicle::mkz();
+        let control = ControlSettings {
+            law: Law::Mpc,
+            ..ControlSettings::default()
+        };
+        let mut f = PathTracking::new(&v, &control, 1.0, 3250.0).unwrap();
+        let planned_at = Duration::from_secs(10);
+        let p = plan(planned_at, planned_at, Point::new(-2.68, 0.0), 13.4);
+        let trigger = planned_at + Duration::from_millis(200);
+        let iterations = |t: &mut PathTracker| -> Vec<usize> {
+            (0..10_u64)
+                .map(|i| {
+                    let now = trigger + Duration::from_millis(20 * i);
+                    let c = t.step(now, &measurement(13.4 * 0.02 * i as f64, 13.4));
+                    assert_eq!(c.status, Status::Tracking, "step {i}");
+                    t.controller().mpc_in_force().map_or(0, |p| p.iterations)
+                })
+                .collect()
+        };
+        f.prepare(&p, &measurement(-2.68, 13.4));
+        let mut prepared = f.take(&p).unwrap();
+        assert!(
+            f.prepared.is_none(),
+            "a prepared tracker serves one trigger"
+        );
+        let mut built = f.take(&p).unwrap();
+        let (warm, cold) = (iterations(&mut prepared), iterations(&mut built));
+        let steady = *cold[1..].iter().max().unwrap();
+        assert!(
+            warm[0] <= steady,
+            "prepared {warm:?}, built at the trigger {cold:?}"
+        );
+        assert!(
+            cold[0] >= 2 * steady,
+            "prepared {warm:?}, built at the trigger {cold:?}"
+        );
+        // A trigger on another plan than the prepared one: built then, cold.
+        f.prepare(&p, &measurement(-2.68, 13.4));
+        let mut other = f
+            .take(&ReadyPlan {
+                id: p.id + 1,
+                ..p.clone()
+            })
+            .unwrap();
+        assert_eq!(iterations(&mut other)[0], cold[0]);
+        // The other laws prepare nothing.
+        let mut lqr = PathTracking::new(&v, &ControlSettings::default(), 1.0, 3250.0).unwrap();
+        lqr.prepare(&p, &measurement(-2.68, 13.4));
+        assert!(lqr.prepared.is_none());
     }
 }

@@ -470,7 +470,7 @@ impl Supervisor {
 
     /// The outcome of a planning job: in PASSIVE the plan kept ready, while tracking a replan
     /// (a failed replan keeps the current plan). Only the job last asked for is answered.
-    pub fn handle_plan(&mut self, _now: Duration, outcome: PlanOutcome) {
+    pub fn handle_plan(&mut self, now: Duration, outcome: PlanOutcome) {
         let id = outcome.id;
         let Some(ready) = self.scheduler.answer(outcome) else {
             return;
@@ -478,6 +478,7 @@ impl Supervisor {
         match (self.state, ready) {
             (State::Passive, Ok(plan)) => {
                 let (verdict, peak) = (plan.plan.verdict, plan.plan.friction.worse_axle_loaded());
+                self.takeover.prepare(now, &self.meas, &plan);
                 self.scheduler.keep(Some(plan));
                 self.event(Event::PlanReady { id, verdict, peak });
             }

@@ -103,6 +103,14 @@ impl Takeover {
             .and_then(|c| c.planned_acceleration())
     }
 
+    /// PASSIVE: `plan` became ready; the tracker factory prepares its tracker (see
+    /// [`TrackerFactory::prepare`]) from the latest measurement.
+    pub fn prepare(&mut self, now: Duration, meas: &MeasurementState, plan: &ReadyPlan) {
+        let steering = meas.steering_angle(now).unwrap_or(0.0);
+        let measurement = meas.measurement(now, steering);
+        self.tracker.prepare(plan, &measurement);
+    }
+
     /// The GearReport says Park.
     pub fn set_parked(&mut self, parked: bool) {
         self.parked = parked;

@@ -503,6 +503,26 @@ impl Mpc {
         self.attempted_at = None;
     }
 
+    /// Solves once for `trajectory` from `input` (its start, before the stop) and keeps the
+    /// prediction and iterates as the warm start of the first step, but not the plan: that
+    /// step solves again from its own measurement, shifted by the time since. The first step
+    /// of a stop then costs what a steady one costs (a cold solve costs up to 50 times more,
+    /// and on a slow processor stalls the loop at the trigger). False when the solve failed
+    /// (the first step then starts cold).
+    pub fn prepare(
+        &mut self,
+        input: &MpcInput,
+        trajectory: &Trajectory,
+        max_curvature: f64,
+        tangent: crate::planning::Point,
+    ) -> bool {
+        let solved = self
+            .solve(input, trajectory, max_curvature, tangent)
+            .is_ok();
+        self.plan = None;
+        solved
+    }
+
     /// Replaces the plan in force (the controller adjusts the command it sends).
     pub fn set_plan(&mut self, plan: MpcPlan) {
         self.plan = Some(plan);
