@@ -1170,6 +1170,43 @@ mod tests {
         );
     }
 
+    /// A prepared MPC solves once at the trajectory's start and keeps no plan (the first step
+    /// solves again, warm); the other laws, a non-finite or too slow measurement prepare
+    /// nothing, and a prepared controller's first step is still the first (no time set).
+    #[test]
+    fn prepare_solves_the_model_predictive_law_once_and_keeps_no_plan() {
+        let config = ControllerConfig {
+            law: Law::Mpc,
+            ..ControllerConfig::default()
+        };
+        let build = || {
+            Controller::new(
+                Vehicle::mkz(),
+                GainSchedule::mkz().unwrap(),
+                lane_change(15.0),
+                config,
+            )
+            .unwrap()
+        };
+        let mut c = build();
+        assert!(c.prepare(&on_path(15.0)));
+        assert!(c.mpc_in_force().is_none());
+        assert_eq!(c.last_command().status, Status::default());
+        let first = c.step(0.0, &on_path(15.0));
+        assert_eq!(first.status, Status::Tracking);
+        let warm = c.mpc_in_force().unwrap().iterations;
+        let mut cold = build();
+        cold.step(0.0, &on_path(15.0));
+        assert!(warm < cold.mpc_in_force().unwrap().iterations);
+        let nan = Measurement {
+            speed: f64::NAN,
+            ..on_path(15.0)
+        };
+        assert!(!build().prepare(&nan));
+        assert!(!build().prepare(&on_path(1.0)));
+        assert!(!controller().prepare(&on_path(15.0)));
+    }
+
     /// The MPC's tables, built once, serve any number of controllers; tables built for
     /// another vehicle are refused, naming the argument. A failed solve (here: one ADMM
     /// iteration allowed) gives the LQR's command for that step, finite, with the status saying
