@@ -4,18 +4,14 @@
 //! The interface column is `<bus>-rx` for frames received on a bus and `<bus>-tx` for frames
 //! sent to it (forwarded or the gateway's own). The timestamp is the run's wall-clock origin
 //! plus the supervisor time the frame was handled (or produced) at, to the microsecond, so a
-//! replay recovers the supervisor's times exactly (see [`crate::journal`]). Lines go through a bounded queue to a writer
-//! thread, so a slow disk never delays the frame path; lines that do not fit are counted and
-//! dropped.
+//! replay recovers the supervisor's times exactly (see [`crate::journal`]). Written through a
+//! [`LineLog`](crate::line_log::LineLog).
 
 use std::fs::File;
-use std::io::{BufWriter, Write};
 use std::path::Path;
-use std::sync::Arc;
-use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::mpsc::{SyncSender, TrySendError, sync_channel};
-use std::thread::JoinHandle;
 use std::time::{Duration, SystemTime};
+
+use crate::line_log::LineLog;
 
 use estop_supervisor::frame::{Bus, CanFrame};
 
@@ -51,63 +47,27 @@ pub fn line(time: SystemTime, bus: Bus, direction: Direction, frame: &CanFrame) 
 #[derive(Debug)]
 pub struct CandumpLog {
     origin: SystemTime,
-    tx: Option<SyncSender<String>>,
-    dropped: Arc<AtomicU64>,
-    thread: Option<JoinHandle<()>>,
+    log: LineLog,
 }
 
 impl CandumpLog {
     /// Opens (appends to) `path`; supervisor time zero is `origin`.
     pub fn open(path: &Path, origin: SystemTime) -> std::io::Result<CandumpLog> {
         let file = File::options().create(true).append(true).open(path)?;
-        let (tx, rx) = sync_channel::<String>(65_536);
-        let thread = std::thread::Builder::new()
-            .name("candump".into())
-            .spawn(move || {
-                let mut w = BufWriter::new(file);
-                while let Ok(line) = rx.recv() {
-                    if writeln!(w, "{line}").is_err() {
-                        break;
-                    }
-                    // Flush when the queue is drained so the file stays current.
-                    if let Ok(more) = rx.try_recv() {
-                        let _ = writeln!(w, "{more}");
-                    } else {
-                        let _ = w.flush();
-                    }
-                }
-                let _ = w.flush();
-            })?;
         Ok(CandumpLog {
             origin,
-            tx: Some(tx),
-            dropped: Arc::new(AtomicU64::new(0)),
-            thread: Some(thread),
+            log: LineLog::spawn(file, "candump")?,
         })
     }
 
     /// Queues a frame handled or produced at supervisor time `t`.
     pub fn record(&self, t: Duration, bus: Bus, direction: Direction, frame: &CanFrame) {
-        if let Some(tx) = &self.tx
-            && let Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) =
-                tx.try_send(line(self.origin + t, bus, direction, frame))
-        {
-            self.dropped.fetch_add(1, Ordering::Relaxed);
-        }
+        self.log.send(line(self.origin + t, bus, direction, frame));
     }
 
     /// Lines dropped because the writer fell behind.
     pub fn dropped(&self) -> u64 {
-        self.dropped.load(Ordering::Relaxed)
-    }
-}
-
-impl Drop for CandumpLog {
-    fn drop(&mut self) {
-        self.tx = None;
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
+        self.log.dropped()
     }
 }
 

@@ -21,13 +21,11 @@
 //! appended to an existing journal starts with its own `start` line.
 
 use std::fs::File;
-use std::io::{BufWriter, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
-use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::mpsc::{SyncSender, TrySendError, sync_channel};
-use std::thread::JoinHandle;
 use std::time::Duration;
+
+use crate::line_log::LineLog;
 
 use estop_supervisor::supervisor::LocalTrigger;
 
@@ -68,13 +66,11 @@ pub fn line(t: Duration, rx: u64, call: Call) -> String {
     }
 }
 
-/// The writer: a bounded queue to a writer thread, like the candump log, so a slow disk never
-/// delays the control loop; lines that do not fit are counted and dropped.
+/// The writer: a [`LineLog`] like the candump log's, so a slow disk never delays the control
+/// loop.
 #[derive(Debug)]
 pub struct Journal {
-    tx: Option<SyncSender<String>>,
-    dropped: Arc<AtomicU64>,
-    thread: Option<JoinHandle<()>>,
+    log: LineLog,
 }
 
 impl Journal {
@@ -82,52 +78,19 @@ impl Journal {
     pub fn open(path: &Path, origin_unix_us: u128) -> std::io::Result<Journal> {
         let mut file = File::options().create(true).append(true).open(path)?;
         writeln!(file, "start {origin_unix_us}")?;
-        let (tx, rx) = sync_channel::<String>(65_536);
-        let thread = std::thread::Builder::new()
-            .name("journal".into())
-            .spawn(move || {
-                let mut w = BufWriter::new(file);
-                while let Ok(line) = rx.recv() {
-                    if writeln!(w, "{line}").is_err() {
-                        break;
-                    }
-                    if let Ok(more) = rx.try_recv() {
-                        let _ = writeln!(w, "{more}");
-                    } else {
-                        let _ = w.flush();
-                    }
-                }
-                let _ = w.flush();
-            })?;
         Ok(Journal {
-            tx: Some(tx),
-            dropped: Arc::new(AtomicU64::new(0)),
-            thread: Some(thread),
+            log: LineLog::spawn(file, "journal")?,
         })
     }
 
     /// Queues a call made at supervisor time `t` after `rx` received frames.
     pub fn record(&self, t: Duration, rx: u64, call: Call) {
-        if let Some(tx) = &self.tx
-            && let Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) =
-                tx.try_send(line(t, rx, call))
-        {
-            self.dropped.fetch_add(1, Ordering::Relaxed);
-        }
+        self.log.send(line(t, rx, call));
     }
 
     /// Lines dropped because the writer fell behind.
     pub fn dropped(&self) -> u64 {
-        self.dropped.load(Ordering::Relaxed)
-    }
-}
-
-impl Drop for Journal {
-    fn drop(&mut self) {
-        self.tx = None;
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
+        self.log.dropped()
     }
 }
 

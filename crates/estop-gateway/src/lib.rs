@@ -9,13 +9,14 @@
 //! [`estop_supervisor`] crate (`handle_frame`, `handle_tick`, outputs drained by the caller);
 //! this crate is the shell around it and the only code with sockets, clocks, threads, signals
 //! and files: [`io`] (SocketCAN, socketcand), [`shell`] (the run loop), [`config`] (reading the
-//! file), [`log`], [`candump`], [`journal`] and [`resume`].
+//! file), [`log`], [`candump`], [`journal`] (both through [`line_log`]) and [`resume`].
 
 pub mod candump;
 pub mod check;
 pub mod config;
 pub mod io;
 pub mod journal;
+pub mod line_log;
 pub mod log;
 pub mod resume;
 pub mod shell;
