@@ -93,15 +93,16 @@ fn lag_lqr_gain<'py>(
         q,
         r: r.unwrap_or(default.r),
     };
-    // Named as this function spells them.
-    if q.iter().any(|w| !(w.is_finite() && *w >= 0.0)) {
-        return Err(invalid(D, "q", "must be finite and >= 0"));
+    // Named as this function spells them (the core's checks name `lag_lqr.q`, `lag_lqr.r`).
+    let within = |w: f64| w.abs() <= estop_core::error::MAX_MAGNITUDE;
+    if q.iter().any(|&w| !(w.is_finite() && w >= 0.0 && within(w))) {
+        return Err(invalid(D, "q", "must be finite, >= 0 and at most 1e12"));
     }
-    if !(weights.r.is_finite() && weights.r > 0.0) {
+    if !(weights.r.is_finite() && weights.r > 0.0 && within(weights.r)) {
         return Err(invalid(
             D,
             "r",
-            format!("must be finite and > 0, got {}", weights.r),
+            format!("must be finite, > 0 and at most 1e12, got {}", weights.r),
         ));
     }
     let actuator = core::SteeringActuatorModel {
