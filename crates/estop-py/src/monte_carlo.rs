@@ -306,12 +306,12 @@ fn describe<'py>(py: Python<'py>, mc: &MonteCarlo) -> PyResult<Bound<'py, PyDict
     out.set_item(
         "plan",
         PyPlan {
-            inner: mc.closed_loop.plan().clone(),
-            vehicle: *mc.closed_loop.vehicle(),
+            inner: mc.closed_loop().plan().clone(),
+            vehicle: *mc.closed_loop().vehicle(),
         },
     )?;
-    out.set_item("end", (mc.closed_loop.end().x, mc.closed_loop.end().y))?;
-    out.set_item("path_tolerance", mc.closed_loop.settings().path_tolerance)?;
+    out.set_item("end", (mc.closed_loop().end().x, mc.closed_loop().end().y))?;
+    out.set_item("path_tolerance", mc.closed_loop().settings().path_tolerance)?;
     Ok(out)
 }
 
@@ -481,10 +481,10 @@ fn run_trial<'py>(
     )?;
     let result: TrialResult = py.detach(|| mc.trial(trial, true)).py()?;
     // The trial's own stop (another speed or trigger point plans another one).
-    let closed_loop = if result.speed == mc.closed_loop.plan().speed && result.trigger == 0.0 {
-        mc.closed_loop.clone()
+    let closed_loop = if result.speed == mc.closed_loop().plan().speed && result.trigger == 0.0 {
+        mc.closed_loop().clone()
     } else {
-        mc.closed_loop
+        mc.closed_loop()
             .replanned(result.speed, result.trigger)
             .py()?
     };

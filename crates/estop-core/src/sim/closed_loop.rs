@@ -196,6 +196,37 @@ pub struct Summary {
     pub time_off_path: f64,
     /// Control steps taken.
     pub steps: usize,
+    /// Time from the fault to the first stop command, s. The core loop's controller commands
+    /// at the trigger instant (0); the gateway loop's supervisor first has to see the fault.
+    pub reaction_time: f64,
+    /// Plans followed after the trigger (the core loop plans once: 0).
+    pub replans: u32,
+    /// Which stop was made.
+    pub stop_kind: StopKind,
+}
+
+/// Which stop a run made.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum StopKind {
+    /// The planned stop, tracked along the path to the end.
+    #[default]
+    Planned,
+    /// The straight fallback stop from the trigger (no usable plan).
+    Fallback,
+    /// The planned stop, handed over to the straight fallback during the stop (the tracker
+    /// rejected its measurements).
+    HandedOver,
+}
+
+impl StopKind {
+    /// The name the results use.
+    pub fn name(self) -> &'static str {
+        match self {
+            StopKind::Planned => "planned",
+            StopKind::Fallback => "fallback",
+            StopKind::HandedOver => "handed_over",
+        }
+    }
 }
 
 impl Summary {
@@ -204,7 +235,8 @@ impl Summary {
         self.max_front_utilization.max(self.max_rear_utilization)
     }
 
-    fn start(position: Point) -> Self {
+    /// The summary of a run that starts at `position`, before its first control instant.
+    pub fn start(position: Point) -> Self {
         Summary {
             max_lateral_error: 0.0,
             max_heading_error: 0.0,
@@ -219,11 +251,14 @@ impl Summary {
             timed_out: false,
             time_off_path: 0.0,
             steps: 0,
+            reaction_time: 0.0,
+            replans: 0,
+            stop_kind: StopKind::Planned,
         }
     }
 
     /// Adds one control instant; returns whether the vehicle was off the path then.
-    fn add(&mut self, sample: &Sample, tolerance: f64) -> bool {
+    pub fn add(&mut self, sample: &Sample, tolerance: f64) -> bool {
         self.max_lateral_error = self.max_lateral_error.max(sample.lateral_error.abs());
         self.max_heading_error = self.max_heading_error.max(sample.heading_error.abs());
         let (front, rear) = (
@@ -245,11 +280,53 @@ impl Summary {
 
 /// True lateral and heading errors of `state` about the reference in `tracking` (eq. 5-6 with
 /// the true pose): e₁ = n̂ · (p − p_ref) with n̂ the path's left normal.
-fn true_errors(state: &PlantState, tracking: &Tracking) -> (f64, f64) {
+pub fn true_errors(state: &PlantState, tracking: &Tracking) -> (f64, f64) {
     let (sin, cos) = tracking.reference_heading.sin_cos();
     let d = state.position - tracking.reference_position;
     let e1 = -sin * d.x + cos * d.y;
     (e1, wrap_angle(state.heading - tracking.reference_heading))
+}
+
+/// What runs one trial of a campaign on a drawn plant: the core loop ([`ClosedLoop`]: the
+/// controller at the control rate, measuring the plant directly) or another driver of the same
+/// plant (the gateway loop of the `estop-gateway-loop` crate: the gateway's own supervisor,
+/// fed the frames the buses carry). [`super::MonteCarlo`] runs either.
+pub trait StopLoop: std::fmt::Debug + Send + Sync {
+    /// The nominal e-stop: the plan at the campaign's speed from the path's start with the
+    /// controller's vehicle and settings (what a campaign reports as its plan, and what sizes
+    /// its trace buffers).
+    fn nominal(&self) -> &ClosedLoop;
+
+    /// One run on `draw`'s plant, speed and trigger point, measured by `sensors`; samples go
+    /// to `trace` (cleared first) when given.
+    fn run_trial(
+        &self,
+        draw: &super::TrialDraw,
+        sensors: &mut Sensors,
+        trace: Option<&mut Trace>,
+    ) -> Result<Summary>;
+}
+
+impl StopLoop for ClosedLoop {
+    fn nominal(&self) -> &ClosedLoop {
+        self
+    }
+
+    /// The plan is shared unless the trial draws another speed or trigger point, which plans
+    /// its own stop ([`ClosedLoop::replanned`]).
+    fn run_trial(
+        &self,
+        draw: &super::TrialDraw,
+        sensors: &mut Sensors,
+        trace: Option<&mut Trace>,
+    ) -> Result<Summary> {
+        if draw.speed == self.plan.speed && draw.trigger == 0.0 {
+            self.run(&draw.plant, sensors, trace)
+        } else {
+            self.replanned(draw.speed, draw.trigger)?
+                .run(&draw.plant, sensors, trace)
+        }
+    }
 }
 
 /// An e-stop ready to simulate: the plan, the controller's vehicle, gains and settings, and the

@@ -25,7 +25,7 @@ pub mod sensors;
 pub mod tire;
 
 pub use actuator::ActuatorSettings;
-pub use closed_loop::{ClosedLoop, LoopSettings, Sample, Summary, Trace};
+pub use closed_loop::{ClosedLoop, LoopSettings, Sample, StopKind, StopLoop, Summary, Trace};
 pub use draws::{Draws, Interval, Realistic, TrialDraw};
 pub use monte_carlo::{MonteCarlo, Selection, TrialResult};
 pub use parameters::{Gaussian, Integration, PlantParameters, Stream, Table3, trial_rng};

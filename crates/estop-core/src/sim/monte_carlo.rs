@@ -25,11 +25,12 @@
 //! pool the caller installs) and returns them in the order asked for.
 
 use std::cmp::Ordering;
+use std::sync::Arc;
 
 use rand::Rng;
 use rayon::prelude::*;
 
-use super::closed_loop::{ClosedLoop, Summary, Trace};
+use super::closed_loop::{ClosedLoop, StopLoop, Summary, Trace};
 use super::draws::{Draws, TrialDraw, draw_trial};
 use super::parameters::{PlantParameters, Stream, Table3, trial_rng};
 use super::sensors::{SensorNoise, Sensors};
@@ -75,9 +76,10 @@ pub fn failed(summary: &Summary, path_tolerance: f64) -> bool {
 /// sensor noise and the seed.
 #[derive(Debug, Clone)]
 pub struct MonteCarlo {
-    /// The e-stop (plan, nominal controller, loop settings) at the campaign's speed from the
-    /// path's start; trials that draw another speed or trigger point plan their own.
-    pub closed_loop: ClosedLoop,
+    /// What runs a trial: the core loop (a [`ClosedLoop`]: its plan at the campaign's speed
+    /// from the path's start; trials that draw another speed or trigger point plan their own)
+    /// or another [`StopLoop`] such as the gateway loop.
+    pub stop_loop: Arc<dyn StopLoop>,
     /// The plant each trial perturbs (its tyre model, μ, actuators, integration are kept by
     /// the paper's draws).
     pub nominal: PlantParameters,
@@ -168,18 +170,33 @@ impl MonteCarlo {
         noise: SensorNoise,
         seed: u64,
     ) -> Result<Self> {
+        Self::with_loop(Arc::new(closed_loop), nominal, noise, seed)
+    }
+
+    /// A campaign whose trials `stop_loop` runs (see [`MonteCarlo::new`]).
+    pub fn with_loop(
+        stop_loop: Arc<dyn StopLoop>,
+        nominal: PlantParameters,
+        noise: SensorNoise,
+        seed: u64,
+    ) -> Result<Self> {
         nominal.validate()?;
         noise.validate()?;
         let table = Table3::around(&nominal.vehicle);
         table.validate()?;
         Ok(MonteCarlo {
-            closed_loop,
+            stop_loop,
             nominal,
             table,
             draws: Draws::Table3,
             noise,
             seed,
         })
+    }
+
+    /// The nominal e-stop (its plan, controller and loop settings).
+    pub fn closed_loop(&self) -> &ClosedLoop {
+        self.stop_loop.nominal()
     }
 
     /// The same campaign with the trials drawing `draws`.
@@ -196,7 +213,7 @@ impl MonteCarlo {
             &self.table,
             &self.nominal,
             &self.noise,
-            self.closed_loop.plan().speed,
+            self.closed_loop().plan().speed,
             &mut rng,
         )
     }
@@ -215,7 +232,7 @@ impl MonteCarlo {
     /// Runs trial `trial`, recording a trace when `trace` is true (decimated by the loop
     /// settings' `record_every`).
     pub fn trial(&self, trial: u64, trace: bool) -> Result<TrialResult> {
-        let mut buffer = trace.then(|| self.closed_loop.trace_buffer());
+        let mut buffer = trace.then(|| self.closed_loop().trace_buffer());
         let mut result = self.trial_into(trial, buffer.as_mut())?;
         result.trace = buffer;
         Ok(result)
@@ -225,16 +242,7 @@ impl MonteCarlo {
     fn trial_into(&self, trial: u64, trace: Option<&mut Trace>) -> Result<TrialResult> {
         let draw = self.draw(trial)?;
         let mut sensors = Sensors::new(draw.noise, trial_rng(self.seed, trial, Stream::Sensors))?;
-        let nominal = self.closed_loop.plan().speed;
-        let summary = if draw.speed == nominal && draw.trigger == 0.0 {
-            self.closed_loop.run(&draw.plant, &mut sensors, trace)?
-        } else {
-            self.closed_loop.replanned(draw.speed, draw.trigger)?.run(
-                &draw.plant,
-                &mut sensors,
-                trace,
-            )?
-        };
+        let summary = self.stop_loop.run_trial(&draw, &mut sensors, trace)?;
         Ok(TrialResult {
             trial,
             plant: draw.plant,
@@ -242,7 +250,7 @@ impl MonteCarlo {
             speed: draw.speed,
             trigger: draw.trigger,
             sample_key: self.sample_key(trial),
-            failed: failed(&summary, self.closed_loop.settings().path_tolerance),
+            failed: failed(&summary, self.closed_loop().settings().path_tolerance),
             summary,
             trace: None,
         })

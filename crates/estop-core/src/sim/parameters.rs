@@ -125,6 +125,18 @@ impl PlantParameters {
         }
     }
 
+    /// The nominal realistic plant for `vehicle`: Fiala tyres (they saturate at the friction
+    /// circle), μ = 1, and the documented drive-by-wire estimates of the actuators
+    /// ([`ActuatorSettings::dbw_steering`] at the vehicle's rate, [`ActuatorSettings::DBW_BRAKE`]).
+    pub fn dbw(vehicle: Vehicle) -> Self {
+        PlantParameters {
+            tire: TireModel::Fiala,
+            steering: ActuatorSettings::dbw_steering(vehicle.max_steering_rate),
+            torque: ActuatorSettings::DBW_BRAKE,
+            ..Self::nominal(vehicle)
+        }
+    }
+
     /// The same plant with the true vehicle's brake efficiency set to `brake_efficiency`.
     pub fn with_brake_efficiency(self, brake_efficiency: f64) -> Self {
         PlantParameters {
