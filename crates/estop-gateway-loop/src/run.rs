@@ -357,11 +357,14 @@ impl GatewayLoop {
             path: Periodic::new(1100, period(r.path_rate)),
         };
 
-        let reference_tracker = ReferenceTracker::new(
-            world.reference(),
-            ReferenceConfig::for_vehicle(&self.settings.vehicle),
-        );
-        let mut tracker = reference_tracker?;
+        // The curve runs at about 1 m/s: a window of 20 m of it, sampled every 0.3 m.
+        let reference_config = ReferenceConfig {
+            horizon: 20.0,
+            samples: 64,
+            ..ReferenceConfig::for_vehicle(&self.settings.vehicle)
+        };
+        let mut tracker = ReferenceTracker::new(world.reference(), reference_config)?;
+        tracker.reset(world.reference(), &world.rails(0.0, wheelbase).position);
         let mut plant: Option<Plant> = None;
         let mut input = estop_core::sim::PlantInput {
             steering_angle: 0.0,

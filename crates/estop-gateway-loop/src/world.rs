@@ -3,19 +3,18 @@
 //! reference curve the distance to the path is measured from, and the autonomy's driving before
 //! the fault.
 //!
-//! * The **reference curve** is eq. (13)'s minimum-jerk spline through the path's points with
-//!   arrival times at the entry speed and that speed at both ends: the path the autonomy means,
-//!   driven at cruise, independent of what the gateway plans. The distance to the path is the
-//!   true centre of gravity's e₁ about its closest point (eq. 5 with the true position, the
-//!   core loop's measure), found by estop-core's monotone closest-point tracker.
-//! * **Before the fault** the autonomy drives the car along the reference curve at its own
-//!   timing (the curve's time runs with the run's), at the entry speed: the car is where a
-//!   well-behaved autonomy would have put it, with the kinematic steering angle of the curve's
-//!   curvature. The car reaches the trigger point at the fault.
+//! * The **reference curve** is the path's curve (estop-core's [`PathCurve`]: eq. (13)'s
+//!   spline through the points at a constant speed), the path the autonomy means, independent
+//!   of what the gateway plans. The distance to the path is the true centre of gravity's e₁
+//!   about its closest point (eq. 5 with the true position, the core loop's measure), found by
+//!   estop-core's monotone closest-point tracker.
+//! * **Before the fault** the autonomy drives the car along the curve at the entry speed: the
+//!   car is where a well-behaved autonomy would have put it, with the kinematic steering angle
+//!   of the curve's curvature. The car reaches the trigger point at the fault.
 
 use estop_core::angle::wrap_angle;
 use estop_core::error::{Domain, Error, Result};
-use estop_core::planning::{BoundaryConditions, Point, Trajectory, Waypoints, min_jerk};
+use estop_core::planning::{PathCurve, Point, Trajectory, Waypoints};
 
 /// The run-up starts this far before the car's start, m (the SafePath then always has a point
 /// behind the car).
@@ -42,12 +41,10 @@ pub struct RailState {
 /// The world of one run (see the module documentation).
 #[derive(Debug, Clone)]
 pub struct World {
-    points: Vec<Point>,
-    cumulative: Vec<f64>,
-    reference: Trajectory,
+    curve: PathCurve,
     end: Point,
     speed: f64,
-    /// Reference-curve time at the start of the run.
+    /// Where the car starts, m along the curve.
     start: f64,
 }
 
@@ -96,34 +93,18 @@ impl World {
         let mut points = Vec::with_capacity(w.len() + 1);
         points.push(first - u0 * run_up);
         points.extend_from_slice(w);
-        let path = Waypoints::new(points.clone())?;
-        let cumulative = path.cumulative_distance().to_vec();
-        let times: Vec<f64> = cumulative.iter().map(|s| s / speed).collect();
-        let n = points.len();
-        let last_direction = match (points.get(n.wrapping_sub(2)), points.last()) {
-            (Some(&a), Some(&b)) => (b - a).normalize(),
-            _ => u0,
-        };
-        let boundary = BoundaryConditions {
-            start_velocity: u0 * speed,
-            start_acceleration: Point::zeros(),
-            end_velocity: last_direction * speed,
-            end_acceleration: Point::zeros(),
-        };
-        let reference = min_jerk(&path, &times, &boundary)?;
         Ok(World {
+            curve: PathCurve::new(&Waypoints::new(points)?)?,
             end: waypoints.last(),
             speed,
-            start: (run_up + trigger - driven) / speed,
-            points,
-            cumulative,
-            reference,
+            start: run_up + trigger - driven,
         })
     }
 
-    /// The reference curve.
+    /// The reference curve (its trajectory runs at about 1 m/s: its time is about the arc
+    /// length).
     pub fn reference(&self) -> &Trajectory {
-        &self.reference
+        self.curve.trajectory()
     }
 
     /// The path's last waypoint (where the car should stop).
@@ -133,49 +114,37 @@ impl World {
 
     /// The path the autonomy streams, world frame (the run-up's start, then the waypoints).
     pub fn points(&self) -> &[Point] {
-        &self.points
+        self.curve.waypoints().points()
     }
 
-    /// Reference-curve time at `t` seconds into the run.
-    pub fn reference_time(&self, t: f64) -> f64 {
-        self.start + t
+    /// Where the autonomy's driving puts the car `t` seconds into the run, m along the curve.
+    pub fn along(&self, t: f64) -> f64 {
+        self.start + self.speed * t
     }
 
     /// The car on the autonomy's rails at `t` seconds into the run.
     pub fn rails(&self, t: f64, wheelbase: f64) -> RailState {
-        let s = self.reference.state(self.reference_time(t));
-        let speed = s.velocity.norm();
-        let cross = s.velocity.x * s.acceleration.y - s.velocity.y * s.acceleration.x;
-        let (yaw_rate, curvature) = if speed > 1e-9 {
-            (cross / (speed * speed), cross / (speed * speed * speed))
-        } else {
-            (0.0, 0.0)
-        };
+        let p = self.curve.at(self.along(t));
         RailState {
-            position: s.position,
-            heading: wrap_angle(s.velocity.y.atan2(s.velocity.x)),
-            speed,
-            yaw_rate,
-            steering_angle: (wheelbase * curvature).atan(),
+            position: p.position,
+            heading: wrap_angle(p.heading),
+            speed: self.speed,
+            yaw_rate: self.speed * p.curvature,
+            steering_angle: (wheelbase * p.curvature).atan(),
         }
     }
 
-    /// The points of the path from the last one at or behind arc length `along` (m along the
-    /// streamed path) to the end: what the autonomy sends when the car is there.
+    /// The points of the path from the last one at or behind `along` (m along the curve) to
+    /// the end: what the autonomy sends when the car is there.
     pub fn ahead(&self, along: f64) -> &[Point] {
-        let from = self
-            .cumulative
+        let w = self.curve.waypoints();
+        let from = w
+            .cumulative_distance()
             .iter()
             .rposition(|&c| c <= along)
             .unwrap_or(0)
-            .min(self.points.len().saturating_sub(2));
-        self.points.get(from..).unwrap_or(&self.points)
-    }
-
-    /// Arc length along the streamed path at `t` seconds into the run: the reference curve
-    /// arrives at each point at the entry speed.
-    pub fn along(&self, t: f64) -> f64 {
-        self.speed * self.reference_time(t)
+            .min(w.len().saturating_sub(2));
+        w.points().get(from..).unwrap_or(w.points())
     }
 }
 
@@ -192,7 +161,7 @@ mod tests {
         assert!((at_fault.position - w.first()).norm() < 1e-9);
         // The spline bends a little ahead of the lane change (eq. 13 spreads the curvature).
         assert!(at_fault.heading.abs() < 1e-3, "{}", at_fault.heading);
-        assert!((at_fault.speed - 15.0).abs() < 1e-2, "{}", at_fault.speed);
+        assert_eq!(at_fault.speed, 15.0);
         // The run-up is straight: hardly any steering or yaw.
         let start = world.rails(0.0, 2.85);
         assert!(
@@ -211,11 +180,11 @@ mod tests {
         assert_eq!(world.ahead(world.along(1.0)).first(), Some(&w.first()));
         // The reference passes through every waypoint.
         for p in w.points() {
-            let closest = (0..=20_000)
-                .map(|k| world.reference().end_time() * f64::from(k) / 20_000.0)
+            let closest = (0..=80_000)
+                .map(|k| world.reference().end_time() * f64::from(k) / 80_000.0)
                 .map(|t| (world.reference().state(t).position - p).norm())
                 .fold(f64::INFINITY, f64::min);
-            assert!(closest < 3e-3, "{p:?}: {closest}");
+            assert!(closest < 1e-3, "{p:?}: {closest}");
         }
     }
 

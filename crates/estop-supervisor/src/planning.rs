@@ -3,6 +3,16 @@
 //! control loop (the planner thread) and hands the [`PlanOutcome`] back with
 //! `Supervisor::handle_plan`.
 //!
+//! Where a plan starts: at the point of the SafePath's curve (estop-core's [`PathCurve`]: the
+//! geometry its waypoints mean) closest to the measured position, heading along the curve,
+//! then the waypoints ahead of that point. The measured position and heading never enter the
+//! plan's geometry: planned from a noisy position half a metre before a waypoint, the first
+//! segment would have to bend by the position's noise and the polyline's corner within a
+//! fraction of a second (tens of m/s² of lateral acceleration), and a replan from a state
+//! with a heading error would draw a new path swinging around the old one. The tracker
+//! measures and corrects the car's offset from the curve; the plan re-times the stop from the
+//! measured speed along the same path.
+//!
 //! Time base: a plan's trajectory starts (t = 0) at the state it was planned from. A replan
 //! after the trigger must be followed by a tracker whose clock started at an earlier plan's
 //! start (its `origin`), so its trajectory is shifted by `start − origin` here, on the planner
@@ -10,7 +20,7 @@
 
 use std::time::Duration;
 
-use estop_core::planning::{Point, StopOptions, StopPlan, Waypoints, plan_stop};
+use estop_core::planning::{PathCurve, Point, StopOptions, StopPlan, Waypoints, plan_stop};
 
 /// A plan's verdict (feasible, marginal or infeasible), as logged with each ready plan.
 pub use estop_core::planning::Verdict;
@@ -22,18 +32,20 @@ pub struct PlanRequest {
     pub id: u64,
     /// Sequence id of the SafePath.
     pub seq: u8,
-    /// Waypoints, world frame.
+    /// The SafePath's waypoints, world frame.
     pub points: Vec<Point>,
+    /// The measured position the plan starts from (on the path's curve, closest to it), m.
+    pub position: Point,
     /// Speed at the start of the plan, m/s.
     pub speed: f64,
-    /// Heading at the start, rad.
+    /// The measured heading, rad (logged; the plan heads along the path's curve).
     pub heading: f64,
     /// Supervisor time of the measurement the plan starts from.
     pub start: Duration,
     /// Supervisor time the trajectory's t = 0 is put at (≤ `start`; `start` in PASSIVE).
     pub origin: Duration,
-    /// Options of `plan_stop` (heading is set from `heading`; the start acceleration is the
-    /// planned one at a replan, 0 in PASSIVE).
+    /// Options of `plan_stop` (the heading is the path curve's at the start; the start
+    /// acceleration is the planned one at a replan, 0 in PASSIVE).
     pub options: StopOptions,
 }
 
@@ -51,15 +63,20 @@ pub struct PlanOutcome {
 }
 
 impl PlanRequest {
-    /// Runs estop-core's `plan_stop` (section 3.2 / 4.2); pure and deterministic.
+    /// Runs estop-core's `plan_stop` (section 3.2 / 4.2) from the point of the path's curve
+    /// closest to `position` (see the module documentation); pure and deterministic.
     pub fn execute(&self) -> PlanOutcome {
-        let options = StopOptions {
-            heading: Some(self.heading),
-            ..self.options
-        };
         let offset = self.start.saturating_sub(self.origin).as_secs_f64();
         let result = Waypoints::new(self.points.clone())
-            .and_then(|w| plan_stop(&w, self.speed.max(0.0), &options))
+            .and_then(|w| PathCurve::new(&w))
+            .and_then(|curve| {
+                let from = curve.closest(&self.position)?;
+                let options = StopOptions {
+                    heading: Some(from.heading),
+                    ..self.options
+                };
+                plan_stop(&curve.ahead_of(&from)?, self.speed.max(0.0), &options)
+            })
             .and_then(|plan| {
                 if offset > 0.0 {
                     Ok(StopPlan {
@@ -92,6 +109,7 @@ mod tests {
             id: 1,
             seq: 0,
             points,
+            position: Point::zeros(),
             speed: 10.0,
             heading: 0.0,
             start: Duration::ZERO,

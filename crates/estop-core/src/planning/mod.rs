@@ -15,6 +15,7 @@ pub mod cubic;
 pub mod friction;
 pub mod min_jerk;
 pub mod optimal;
+pub mod path_curve;
 pub mod polynomial;
 pub mod stop;
 pub mod timing;
@@ -27,6 +28,7 @@ pub use cubic::cubic_spline;
 pub use friction::{AxleUtilization, FrictionReport};
 pub use min_jerk::{BoundaryConditions, Solver, min_jerk, min_jerk_with};
 pub use optimal::{OptimalDetails, OptimalSettings};
+pub use path_curve::{CurvePoint, PathCurve};
 pub use stop::{
     FallbackReason, FrictionAwareDetails, FrictionAwareOutcome, Profile, StopOptions, StopPlan,
     plan_stop,

@@ -256,11 +256,11 @@ mod tests {
     }
 
     fn plan(start: Duration, origin: Duration, from: Point, speed: f64) -> ReadyPlan {
-        let points = estop_core::planning::path_ahead(from, 0.0, &lane_change(), 0.5);
         let out = PlanRequest {
             id: 1,
             seq: 0,
-            points,
+            points: lane_change(),
+            position: from,
             speed,
             heading: 0.0,
             start,
@@ -351,12 +351,12 @@ mod tests {
         let v = Vehicle::mkz();
         let mut f = PathTracking::new(&v, &ControlSettings::default(), 1.0, 3250.0).unwrap();
         let planned_at = Duration::from_millis(10_000);
-        let p = plan(planned_at, planned_at, Point::new(-2.68, 0.0), 13.4);
+        let p = plan(planned_at, planned_at, Point::new(2.0, 0.0), 13.4);
         let now = planned_at + Duration::from_millis(200);
-        let mut tracker = f.tracker(&p, now, &measurement(0.0, 13.4)).unwrap();
-        let c = tracker.step(now, &measurement(0.0, 13.4));
+        let mut tracker = f.tracker(&p, now, &measurement(4.68, 13.4)).unwrap();
+        let c = tracker.step(now, &measurement(4.68, 13.4));
         assert_eq!(c.status, Status::Tracking);
-        // The closest point to x = 0 is 2.68 m along the plan: ≈ 0.2 s at 13.4 m/s.
+        // The closest point to x = 4.68 is 2.68 m along the plan: ≈ 0.2 s at 13.4 m/s.
         assert!(
             (c.tracking.reference_time - 0.2).abs() < 0.01,
             "{:?}",

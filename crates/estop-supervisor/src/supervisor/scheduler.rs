@@ -14,7 +14,7 @@
 use std::time::Duration;
 
 use estop_core::control::{Command, Measurement};
-use estop_core::planning::{Point, StopOptions, path_ahead};
+use estop_core::planning::{Point, StopOptions};
 
 use crate::codec::estop::PlanSource;
 use crate::codec::safe_path::{SafePathHeader, SafePathPoint};
@@ -26,9 +26,6 @@ use crate::stop::ReadyPlan;
 
 /// How long a planning job may stay unanswered before another is issued.
 pub const PLAN_RETRY: Duration = Duration::from_secs(1);
-/// Waypoints closer than this ahead of the vehicle are dropped when planning from the current
-/// position, m.
-const MIN_AHEAD: f64 = 0.5;
 
 /// What a SafePath that completed became.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -326,8 +323,8 @@ impl PlanScheduler {
     }
 }
 
-/// A planning job from `position` (heading `heading`, `speed`) along `path`: the position,
-/// then the waypoints still ahead of it.
+/// A planning job from `position` (heading `heading`, `speed`) along `path` (the job starts the
+/// plan on the path's curve: see [`crate::planning`]).
 #[allow(clippy::too_many_arguments)]
 fn plan_request(
     id: u64,
@@ -342,7 +339,8 @@ fn plan_request(
     PlanRequest {
         id,
         seq: path.seq,
-        points: path_ahead(position, heading, &path.points, MIN_AHEAD),
+        points: path.points.clone(),
+        position,
         speed: speed.max(0.0),
         heading,
         start,
@@ -423,6 +421,7 @@ mod tests {
                 Point::new(10.0, 0.0),
                 Point::new(20.0, 0.0),
             ],
+            position: Point::zeros(),
             speed: 5.0,
             heading: 0.0,
             start,
@@ -646,7 +645,9 @@ mod tests {
                 (c.tracking.e1, c.tracking.e2)
             );
             let req = replan.request;
-            assert_eq!(req.points[0], Point::new(120.0, 0.4), "{what}");
+            // The path held, and the measured position the plan starts beside.
+            assert_eq!(req.points, p.path.as_ref().unwrap().points, "{what}");
+            assert_eq!(req.position, Point::new(120.0, 0.4), "{what}");
             assert_eq!((req.heading, req.speed), (0.05, 10.0));
             assert_eq!((req.start, req.origin), (t0, Duration::from_millis(1500)));
             assert_eq!(req.options.start_acceleration, -2.5);

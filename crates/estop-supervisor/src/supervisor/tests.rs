@@ -461,9 +461,10 @@ fn keeps_a_plan_ready_and_reports_the_source() {
             _ => None,
         })
         .unwrap();
-    // Planned from the vehicle's position (the pose carried forward 2 ms), world frame.
-    // (WheelSpeed carries 0.01 rad/s: the speed is 13.4 m/s to 2e-3 m/s.)
-    assert!((req.points[0] - Point::new(100.0 + 13.4 * 0.002, 0.0)).norm() < 1e-5);
+    // Planned from the vehicle's position (the pose carried forward 2 ms), world frame, along
+    // the whole path. (WheelSpeed carries 0.01 rad/s: the speed is 13.4 m/s to 2e-3 m/s.)
+    assert!((req.position - Point::new(100.0 + 13.4 * 0.002, 0.0)).norm() < 1e-5);
+    assert!((req.points[0] - Point::new(100.0, 0.0)).norm() < 1e-9);
     assert!((req.points[1] - Point::new(110.0, 0.0)).norm() < 1e-9);
     run_plans(&mut h, &outs);
     assert!(h.sup.plan_ready(h.now));
@@ -924,7 +925,7 @@ fn the_tracking_stop_replans_from_the_actual_state_when_it_differs_materially() 
     let (at, first) = &requests[0];
     // From the measured state, on the clock of the plan followed since the trigger.
     assert!(
-        (first.points[0].x - 13.4 * at.as_secs_f64()).abs() < 0.2,
+        (first.position.x - 13.4 * at.as_secs_f64()).abs() < 0.2,
         "{first:?}"
     );
     assert!((first.speed - 13.4).abs() < 0.01);
