@@ -36,8 +36,8 @@ use estop_core::control::{Command, ControllerConfig};
 use estop_core::error::{Domain, Error, Result};
 use estop_core::planning::Waypoints;
 use estop_core::sim::{
-    ClosedLoop, LoopSettings, Plant, PlantState, Sample, Sensors, StopKind, StopLoop, Summary,
-    Trace, TrialDraw,
+    ClosedLoop, LoopSettings, Plant, PlantInput, PlantParameters, PlantState, Sample, Sensors,
+    StopKind, StopLoop, Summary, Trace, TrialDraw,
 };
 use estop_supervisor::codec::Message;
 use estop_supervisor::codec::dbw_command::{BrakeCmd, SteeringCmd, ThrottleCmd};
@@ -347,14 +347,16 @@ impl GatewayLoop {
         ));
         let sample_period = micros(loop_settings.period()).max(1);
         let period = GatewayLoopSettings::period;
-        // Phases (µs) so that the sources do not all send at the same instant.
+        // Phases (µs) so that the sources do not all send at the same instant, on the
+        // samples' grid (their measurements then cost no extra integration step).
+        let grid = sample_period;
         let mut sources = Sources {
-            ins: Periodic::new(700, period(r.ins_rate)),
-            wheel: Periodic::new(300, period(r.wheel_rate)),
-            report: Periodic::new(500, period(r.report_rate)),
-            gear: Periodic::new(900, period(r.gear_rate)),
+            ins: Periodic::new(3 * grid, period(r.ins_rate)),
+            wheel: Periodic::new(grid, period(r.wheel_rate)),
+            report: Periodic::new(2 * grid, period(r.report_rate)),
+            gear: Periodic::new(4 * grid, period(r.gear_rate)),
             command: Periodic::new(0, period(r.command_rate)),
-            path: Periodic::new(1100, period(r.path_rate)),
+            path: Periodic::new(5 * grid, period(r.path_rate)),
         };
 
         // The curve runs at about 1 m/s: a window of 20 m of it, sampled every 0.3 m.
@@ -365,10 +367,16 @@ impl GatewayLoop {
         };
         let mut tracker = ReferenceTracker::new(world.reference(), reference_config)?;
         tracker.reset(world.reference(), &world.rails(0.0, wheelbase).position);
-        let mut plant: Option<Plant> = None;
-        let mut input = estop_core::sim::PlantInput {
-            steering_angle: 0.0,
-            wheel_torque: 0.0,
+        let mut car = Car {
+            world: &world,
+            params: draw.plant,
+            wheelbase,
+            release,
+            plant: None,
+            input: PlantInput {
+                steering_angle: 0.0,
+                wheel_torque: 0.0,
+            },
         };
         let mut summary = Summary::start(world.rails(0.0, wheelbase).position);
         let mut next_sample = 0u64;
@@ -383,45 +391,12 @@ impl GatewayLoop {
         let mut now = 0u64;
 
         loop {
-            // 1. The plant to `now`.
-            if plant.is_none() && now >= release {
-                let rails = world.rails(seconds(release), wheelbase);
-                let state = PlantState {
-                    time: seconds(release),
-                    position: rails.position,
-                    heading: rails.heading,
-                    vx: rails.speed,
-                    vy: 0.0,
-                    yaw_rate: rails.yaw_rate,
-                    steering_angle: rails.steering_angle,
-                    steering_rate: 0.0,
-                    wheel_torque: 0.0,
-                    stopped: false,
-                };
-                plant = Some(Plant::new(draw.plant, &state)?);
+            // 1. The plant: created at the release, integrated only where its state is
+            //    needed (a measurement, a command reaching the modules, a sample) or at the
+            //    release itself.
+            if now == release {
+                car.state(now, &dbw)?;
             }
-            if let Some(p) = plant.as_mut() {
-                let dt = seconds(now) - p.state().time;
-                if dt > 1e-9 {
-                    p.step(dt, &input)?;
-                }
-            }
-            let state = match plant.as_ref() {
-                Some(p) => *p.state(),
-                None => {
-                    let rails = world.rails(seconds(now), wheelbase);
-                    PlantState {
-                        time: seconds(now),
-                        position: rails.position,
-                        heading: rails.heading,
-                        vx: rails.speed,
-                        yaw_rate: rails.yaw_rate,
-                        steering_angle: rails.steering_angle,
-                        ..PlantState::default()
-                    }
-                }
-            };
-
             // 2. Frames that have arrived.
             while let Some((to, frame)) = bus.arrived(now) {
                 match to {
@@ -443,7 +418,11 @@ impl GatewayLoop {
                             &mut journal,
                         );
                     }
-                    Receiver::Dbw => dbw.receive(now, &frame, state.vx),
+                    Receiver::Dbw => {
+                        let speed = car.state(now, &dbw)?.vx;
+                        dbw.receive(now, &frame, speed);
+                        car.refresh_input(now, &dbw);
+                    }
                     Receiver::Autonomy => autonomy.receive(&frame),
                 }
             }
@@ -494,27 +473,34 @@ impl GatewayLoop {
             }
             // 5. The sources.
             let mut measured = None;
-            let mut measure =
-                |sensors: &mut Sensors| *measured.get_or_insert_with(|| sensors.measure(&state));
+            let mut measure = |car: &mut Car, dbw: &Dbw, sensors: &mut Sensors| -> Result<_> {
+                if let Some(m) = measured {
+                    return Ok(m);
+                }
+                let state = car.state(now, dbw)?;
+                let m = (state, sensors.measure(&state));
+                measured = Some(m);
+                Ok(m)
+            };
             let commanding = match r.fault {
                 Fault::TriggerFrame | Fault::LocalTrigger => true,
                 _ => now < fault,
             };
             if sources.ins.due(now) {
-                let m = measure(sensors);
+                let (_, m) = measure(&mut car, &dbw, sensors)?;
                 for f in ins.frames(&m) {
                     bus.send(now, Receiver::Gateway(Bus::Autonomy), f);
                     bus.send(now, Receiver::Autonomy, f);
                 }
             }
             if sources.wheel.due(now) {
-                let m = measure(sensors);
+                let (_, m) = measure(&mut car, &dbw, sensors)?;
                 for f in dbw.wheel_frames(&m) {
                     bus.send(now, Receiver::Gateway(Bus::Vehicle), f);
                 }
             }
             if sources.report.due(now) {
-                let m = measure(sensors);
+                let (state, m) = measure(&mut car, &dbw, sensors)?;
                 for f in dbw.report_frames(now, &m, &state) {
                     bus.send(now, Receiver::Gateway(Bus::Vehicle), f);
                 }
@@ -530,7 +516,8 @@ impl GatewayLoop {
                 let intent = if nonsense {
                     Intent::Nonsense
                 } else {
-                    Intent::Drive(state.steering_angle * vehicle.steering_ratio)
+                    let steering = world.rails(seconds(now), wheelbase).steering_angle;
+                    Intent::Drive(steering * vehicle.steering_ratio)
                 };
                 for f in autonomy.commands(intent) {
                     bus.send(now, Receiver::Gateway(Bus::Autonomy), f);
@@ -568,7 +555,8 @@ impl GatewayLoop {
             // 7. A sample on the 500 Hz grid, once the car is the plant's.
             if now >= next_sample {
                 next_sample += sample_period;
-                if let Some(p) = plant.as_ref() {
+                let state = car.state(now, &dbw)?;
+                if let Some(p) = car.plant.as_ref() {
                     let point = tracker.update(world.reference(), &state.position);
                     let (sin, cos) = point.heading.sin_cos();
                     let d = state.position - point.position;
@@ -601,15 +589,12 @@ impl GatewayLoop {
                 }
             }
 
-            if let Some(p) = plant.as_ref() {
-                input = dbw.input(now, p.state().steering_angle);
-                // At rest: on until the supervisor has seen the standstill and holds the car.
-                if p.is_stopped() && sup.state() != State::Active {
-                    break;
-                }
+            // At rest: on until the supervisor has seen the standstill and holds the car.
+            if car.is_stopped() && sup.state() != State::Active {
+                break;
             }
             if now >= end {
-                timed_out = !plant.as_ref().is_some_and(Plant::is_stopped);
+                timed_out = !car.is_stopped();
                 break;
             }
             // The next instant.
@@ -632,8 +617,8 @@ impl GatewayLoop {
             now = t.max(now + 1);
         }
 
-        let p = plant.as_ref();
-        let last = p.map_or(summary_state(&world, now, wheelbase), |p| *p.state());
+        let last = car.state(now, &dbw)?;
+        let p = car.plant.as_ref();
         summary.timed_out = timed_out;
         summary.steps = samples;
         summary.time_off_path = off_path as f64 * seconds(sample_period);
@@ -744,14 +729,66 @@ impl GatewayLoop {
     }
 }
 
-/// The rails' state at `now` (a run that ended before the release).
-fn summary_state(world: &World, now: u64, wheelbase: f64) -> PlantState {
-    let rails = world.rails(seconds(now), wheelbase);
-    PlantState {
-        position: rails.position,
-        heading: rails.heading,
-        vx: rails.speed,
-        ..PlantState::default()
+/// The car: on the autonomy's rails until the release, then the plant, integrated lazily with
+/// the DBW modules' input held between the instants its state is asked for.
+struct Car<'w> {
+    world: &'w World,
+    params: PlantParameters,
+    wheelbase: f64,
+    release: u64,
+    plant: Option<Plant>,
+    input: PlantInput,
+}
+
+impl Car<'_> {
+    /// The state at `now` (never earlier than the last asked for).
+    fn state(&mut self, now: u64, dbw: &Dbw) -> Result<PlantState> {
+        if self.plant.is_none() && now >= self.release {
+            let rails = self.world.rails(seconds(self.release), self.wheelbase);
+            let start = PlantState {
+                time: seconds(self.release),
+                position: rails.position,
+                heading: rails.heading,
+                vx: rails.speed,
+                vy: 0.0,
+                yaw_rate: rails.yaw_rate,
+                steering_angle: rails.steering_angle,
+                steering_rate: 0.0,
+                wheel_torque: 0.0,
+                stopped: false,
+            };
+            self.input = dbw.input(self.release, rails.steering_angle);
+            self.plant = Some(Plant::new(self.params, &start)?);
+        }
+        let Some(p) = self.plant.as_mut() else {
+            let rails = self.world.rails(seconds(now), self.wheelbase);
+            return Ok(PlantState {
+                time: seconds(now),
+                position: rails.position,
+                heading: rails.heading,
+                vx: rails.speed,
+                yaw_rate: rails.yaw_rate,
+                steering_angle: rails.steering_angle,
+                ..PlantState::default()
+            });
+        };
+        let dt = seconds(now) - p.state().time;
+        if dt > 1e-9 {
+            p.step(dt, &self.input)?;
+        }
+        self.input = dbw.input(now, p.state().steering_angle);
+        Ok(*p.state())
+    }
+
+    /// The modules' input from `now` on (after a command reached them).
+    fn refresh_input(&mut self, now: u64, dbw: &Dbw) {
+        if let Some(p) = self.plant.as_ref() {
+            self.input = dbw.input(now, p.state().steering_angle);
+        }
+    }
+
+    fn is_stopped(&self) -> bool {
+        self.plant.as_ref().is_some_and(Plant::is_stopped)
     }
 }
 
