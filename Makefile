@@ -17,9 +17,15 @@ PY := $(BIN)/python
 ENV_STAMP := $(VENV)/.requirements-installed
 OUT ?= out
 export HYPOTHESIS_PROFILE ?= ci
+# Every property test draws the same cases on every machine, so that a verdict never depends on
+# the draw: proptest from a fixed seed with nothing written on failure, hypothesis derandomised
+# (its `ci` profile). `make test-thorough` draws from random seeds, ten times as many.
+PROPTEST_SEED ?= 20231217
+DETERMINISTIC := PROPTEST_RNG_SEED=$(PROPTEST_SEED) PROPTEST_DISABLE_FAILURE_PERSISTENCE=1
+THOROUGH_SCALE ?= 10
 
 .PHONY: help env build demo test lint fmt test-rust test-python stubtest clean \
-	gateway gateway-aarch64 cross-deps cross-build test-aarch64
+	gateway gateway-aarch64 cross-deps cross-build test-aarch64 test-thorough
 
 # aarch64 cross-build (Raspberry Pi Zero 2) with Debian's Rust and cross toolchain, in its own
 # target directory so that it never fights the rustup toolchain's artefacts.
@@ -64,8 +70,13 @@ fmt: env ## format Rust and Python sources
 	$(BIN)/ruff format python tests
 	$(BIN)/ruff check --fix python tests
 
-test-rust: ## Rust unit and property tests
-	cargo test --workspace --locked
+test-rust: ## Rust unit and property tests (fixed seeds)
+	$(DETERMINISTIC) cargo test --workspace --locked
+
+test-thorough: build ## property tests from random seeds, THOROUGH_SCALE times the cases (not in CI)
+	ESTOP_PROPTEST_SCALE=$(THOROUGH_SCALE) PROPTEST_CASES=$$((256 * $(THOROUGH_SCALE))) \
+		ESTOP_FUZZ_CASES=100000 cargo test --release --workspace --locked
+	HYPOTHESIS_PROFILE=thorough $(BIN)/pytest -q -p no:cacheprovider -m "not sil"
 
 # The gateway's codec, CLI and SIL tests run the x86-64 release build and the aarch64 release
 # build under qemu: the model-predictive tracking stop (`control.law = "mpc"`) does not keep the
@@ -107,7 +118,7 @@ cross-build: cross-deps
 		-p estop-gateway -p estop-supervisor -p estop-core --lib --bins
 
 test-aarch64: cross-build ## the gateway's, the supervisor's and estop-core's tests under qemu-aarch64-static
-	$(CROSS_CARGO) test --profile cross-test --locked --target $(CROSS_TARGET) \
+	$(DETERMINISTIC) $(CROSS_CARGO) test --profile cross-test --locked --target $(CROSS_TARGET) \
 		-p estop-gateway -p estop-supervisor -p estop-core --lib --bins
 
 stubtest: build ## check python/estop/_core.pyi against the extension
@@ -193,7 +204,7 @@ SOAK_SIL_S ?= 600
 
 test-faults: build ## fault injection: SIL faults, bus-off, babbling, short soaks
 	cargo build --release --locked -p estop-gateway
-	cargo test --locked -p estop-gateway --test faults_bus_off --test faults_babble --test soak
+	$(DETERMINISTIC) cargo test --locked -p estop-gateway --test faults_bus_off --test faults_babble --test soak
 	ESTOP_GATEWAY=$(CURDIR)/target/release/estop-gateway \
 		$(BIN)/pytest -q tests/sil/test_faults.py tests/sil/test_soak.py
 
@@ -257,8 +268,7 @@ MUTANTS_SHARDS ?= 8
 MUTANTS_SHARD ?=
 MUTANTS_OUT := $(OUT)/mutants
 # Proptest draws the same cases in every run, so that a mutant is judged the same way twice.
-MUTANTS_ENV := CARGO_TARGET_DIR=$(CURDIR)/target/mutants PROPTEST_RNG_SEED=20231217 \
-	PROPTEST_DISABLE_FAILURE_PERSISTENCE=1
+MUTANTS_ENV := CARGO_TARGET_DIR=$(CURDIR)/target/mutants $(DETERMINISTIC)
 
 .PHONY: mutants mutants-tool
 

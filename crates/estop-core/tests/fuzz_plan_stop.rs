@@ -76,6 +76,16 @@ const ARGUMENTS: [&str; 6] = [
     "knot_times",
 ];
 
+/// Where failures are saved: beside this file (`fuzz_plan_stop.regressions`, replayed first),
+/// unless `PROPTEST_DISABLE_FAILURE_PERSISTENCE` is set (`make test`: a fixed seed, nothing
+/// written; the saved cases are named tests below).
+fn persistence() -> Option<Box<dyn proptest::test_runner::FailurePersistence>> {
+    if std::env::var_os("PROPTEST_DISABLE_FAILURE_PERSISTENCE").is_some() {
+        return None;
+    }
+    Some(Box::new(FileFailurePersistence::WithSource("regressions")))
+}
+
 /// Plans (true) or typed errors (false); a failed property is an `Err`.
 fn check(
     xy: &[[f64; 2]],
@@ -170,7 +180,7 @@ fn check(
 proptest! {
     #![proptest_config(Config {
         cases: cases(300),
-        failure_persistence: Some(Box::new(FileFailurePersistence::WithSource("regressions"))),
+        failure_persistence: persistence(),
         max_shrink_iters: 4096,
         ..Config::default()
     })]
@@ -208,4 +218,12 @@ fn the_inputs_reach_the_planner() {
         planned >= 100 && refused >= 20,
         "planned {planned}, refused {refused}"
     );
+}
+
+/// The case saved in `fuzz_plan_stop.regressions`: a NaN start acceleration on the shortest
+/// path is a typed error naming it, not a panic or a plan.
+#[test]
+fn a_nan_start_acceleration_is_a_typed_error() {
+    let planned = check(&[[0.0, 0.0], [0.5, 0.0]], 0.5, None, f64::NAN, 1.0, false);
+    assert!(matches!(planned, Ok(false)), "{planned:?}");
 }

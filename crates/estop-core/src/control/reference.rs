@@ -996,8 +996,83 @@ mod tests {
         min_jerk(&w, &times, &bc).unwrap()
     }
 
+    /// Tracks a point moving along `tr` at `offset` to its left (61 updates over the stop) and
+    /// checks what [`ReferenceTracker::update`] documents. An update that scans finds the
+    /// window's global minimum: never farther than a 2000-sample brute force of the window,
+    /// up to 10⁻⁹ m. An update that follows finds a local minimum of the distance in
+    /// (t0, t0 + one sample spacing]: a stationary point, (r − p)·ṙ = 0 to rounding, with the
+    /// distance curving up; it may keep that minimum while another part of the window is as
+    /// near or nearer (a path that comes back, or a spline that slows to a crawl before its
+    /// end), until the next scan, at most `SCAN_EVERY` − 1 updates later. The reference never
+    /// goes back.
+    fn follow_guarantee_holds(tr: &Trajectory, offset: f64) -> std::result::Result<(), String> {
+        let mut tracker = ReferenceTracker::new(tr, ReferenceConfig::default()).unwrap();
+        let steps = 60;
+        let mut since_scan = 0;
+        for k in 0..=steps {
+            let t = tr.end_time() * k as f64 / steps as f64;
+            let on = path_point(tr, t, 10.0, Point::x());
+            let q = on.position + Point::new(-on.tangent.y, on.tangent.x) * offset;
+            let t0 = tracker.time();
+            let point = tracker.update(tr, &q);
+            let found = (point.position - q).norm();
+            if point.time < t0 {
+                return Err(format!("step {k}: went back from {t0} to {}", point.time));
+            }
+            if tracker.scan_due == SCAN_EVERY - 1 {
+                since_scan = 0;
+                let t1 = (t0 + tracker.config().horizon).min(tr.end_time());
+                let (_, brute) = brute_force(tr, &q, t0, t1, 2000);
+                if found > brute + 1e-9 {
+                    return Err(format!("step {k} (scan): found {found} brute {brute}"));
+                }
+            } else {
+                since_scan += 1;
+                let s = tr.state(point.time);
+                let offset = s.position - q;
+                let g = offset.dot(&s.velocity);
+                let dg = s.velocity.norm_squared() + offset.dot(&s.acceleration);
+                let scale = offset.norm() * s.velocity.norm();
+                if g.abs() > 1e-9 * scale || dg <= 0.0 || since_scan >= SCAN_EVERY {
+                    return Err(format!(
+                        "step {k} (follow): g {g} (scale {scale}), g' {dg}, {since_scan} since a scan"
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// A draw that failed the former form of `tracking_matches_brute_force` (seen on aarch64):
+    /// 6 m from 19 m/s (30 m/s², no car's stop), so the spline slows to 0.5 m/s in its last
+    /// centimetres and the distance to the point has two minima 4.7·10⁻⁹ m apart in the
+    /// window, at t = 0.3041 s and at the end (0.3146 s). At update 58 the tracker followed
+    /// the first (a local minimum, as documented) while the brute force of the whole window
+    /// took the end: the two references are equally near, and the next scan takes the closer.
+    #[test]
+    fn follows_a_local_minimum_where_two_are_equally_near() {
+        let lengths = [3.0, 3.0];
+        let turns = [0.0, 0.249_479_405_313_706, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        let (speed, offset) = (19.073_160_474_764_4, 1.838_594_542_487_448_4);
+        let tr = random_spline(&lengths, &turns, speed);
+        follow_guarantee_holds(&tr, offset).unwrap();
+        // The former assertion (the window's global minimum at every update) fails here.
+        let mut tracker = ReferenceTracker::new(&tr, ReferenceConfig::default()).unwrap();
+        let mut worst = 0.0f64;
+        for k in 0..=60 {
+            let t = tr.end_time() * f64::from(k) / 60.0;
+            let on = path_point(&tr, t, 10.0, Point::x());
+            let q = on.position + Point::new(-on.tangent.y, on.tangent.x) * offset;
+            let t0 = tracker.time();
+            let found = (tracker.update(&tr, &q).position - q).norm();
+            let t1 = (t0 + tracker.config().horizon).min(tr.end_time());
+            worst = worst.max(found - brute_force(&tr, &q, t0, t1, 2000).1);
+        }
+        assert!(worst > 1e-9 && worst < 1e-8, "{worst}");
+    }
+
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(32))]
+        #![proptest_config(ProptestConfig::with_cases(crate::property_cases::cases(32)))]
 
         /// Global closest point (reset) against brute-force sampling on random splines.
         #[test]
@@ -1018,8 +1093,8 @@ mod tests {
             prop_assert!(found <= brute + 1e-9, "found {} brute {}", found, brute);
         }
 
-        /// Following a point that moves along the path with a lateral offset: each step's
-        /// reference matches brute force over the search window.
+        /// Following a point that moves along the path with a lateral offset: every update
+        /// keeps the tracker's documented guarantee ([`follow_guarantee_holds`]).
         #[test]
         fn tracking_matches_brute_force(
             lengths in proptest::collection::vec(3.0f64..10.0, 2..8),
@@ -1028,19 +1103,8 @@ mod tests {
             offset in -2.0f64..2.0,
         ) {
             let tr = random_spline(&lengths, &turns, speed);
-            let mut tracker = ReferenceTracker::new(&tr, ReferenceConfig::default()).unwrap();
-            let steps = 60;
-            for k in 0..=steps {
-                let t = tr.end_time() * k as f64 / steps as f64;
-                let on = path_point(&tr, t, 10.0, Point::x());
-                let q = on.position + Point::new(-on.tangent.y, on.tangent.x) * offset;
-                let t0 = tracker.time();
-                let point = tracker.update(&tr, &q);
-                let found = (point.position - q).norm();
-                let t1 = (t0 + tracker.config().horizon).min(tr.end_time());
-                let (_, brute) = brute_force(&tr, &q, t0, t1, 2000);
-                prop_assert!(found <= brute + 1e-9, "step {}: found {} brute {}", k, found, brute);
-                prop_assert!(point.time >= t0);
+            if let Err(e) = follow_guarantee_holds(&tr, offset) {
+                prop_assert!(false, "{}", e);
             }
         }
 

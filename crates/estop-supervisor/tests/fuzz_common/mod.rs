@@ -20,17 +20,27 @@ pub fn cases(smoke: u32) -> u32 {
 }
 
 /// The proptest configuration of a target: `cases` executions, failures saved next to the test
-/// (to be copied into a named regression test), bounded shrinking.
+/// (to be copied into a named regression test) unless `PROPTEST_DISABLE_FAILURE_PERSISTENCE`
+/// is set (`make test`: a fixed seed, nothing written), bounded shrinking.
 pub fn config(smoke: u32) -> Config {
     Config {
         cases: cases(smoke),
-        failure_persistence: Some(Box::new(FileFailurePersistence::WithSource("regressions"))),
+        failure_persistence: persistence(),
         max_shrink_iters: 4096,
         // The generators filter little; at 10^6 executions the default 65 536 would still trip.
         max_local_rejects: u32::MAX,
         max_global_rejects: u32::MAX,
         ..Config::default()
     }
+}
+
+/// Where failures are saved: beside the test, unless `PROPTEST_DISABLE_FAILURE_PERSISTENCE`
+/// is set.
+pub fn persistence() -> Option<Box<dyn proptest::test_runner::FailurePersistence>> {
+    if std::env::var_os("PROPTEST_DISABLE_FAILURE_PERSISTENCE").is_some() {
+        return None;
+    }
+    Some(Box::new(FileFailurePersistence::WithSource("regressions")))
 }
 
 /// A CAN identifier: mostly one the gateway knows (so that payloads reach the decoders), else
