@@ -805,11 +805,16 @@ def build_parser() -> argparse.ArgumentParser:
         "monitor",
         help="the gateway's EstopStatus, live, from any python-can bus",
         description="Print one line per EstopStatus heartbeat of the gateway (state, cause, "
-        "plan, plan age, armed, commands/s) read from a python-can bus. Ctrl-C ends it.",
+        "plan, plan age, armed, commands/s) read from a python-can bus. Ctrl-C ends it (like "
+        "--duration).",
         formatter_class=formatter,
         epilog="example: estop monitor --interface socketcand --channel autonomy "
         "--host 127.0.0.1 --port 29536\n"
-        "exit codes: 0 done, 2 bad arguments or a bus that cannot be opened, 3 internal error",
+        "A bus that is not there yet is retried with back-off (one line on stderr per change: "
+        "not open, open, lost), within --duration or --open-timeout; a bus lost after it "
+        "opened is reopened.\n"
+        "exit codes: 0 statuses were printed, 1 the bus opened but no EstopStatus came, 2 bad "
+        "arguments or a bus that never opened, 3 internal error",
     )
     add_monitor_arguments(mon)
     mon.set_defaults(func=cmd_monitor)

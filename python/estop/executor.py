@@ -51,7 +51,10 @@ def completed(
         ]
         index = {f.key: i for i, f in enumerate(futures)}
         try:
-            for future in as_completed(futures):  # type: ignore[no-untyped-call]
+            # The client's own loop: a client made with set_as_default=False (as `connect`
+            # makes it) is not the default client that as_completed would look up otherwise.
+            done = as_completed(futures, loop=executor.loop)  # type: ignore[no-untyped-call]
+            for future in done:
                 yield index[future.key], future.result()
                 future.release()
         finally:

@@ -12,8 +12,11 @@ from __future__ import annotations
 import argparse
 import collections
 import json
+import logging
+import socket
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, TextIO
 
@@ -164,19 +167,164 @@ def add_monitor_arguments(p: argparse.ArgumentParser) -> None:
         help="any other keyword of can.Bus (repeatable)",
     )
     p.add_argument("--json", action="store_true", help="one JSON object per status, per line")
-    p.add_argument("--count", type=int, help="stop after this many status lines")
-    p.add_argument("--duration", type=_seconds, metavar="S", help="stop after S seconds")
+    p.add_argument(
+        "--count", type=int, metavar="N", help="stop after N status lines (default: no limit)"
+    )
+    p.add_argument(
+        "--duration",
+        type=_seconds,
+        metavar="S",
+        help="stop after S seconds, however the bus is doing (default: until Ctrl-C)",
+    )
+    p.add_argument(
+        "--open-timeout",
+        type=_seconds,
+        metavar="S",
+        help=f"give up (exit code 2) when the bus has not opened within S seconds (default: "
+        f"--duration, or {OPEN_TIMEOUT:g} s without it); a bus lost after it opened is "
+        "reopened until --duration ends",
+    )
+
+
+#: The wait between two attempts to open the bus: the first, doubled after each failure up to
+#: the longest, s.
+FIRST_RETRY = 0.25
+LONGEST_RETRY = 4.0
+#: How long a monitor without ``--duration`` or ``--open-timeout`` tries to open the bus, s.
+OPEN_TIMEOUT = 10.0
+
+
+class BusLost(Exception):
+    """The bus stopped working after it opened (its ``recv`` failed, or returns nothing at
+    once); carries the status lines printed before."""
+
+    def __init__(self, reason: str, printed: int):
+        super().__init__(reason)
+        self.printed = printed
+
+
+class BusUnusable(Exception):
+    """The bus cannot be opened whatever the retries: an unknown interface, bad options, no
+    python-can."""
+
+
+def _reason(e: BaseException) -> str:
+    text = str(e).strip() or type(e).__name__
+    return text.splitlines()[0]
+
+
+def _closed(bus: can.BusABC) -> bool:
+    """True when ``bus`` is a socketcand bus whose server closed the connection. python-can
+    reads the end of the stream as "no frame" (its ``recv`` spins until the timeout and returns
+    None, forever), so the monitor looks at the socket itself: readable with nothing to read."""
+    sock = getattr(bus, "_SocketCanDaemonBus__socket", None)
+    if not isinstance(sock, socket.socket):
+        return False
+    if sock.fileno() < 0:
+        return True
+    try:
+        return sock.recv(1, socket.MSG_PEEK | socket.MSG_DONTWAIT) == b""
+    except BlockingIOError:
+        return False
+    except OSError:
+        return True
 
 
 def _open_bus(args: argparse.Namespace) -> can.BusABC:
-    import can
-
+    """One attempt to open the bus of the command line. A retriable failure (nothing listens
+    yet, no such device yet) raises OSError or can.CanError; one that no retry can mend raises
+    :class:`BusUnusable`."""
+    try:
+        import can
+    except ImportError as e:
+        raise BusUnusable(f"python-can is needed ({e}): pip install 'estop[can]'") from e
     options: dict[str, Any] = dict(args.bus_option)
     for key in ("host", "port", "bitrate"):
         if getattr(args, key) is not None:
             options[key] = getattr(args, key)
-    bus: can.BusABC = can.Bus(interface=args.interface, channel=args.channel, **options)
+    if args.interface == "socketcand" and args.host is not None and args.port is not None:
+        # python-can's socketcand bus retries a refused connection for 10 s in a busy loop,
+        # one warning per attempt, whatever the monitor's --duration: knock first, and open
+        # the bus only when the server answers.
+        with socket.create_connection((args.host, args.port), timeout=1.0):
+            pass
+    log = logging.getLogger("can.interfaces.socketcand")
+    level = log.level
+    log.setLevel(logging.ERROR)
+    try:
+        bus: can.BusABC = can.Bus(interface=args.interface, channel=args.channel, **options)
+    except can.CanInterfaceNotImplementedError as e:
+        raise BusUnusable(_reason(e)) from e
+    except (TypeError, ValueError, NotImplementedError) as e:
+        raise BusUnusable(_reason(e)) from e
+    finally:
+        log.setLevel(level)
     return bus
+
+
+class BusLink:
+    """Opens the bus, and reopens it after a loss, with back-off (:data:`FIRST_RETRY` doubled up
+    to :data:`LONGEST_RETRY`), writing one line to ``log`` per change of state (opened, lost,
+    failing for a new reason), never one per attempt.
+
+    ``opener`` makes one attempt (OSError or can.CanError when it may work later,
+    :class:`BusUnusable` when it never will); ``clock`` and ``sleep`` are injectable for tests.
+    """
+
+    def __init__(
+        self,
+        opener: Callable[[], can.BusABC],
+        name: str,
+        log: TextIO,
+        *,
+        clock: Callable[[], float] = time.monotonic,
+        sleep: Callable[[float], None] = time.sleep,
+    ):
+        self.opener, self.name, self.log = opener, name, log
+        self.clock, self.sleep = clock, sleep
+        self.attempts = 0
+        self.opened = 0
+        self.last_failure: str | None = None
+        self._shown: str | None = None
+
+    def _say(self, text: str) -> None:
+        self.log.write(f"estop monitor: {text}\n")
+        self.log.flush()
+
+    def open(self, until: float | None) -> can.BusABC | None:
+        """The open bus, or None when ``until`` (a ``clock`` time) passed first."""
+        import can
+
+        delay = FIRST_RETRY
+        while True:
+            self.attempts += 1
+            try:
+                bus = self.opener()
+            except (OSError, can.CanError) as e:
+                reason = _reason(e)
+            else:
+                self.opened += 1
+                self._shown = None
+                self._say(f"{self.name}: open")
+                return bus
+            self.last_failure = reason
+            if reason != self._shown:
+                self._shown = reason
+                left = "" if until is None else f" for up to {max(0.0, until - self.clock()):.1f} s"
+                self._say(
+                    f"{self.name}: not open ({reason}); retrying every {FIRST_RETRY:g} to "
+                    f"{LONGEST_RETRY:g} s{left}"
+                )
+            now = self.clock()
+            if until is not None and now >= until:
+                return None
+            self.sleep(delay if until is None else min(delay, until - now))
+            delay = min(2.0 * delay, LONGEST_RETRY)
+
+    def lost(self, reason: str) -> None:
+        """The bus that was open stopped working."""
+        self._shown = None
+        self._say(f"{self.name}: lost ({reason}); reopening")
 
 
 def run_monitor(
@@ -186,16 +334,29 @@ def run_monitor(
     as_json: bool = False,
     count: int | None = None,
     duration: float | None = None,
+    until: float | None = None,
+    monitor: StatusMonitor | None = None,
 ) -> int:
-    """Print the gateway's status from ``bus`` until ``count`` lines or ``duration`` s; returns
-    the number of status lines printed."""
-    monitor = StatusMonitor()
+    """Print the gateway's status from ``bus`` until ``count`` lines, ``duration`` s or the
+    ``time.monotonic`` time ``until``; returns the number of status lines printed. A bus that
+    fails, or whose server closed the connection, raises :class:`BusLost`."""
+    import can
+
+    monitor = monitor if monitor is not None else StatusMonitor()
     printed = 0
-    end = None if duration is None else time.monotonic() + duration
+    end = until
+    if duration is not None:
+        end = time.monotonic() + duration if end is None else min(end, time.monotonic() + duration)
     while count is None or printed < count:
         timeout = 0.5 if end is None else max(0.0, min(0.5, end - time.monotonic()))
-        msg = bus.recv(timeout)
-        if msg is not None:
+        try:
+            msg = bus.recv(timeout)
+        except (OSError, can.CanError) as e:
+            raise BusLost(_reason(e), printed) from e
+        if msg is None:
+            if _closed(bus):
+                raise BusLost("the server closed the connection", printed)
+        else:
             t = float(msg.timestamp) or time.time()
             if monitor.feed(
                 msg.arbitration_id, bytes(msg.data), t, extended=bool(msg.is_extended_id)
@@ -214,29 +375,66 @@ def _fail(message: str) -> int:
     return 2
 
 
+def _bus_name(args: argparse.Namespace) -> str:
+    where = f" at {args.host}:{args.port}" if args.host is not None else ""
+    return f"the {args.interface} bus on channel {args.channel!r}{where}"
+
+
 def cmd_monitor(args: argparse.Namespace) -> int:
-    """``estop monitor``: 0 when a status was seen, 1 when none came, 2 for bad arguments or a
-    bus that cannot be opened."""
+    """``estop monitor``: 0 when a status was seen, 1 when the bus opened but none came, 2 for
+    bad arguments or a bus that never opened. ``--duration`` and ``--count`` bound the whole
+    run, the attempts to open the bus included; Ctrl-C ends it like ``--duration``."""
     if args.count is not None and args.count < 1:
         return _fail(f"--count must be at least 1, got {args.count}")
+    start = time.monotonic()
+    end = None if args.duration is None else start + args.duration
+    wait = args.open_timeout if args.open_timeout is not None else args.duration or OPEN_TIMEOUT
+    open_until = start + wait if end is None else min(end, start + wait)
+    name = _bus_name(args)
+    link = BusLink(lambda: _open_bus(args), name, sys.stderr)
+    monitor = StatusMonitor()
+    printed = 0
     try:
-        bus = _open_bus(args)
-    except ImportError as e:
-        return _fail(f"python-can is needed ({e}): pip install 'estop[can]'")
-    except Exception as e:  # python-can raises interface-specific errors
-        return _fail(f"cannot open the {args.interface} bus on channel {args.channel!r}: {e}")
-    try:
-        printed = run_monitor(
-            bus, sys.stdout, as_json=args.json, count=args.count, duration=args.duration
-        )
+        while args.count is None or printed < args.count:
+            bus = link.open(open_until if link.opened == 0 else end)
+            if bus is None:
+                break
+            remaining = None if args.count is None else args.count - printed
+            try:
+                printed += run_monitor(
+                    bus, sys.stdout, as_json=args.json, count=remaining, until=end, monitor=monitor
+                )
+                break
+            except BusLost as e:
+                printed += e.printed
+                link.lost(str(e))
+            finally:
+                bus.shutdown()
+    except BusUnusable as e:
+        return _fail(f"cannot open {name}: {e}")
     except KeyboardInterrupt:
-        return 0
-    finally:
-        bus.shutdown()
+        pass
+    if link.opened == 0:
+        return _fail(
+            f"{name} did not open within {time.monotonic() - start:.1f} s ({link.attempts} "
+            f"attempts; last: {link.last_failure})"
+        )
     if printed == 0:
         print("estop monitor: no EstopStatus received", file=sys.stderr)
         return 1
     return 0
 
 
-__all__ = ["RATE_WINDOW", "StatusMonitor", "add_monitor_arguments", "cmd_monitor", "run_monitor"]
+__all__ = [
+    "FIRST_RETRY",
+    "LONGEST_RETRY",
+    "OPEN_TIMEOUT",
+    "RATE_WINDOW",
+    "BusLink",
+    "BusLost",
+    "BusUnusable",
+    "StatusMonitor",
+    "add_monitor_arguments",
+    "cmd_monitor",
+    "run_monitor",
+]
