@@ -385,3 +385,29 @@ def test_run_monitor_prints_one_json_line_per_status(buses: Any) -> None:
     assert [r["counter"] for r in records] == [0, 1, 2]
     assert {r["state"] for r in records} == {"PASSIVE"}
     assert all(r["plan_age_s"] is None for r in records)
+
+
+def test_the_dbc_is_package_data_and_estop_dbc_overrides_it(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from importlib import resources
+
+    from tests.sil.binary import DBC
+
+    monkeypatch.delenv("ESTOP_DBC", raising=False)
+    packaged = estop.can.dbc_path()
+    assert packaged == Path(str(resources.files("estop") / estop.can.PACKAGE_DBC))
+    assert packaged.read_bytes() == DBC.read_bytes()  # one file: the tree's is the package's
+    assert estop.can.frame_id("EstopStatus") == 0x058
+    # Another copy, with EstopStatus moved to 0x059.
+    other = tmp_path / "other.dbc"
+    text = DBC.read_text()
+    assert text.count("BO_ 88 EstopStatus") == 1
+    assert "BO_ 89 " not in text
+    other.write_text(text.replace("BO_ 88 ", "BO_ 89 ").replace("VAL_ 88 ", "VAL_ 89 "))
+    monkeypatch.setenv("ESTOP_DBC", str(other))
+    assert estop.can.dbc_path() == other
+    assert estop.can.frame_id("EstopStatus") == 0x059
+    monkeypatch.setenv("ESTOP_DBC", str(tmp_path / "missing.dbc"))
+    with pytest.raises(CanCodecError, match=r"missing\.dbc \(\$ESTOP_DBC\) does not exist"):
+        estop.can.database()

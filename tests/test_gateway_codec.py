@@ -1,5 +1,5 @@
 """The gateway's Rust codec against cantools, for every message and every signal of
-dbc/estop.dbc: the signal tables, encoding, decoding, edge values and out-of-range rejection.
+python/estop/estop.dbc: the signal tables, encoding, decoding, edge values and out-of-range rejection.
 
 The Rust side is reached through the gateway's hidden `codec` subcommand (one process, a line
 protocol on stdin/stdout); cantools loads the DBC independently.
@@ -17,9 +17,8 @@ from typing import Any
 import cantools
 import pytest
 
-from tests.sil.binary import ROOT, gateway_binary
+from tests.sil.binary import DBC, gateway_binary
 
-DBC = ROOT / "dbc" / "estop.dbc"
 # Values are compared in DBC units; the Rust codec goes through SI and back.
 REL_TOL = 1e-9
 

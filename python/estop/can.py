@@ -1,6 +1,7 @@
 """The autonomy side of the estop gateway over any python-can bus.
 
-An autonomy computer talks to the gateway with four of the messages of ``dbc/estop.dbc``:
+An autonomy computer talks to the gateway with four of the messages of ``estop.dbc`` (shipped
+in this package, :data:`PACKAGE_DBC`):
 
 * ``SafePathHeader`` + ``SafePath`` (one frame per point): the path the gateway stops along if the
   autonomy fails, in the vehicle body frame at the INS ``Pose`` with the header's
@@ -35,6 +36,7 @@ import os
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 from functools import cache
+from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -46,8 +48,10 @@ from estop._core import EstopError
 if TYPE_CHECKING:
     import can
 
-#: The DBC of a source checkout (``ESTOP_DBC`` overrides it).
-SOURCE_DBC = Path(__file__).resolve().parents[2] / "dbc" / "estop.dbc"
+#: The DBC of every frame the gateway reads or writes: package data of ``estop`` (the one copy
+#: in the repository, ``python/estop/estop.dbc``, which the Rust codec follows), found with
+#: :mod:`importlib.resources` wherever the package is installed. ``$ESTOP_DBC`` overrides it.
+PACKAGE_DBC = "estop.dbc"
 
 #: Most points of one SafePath (POINTS is 8 bits, INDEX 0 to 254).
 MAX_POINTS = 255
@@ -63,9 +67,13 @@ class CanCodecError(EstopError, ValueError):
 
 
 def dbc_path() -> Path:
-    """The DBC in use: ``$ESTOP_DBC``, else the source tree's ``dbc/estop.dbc``."""
+    """The DBC in use: ``$ESTOP_DBC`` when set, else the package's own :data:`PACKAGE_DBC`."""
     env = os.environ.get("ESTOP_DBC")
-    return Path(env) if env else SOURCE_DBC
+    if env:
+        return Path(env)
+    # The package is always installed as files (its extension module cannot be imported from
+    # an archive), so its resources are files too.
+    return Path(str(resources.files("estop").joinpath(PACKAGE_DBC)))
 
 
 @cache
@@ -79,7 +87,8 @@ def database() -> Any:
     """The cantools database of :func:`dbc_path` (loaded once)."""
     path = dbc_path()
     if not path.is_file():
-        raise CanCodecError(f"the DBC {path} does not exist (set ESTOP_DBC to its path)")
+        where = "$ESTOP_DBC" if os.environ.get("ESTOP_DBC") else "the package's DBC"
+        raise CanCodecError(f"the DBC {path} ({where}) does not exist")
     return _database(str(path))
 
 
@@ -359,7 +368,7 @@ class GatewayClient:
 __all__ = [
     "MAX_POINTS",
     "MIN_POINTS",
-    "SOURCE_DBC",
+    "PACKAGE_DBC",
     "TRIGGER_SOURCES",
     "CanCodecError",
     "EstopStatus",

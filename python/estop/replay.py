@@ -39,7 +39,7 @@ from estop.gateway import Supervisor
 #: The limits a replayed stop is judged by (utilisation is not measurable from a CAN log).
 REPLAY_LIMITS = (verdicts.LATERAL_ERROR, verdicts.STOP_ERROR, verdicts.REACTION_TIME)
 
-#: DBW command IDs (dbc/estop.dbc): BrakeCmd, ThrottleCmd, SteeringCmd.
+#: DBW command IDs (python/estop/estop.dbc): BrakeCmd, ThrottleCmd, SteeringCmd.
 BRAKE_CMD, THROTTLE_CMD, STEERING_CMD = 0x060, 0x062, 0x064
 STEERING_REPORT = 0x065
 POSE, POSE_MOTION = 0x0A0, 0x0A1
@@ -347,7 +347,7 @@ def _signed(value: int, bits: int) -> int:
 
 
 def _u(data: bytes, start: int, length: int) -> int:
-    """An unsigned little-endian signal (the layout of dbc/estop.dbc: ``@1+``)."""
+    """An unsigned little-endian signal (the layout of python/estop/estop.dbc: ``@1+``)."""
     return (int.from_bytes(data.ljust(8, b"\0"), "little") >> start) & ((1 << length) - 1)
 
 

@@ -8,6 +8,8 @@ import subprocess
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
+#: The DBC of every frame (package data of estop; the one copy in the repository).
+DBC = ROOT / "python" / "estop" / "estop.dbc"
 
 
 def gateway_binary() -> Path:

@@ -9,9 +9,9 @@ from typing import Any
 import can
 import cantools
 
-from tests.sil.binary import ROOT
+from tests.sil.binary import DBC
 
-DB: Any = cantools.database.load_file(str(ROOT / "dbc" / "estop.dbc"))
+DB: Any = cantools.database.load_file(str(DBC))
 
 
 @dataclass(frozen=True)

@@ -1,9 +1,10 @@
 //! Typed, range-checked codec of every frame the gateway reads or writes.
 //!
-//! `dbc/estop.dbc` is the source of truth. Each message is a typed value (SI units, enums,
-//! flags) implementing [`Message`]; its [`Message::SIGNALS`] table mirrors the DBC line by line
-//! (start bit, length, sign, scale, offset, range) and the tests in `tests/test_gateway_codec.py`
-//! check the table and every encode/decode against cantools.
+//! `python/estop/estop.dbc` (package data of the Python package, the one copy) is the source of
+//! truth. Each message is a typed value (SI units, enums, flags) implementing [`Message`]; its
+//! [`Message::SIGNALS`] table mirrors the DBC line by line (start bit, length, sign, scale,
+//! offset, range) and the tests in `tests/test_gateway_codec.py` check the table and every
+//! encode/decode against cantools.
 //!
 //! Encoding range-checks every signal in DBC units before packing; decoding range-checks every
 //! raw value after unpacking. A frame with the wrong ID, DLC or kind is rejected.
@@ -493,7 +494,7 @@ const fn entry<M: Message>() -> Codec {
     }
 }
 
-/// Every message of `dbc/estop.dbc`.
+/// Every message of `python/estop/estop.dbc`.
 pub const REGISTRY: &[Codec] = &[
     entry::<dbw_command::BrakeCmd>(),
     entry::<dbw_report::BrakeReport>(),

@@ -593,8 +593,8 @@ impl Supervisor {
                     }
                 }
             }
-            // Any frame with the trigger's ID triggers (dbc/estop.dbc): a short or corrupt
-            // trigger is still somebody asking for a stop.
+            // Any frame with the trigger's ID triggers (python/estop/estop.dbc): a short or
+            // corrupt trigger is still somebody asking for a stop.
             (_, EstopTrigger::ID) => {
                 self.trigger(now, Cause::TriggerFrame);
             }

@@ -1107,7 +1107,7 @@ fn a_pose_jump_before_the_trigger_is_not_held_against_the_stop() {
     assert_eq!(h.sup.plan_source(h.now), PlanSource::SafePath);
 }
 
-/// dbc/estop.dbc: any frame with EstopTrigger's ID triggers, however short or corrupt.
+/// python/estop/estop.dbc: any frame with EstopTrigger's ID triggers, however short or corrupt.
 #[test]
 fn a_malformed_trigger_frame_still_triggers() {
     for data in [&[][..], &[0xFF][..], &[0xFF; 8][..]] {

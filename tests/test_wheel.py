@@ -1,0 +1,148 @@
+"""The built wheel, installed into a fresh virtual environment outside the source tree, has
+everything it needs: its DBC (package data) for `estop.can`, `estop monitor` and
+`examples/autonomy_loop.py`.
+
+The wheel is `maturin build --release` of this tree (reusing `make build`'s Cargo artefacts,
+seconds), or `$ESTOP_WHEEL`. The environment gets the wheel alone (`pip install --no-deps`); its
+third-party dependencies (numpy, matplotlib, python-can, cantools, pinned in
+requirements-dev.txt) come from the test's own environment through a path file, so the test
+needs no network and what it checks is the wheel's own content.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import site
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+pytest.importorskip("can")
+
+
+@pytest.fixture(scope="module")
+def wheel(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    given = os.environ.get("ESTOP_WHEEL")
+    if given:
+        return Path(given)
+    out = tmp_path_factory.mktemp("wheel")
+    maturin = Path(sys.executable).with_name("maturin")
+    subprocess.run(
+        [
+            str(maturin),
+            "build",
+            "--release",
+            "--quiet",
+            "--interpreter",
+            sys.executable,
+            "--out",
+            str(out),
+        ],
+        cwd=ROOT,
+        check=True,
+        capture_output=True,
+        timeout=1800,
+    )
+    (built,) = out.glob("estop-*.whl")
+    return built
+
+
+@pytest.fixture(scope="module")
+def venv(wheel: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A fresh virtual environment in a temporary directory with the wheel installed."""
+    env = tmp_path_factory.mktemp("venv") / "env"
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(env)], check=True)
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "--python",
+            str(env / "bin" / "python"),
+            "install",
+            "--quiet",
+            "--no-deps",
+            "--no-index",
+            "--disable-pip-version-check",
+            str(wheel),
+        ],
+        check=True,
+        timeout=300,
+    )
+    (packages,) = env.glob("lib/python*/site-packages")
+    (packages / "test-dependencies.pth").write_text(
+        "".join(f"{p}\n" for p in site.getsitepackages())
+    )
+    return env
+
+
+def run(venv: Path, cwd: Path, *argv: str) -> subprocess.CompletedProcess[str]:
+    """A command of the environment, from a directory outside the tree, with no ESTOP_DBC and
+    no PYTHONPATH."""
+    environ = {k: v for k, v in os.environ.items() if k not in ("ESTOP_DBC", "PYTHONPATH")}
+    environ["PATH"] = f"{venv / 'bin'}{os.pathsep}{environ.get('PATH', '')}"
+    return subprocess.run(
+        list(argv), cwd=cwd, env=environ, capture_output=True, text=True, timeout=120, check=False
+    )
+
+
+def test_the_installed_package_reads_its_own_dbc(venv: Path, tmp_path: Path) -> None:
+    script = (
+        "import estop, estop.can\n"
+        "frame = estop.can.encode('EstopStatus', {'STATE': 1, 'ARMED': 1, 'PLAN_READY': 1,\n"
+        "    'CAUSE': 2, 'PLAN_SOURCE': 1, 'DEADLINE_MISSES': 3, 'BLOCKED': 4, 'REPLANS': 5,\n"
+        "    'COUNTER': 6})\n"
+        "s = estop.can.decode_status(frame)\n"
+        "print(estop.__file__)\n"
+        "print(estop.can.dbc_path())\n"
+        "print(s.state, s.cause, s.plan_source, s.replans, s.counter)\n"
+        "print(len(estop.can.safe_path_frames([[0, 0], [10, 0]], seq=1, pose_stamp=2)))\n"
+    )
+    done = run(venv, tmp_path, str(venv / "bin" / "python"), "-c", script)
+    assert done.returncode == 0, done.stderr
+    package, dbc, status, frames = done.stdout.splitlines()
+    assert Path(package).is_relative_to(venv)  # the wheel's package, not the tree's
+    assert Path(dbc).is_relative_to(venv)
+    assert Path(dbc).name == "estop.dbc"
+    assert status == "ACTIVE COMMAND_TIMEOUT SAFE_PATH 5 6"
+    assert frames == "3"  # header and two points
+
+
+def test_the_installed_monitor_loads_the_dbc_and_gives_up_on_a_closed_port(
+    venv: Path, tmp_path: Path
+) -> None:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    done = run(
+        venv,
+        tmp_path,
+        str(venv / "bin" / "estop"),
+        *["monitor", "--interface", "socketcand", "--channel", "autonomy"],
+        *["--host", "127.0.0.1", "--port", str(port), "--duration", "1"],
+    )
+    assert done.returncode == 2, done.stderr
+    assert "did not open within 1.0 s" in done.stderr  # the DBC loaded: the bus was tried
+    assert "DBC" not in done.stderr
+
+
+def test_the_autonomy_example_runs_on_the_installed_package(venv: Path, tmp_path: Path) -> None:
+    example = shutil.copy(ROOT / "examples" / "autonomy_loop.py", tmp_path)
+    done = run(
+        venv,
+        tmp_path,
+        str(venv / "bin" / "python"),
+        str(example),
+        *["--interface", "virtual", "--channel", "wheel-test", "--duration", "0.3"],
+    )
+    assert done.returncode == 0, done.stderr
+    # No INS on this bus, so no SafePath; its DBW commands went out at 50 Hz (three frames).
+    assert done.stdout.startswith("published 0 SafePaths and "), done.stdout
+    sent = int(done.stdout.split(" and ")[1].split()[0])
+    assert sent >= 9
