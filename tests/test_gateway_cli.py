@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import subprocess
 import time
@@ -31,10 +32,24 @@ def test_check_config_accepts_the_shipped_file() -> None:
     assert r.returncode == 0, r.stderr
     assert r.stdout.startswith(f"{shipped}: ok\n")
     # A summary for people, not a dump of the settings.
-    for line in ("buses ", "triggers ", "timing ", "stop ", "reset ", "logs "):
+    for line in (
+        "buses ",
+        "triggers ",
+        "timing ",
+        "stop ",
+        "control ",
+        "vehicle ",
+        "reset ",
+        "logs ",
+    ):
         assert f"\n{line}" in r.stdout, r.stdout
     assert "autonomy can0, vehicle can1" in r.stdout
     assert "for 50 ms once armed" in r.stdout
+    # Every setting that changes the stop: profile, mu, the law and its weights, the vehicle.
+    assert "stop       profile constant, mu 1," in r.stdout
+    assert "control    law lqr (" in r.stdout
+    assert "Q diag(0.3, 0, 1, 0.5), R 1" in r.stdout
+    assert "vehicle    MKZ (Table 3), no overrides; brake efficiency 0.85" in r.stdout
     assert "Settings {" not in r.stdout
     # The shipped token is a warning, an error only with --strict.
     assert "reset.token is the shipped default" in r.stderr
@@ -80,6 +95,7 @@ def test_the_systemd_unit_grants_the_gpio_group() -> None:
         ("[timming]\n", "unknown field"),
         ("[timing\n", "TOML parse error"),
         ('[reset]\ntoken = "secret"\n', "invalid type"),
+        ("[control]\nlqr_q = [0.0, 0.0, 0.0, 0.0]\n", "invalid `control`: CARE"),
     ],
 )
 def test_bad_files_are_clear_errors(tmp_path: Path, text: str, message: str) -> None:
@@ -89,6 +105,49 @@ def test_bad_files_are_clear_errors(tmp_path: Path, text: str, message: str) -> 
     assert r.returncode == 2
     assert str(path) in r.stderr
     assert message in r.stderr, r.stderr
+    # The gateway itself rejects what the check rejects, with the same exit status 2, which
+    # the systemd unit never restarts (RestartPreventExitStatus=2): no loop.
+    started = run("--config", str(path), "--sil", "127.0.0.1:0")
+    assert started.returncode == 2, started.stderr
+    assert message in started.stderr, started.stderr
+
+
+def unit_settings() -> dict[str, list[str]]:
+    """The shipped systemd unit's KEY=VALUE lines (every value of a repeated key)."""
+    settings: dict[str, list[str]] = {}
+    for line in (ROOT / "deploy" / "estop-gateway.service").read_text().splitlines():
+        if "=" in line and not line.startswith("#"):
+            key, value = line.split("=", 1)
+            settings.setdefault(key, []).append(value)
+    return settings
+
+
+def test_the_systemd_unit_restarts_a_crash_but_not_a_rejected_configuration() -> None:
+    unit = unit_settings()
+    assert unit["Restart"] == ["always"]
+    assert "2" in unit["RestartPreventExitStatus"][0].split()
+    # A start-pre check that fails would itself be restarted: it reports, the gateway decides.
+    (check,) = unit["ExecStartPre"]
+    assert check.startswith("-")
+    assert "--check-config" in check
+    assert float(unit["RestartSec"][0].removesuffix("ms")) > 0
+    # A bounded start rate (0 would disable the limit: a tight loop forever).
+    assert int(unit["StartLimitBurst"][0]) > 0
+    assert int(unit["StartLimitIntervalSec"][0]) > 0
+
+
+def test_the_systemd_unit_verifies(tmp_path: Path) -> None:
+    analyze = shutil.which("systemd-analyze")
+    if analyze is None:
+        pytest.skip("systemd-analyze is not installed")
+    text = (ROOT / "deploy" / "estop-gateway.service").read_text()
+    unit = tmp_path / "estop-gateway.service"
+    unit.write_text(text.replace("/usr/local/bin/estop-gateway", str(gateway_binary())))
+    done = subprocess.run(
+        [analyze, "verify", str(unit)], capture_output=True, text=True, timeout=60, check=False
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stderr == "", done.stderr
 
 
 def test_usage_errors() -> None:

@@ -149,6 +149,27 @@ impl Vehicle {
         (weight * self.b / l, weight * self.a / l)
     }
 
+    /// Every parameter with its name (the field's: the Python keywords of `estop.Vehicle` and
+    /// the keys of the gateway's `[vehicle]` table), in the order of the fields.
+    pub fn parameters(&self) -> [(&'static str, f64); 14] {
+        [
+            ("a", self.a),
+            ("b", self.b),
+            ("m", self.m),
+            ("iz", self.iz),
+            ("c_af", self.c_af),
+            ("c_ar", self.c_ar),
+            ("wheel_radius", self.wheel_radius),
+            ("steering_ratio", self.steering_ratio),
+            ("cg_height", self.cg_height),
+            ("max_steering_angle", self.max_steering_angle),
+            ("max_steering_rate", self.max_steering_rate),
+            ("front_brake_share", self.front_brake_share),
+            ("max_brake_torque", self.max_brake_torque),
+            ("brake_efficiency", self.brake_efficiency),
+        ]
+    }
+
     /// Largest deceleration the brakes can be commanded to give, m/s²:
     /// η · `max_brake_torque` / (R_w m) ([`Vehicle::deceleration_from`] at the torque limit).
     pub fn max_deceleration(&self) -> f64 {

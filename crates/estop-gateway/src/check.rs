@@ -72,18 +72,20 @@ pub fn summary(path: &Path, config: &Config) -> Result<String, SettingsError> {
         out,
         "stop       profile {}, mu {}, path tracking {}, replanning {}; brake at most {} N·m, \
          hold {} N·m, Park at standstill {}",
-        config.planning.profile,
-        config.planning.mu,
-        if config.control.path_tracking {
+        s.plan_options.profile.name(),
+        s.plan_options.mu,
+        if s.control.path_tracking {
             "on"
         } else {
             "off (straight fallback only)"
         },
-        if config.replan.enabled { "on" } else { "off" },
-        config.stop.max_brake_torque_nm,
-        config.stop.hold_brake_torque_nm,
-        yes(config.stop.park_when_stopped)
+        if s.replan.enabled { "on" } else { "off" },
+        s.max_brake_torque,
+        s.hold_brake_torque,
+        yes(s.park_when_stopped)
     );
+    let _ = writeln!(out, "control    {}", control(&s));
+    let _ = writeln!(out, "vehicle    {}", vehicle(&s));
     let _ = writeln!(
         out,
         "fallback   {} m/s² (at most {} m/s²), jerk {} m/s³",
@@ -132,6 +134,59 @@ pub fn summary(path: &Path, config: &Config) -> Result<String, SettingsError> {
     Ok(out)
 }
 
+/// The tracking law and its weights (`[control]`): what steers and brakes the stop.
+fn control(s: &Settings) -> String {
+    let c = &s.control;
+    let list = |v: &[f64]| {
+        v.iter()
+            .map(|x| format!("{x}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let q: Vec<f64> = c.weights.q.diagonal().iter().copied().collect();
+    let lqr = format!("LQR Q diag({}), R {}", list(&q), c.weights.r);
+    let law = match c.law.name() {
+        "lqr" => format!("lqr (LQR steering with feed-forward, eq. 12 braking), {lqr}"),
+        "lag_lqr" => format!(
+            "lag_lqr (the LQR on a model with the steering actuator's lag, estop-core's \
+             weights), gain schedule {lqr}"
+        ),
+        "mpc" => format!(
+            "mpc (steering and braking in one program inside the friction circles, \
+             estop-core's tuning), its fallback's {lqr}"
+        ),
+        other => format!("{other}, {lqr}"),
+    };
+    format!(
+        "law {law}; steering held below {} m/s",
+        c.steering_hold_speed
+    )
+}
+
+/// The vehicle the stop is planned and tracked for: the MKZ of Table 3 with the `[vehicle]`
+/// overrides (each with the MKZ's value), and the deceleration its brakes give.
+fn vehicle(s: &Settings) -> String {
+    let mkz = Settings::default().vehicle.parameters();
+    let overrides: Vec<String> = s
+        .vehicle
+        .parameters()
+        .iter()
+        .zip(mkz)
+        .filter(|((_, x), (_, d))| x.to_bits() != d.to_bits())
+        .map(|((k, x), (_, d))| format!("{k} = {x} (MKZ {d})"))
+        .collect();
+    let base = if overrides.is_empty() {
+        "MKZ (Table 3), no overrides".to_owned()
+    } else {
+        format!("MKZ (Table 3) with {}", overrides.join(", "))
+    };
+    format!(
+        "{base}; brake efficiency {}, brakes give at most {:.2} m/s²",
+        s.vehicle.brake_efficiency,
+        s.vehicle.max_deceleration()
+    )
+}
+
 /// What a valid configuration should not ship with (see the module documentation).
 pub fn warnings(config: &Config) -> Vec<String> {
     let mut out = Vec::new();
@@ -168,6 +223,35 @@ mod tests {
     use super::*;
 
     #[test]
+    fn shows_every_setting_that_changes_the_stop() {
+        let mut c = Config::default();
+        c.planning.profile = "friction-aware".to_owned();
+        c.planning.mu = 0.8;
+        c.control.law = "mpc".to_owned();
+        c.control.lqr_q = [1.0, 0.0, 2.0, 0.5];
+        c.control.lqr_r = 3.0;
+        c.vehicle.brake_efficiency = Some(0.9);
+        c.vehicle.m = Some(1950.0);
+        let text = summary(Path::new("x.toml"), &c).unwrap();
+        assert!(text.contains("profile friction_aware, mu 0.8,"), "{text}");
+        assert!(text.contains("control    law mpc ("), "{text}");
+        assert!(text.contains("Q diag(1, 0, 2, 0.5), R 3;"), "{text}");
+        assert!(
+            text.contains(
+                "MKZ (Table 3) with m = 1950 (MKZ 1857), brake_efficiency = 0.9 (MKZ 0.85);"
+            ),
+            "{text}"
+        );
+        assert!(
+            text.contains("brake efficiency 0.9, brakes give at most"),
+            "{text}"
+        );
+        c.control.law = "lag_lqr".to_owned();
+        let text = summary(Path::new("x.toml"), &c).unwrap();
+        assert!(text.contains("control    law lag_lqr ("), "{text}");
+    }
+
+    #[test]
     fn summarises_and_warns() {
         let c = Config::default();
         let text = summary(Path::new("x.toml"), &c).unwrap();
@@ -176,6 +260,18 @@ mod tests {
         assert!(text.contains("for 50 ms once armed"), "{text}");
         assert!(text.contains("(the shipped default)"), "{text}");
         assert!(text.contains("candump log off"), "{text}");
+        assert!(
+            text.contains("stop       profile constant, mu 1,"),
+            "{text}"
+        );
+        assert!(
+            text.contains("control    law lqr (") && text.contains("Q diag(0.3, 0, 1, 0.5), R 1"),
+            "{text}"
+        );
+        assert!(
+            text.contains("vehicle    MKZ (Table 3), no overrides"),
+            "{text}"
+        );
         let w = warnings(&c);
         assert_eq!(w.len(), 1, "{w:?}");
         assert!(w[0].starts_with("reset.token is the shipped default"));

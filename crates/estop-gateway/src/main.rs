@@ -6,6 +6,11 @@
 //! estop-gateway --check-config FILE [--strict]   check FILE, summarise it, warn (exit 1 with
 //!                                                --strict when there are warnings)
 //! ```
+//!
+//! Exit status 2 is an invalid command line or configuration, in every mode (a file that does
+//! not load, or settings the supervisor or the path tracker reject): no restart can mend it,
+//! and the systemd unit does not retry it (`RestartPreventExitStatus=2`). 1 is any other
+//! failure to run.
 
 use std::io::BufRead;
 use std::net::SocketAddr;
@@ -114,6 +119,10 @@ fn main() -> ExitCode {
             let choice = sil.map_or(TransportChoice::SocketCan, TransportChoice::Sil);
             match shell::run(&config, &choice) {
                 Ok(()) => ExitCode::SUCCESS,
+                Err(e @ shell::ShellError::Settings(_)) => {
+                    eprintln!("error: invalid configuration: {e}");
+                    ExitCode::from(2)
+                }
                 Err(e) => {
                     eprintln!("error: {e}");
                     ExitCode::from(1)

@@ -202,22 +202,7 @@ impl PyVehicle {
 }
 
 fn fields(v: &CoreVehicle) -> [(&'static str, f64); 14] {
-    [
-        ("a", v.a),
-        ("b", v.b),
-        ("m", v.m),
-        ("iz", v.iz),
-        ("c_af", v.c_af),
-        ("c_ar", v.c_ar),
-        ("wheel_radius", v.wheel_radius),
-        ("steering_ratio", v.steering_ratio),
-        ("cg_height", v.cg_height),
-        ("max_steering_angle", v.max_steering_angle),
-        ("max_steering_rate", v.max_steering_rate),
-        ("front_brake_share", v.front_brake_share),
-        ("max_brake_torque", v.max_brake_torque),
-        ("brake_efficiency", v.brake_efficiency),
-    ]
+    v.parameters()
 }
 
 /// The vehicle of an optional `vehicle=` argument (MKZ when None).
