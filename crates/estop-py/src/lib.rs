@@ -6,6 +6,7 @@
 
 use pyo3::prelude::*;
 
+mod arguments;
 mod closed_loop;
 mod control;
 mod convert;

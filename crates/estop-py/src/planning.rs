@@ -227,13 +227,13 @@ fn plan_stop(
     py: Python<'_>,
     waypoints: &Bound<'_, PyAny>,
     speed: &Bound<'_, PyAny>,
-    heading: Option<f64>,
-    acceleration: f64,
-    profile: &str,
-    mu: f64,
-    vehicle: Option<PyVehicle>,
-    solver: &str,
-    margin: f64,
+    #[pyo3(from_py_with = crate::arguments::heading)] heading: Option<f64>,
+    #[pyo3(from_py_with = crate::arguments::acceleration)] acceleration: f64,
+    #[pyo3(from_py_with = crate::arguments::profile)] profile: &str,
+    #[pyo3(from_py_with = crate::arguments::mu)] mu: f64,
+    #[pyo3(from_py_with = crate::arguments::vehicle)] vehicle: Option<PyVehicle>,
+    #[pyo3(from_py_with = crate::arguments::solver)] solver: &str,
+    #[pyo3(from_py_with = crate::arguments::margin)] margin: f64,
 ) -> PyResult<PyPlan> {
     let speed = crate::convert::real(speed, "speed")?;
     let w = self::waypoints(waypoints)?;

@@ -1,0 +1,152 @@
+//! `#[pyo3(from_py_with = …)]` converters of the scalar arguments of `plan_stop`,
+//! `run_closed_loop` and `run_trial`, one per argument, so that a wrong type is a `TypeError`
+//! whose message names the argument (`plan_stop(w, 15, mu="1")`: "`mu`: expected a real
+//! number, got str"). pyo3 itself names it only in a note, which `str(error)` leaves out. The
+//! signature's defaults stay where they are (a converter runs only on a given value).
+
+use estop_core::control::Law;
+use estop_core::planning::{Profile, Solver};
+use pyo3::prelude::*;
+
+use crate::closed_loop::PyPlantSettings;
+use crate::convert::real;
+use crate::errors::{IntoPyResult, type_error};
+use crate::vehicle::PyVehicle;
+
+fn type_name(obj: &Bound<'_, PyAny>) -> String {
+    obj.get_type()
+        .name()
+        .map_or_else(|_| "?".to_owned(), |n| n.to_string())
+}
+
+fn optional_real(obj: &Bound<'_, PyAny>, argument: &'static str) -> PyResult<Option<f64>> {
+    if obj.is_none() {
+        Ok(None)
+    } else {
+        real(obj, argument).map(Some)
+    }
+}
+
+fn text<'py>(obj: &Bound<'py, PyAny>, argument: &'static str) -> PyResult<String> {
+    obj.extract::<String>().map_err(|_| {
+        type_error(
+            argument,
+            format!("expected a string, got {}", type_name(obj)),
+        )
+    })
+}
+
+fn instance<T>(obj: &Bound<'_, PyAny>, argument: &'static str, what: &str) -> PyResult<Option<T>>
+where
+    T: pyo3::PyClass + Clone,
+{
+    if obj.is_none() {
+        return Ok(None);
+    }
+    obj.cast::<T>()
+        .map(|b| Some(b.borrow().clone()))
+        .map_err(|_| {
+            type_error(
+                argument,
+                format!("expected {what} or None, got {}", type_name(obj)),
+            )
+        })
+}
+
+fn integer(obj: &Bound<'_, PyAny>, argument: &'static str) -> PyResult<i128> {
+    crate::convert::integer(obj).map_err(|e| {
+        if e.is_instance_of::<pyo3::exceptions::PyTypeError>(obj.py()) {
+            type_error(
+                argument,
+                format!("expected an integer, got {}", type_name(obj)),
+            )
+        } else {
+            e
+        }
+    })
+}
+
+/// Real-number arguments.
+macro_rules! reals {
+    ($($name:ident),* $(,)?) => {$(
+        #[doc = concat!("`", stringify!($name), "`: a real number.")]
+        pub fn $name(obj: &Bound<'_, PyAny>) -> PyResult<f64> {
+            real(obj, stringify!($name))
+        }
+    )*};
+}
+
+/// Real-number arguments that may be None (the core's default).
+macro_rules! optional_reals {
+    ($($function:ident: $name:ident),* $(,)?) => {$(
+        #[doc = concat!("`", stringify!($name), "`: a real number or None.")]
+        pub fn $function(obj: &Bound<'_, PyAny>) -> PyResult<Option<f64>> {
+            optional_real(obj, stringify!($name))
+        }
+    )*};
+}
+
+reals!(acceleration, mu, margin);
+optional_reals!(
+    heading: heading,
+    optional_mu: mu,
+    control_rate: control_rate,
+    timeout: timeout,
+    path_tolerance: path_tolerance,
+);
+
+/// `profile`: the canonical name of a braking profile (the planner's error for an unknown one).
+pub fn profile(obj: &Bound<'_, PyAny>) -> PyResult<&'static str> {
+    Ok(text(obj, "profile")?.parse::<Profile>().py()?.name())
+}
+
+/// `profile` or None.
+pub fn optional_profile(obj: &Bound<'_, PyAny>) -> PyResult<Option<&'static str>> {
+    if obj.is_none() {
+        Ok(None)
+    } else {
+        profile(obj).map(Some)
+    }
+}
+
+/// `solver`: "banded" or "clarabel".
+pub fn solver(obj: &Bound<'_, PyAny>) -> PyResult<&'static str> {
+    Ok(text(obj, "solver")?.parse::<Solver>().py()?.name())
+}
+
+/// `law`: the canonical name of a path-tracking law, or None.
+pub fn law(obj: &Bound<'_, PyAny>) -> PyResult<Option<&'static str>> {
+    if obj.is_none() {
+        return Ok(None);
+    }
+    Ok(Some(text(obj, "law")?.parse::<Law>().py()?.name()))
+}
+
+/// `vehicle`: a Vehicle or None.
+pub fn vehicle(obj: &Bound<'_, PyAny>) -> PyResult<Option<PyVehicle>> {
+    instance(obj, "vehicle", "a Vehicle")
+}
+
+/// `plant`: a PlantSettings or None.
+pub fn plant(obj: &Bound<'_, PyAny>) -> PyResult<Option<PyPlantSettings>> {
+    instance(obj, "plant", "a PlantSettings")
+}
+
+/// `seed`: an integer (range-checked by the caller).
+pub fn seed(obj: &Bound<'_, PyAny>) -> PyResult<i128> {
+    integer(obj, "seed")
+}
+
+/// `trial`: an integer (range-checked by the caller).
+pub fn trial(obj: &Bound<'_, PyAny>) -> PyResult<i128> {
+    integer(obj, "trial")
+}
+
+/// `record_every`: an integer or None.
+pub fn record_every(obj: &Bound<'_, PyAny>) -> PyResult<Option<i128>> {
+    if obj.is_none() {
+        Ok(None)
+    } else {
+        integer(obj, "record_every").map(Some)
+    }
+}
