@@ -53,8 +53,9 @@ class Lines:
         self.reader.start()
 
     def _read(self) -> None:
-        for line in self.stream:
-            self.lines.append(line)
+        with self.stream:
+            for line in self.stream:
+                self.lines.append(line)
 
     def wait_for(self, kind: str, count: int = 1, timeout: float = 30.0) -> None:
         end = time.monotonic() + timeout
@@ -65,6 +66,15 @@ class Lines:
     def text(self) -> str:
         self.reader.join(timeout=10)
         return "".join(self.lines)
+
+
+def finish(proc: subprocess.Popen[str]) -> str:
+    """The stdout of a process whose stderr a :class:`Lines` reads, once it exited."""
+    assert proc.stdout is not None
+    with proc.stdout:
+        out = proc.stdout.read()
+    proc.wait(timeout=60)
+    return out
 
 
 def state_lines(err: str) -> list[str]:
@@ -139,7 +149,7 @@ def test_a_server_that_comes_late_and_restarts_is_opened_and_reopened(
         stop(gateways[-1])  # the server goes away: the monitor reopens
         err.wait_for("not open", 2)
         gateways.append(start_gateway(gateway_config, port))
-        out, _ = proc.communicate(timeout=60)
+        out = finish(proc)
     finally:
         for g in gateways:
             if g.poll() is None:
@@ -156,7 +166,7 @@ def test_a_server_that_comes_late_and_restarts_is_opened_and_reopened(
 
 
 @pytest.mark.sil
-def test_count_ends_the_monitor_once_the_late_bus_gave_that_many_statuses(
+def test_count_and_ctrl_c_end_the_monitor_on_a_late_bus(
     gateway_config: Path,
 ) -> None:
     port = free_port()
@@ -166,14 +176,25 @@ def test_count_ends_the_monitor_once_the_late_bus_gave_that_many_statuses(
     try:
         err.wait_for("not open")
         gateway = start_gateway(gateway_config, port)
-        out, _ = proc.communicate(timeout=60)
+        out = finish(proc)
+        text = err.text()
+        assert proc.returncode == 0, text
+        assert len(out.splitlines()) == 3
+        assert state_lines(text) == ["not open", "open"], text
+        # Ctrl-C ends a monitor like --duration: exit 0 once it printed statuses, and python-can's
+        # own warnings (a frame split across TCP reads) are not shown.
+        interrupted = estop_monitor(port)
+        assert interrupted.stdout is not None
+        first = interrupted.stdout.readline()
+        assert " PASSIVE " in first, first
+        interrupted.send_signal(signal.SIGINT)
+        _, err_text = interrupted.communicate(timeout=60)
+        assert interrupted.returncode == 0, err_text
+        assert state_lines(err_text) == ["open"], err_text
+        assert "incomplete message" not in err_text
     finally:
         if gateway is not None:
             stop(gateway)
-    text = err.text()
-    assert proc.returncode == 0, text
-    assert len(out.splitlines()) == 3
-    assert state_lines(text) == ["not open", "open"], text
 
 
 class FakeClock:
@@ -219,3 +240,15 @@ def test_the_back_off_doubles_to_its_longest_and_speaks_only_on_change() -> None
     assert "not open (refused)" in lines[0]
     assert "not open (reset)" in lines[1]
     assert link.last_failure == "reset"
+
+
+def test_ctrl_c_cuts_the_back_off_short() -> None:
+    proc = estop_monitor(free_port(), "--open-timeout", "60")
+    err = Lines(proc)
+    err.wait_for("not open")
+    start = time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    finish(proc)
+    assert time.monotonic() - start < 5.0  # not the 60 s of --open-timeout
+    assert proc.returncode == 2
+    assert "did not open" in err.text()

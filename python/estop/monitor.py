@@ -13,8 +13,10 @@ import argparse
 import collections
 import json
 import logging
+import signal
 import socket
 import sys
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -164,7 +166,7 @@ def add_monitor_arguments(p: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="any other keyword of can.Bus (repeatable)",
+        help="any other keyword of can.Bus (repeatable; default: none)",
     )
     p.add_argument("--json", action="store_true", help="one JSON object per status, per line")
     p.add_argument(
@@ -248,17 +250,12 @@ def _open_bus(args: argparse.Namespace) -> can.BusABC:
         # the bus only when the server answers.
         with socket.create_connection((args.host, args.port), timeout=1.0):
             pass
-    log = logging.getLogger("can.interfaces.socketcand")
-    level = log.level
-    log.setLevel(logging.ERROR)
     try:
         bus: can.BusABC = can.Bus(interface=args.interface, channel=args.channel, **options)
     except can.CanInterfaceNotImplementedError as e:
         raise BusUnusable(_reason(e)) from e
     except (TypeError, ValueError, NotImplementedError) as e:
         raise BusUnusable(_reason(e)) from e
-    finally:
-        log.setLevel(level)
     return bus
 
 
@@ -279,9 +276,10 @@ class BusLink:
         *,
         clock: Callable[[], float] = time.monotonic,
         sleep: Callable[[float], None] = time.sleep,
+        stop: threading.Event | None = None,
     ):
         self.opener, self.name, self.log = opener, name, log
-        self.clock, self.sleep = clock, sleep
+        self.clock, self.sleep, self.stop = clock, sleep, stop
         self.attempts = 0
         self.opened = 0
         self.last_failure: str | None = None
@@ -292,7 +290,8 @@ class BusLink:
         self.log.flush()
 
     def open(self, until: float | None) -> can.BusABC | None:
-        """The open bus, or None when ``until`` (a ``clock`` time) passed first."""
+        """The open bus, or None when ``until`` (a ``clock`` time) passed first, or ``stop``
+        was set."""
         import can
 
         delay = FIRST_RETRY
@@ -316,7 +315,7 @@ class BusLink:
                     f"{LONGEST_RETRY:g} s{left}"
                 )
             now = self.clock()
-            if until is not None and now >= until:
+            if (until is not None and now >= until) or (self.stop and self.stop.is_set()):
                 return None
             self.sleep(delay if until is None else min(delay, until - now))
             delay = min(2.0 * delay, LONGEST_RETRY)
@@ -336,10 +335,12 @@ def run_monitor(
     duration: float | None = None,
     until: float | None = None,
     monitor: StatusMonitor | None = None,
+    stop: threading.Event | None = None,
 ) -> int:
     """Print the gateway's status from ``bus`` until ``count`` lines, ``duration`` s or the
     ``time.monotonic`` time ``until``; returns the number of status lines printed. A bus that
-    fails, or whose server closed the connection, raises :class:`BusLost`."""
+    fails, or whose server closed the connection, raises :class:`BusLost`. ``stop`` (set by
+    Ctrl-C) ends it too, within one ``recv`` (0.5 s)."""
     import can
 
     monitor = monitor if monitor is not None else StatusMonitor()
@@ -347,26 +348,29 @@ def run_monitor(
     end = until
     if duration is not None:
         end = time.monotonic() + duration if end is None else min(end, time.monotonic() + duration)
-    while count is None or printed < count:
-        timeout = 0.5 if end is None else max(0.0, min(0.5, end - time.monotonic()))
-        try:
-            msg = bus.recv(timeout)
-        except (OSError, can.CanError) as e:
-            raise BusLost(_reason(e), printed) from e
-        if msg is None:
-            if _closed(bus):
-                raise BusLost("the server closed the connection", printed)
-        else:
-            t = float(msg.timestamp) or time.time()
-            if monitor.feed(
-                msg.arbitration_id, bytes(msg.data), t, extended=bool(msg.is_extended_id)
-            ):
-                text = json.dumps(monitor.record(t)) if as_json else monitor.line(t)
-                out.write(text + "\n")
-                out.flush()
-                printed += 1
-        if end is not None and time.monotonic() >= end:
-            break
+    try:
+        while (count is None or printed < count) and not (stop is not None and stop.is_set()):
+            timeout = 0.5 if end is None else max(0.0, min(0.5, end - time.monotonic()))
+            try:
+                msg = bus.recv(timeout)
+            except (OSError, can.CanError) as e:
+                raise BusLost(_reason(e), printed) from e
+            if msg is None:
+                if _closed(bus):
+                    raise BusLost("the server closed the connection", printed)
+            else:
+                t = float(msg.timestamp) or time.time()
+                if monitor.feed(
+                    msg.arbitration_id, bytes(msg.data), t, extended=bool(msg.is_extended_id)
+                ):
+                    text = json.dumps(monitor.record(t)) if as_json else monitor.line(t)
+                    out.write(text + "\n")
+                    out.flush()
+                    printed += 1
+            if end is not None and time.monotonic() >= end:
+                break
+    except KeyboardInterrupt:
+        pass  # Ctrl-C ends the run as --duration does
     return printed
 
 
@@ -380,6 +384,14 @@ def _bus_name(args: argparse.Namespace) -> str:
     return f"the {args.interface} bus on channel {args.channel!r}{where}"
 
 
+def _on_interrupt(stop: threading.Event) -> Any:
+    """SIGINT sets ``stop`` (in the main thread; elsewhere Ctrl-C stays KeyboardInterrupt);
+    returns the handler it replaced, or None."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    return signal.signal(signal.SIGINT, lambda _signum, _frame: stop.set())
+
+
 def cmd_monitor(args: argparse.Namespace) -> int:
     """``estop monitor``: 0 when a status was seen, 1 when the bus opened but none came, 2 for
     bad arguments or a bus that never opened. ``--duration`` and ``--count`` bound the whole
@@ -391,9 +403,22 @@ def cmd_monitor(args: argparse.Namespace) -> int:
     wait = args.open_timeout if args.open_timeout is not None else args.duration or OPEN_TIMEOUT
     open_until = start + wait if end is None else min(end, start + wait)
     name = _bus_name(args)
-    link = BusLink(lambda: _open_bus(args), name, sys.stderr)
+    # Ctrl-C sets a flag the loops look at, rather than raising wherever the interpreter is (a
+    # status printed but not yet counted would read as none): the run ends within 0.5 s.
+    stop = threading.Event()
+
+    def sleep(seconds: float) -> None:
+        stop.wait(seconds)  # a back-off that Ctrl-C cuts short
+
+    link = BusLink(lambda: _open_bus(args), name, sys.stderr, sleep=sleep, stop=stop)
     monitor = StatusMonitor()
     printed = 0
+    # python-can's socketcand bus warns on every refused connection and every frame split
+    # across TCP reads: the monitor says what matters itself, one line per change.
+    chatter = logging.getLogger("can.interfaces.socketcand")
+    level = chatter.level
+    chatter.setLevel(logging.ERROR)
+    handler = _on_interrupt(stop)
     try:
         while args.count is None or printed < args.count:
             bus = link.open(open_until if link.opened == 0 else end)
@@ -402,7 +427,13 @@ def cmd_monitor(args: argparse.Namespace) -> int:
             remaining = None if args.count is None else args.count - printed
             try:
                 printed += run_monitor(
-                    bus, sys.stdout, as_json=args.json, count=remaining, until=end, monitor=monitor
+                    bus,
+                    sys.stdout,
+                    as_json=args.json,
+                    count=remaining,
+                    until=end,
+                    monitor=monitor,
+                    stop=stop,
                 )
                 break
             except BusLost as e:
@@ -414,6 +445,10 @@ def cmd_monitor(args: argparse.Namespace) -> int:
         return _fail(f"cannot open {name}: {e}")
     except KeyboardInterrupt:
         pass
+    finally:
+        chatter.setLevel(level)
+        if handler is not None:
+            signal.signal(signal.SIGINT, handler)
     if link.opened == 0:
         return _fail(
             f"{name} did not open within {time.monotonic() - start:.1f} s ({link.attempts} "
