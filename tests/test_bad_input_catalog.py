@@ -810,13 +810,21 @@ def _signal_values() -> list[Case]:
     ]
 
 
+#: What `_run_cli` writes on stderr when a rejected command line left its --out behind.
+_CREATED_OUT = "catalogue: --out was created"
+
+
 def _run_cli(argv: list[str]) -> int:
     out = _TMP / "cli-out"
+    shutil.rmtree(out, ignore_errors=True)
     argv = [str(out) if a == "OUT" else a for a in argv]
     try:
         return estop.cli.main(argv)
     except SystemExit as e:
         return int(e.code or 0)
+    finally:
+        if out.exists():
+            print(_CREATED_OUT, file=sys.stderr)
 
 
 ENTRIES: list[Entry] = [
@@ -1771,6 +1779,8 @@ def judge(entry_name: str, arg: str, case: Case, result: dict[str, Any]) -> str 
             return "printed a traceback"
         if "error" not in result.get("stderr", ""):
             return "no error message on stderr"
+        if _CREATED_OUT in result.get("stderr", ""):
+            return "created --out before its inputs proved valid"
         return None
     if result["outcome"] == "returned":
         if case.expect == "reject":

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import estop
-from estop import campaign, cli
+from estop import campaign, cli, verdicts
 
 
 def read_csv(path: Path) -> dict[str, np.ndarray]:
@@ -56,12 +56,16 @@ def test_demo_writes_the_plan_summary_and_the_report(
     # The paper's 20 m/s constant stop leaves the circle: reproduced, and not safe.
     const20 = "Peak front utilisation, 20 m/s, constant profile"
     assert reproduces[const20] == "yes"
-    assert safe[const20].startswith("fail: peak utilisation")
+    assert safe[const20].startswith("fail: max_utilization")
     assert "No SIL result in" in page
     assert "reproduces the paper?" in page
     assert "Why our tracking errors are far below the paper" in page
     assert "Why the drive-by-wire actuator model changes the tracking error" in page
-    assert "13.4" in capsys.readouterr().out
+    shown = capsys.readouterr()
+    assert "13.4" in shown.out
+    # Each of the report's two campaigns counts its own --trials (not 12 for both).
+    progress = [line.split(",")[0] for line in shown.err.splitlines() if " campaign: " in line]
+    assert progress == ["paper campaign: 6/6 trials", "realistic campaign: 6/6 trials"]
 
 
 def test_simulate_writes_figures_summary_and_time_series(tmp_path: Path) -> None:
@@ -79,14 +83,14 @@ def test_simulate_writes_figures_summary_and_time_series(tmp_path: Path) -> None
     summary = json.loads((out / "summary.json").read_text())
     assert summary["settings"]["profile"] == "constant"
     assert not summary["settings"]["noise"]
-    assert summary["results"]["max_lateral_error_m"] <= 0.02
+    assert summary["results"]["max_lateral_error"] <= 0.02
     header = (out / "timeseries.csv").read_text().splitlines()[0].split(",")
     assert header[:5] == ["t [s]", "x [m]", "y [m]", "heading [rad]", "vx [m/s]"]
     data = read_csv(out / "timeseries.csv")
     assert data["t"][0] == 0.0
     assert data["vx"][-1] == 0.0
     assert np.abs(data["lateral_error"]).max() == pytest.approx(
-        summary["results"]["max_lateral_error_m"], rel=1e-8
+        summary["results"]["max_lateral_error"], rel=1e-8
     )
 
 
@@ -132,8 +136,11 @@ def test_monte_carlo_writes_trials_and_figures(tmp_path: Path) -> None:
     assert (trials["brake_efficiency"] == 0.85).all()
     s = json.loads((out / "summary.json").read_text())["results"]
     assert s["trials"] == 7
-    assert s["violations"] == 0
-    assert s["worst_lateral_error"] == pytest.approx(trials["max_lateral_error"].max(), rel=1e-8)
+    assert s["violated"] == 0
+    # One name per quantity: the worst of the per-trial field, under the field's name.
+    assert s["worst"]["max_lateral_error"] == pytest.approx(
+        trials["max_lateral_error"].max(), rel=1e-8
+    )
     # Chunked or not, the same trials (the CLI's chunks are one campaign).
     out2 = tmp_path / "mc2"
     assert cli.main([*args[:-2], "--chunk", "100", "--no-figures", "--out", str(out2)]) == 0
@@ -163,7 +170,7 @@ def test_the_realistic_campaign_reports_tails_and_re_runnable_worst_trials(
     trials = read_csv(out / "trials.csv")
     assert ((trials["mu"] >= 0.85) & (trials["mu"] <= 1.0)).all()
     worst = summary["worst_trials"][0]
-    assert worst["max_lateral_error_m"] == trials["max_lateral_error"].max()
+    assert worst["max_lateral_error"] == trials["max_lateral_error"].max()
     # Its command re-runs it alone, to the same numbers.
     argv = shlex.split(worst["command"])
     assert argv[:4] == ["estop", "simulate", "--trial", worst["trial"]]
@@ -172,11 +179,12 @@ def test_the_realistic_campaign_reports_tails_and_re_runnable_worst_trials(
     alone = json.loads((tmp_path / "alone" / "summary.json").read_text())
     assert code == alone["verdict"]["exit_code"]
     assert alone["trial"] == worst["trial"]
-    assert alone["results"]["max_lateral_error_m"] == worst["max_lateral_error_m"]
+    assert alone["results"]["max_lateral_error"] == worst["max_lateral_error"]
     assert alone["drawn"]["mu"] == worst["drawn"]["mu"]
+    assert alone["drawn"]["tire"] == worst["drawn"]["tire"] == "fiala"  # by name, not 1.0
     series = read_csv(tmp_path / "alone" / "timeseries.csv")
     assert np.abs(series["lateral_error"]).max() == pytest.approx(
-        worst["max_lateral_error_m"], rel=1e-8
+        worst["max_lateral_error"], rel=1e-8
     )
 
 
@@ -208,9 +216,9 @@ def test_an_unreachable_scheduler_fails_fast_and_writes_nothing(
     assert code == 2
     assert time.perf_counter() - start < 30
     err = capsys.readouterr().err
-    assert "`scheduler`" in err
+    assert "invalid --scheduler: cannot reach the Dask scheduler" in err
     assert f"127.0.0.1:{port}" in err
-    assert list(out.iterdir()) == []  # --out is checked first; nothing is written in it
+    assert not out.exists()  # --out is checked first, created only once the campaign ran
 
 
 def test_progress_bar_on_a_terminal_a_line_per_chunk_elsewhere(
@@ -283,16 +291,21 @@ def test_bad_scenarios_and_missing_files(
 
 
 def test_bad_arguments_exit_with_two(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # Each message names the option typed, not the Python argument behind it.
     assert cli.main(["plan", "--speeds", "-3", "--out", str(tmp_path)]) == 2
-    assert "`speed`" in capsys.readouterr().err
+    assert "estop plan: error: invalid --speeds: " in capsys.readouterr().err
     assert cli.main(["simulate", "--out", str(tmp_path)]) == 2
     assert "--speed is required" in capsys.readouterr().err
     assert cli.main(["simulate", "--speed", "10", "--mu", "-1", "--out", str(tmp_path)]) == 2
-    assert "`mu`" in capsys.readouterr().err
+    assert "invalid --mu: " in capsys.readouterr().err
     assert cli.main(["monte-carlo", "--trials", "0", "--out", str(tmp_path)]) == 2
     assert "--trials" in capsys.readouterr().err
     assert cli.main(["simulate", "--speed", "10", "--profile", "x", "--out", str(tmp_path)]) == 2
-    assert "`profile`" in capsys.readouterr().err
+    assert "invalid --profile: " in capsys.readouterr().err
+    bad = ["monte-carlo", "--trials", "2", "--chunk", "0", "--out", str(tmp_path)]
+    assert cli.main(bad) == 2
+    err = capsys.readouterr().err
+    assert "estop monte-carlo: error: invalid --chunk: must be at least 1" in err
     mixed = ["monte-carlo", "--trials", "2", "--actuators", "dbw", "--out", str(tmp_path)]
     assert cli.main(mixed) == 2
     assert "--plant paper" in capsys.readouterr().err
@@ -301,7 +314,9 @@ def test_bad_arguments_exit_with_two(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert "--plant realistic" in capsys.readouterr().err
     bad = ["monte-carlo", "--trials", "2", "--mu-range", "0", "1", "--out", str(tmp_path)]
     assert cli.main(bad) == 2
-    assert "`mu_range`" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "invalid --mu-range: must lie in (0, 2]" in err
+    assert "mu_range" not in err
     out = str(tmp_path)
     for argv in (
         ["fly"],
@@ -326,7 +341,7 @@ def test_console_script_runs(tmp_path: Path) -> None:
         timeout=120,
     )
     assert done.returncode == 0, done.stderr
-    assert "peak |e1|" in done.stdout
+    assert "max_lateral_error" in done.stdout
     bad = subprocess.run(
         [
             str(exe),
@@ -366,8 +381,8 @@ def test_a_stop_outside_the_friction_circle_fails_with_exit_code_one(
     args = ["simulate", "--speed", "20", "--no-noise", "--no-figures", "--out", str(tmp_path)]
     assert cli.main(args) == 1
     out = capsys.readouterr().out
-    assert "FAIL  peak utilisation" in out
-    assert "PASS  peak |e1|" in out
+    assert "FAIL  max_utilization" in out
+    assert "PASS  max_lateral_error" in out
     assert "infeasible plan" in out
     assert "verdict: FAIL (1 of 4 checks failed, exit code 1)" in out
     summary = strict_load(tmp_path / "summary.json")
@@ -405,8 +420,8 @@ def test_limits_are_options_with_defaults(
     args = [*base, "--max-lateral-error", "0.005", "--max-utilization", "0.9"]
     assert cli.main([*args, "--out", str(tmp_path / "b")]) == 1
     out = capsys.readouterr().out
-    assert "FAIL  peak |e1| 0.73 cm > 0.50 cm (--max-lateral-error)" in out
-    assert "PASS  peak utilisation" in out
+    assert "FAIL  max_lateral_error 0.007 m > 0.005 m (--max-lateral-error)" in out
+    assert "PASS  max_utilization" in out
     checks = strict_load(tmp_path / "b" / "summary.json")["verdict"]["checks"]
     assert [c["passed"] for c in checks] == [False, True, True, True]
     for bad in ("0", "-1", "nan", "inf", "tiny"):
@@ -431,10 +446,10 @@ def test_a_path_too_short_for_the_speed_is_reported_as_infeasible(
     assert codes == ["exceeds_friction", "exceeds_brake_limit", "overshoots_path"]
     assert summary["plan"]["exceeds_brake_limit"]
     # 25 m at 20 m/s needs 8 m/s²; the MKZ's brakes give 4.45: it runs ≈ 20 m past the end.
-    assert summary["results"]["overshoot_m"] == pytest.approx(
-        summary["results"]["stop_error_m"], rel=1e-9
+    assert summary["results"]["overshoot"] == pytest.approx(
+        summary["results"]["stop_error"], rel=1e-9
     )
-    assert summary["results"]["overshoot_m"] > 15.0
+    assert summary["results"]["overshoot"] > 15.0
 
 
 def test_monte_carlo_judges_its_worst_trial(
@@ -492,7 +507,7 @@ def test_out_that_is_a_file_or_cannot_be_created_is_bad_input(
     extra = {"simulate": ["--speed", "10"], "monte-carlo": ["--trials", "1"]}.get(command, [])
     for out, message in (
         (afile, "exists and is not a directory"),
-        (afile / "sub", "cannot create the directory"),
+        (afile / "sub", f"{afile} is not a directory"),
     ):
         assert cli.main([command, *extra, "--out", str(out)]) == 2
         err = capsys.readouterr().err
@@ -550,10 +565,153 @@ def test_the_model_predictive_law_keeps_a_hard_realistic_stop_on_the_path(
     assert cli.main([*base, "--law", "lqr", "--out", str(tmp_path / "lqr")]) == 1
     lqr = strict_load(tmp_path / "lqr" / "summary.json")
     assert lqr["settings"]["law"] == "lqr"
-    assert lqr["results"]["max_lateral_error_m"] > 1.0
+    assert lqr["results"]["max_lateral_error"] > 1.0
     assert cli.main([*base, "--law", "mpc", "--out", str(tmp_path / "mpc")]) == 0
     mpc = strict_load(tmp_path / "mpc" / "summary.json")
     assert mpc["settings"]["law"] == "mpc"
-    assert mpc["results"]["max_lateral_error_m"] < 0.15
-    assert mpc["results"]["stop_error_m"] < 0.1
+    assert mpc["results"]["max_lateral_error"] < 0.15
+    assert mpc["results"]["stop_error"] < 0.1
     assert "verdict: PASS" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["simulate", "--speed", "-5"],
+        ["simulate", "--speed", "10", "--mu", "0"],
+        ["monte-carlo", "--trials", "2", "--mu-range", "0", "1"],
+        ["monte-carlo", "--trials", "2", "--chunk", "0"],
+        ["plan", "--speeds", "-3"],
+        ["report", "--trials", "0"],
+    ],
+)
+def test_nothing_is_created_under_out_before_the_inputs_are_valid(
+    tmp_path: Path, argv: list[str]
+) -> None:
+    out = tmp_path / "a" / "o1"
+    assert cli.main([*argv, "--out", str(out)]) == 2
+    assert not (tmp_path / "a").exists()
+
+
+def test_duplicate_waypoints_name_the_file_and_its_lines(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    csv = tmp_path / "path.csv"
+    csv.write_text("x,y\n# a comment\n0,0\n5,0\n5,0.0000001\n10,0\n")
+    code = cli.main(["simulate", "--waypoints", str(csv), "--speed", "5", "--out", str(tmp_path)])
+    assert code == 2
+    err = capsys.readouterr().err
+    # Lines of the file, from 1: the header and the comment count.
+    assert f"{csv}:5: the waypoint repeats the one on line 4 (0.0001 mm apart; " in err
+    assert "at least 1 mm apart" in err
+    toml = tmp_path / "s.toml"
+    toml.write_text("[scenario]\nspeed = 5.0\npoints = [[0, 0], [5, 0], [5, 0], [9, 0]]\n")
+    assert cli.main(["simulate", "--scenario", str(toml), "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert f"{toml}:3: [scenario] points: point 3 repeats point 2 (counted from 1; 0 mm" in err
+
+
+def test_ctrl_c_exits_130_with_one_line(tmp_path: Path) -> None:
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "mc"
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "estop.cli",
+            "monte-carlo",
+            "--trials",
+            "100000",
+            "--chunk",
+            "5",
+            "--no-figures",
+            "--out",
+            str(out),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    assert proc.stderr is not None
+    first = proc.stderr.readline()  # the first chunk's progress line: the campaign runs
+    assert first.startswith("monte-carlo: 5/100000 trials"), first
+    proc.send_signal(signal.SIGINT)
+    start = time.monotonic()
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130
+    lines = [line for line in err.splitlines() if not line.startswith("monte-carlo: ")]
+    assert lines == ["estop monte-carlo: interrupted (nothing written)"], err
+    assert time.monotonic() - start < 60
+    assert not out.exists()
+
+
+def test_every_subcommand_has_a_description_and_shows_its_defaults() -> None:
+    import argparse
+
+    parser = cli.build_parser()
+    (commands,) = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    assert set(commands.choices) == {
+        "plan", "simulate", "monte-carlo", "report", "demo", "monitor", "replay",
+    }  # fmt: skip
+    for name, sub in commands.choices.items():
+        assert sub.description, name
+        for action in sub._actions:
+            if not action.option_strings or action.default in (None, False, argparse.SUPPRESS):
+                continue
+            assert "default" in (action.help or ""), (name, action.option_strings)
+
+
+def test_one_vocabulary_and_one_unit_on_every_screen(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from estop.simulation import FIELD_UNITS, TRIAL_FIELDS
+
+    # The names the CLI prints are the names it accepts: lag_lqr and lag-lqr alike.
+    for law in ("lag_lqr", "lag-lqr"):
+        argv = ["simulate", "--speed", "17", "--plant", "realistic", "--law", law]
+        assert cli.main([*argv, "--no-figures", "--out", str(tmp_path / law)]) in (0, 1)
+    text = capsys.readouterr().out
+    header = text.splitlines()[0]
+    assert header.startswith("e-stop 'lane change' at 17 m/s: realistic (nominal) plant, law")
+    assert " law lag_lqr, profile constant, mu 1" in header
+    summary = json.loads((tmp_path / "lag_lqr" / "summary.json").read_text())
+    results = summary["results"]
+    # summary.json's results are the schema's fields, under their names, with their units.
+    assert set(results) - {"overshoot", "planned_duration"} <= set(TRIAL_FIELDS)
+    assert {k: summary["units"][k] for k in FIELD_UNITS if k in results} == {
+        k: u for k, u in FIELD_UNITS.items() if k in results
+    }
+    # Lengths in m on this screen, never cm; no "inf".
+    assert " cm" not in text
+    assert "inf" not in text
+    # The words about the friction circle and the verdict come from one rule.
+    assert "OUTSIDE" not in text
+    u = max(results["max_front_utilization"], results["max_rear_utilization"])
+    utilization = next(line for line in text.splitlines() if "  max_utilization " in line)
+    passed = utilization.startswith("  PASS")
+    assert passed == bool(verdicts.within(u, summary["limits"]["max_utilization"]))
+    assert verdicts.circle(u) in text
+    if verdicts.circle(u) == "outside the friction circle":
+        assert not passed
+    mc = ["monte-carlo", "--trials", "8", "--speed", "17", "--law", "lag-lqr", "--no-figures"]
+    assert cli.main([*mc, "--out", str(tmp_path / "mc")]) in (0, 1)
+    text = capsys.readouterr().out
+    assert " cm" not in text
+    assert "inf" not in text
+    s = json.loads((tmp_path / "mc" / "summary.json").read_text())
+    assert s["settings"]["law"] == "lag_lqr"
+    assert set(s["results"]["worst"]) <= set(TRIAL_FIELDS)
+    # Two criteria, each named with its rule, each counted: failed trials and trials over a limit.
+    assert "failed: off the path by more than 0.300 m" in text
+    over = s["over_limits"]
+    assert f"  over a limit           {over['any']} of 8" in text
+    for check in s["verdict"]["checks"][:3]:
+        counted = over[check["limit"]]
+        assert check["passed"] == (counted == 0), (check, counted)
+    with pytest.raises(SystemExit):
+        cli.main(["simulate", "--speed", "10", "--law", "pid", "--out", str(tmp_path / "x")])
+    assert "unknown law 'pid'; expected one of lqr, lag_lqr, mpc" in capsys.readouterr().err

@@ -114,5 +114,5 @@ def test_a_separate_scheduler_and_worker_give_the_single_process_campaign(
     a = json.loads((tmp_path / "remote" / "summary.json").read_text())
     b = json.loads((tmp_path / "local" / "summary.json").read_text())
     for s in (a, b):
-        del s["results"]["wall_time_s"]
+        del s["results"]["wall_time"]
     assert a == b

@@ -1,5 +1,6 @@
 """The gateway's Rust codec against cantools, for every message and every signal of
-python/estop/estop.dbc: the signal tables, encoding, decoding, edge values and out-of-range rejection.
+python/estop/estop.dbc: the signal tables, encoding, decoding, edge values and out-of-range
+rejection.
 
 The Rust side is reached through the gateway's hidden `codec` subcommand (one process, a line
 protocol on stdin/stdout); cantools loads the DBC independently.

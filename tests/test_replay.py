@@ -167,8 +167,10 @@ def test_the_replay_with_the_journal_matches_frame_for_frame(
     )
     # The last command at 0.38 s, its silence due at 0.43 s, the first own command when noticed.
     assert 0.0 <= m["reaction_time"] < 0.004
-    assert m["max_path_deviation"] is None
-    assert "fallback" in m["reasons"]["max_path_deviation"]
+    # What the DBW modules saw: the 50 ms silence timeout, then the gateway's first command.
+    assert m["command_gap"] == pytest.approx(0.05 + m["reaction_time"], abs=1e-6)
+    assert m["max_lateral_error"] is None
+    assert "fallback" in m["reasons"]["max_lateral_error"]
 
 
 def test_a_changed_frame_is_the_first_difference(
@@ -255,17 +257,18 @@ def test_cli_replay_writes_the_summary_and_exits_by_the_limits(
         "triggered_at",
         "cause",
         "reaction_time",
+        "command_gap",
         "plan_source",
-        "max_path_deviation",
-        "stop_position_error",
+        "max_lateral_error",
+        "stop_error",
         "stopped_at",
         "frames_in",
         "frames_out",
         "verdict",
     ):
         assert key in summary, key
-    assert summary["max_path_deviation"] is None
-    assert "max_path_deviation" in summary["null_reasons"]
+    assert summary["max_lateral_error"] is None
+    assert "max_lateral_error" in summary["null_reasons"]
     assert summary["match"]["identical"] is True
     header = (out / "timeline.csv").read_text().splitlines()[0].split(",")
     assert {"t_s", "speed_mps", "brake_cmd_nm", "steering_cmd_deg", "x_m"} <= set(header)

@@ -22,7 +22,18 @@ def test_limits_have_documented_defaults_and_options() -> None:
         "max_stop_error": 0.5,
         "max_utilization": 1.0,
         "max_reaction_time": 0.1,
+        "max_command_gap": 0.1,
     }
+    # Each limit bounds one quantity of the schema (or of a replay), named as it is everywhere.
+    assert [lim.name for lim in verdicts.LIMITS.values()] == [
+        "max_lateral_error",
+        "stop_error",
+        "max_utilization",
+        "reaction_time",
+        "command_gap",
+    ]
+    schema = set(estop.simulation.TRIAL_FIELDS)
+    assert {"max_lateral_error", "stop_error", "max_utilization"} <= schema
     assert [lim.option for lim in verdicts.SIMULATION_LIMITS] == [
         "--max-lateral-error",
         "--max-stop-error",
@@ -67,7 +78,17 @@ def test_near_equal_values_show_enough_digits() -> None:
     # "1.000 > 1.000" would read as a contradiction.
     line = check_limit(UTILIZATION, 1.0000004, 1.0).line()
     assert "1.0000004 > 1.0000000" in line
-    assert "0.73 cm <= 15.00 cm" in check_limit(LATERAL_ERROR, 0.0073, 0.15).line()
+    # One unit per quantity: a length in m beside its bound in m, never cm beside m.
+    assert "0.007 m <= 0.150 m" in check_limit(LATERAL_ERROR, 0.0073, 0.15).line()
+    assert "23.262 m > 0.150 m" in check_limit(LATERAL_ERROR, 23.262, 0.15).line()
+    # Equal to the last bit but one: every digit, and why it passes.
+    line = check_limit(UTILIZATION, 1.0000000000000002, 1.0).line()
+    assert "1.0000000000000002 <= 1 (within the checks' relative tolerance 1e-9)" in line
+    assert verdicts.circle(1.0000000000000002) == "on the friction circle: the tyre saturates"
+    assert verdicts.circle(1.054) == "outside the friction circle"
+    assert verdicts.circle(0.9).startswith("inside the friction circle (10.0 % margin")
+    assert "no load" in verdicts.circle(math.inf)
+    assert "inf" not in verdicts.worse_axle(math.inf)
     # A saturating tyre at 1 + 1e-15 is on the circle (the core's limit checks allow 1e-9).
     assert check_limit(UTILIZATION, 1.0 + 1e-15, 1.0).passed
     assert not check_limit(UTILIZATION, 1.0 + 1e-6, 1.0).passed

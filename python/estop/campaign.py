@@ -5,8 +5,9 @@ the tail quantiles, the failure probability and the worst trials, each re-runnab
 
 from __future__ import annotations
 
+import re
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, TextIO
 
@@ -14,10 +15,26 @@ import numpy as np
 import numpy.typing as npt
 
 from estop._core import Vehicle
-from estop.simulation import MonteCarloResult, PlantArgument, monte_carlo
+from estop.simulation import (
+    FIELD_DESCRIPTIONS,
+    FIELD_UNITS,
+    TRIAL_FIELDS,
+    MonteCarloResult,
+    PlantArgument,
+    monte_carlo,
+)
 
 #: How many of the worst trials a campaign's summary lists.
 WORST_LISTED = 10
+
+#: The per-trial measurements a campaign's summary gives the worst (largest) value of: the
+#: schema's real-valued results of a trial (between its index and its flags), less the rest
+#: position's coordinates.
+WORST_METRICS: tuple[str, ...] = tuple(
+    name
+    for name in TRIAL_FIELDS[1 : TRIAL_FIELDS.index("failed")]
+    if name not in ("stop_x", "stop_y")
+)
 
 
 @dataclass(frozen=True)
@@ -40,8 +57,8 @@ class Setup:
 class Progress:
     """A one-line progress bar on a terminal; silent elsewhere."""
 
-    def __init__(self, total: int, stream: TextIO, enabled: bool):
-        self.total, self.stream, self.enabled = total, stream, enabled
+    def __init__(self, total: int, stream: TextIO, enabled: bool, label: str = "monte-carlo"):
+        self.total, self.stream, self.enabled, self.label = total, stream, enabled, label
         self.start = time.perf_counter()
 
     def update(self, done: int) -> None:
@@ -52,7 +69,7 @@ class Progress:
         elapsed = time.perf_counter() - self.start
         eta = elapsed / done * (self.total - done) if done else 0.0
         self.stream.write(
-            f"\rmonte-carlo [{'#' * filled}{'.' * (width - filled)}] {done}/{self.total} "
+            f"\r{self.label} [{'#' * filled}{'.' * (width - filled)}] {done}/{self.total} "
             f"{elapsed:5.1f} s (eta {eta:4.1f} s)"
         )
         self.stream.flush()
@@ -118,6 +135,25 @@ def run_campaign(
     )
 
 
+#: The tyre models by their code in the per-trial field ``tire`` (read from the schema's own
+#: description of the field, "tyre model (0 linear, 1 fiala)").
+TIRES: dict[int, str] = {
+    int(code): name for code, name in re.findall(r"(\d+) (\w+)", FIELD_DESCRIPTIONS["tire"])
+}
+
+
+def drawn(values: Mapping[str, Any]) -> dict[str, Any]:
+    """What a trial drew, for people: numbers, and the tyre model by its name."""
+    out: dict[str, Any] = {k: float(v) for k, v in values.items()}
+    if "tire" in out:
+        out["tire"] = TIRES.get(int(out["tire"]), str(out["tire"]))
+    return out
+
+
+#: What a listed worst trial shows of its results.
+WORST_ROW = ("max_lateral_error", "max_utilization", "stop_error", "time_off_path")
+
+
 def worst_trials(mc: MonteCarloResult, count: int = WORST_LISTED) -> list[dict[str, Any]]:
     """The `count` trials with the largest peak |e1|: each its ``SEED:INDEX`` (what ``estop
     simulate --trial`` re-runs), its metrics and what it drew."""
@@ -128,39 +164,70 @@ def worst_trials(mc: MonteCarloResult, count: int = WORST_LISTED) -> list[dict[s
         rows.append(
             {
                 "trial": f"{seed}:{trial}",
-                "max_lateral_error_m": float(mc.max_lateral_error[i]),
-                "max_utilization": float(mc.max_utilization[i]),
-                "stop_error_m": float(mc.stop_error[i]),
-                "time_off_path_s": float(mc.time_off_path[i]),
+                **{name: float(getattr(mc, name)[i]) for name in WORST_ROW},
                 "failed": bool(mc.failed[i]),
                 "timed_out": bool(mc.timed_out[i]),
-                "drawn": {k: float(v[i]) for k, v in mc.parameters.items()},
+                "drawn": drawn({k: v[i] for k, v in mc.parameters.items()}),
             }
         )
     return rows
 
 
 def tail_summary(mc: MonteCarloResult, wall: float) -> dict[str, Any]:
-    """What a campaign reports: the summary (with the wall time), ``quantiles`` (p50, p90,
-    p99, p99.9 and max of peak |e1|, stop error, worst-axle utilisation and time off the path,
-    each with its 95 % bootstrap interval), ``failure_probability`` (with its Wilson and
+    """What a campaign reports, every quantity under its schema name: ``results`` (the trials,
+    the plant, the wall time, the ``worst`` value of each of :data:`WORST_METRICS`, how many
+    trials ``violated`` a circle, the ``fallbacks``), ``units``, ``quantiles`` (p50, p90, p99,
+    p99.9 and max of max_lateral_error, stop_error, max_utilization and time_off_path, each
+    with its 95 % bootstrap interval), ``failure_probability`` (with its Wilson and
     Clopper-Pearson intervals) and ``worst_trials``."""
-    s: dict[str, Any] = dict(mc.summary())
-    s["wall_time_s"] = wall
-    s["plant"] = mc.scenario.draws
+    n = mc.trials
+    s: dict[str, Any] = {
+        "trials": n,
+        "plant": mc.scenario.draws,
+        "wall_time": wall,
+        "worst": {name: float(np.max(getattr(mc, name), initial=0.0)) for name in WORST_METRICS},
+        "violated": int(np.count_nonzero(mc.violated)),
+        "fallbacks": int(np.sum(mc.fallbacks)),
+    }
     return {
         "results": s,
+        "units": {**{name: FIELD_UNITS[name] for name in WORST_METRICS}, "wall_time": "s"},
         "quantiles": mc.quantiles(),
         "failure_probability": mc.failure_probability(),
         "worst_trials": worst_trials(mc),
     }
 
 
+class Campaigns:
+    """Progress of campaigns run one after another, ``each`` trials apiece (the report's: the
+    paper's plant, then the realistic one), fed the trials done over all of them: each bar
+    counts its own campaign's trials (``200/200`` then ``1/200``, not ``201/400``)."""
+
+    def __init__(self, bars: list[Progress | ChunkLog], each: int):
+        self.bars, self.each = bars, max(each, 1)
+        self.current = 0
+
+    def update(self, done: int) -> None:
+        k = min(max(done - 1, 0) // self.each, len(self.bars) - 1)
+        while self.current < k:
+            self.bars[self.current].close()
+            self.current += 1
+        self.bars[k].update(done - k * self.each)
+
+    def close(self) -> None:
+        self.bars[self.current].close()
+
+
 __all__ = [
+    "TIRES",
     "WORST_LISTED",
+    "WORST_METRICS",
+    "WORST_ROW",
+    "Campaigns",
     "ChunkLog",
     "Progress",
     "Setup",
+    "drawn",
     "run_campaign",
     "tail_summary",
     "worst_trials",

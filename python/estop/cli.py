@@ -18,11 +18,13 @@ import argparse
 import json
 import math
 import os
+import re
 import shlex
 import sys
 import time
 import traceback
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -40,7 +42,15 @@ from estop._core import (
     __version__,
     plan_stop,
 )
-from estop.campaign import ChunkLog, Progress, Setup, run_campaign, tail_summary
+from estop.campaign import (
+    Campaigns,
+    ChunkLog,
+    Progress,
+    Setup,
+    drawn,
+    run_campaign,
+    tail_summary,
+)
 from estop.inputs import load_scenario, load_waypoints
 from estop.simulation import (
     FIELD_UNITS,
@@ -64,17 +74,31 @@ class _UsageError(Exception):
 
 
 def _output_directory(value: str) -> Path:
-    """``--out``: an existing or creatable, writable directory (created here, before any work,
-    so that a bad path fails at once and not after the simulation)."""
+    """``--out``, checked before any work (so that a bad path fails at once, not after the
+    simulation) but not created: an existing writable directory, or a path whose nearest
+    existing ancestor is one. :func:`_create` makes it once the inputs proved valid, so that a
+    rejected command line leaves nothing behind."""
     out = Path(value)
     if out.exists() and not out.is_dir():
         raise _UsageError(f"--out {value}: exists and is not a directory")
+    ancestor = out.absolute()
+    while not ancestor.exists():
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise _UsageError(f"--out {value}: {ancestor} is not a directory")
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        what = "the directory" if ancestor == out.absolute() else f"{ancestor}"
+        raise _UsageError(f"--out {value}: {what} is not writable")
+    return out
+
+
+def _create(out: Path) -> Path:
+    """Make the ``--out`` directory checked by :func:`_output_directory` (once the run
+    succeeded)."""
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:
-        raise _UsageError(f"--out {value}: cannot create the directory ({e.strerror})") from e
-    if not os.access(out, os.W_OK | os.X_OK):
-        raise _UsageError(f"--out {value}: the directory is not writable")
+        raise _UsageError(f"--out {out}: cannot create the directory ({e.strerror})") from e
     return out
 
 
@@ -151,12 +175,13 @@ def cmd_plan(args: argparse.Namespace) -> int:
     out = _output_directory(args.out)
     speeds = tuple(args.speeds)
     waypoints = scenarios.lane_change()
-    figures.min_jerk_vs_cubic(waypoints, speeds, mu=args.mu).savefig(
-        out / "fig5_min_jerk_vs_cubic.png", dpi=110
-    )
+    rows = _plan_summary(speeds, args.mu)  # plans every speed: bad input fails here
+    fig5 = figures.min_jerk_vs_cubic(waypoints, speeds, mu=args.mu)
     plans = [plan_stop(waypoints, s, profile=p, mu=args.mu) for s in speeds for p in PLAN_PROFILES]
-    figures.speed_profiles(plans).savefig(out / "speed_profiles.png", dpi=110)
-    rows = _plan_summary(speeds, args.mu)
+    profiles = figures.speed_profiles(plans)
+    _create(out)
+    fig5.savefig(out / "fig5_min_jerk_vs_cubic.png", dpi=110)
+    profiles.savefig(out / "speed_profiles.png", dpi=110)
     (out / "summary.json").write_text(json.dumps(rows, indent=2) + "\n")
     text = _format_summary(rows, args.mu)
     (out / "summary.txt").write_text(text)
@@ -264,8 +289,27 @@ def _setup(args: argparse.Namespace, *, default_profile: str, default_speed: flo
         seed=int(seed),
         noise=noise,
         plant=_plant(args, vehicle),
-        law=None if getattr(args, "law", None) is None else str(args.law).replace("-", "_"),
+        law=getattr(args, "law", None),
     )
+
+
+#: The path-tracking laws (the core's names, as summary.json and the gateway's TOML spell them).
+LAWS = ("lqr", "lag_lqr", "mpc")
+
+
+def _name(names: Sequence[str], what: str) -> Any:
+    """An argparse type: one of ``names``, a '-' standing for a '_' (``lag-lqr``)."""
+
+    def parse(text: str) -> str:
+        name = text.strip().lower().replace("-", "_")
+        if name not in names:
+            raise argparse.ArgumentTypeError(
+                f"unknown {what} {text!r}; expected one of {', '.join(names)}"
+            )
+        return name
+
+    parse.__name__ = what
+    return parse
 
 
 def _range(text: str) -> float:
@@ -282,18 +326,19 @@ def _add_scenario_arguments(p: argparse.ArgumentParser, *, profile: str) -> None
     p.add_argument("--speed", type=float, help="speed at the trigger, m/s")
     p.add_argument(
         "--profile",
-        help=f"braking profile: constant, friction-aware or optimal, as estop.plan_stop accepts "
-        f"(default: {profile.replace('_', '-')}, or the scenario's)",
+        help=f"braking profile: constant, friction_aware or optimal, as estop.plan_stop accepts "
+        f"(a '-' may stand for a '_'; default: {profile}, or the scenario's)",
     )
     p.add_argument(
         "--mu", type=float, help=f"road friction coefficient (default {DEFAULTS['mu']:g})"
     )
     p.add_argument(
         "--law",
-        choices=("lqr", "lag-lqr", "mpc"),
+        type=_name(LAWS, "law"),
+        metavar="{" + ",".join(LAWS) + "}",
         help="path-tracking law: the paper's LQR, the steering-lag-aware LQR or the "
-        f"model-predictive stop control (default {str(DEFAULTS['law']).replace('_', '-')}; "
-        "mpc stays on the path where the actuators or the tyres are near their limits)",
+        f"model-predictive stop control (default {DEFAULTS['law']}; mpc stays on the path "
+        "where the actuators or the tyres are near their limits; a '-' may stand for a '_')",
     )
     p.add_argument("--seed", type=int, help="noise (and Monte Carlo) seed (default 0)")
     p.add_argument("--no-noise", action="store_true", help="exact measurements")
@@ -438,21 +483,40 @@ def _run_simulation(setup: Setup, trial: int | None = None) -> SimResult:
     )
 
 
+#: A run's results in summary.json: the schema's per-trial fields from the peak |e1| to the
+#: control steps (what the run measured; what it drew follows them), each under its one name.
+RESULT_FIELDS = TRIAL_FIELDS[TRIAL_FIELDS.index("max_lateral_error") : TRIAL_FIELDS.index("steps")]
+#: Results summary.json adds to the schema's, with their units.
+DERIVED_UNITS = {"overshoot": "m", "planned_duration": "s"}
+
+
 def _sim_summary(result: SimResult, waypoints: npt.NDArray[np.float64]) -> dict[str, Any]:
-    return {
-        "max_lateral_error_m": result.max_lateral_error,
-        "max_heading_error_rad": float(result.summary["max_heading_error"]),
-        "max_front_utilization": result.max_front_utilization,
-        "max_rear_utilization": result.max_rear_utilization,
-        "violated": result.violated,
-        "stop_position_m": [float(v) for v in result.stop_position],
-        "stop_error_m": result.stop_error,
-        "overshoot_m": float(verdicts.overshoot(waypoints, result.stop_position)[0]),
-        "stop_time_s": result.stop_time,
-        "planned_duration_s": result.plan.trajectory.duration,
-        "fallbacks": result.fallbacks,
-        "timed_out": result.timed_out,
-    }
+    out: dict[str, Any] = {name: result.summary[name] for name in RESULT_FIELDS}
+    out["overshoot"] = float(verdicts.overshoot(waypoints, result.stop_position)[0])
+    out["planned_duration"] = result.plan.trajectory.duration
+    return out
+
+
+def _units(names: Sequence[str]) -> dict[str, str]:
+    """summary.json's ``units``: the unit of each result ("1" a ratio, "" a flag or count)."""
+    return {name: FIELD_UNITS.get(name) or DERIVED_UNITS.get(name, "") for name in names}
+
+
+def _row(name: str, value: str, words: str = "") -> str:
+    return f"  {name:<22} {value:<12}  {words}".rstrip() + "\n"
+
+
+def _m(value: float) -> str:
+    return verdicts.format_value(value, "m")
+
+
+def _header(setup: Setup, what: str) -> str:
+    """The first line of a run's summary: what ran, on which plant, with which law."""
+    d = _describe(setup)
+    return (
+        f"{what} '{setup.name}' at {setup.speed:g} m/s: {d['plant']} plant, law {d['law']}, "
+        f"profile {setup.profile}, mu {setup.mu:g}"
+    )
 
 
 def _plan_summary_of(plan: Any) -> dict[str, Any]:
@@ -479,6 +543,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     limits = _limits(args)
     trial = None if args.trial is None else args.trial[1]
     result = _run_simulation(setup, trial)
+    _create(out)
     written: dict[str, Any] = {}
     if not args.no_figures:
         written = {
@@ -500,25 +565,41 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         "limits": limits,
         "plan": _plan_summary_of(result.plan),
         "results": _sim_summary(result, setup.waypoints),
+        "units": _units([*RESULT_FIELDS, *DERIVED_UNITS]),
         "verdict": verdict.as_dict(),
     }
     if trial is not None:
         summary["trial"] = f"{setup.seed}:{trial}"
-        summary["drawn"] = {k: result.summary[k] for k in _DRAWN}
+        summary["drawn"] = drawn({k: result.summary[k] for k in _DRAWN})
     (out / "summary.json").write_text(verdicts.strict_json(summary, _NULL_REASONS))
     r = summary["results"]
-    which = "" if trial is None else f" (trial {setup.seed}:{trial})"
+    which = "e-stop" if trial is None else f"trial {setup.seed}:{trial} of the campaign"
+    header = _header(replace(setup, speed=result.speed_at_trigger), which)
     text = (
-        f"e-stop '{setup.name}'{which} at {result.speed_at_trigger:g} m/s, {setup.profile} "
-        f"profile, mu {setup.mu:g}\n"
-        f"  peak |e1|          {100 * r['max_lateral_error_m']:.2f} cm\n"
-        f"  stop error         {r['stop_error_m']:.3f} m after {r['stop_time_s']:.2f} s\n"
-        f"  peak utilisation   front {r['max_front_utilization']:.3f}, "
-        f"rear {r['max_rear_utilization']:.3f}"
-        f"{'  (OUTSIDE the friction circle)' if r['violated'] else ''}\n"
-        f"  plan               {result.plan.verdict} (worse axle loaded "
-        f"{result.plan.peak_worse_axle_utilization:.3f} of its circle)\n"
-        f"  fallbacks {r['fallbacks']}, timed out: {'yes' if r['timed_out'] else 'no'}\n"
+        header
+        + "\n"
+        + _row("max_lateral_error", _m(r["max_lateral_error"]), "peak |e1|: distance to the plan")
+        + _row(
+            "stop_error",
+            _m(r["stop_error"]),
+            f"rest position to the path's end, at stop_time {r['stop_time']:.2f} s",
+        )
+        + _row(
+            "max_front_utilization",
+            f"{r['max_front_utilization']:.3f}",
+            verdicts.circle(r["max_front_utilization"]),
+        )
+        + _row(
+            "max_rear_utilization",
+            f"{r['max_rear_utilization']:.3f}",
+            verdicts.circle(r["max_rear_utilization"]),
+        )
+        + _row(
+            "plan",
+            result.plan.verdict,
+            verdicts.worse_axle(result.plan.peak_worse_axle_utilization),
+        )
+        + _row("fallbacks", str(r["fallbacks"]), f"timed_out {'yes' if r['timed_out'] else 'no'}")
         + "".join(line + "\n" for line in verdict.lines())
     )
     (out / "summary.txt").write_text(text)
@@ -533,13 +614,15 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 _DRAWN = tuple(TRIAL_FIELDS[TRIAL_FIELDS.index("steps") + 1 : TRIAL_FIELDS.index("sample_key")])
 
 
-def _progress(args: argparse.Namespace, total: int) -> Progress | ChunkLog:
+def _progress(
+    args: argparse.Namespace, total: int, label: str = "monte-carlo"
+) -> Progress | ChunkLog:
     """A bar on a terminal, a line per chunk elsewhere, nothing with --no-progress."""
     if args.no_progress:
-        return Progress(total, sys.stderr, enabled=False)
+        return Progress(total, sys.stderr, enabled=False, label=label)
     if sys.stderr.isatty():
-        return Progress(total, sys.stderr, enabled=True)
-    return ChunkLog(total, sys.stderr)
+        return Progress(total, sys.stderr, enabled=True, label=label)
+    return ChunkLog(total, sys.stderr, label=label)
 
 
 def _write_trials(mc: MonteCarloResult, path: Path) -> None:
@@ -554,7 +637,7 @@ def _rerun_command(args: argparse.Namespace, setup: Setup, trial: str) -> str:
     argv = ["estop", "simulate", "--trial", trial, "--speed", f"{setup.speed!r}"]
     argv += ["--profile", setup.profile, "--mu", f"{setup.mu!r}", "--plant", _plant_kind(args)]
     if setup.law is not None:
-        argv += ["--law", setup.law.replace("_", "-")]
+        argv += ["--law", setup.law]
     for name in ("waypoints", "scenario"):
         if getattr(args, name) is not None:
             argv += [f"--{name}", str(getattr(args, name))]
@@ -608,6 +691,7 @@ def cmd_monte_carlo(args: argparse.Namespace) -> int:
     report = tail_summary(mc, wall)
     for row in report["worst_trials"]:
         row["command"] = _rerun_command(args, setup, row["trial"])
+    _create(out)
     written = ["trials.csv", "summary.json", "summary.txt"]
     _write_trials(mc, out / "trials.csv")
     if not args.no_figures:
@@ -632,27 +716,9 @@ def cmd_monte_carlo(args: argparse.Namespace) -> int:
         **report,
         "verdict": verdict.as_dict(),
     }
-    (out / "summary.json").write_text(
-        verdicts.strict_json(summary, {**_NULL_REASONS, "results.mean_lateral_error": "no trials"})
-    )
-    s = report["results"]
-    f = report["failure_probability"]
-    q = report["quantiles"]["max_lateral_error"]
-    text = (
-        f"Monte Carlo: {s['trials']} trials, '{setup.name}' at {setup.speed:g} m/s, "
-        f"{setup.profile}, {s['plant']} plant, seed {setup.seed}\n"
-        f"  peak |e1|                p50 {100 * q['p50']['value']:.2f}, p99 "
-        f"{100 * q['p99']['value']:.2f}, max {100 * q['max']['value']:.2f} cm\n"
-        f"  failed stops             {f['failures']} of {f['trials']}: "
-        f"{f['estimate']:.3g} (95 % Clopper-Pearson {f['clopper_pearson'][0]:.3g}-"
-        f"{f['clopper_pearson'][1]:.3g})\n"
-        f"  worst utilisation        front {s['worst_front_utilization']:.3f}, "
-        f"rear {s['worst_rear_utilization']:.3f}\n"
-        f"  trials outside a circle  {s['violations']}\n"
-        f"  worst stop error         {s['worst_stop_error']:.3f} m; timeouts {s['timeouts']}\n"
-        f"  wall time                {wall:.2f} s\n"
-        + "".join(line + "\n" for line in verdict.lines())
-    )
+    summary["over_limits"] = verdicts.over_limits(mc, limits)
+    (out / "summary.json").write_text(verdicts.strict_json(summary, _NULL_REASONS))
+    text = _campaign_text(setup, mc, report, summary["over_limits"], verdict, wall)
     if report["worst_trials"]:
         text += f"  re-run the worst alone:  {report['worst_trials'][0]['command']}\n"
     (out / "summary.txt").write_text(text)
@@ -661,12 +727,85 @@ def cmd_monte_carlo(args: argparse.Namespace) -> int:
     return verdict.exit_code
 
 
+def _campaign_text(
+    setup: Setup,
+    mc: MonteCarloResult,
+    report: dict[str, Any],
+    over: dict[str, int],
+    verdict: verdicts.Verdict,
+    wall: float,
+) -> str:
+    """summary.txt of a campaign: its tails, its two counts (failed trials and trials over a
+    limit, each with its criterion) and the verdict on its worst trial."""
+    s, f, q = report["results"], report["failure_probability"], report["quantiles"]
+    n = s["trials"]
+
+    def tails(name: str, show: Any) -> str:
+        t = q[name]
+        return ", ".join(f"{p} {show(t[p]['value'])}" for p in ("p50", "p99", "max"))
+
+    saturated = int(np.count_nonzero(mc.max_utilization >= 1.0 - verdicts.TOLERANCE))
+    worst_u = s["worst"]["max_utilization"]
+    low, high = f["clopper_pearson"]
+    over_text = ", ".join(f"{verdicts.LIMITS[k].name} {v}" for k, v in over.items() if k != "any")
+    text = (
+        f"{_header(setup, f'Monte Carlo of {n} trials, seed {setup.seed},')}\n"
+        + _row("max_lateral_error", tails("max_lateral_error", _m))
+        + _row("stop_error", tails("stop_error", _m))
+        + _row(
+            "max_utilization",
+            tails("max_utilization", lambda v: f"{v:.3f}"),
+            f"worst {verdicts.circle(worst_u)}; {saturated} trials on or outside a circle",
+        )
+        + _row("timed_out", str(int(np.count_nonzero(mc.timed_out))), "trials still moving")
+        + _row(
+            "failed",
+            f"{f['failures']} of {f['trials']}",
+            f"failure_probability {f['estimate']:.3g} (95 % Clopper-Pearson {low:.3g} to "
+            f"{high:.3g}); failed: {verdicts.failure_criteria(f)}",
+        )
+        + _row(
+            "over a limit",
+            f"{over['any']} of {n}",
+            f"({over_text}; or still moving): the limits below",
+        )
+        + _row("wall time", f"{wall:.2f} s")
+        + "".join(line + "\n" for line in verdict.lines())
+    )
+    return text
+
+
 def _add_progress_argument(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--no-progress",
         action="store_true",
         help="no progress on stderr (default: a bar on a terminal, a line per chunk elsewhere)",
     )
+
+
+#: The report's campaigns: trials (each of the two) and seed.
+REPORT_TRIALS = 1000
+REPORT_SEED = 1
+
+
+def _add_report_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--trials",
+        type=int,
+        default=REPORT_TRIALS,
+        help=f"trials of each of the two Monte Carlo campaigns, the paper's plant and the "
+        f"realistic one (default {REPORT_TRIALS})",
+    )
+    p.add_argument(
+        "--seed", type=int, default=REPORT_SEED, help=f"Monte Carlo seed (default {REPORT_SEED})"
+    )
+    p.add_argument(
+        "--sil",
+        default="out/sil",
+        metavar="DIR",
+        help="where the SIL tests wrote their results (default out/sil; shown when present)",
+    )
+    _add_progress_argument(p)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -719,7 +858,12 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=formatter,
     )
     _add_scenario_arguments(s, profile=str(DEFAULTS["profile"]))
-    s.add_argument("--format", choices=("csv", "npz"), default="csv", help="time-series file")
+    s.add_argument(
+        "--format",
+        choices=("csv", "npz"),
+        default="csv",
+        help="time-series file: timeseries.csv or .npz (default csv)",
+    )
     s.add_argument("--no-figures", action="store_true", help="summary and time series only")
     s.add_argument(
         "--trial",
@@ -747,7 +891,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=int(DEFAULTS["trials"]),
         help=f"number of trials (default {DEFAULTS['trials']})",
     )
-    m.add_argument("--chunk", type=int, default=100, help="trials per call (progress updates)")
+    m.add_argument(
+        "--chunk",
+        type=int,
+        default=100,
+        help="trials per call: per progress update, per Dask task (default 100)",
+    )
     m.add_argument("--threads", type=int, help="worker threads (default: all cores)")
     _add_progress_argument(m)
     m.add_argument("--no-figures", action="store_true", help="summaries only, no traces")
@@ -778,25 +927,31 @@ def build_parser() -> argparse.ArgumentParser:
     _add_limit_arguments(m, verdicts.SIMULATION_LIMITS)
     m.set_defaults(func=cmd_monte_carlo)
 
-    r = sub.add_parser("report", help="one self-contained HTML report of every result")
-    r.add_argument("--out", required=True, metavar="DIR", help="output directory (report.html)")
-    r.add_argument("--trials", type=int, default=1000, help="Monte Carlo trials")
-    r.add_argument("--seed", type=int, default=1, help="Monte Carlo seed")
-    r.add_argument(
-        "--sil",
-        default="out/sil",
-        metavar="DIR",
-        help="where the SIL tests wrote their results (default out/sil; shown when present)",
+    r = sub.add_parser(
+        "report",
+        help="one self-contained HTML report of every result",
+        description="Reproduce the paper's figures and numbers (its plans, the closed-loop "
+        "stops, section 4.3's Monte Carlo on the paper's plant), judge the key stops on the "
+        "paper's and on the realistic plant (a second campaign of --trials trials), and write "
+        "DIR/report.html (one page, every figure embedded) and DIR/report.json (its rows).",
     )
-    _add_progress_argument(r)
+    r.add_argument(
+        "--out", required=True, metavar="DIR", help="output directory (report.html, report.json)"
+    )
+    _add_report_arguments(r)
     r.set_defaults(func=cmd_report)
 
-    d = sub.add_parser("demo", help="the main job: plan and simulate the lane change, report")
-    d.add_argument("--out", default="out/demo", metavar="DIR", help="output directory")
-    d.add_argument("--trials", type=int, default=1000, help="Monte Carlo trials")
-    d.add_argument("--seed", type=int, default=1, help="Monte Carlo seed")
-    d.add_argument("--sil", default="out/sil", metavar="DIR", help="SIL results (see report)")
-    _add_progress_argument(d)
+    d = sub.add_parser(
+        "demo",
+        help="the main job: plan and simulate the lane change, report",
+        description="What `make demo` runs: `estop plan` (Figure 5, the planned speed "
+        "profiles and their summary at the paper's three speeds), then `estop report` into "
+        "the same directory.",
+    )
+    d.add_argument(
+        "--out", default="out/demo", metavar="DIR", help="output directory (default out/demo)"
+    )
+    _add_report_arguments(d)
     d.set_defaults(func=cmd_demo, speeds=list(PAPER_SPEEDS), mu=scenarios.DRY_ASPHALT_MU)
 
     from estop.monitor import add_monitor_arguments, cmd_monitor
@@ -878,29 +1033,33 @@ def cmd_replay(args: argparse.Namespace) -> int:
     journal = "" if args.no_journal else args.journal
     result = replay.replay(args.log, config_text, journal=journal)
     command = "estop " + " ".join(shlex.quote(a) for a in args.argv)
-    measured, judged = result.write(out, limits, command=command)
+    measured, judged = result.write(_create(out), limits, command=command)
     reasons = measured["reasons"]
     recording = result.recording
     match = result.compare()
 
-    def show(key: str, scale: float = 1.0, unit: str = "") -> str:
+    def show(key: str, unit: str = "", display: str = "") -> str:
         v = measured.get(key)
         if v is None:
             return f"— ({reasons.get(key, 'not measured')})"
-        return f"{scale * v:.3f} {unit}".rstrip() if isinstance(v, float) else str(v)
+        return verdicts.format_value(v, unit, display) if isinstance(v, float) else str(v)
 
+    def row(key: str, unit: str = "", display: str = "", words: str = "") -> str:
+        return _row(key, show(key, unit, display), words)
+
+    gap, reaction = verdicts.COMMAND_GAP, verdicts.REACTION_TIME
     text = (
         f"replay of {recording.path} ({recording.format}, "
         f"{'with' if recording.journal is not None else 'without'} journal)\n"
-        f"  frames in {measured['frames_in']}, out {measured['frames_out']}\n"
-        f"  armed at           {show('armed_at', unit='s')}\n"
-        f"  triggered at       {show('triggered_at', unit='s')}  cause {show('cause')}, "
-        f"stop {show('plan_source')}\n"
-        f"  reaction time      {show('reaction_time', 1e3, 'ms')}\n"
-        f"  max path deviation {show('max_path_deviation', 1e2, 'cm')}\n"
-        f"  stop position err  {show('stop_position_error', 1e2, 'cm')}\n"
-        f"  stopped at         {show('stopped_at', unit='s')}\n"
-        f"  match: {match.line()}\n"
+        + _row("frames", f"in {measured['frames_in']}, out {measured['frames_out']}")
+        + row("armed_at", "s", words="supervisor time")
+        + row("triggered_at", "s", words=f"cause {show('cause')}, stop {show('plan_source')}")
+        + row("reaction_time", "s", reaction.display, reaction.quantity.split(", ", 1)[1])
+        + row("command_gap", "s", gap.display, gap.quantity.split(", ", 1)[1])
+        + row("max_lateral_error", "m", words="peak distance of the INS pose to the plan")
+        + row("stop_error", "m", words="rest position to the SafePath's end")
+        + row("stopped_at", "s")
+        + f"  match: {match.line()}\n"
         + "".join(f"  problem: {p}\n" for p in result.problems)
         + "".join(line + "\n" for line in judged.lines())
     )
@@ -917,7 +1076,10 @@ def cmd_report(args: argparse.Namespace) -> int:
         raise _UsageError(f"--trials must be at least 1, got {args.trials}")
     out = _output_directory(args.out)
     command = "estop " + " ".join(shlex.quote(a) for a in args.argv)
-    bar = _progress(args, 2 * args.trials)  # both plants' campaigns
+    bar = Campaigns(  # the report's two campaigns, each shown out of its own --trials
+        [_progress(args, args.trials, f"{plant} campaign") for plant in ("paper", "realistic")],
+        args.trials,
+    )
     page, rows = build_report(
         trials=args.trials,
         seed=args.seed,
@@ -926,7 +1088,7 @@ def cmd_report(args: argparse.Namespace) -> int:
         sil=Path(args.sil),
     )
     bar.close()
-    path = out / "report.html"
+    path = _create(out) / "report.html"
     path.write_text(page, encoding="utf-8")
     (out / "report.json").write_text(verdicts.strict_json({"rows": rows}))
     for row in rows:
@@ -943,6 +1105,28 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return code or cmd_report(args)
 
 
+#: The exit code of a command ended by Ctrl-C (SIGINT), as a shell reports it: 128 + 2.
+EXIT_INTERRUPTED = 130
+
+#: Where a command's option is not the argument's name with dashes.
+_FLAGS = {("plan", "speed"): "--speeds"}
+
+
+def _flag_names(message: str, command: str, argv: Sequence[str]) -> str:
+    """``message`` (an error naming arguments as ```mu_range```) with each argument the user
+    gave on the command line named by the option typed (``--mu-range``)."""
+
+    def typed(flag: str) -> bool:
+        return any(a == flag or a.startswith(flag + "=") for a in argv)
+
+    def name(match: re.Match[str]) -> str:
+        argument = match.group(1)
+        flag = _FLAGS.get((command, argument), "--" + argument.replace("_", "-"))
+        return flag if typed(flag) else match.group(0)
+
+    return re.sub(r"`(\w+)`", name, message)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``estop`` console script; returns the exit code (0 pass, 1 a limit
     failed, 2 bad input, 3 internal error)."""
@@ -952,6 +1136,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args.argv = argv
     try:
         code: int = args.func(args)
+    except KeyboardInterrupt:
+        print(f"estop {args.command}: interrupted (nothing written)", file=sys.stderr)
+        return EXIT_INTERRUPTED
     except _UsageError as e:
         print(f"estop {args.command}: error: {e}", file=sys.stderr)
         return verdicts.EXIT_BAD_INPUT
@@ -959,7 +1146,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"estop: internal error: a numerical solver failed: {e}", file=sys.stderr)
         return verdicts.EXIT_INTERNAL
     except EstopError as e:
-        print(f"estop: error: {e}", file=sys.stderr)
+        message = _flag_names(str(e), args.command, argv)
+        print(f"estop {args.command}: error: {message}", file=sys.stderr)
         return verdicts.EXIT_BAD_INPUT
     except Exception as e:
         traceback.print_exc(file=sys.stderr)

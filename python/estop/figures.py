@@ -439,7 +439,8 @@ def exceedance(
     unit: str = "cm",
 ) -> Figure:
     """The exceedance curve P(metric ≥ x) of each labelled campaign on a logarithmic axis,
-    down to 1/n, with each campaign's worst trial and the failure limit marked.
+    down to 1/n, with each campaign's worst trial marked, and ``limit`` (the path tolerance
+    beyond which a trial has failed; not the verdict's limit).
 
     ``scale`` and ``unit`` convert the metric for the axis (default: peak |e1| in cm).
     """
@@ -451,11 +452,15 @@ def exceedance(
         ax.plot(scale * x[-1], p[-1], "o", color=f"C{i}", ms=4)
     if limit is not None:
         ax.axvline(
-            scale * limit, color="r", ls=":", lw=1.2, label=f"limit {scale * limit:g} {unit}"
+            scale * limit,
+            color="r",
+            ls=":",
+            lw=1.2,
+            label=f"failed beyond {scale * limit:g} {unit} (the path tolerance)",
         )
     ax.set_yscale("log")
     ax.set(
-        xlabel=f"{metric.replace('_', ' ')} ({unit})",
+        xlabel=f"{metric} ({unit})",
         ylabel="P(value ≥ x)",
         title="Exceedance: the probability that a stop does at least this badly",
     )

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from estop._core import DEFAULTS, EstopError, PlanningError, Vehicle, plan_stop
+from estop._core import DEFAULTS, EstopError, PlanningError, Vehicle, arrival_times, plan_stop
 
 
 class InputFileError(EstopError, ValueError):
@@ -53,6 +53,7 @@ def load_waypoints(path: str | Path) -> npt.NDArray[np.float64]:
     except (OSError, UnicodeDecodeError) as e:
         raise InputFileError(f"{p}: cannot read waypoints: {e}") from e
     points: list[tuple[float, float]] = []
+    lines: list[int] = []
     for number, row in enumerate(csv.reader(text.splitlines()), start=1):
         cells = [c.strip() for c in row]
         if not cells or not any(cells) or cells[0].startswith("#"):
@@ -68,9 +69,38 @@ def load_waypoints(path: str | Path) -> npt.NDArray[np.float64]:
         if not (math.isfinite(x) and math.isfinite(y)):
             raise InputFileError(f"{p}:{number}: waypoint is not finite: {row}")
         points.append((x, y))
+        lines.append(number)
     if len(points) < 2:
         raise InputFileError(f"{p}: need at least 2 waypoints, found {len(points)}")
-    return np.array(points, dtype=float)
+    array = np.array(points, dtype=float)
+    bad = _spacing_error(array)
+    if bad is not None:
+        i, j, reason = bad
+        raise InputFileError(
+            f"{p}:{lines[j]}: the waypoint repeats the one on line {lines[i]} ({reason})"
+        )
+    return array
+
+
+def _spacing_error(waypoints: npt.NDArray[np.float64]) -> tuple[int, int, str] | None:
+    """The first two consecutive waypoints the planner rejects as too close (0-based indices,
+    and why: how far apart, the planner's minimum), or None. The planner's own rule, so that a
+    file is judged as the plan will judge it."""
+    try:
+        arrival_times(waypoints, 1.0, 0.0)
+    except PlanningError as e:
+        found = re.search(
+            r"waypoints (\d+) and (\d+) are (\S+) m apart; .* at least (\S+) m apart", str(e)
+        )
+        if found:
+            i, j, gap, least = found.groups()
+            return (
+                int(i),
+                int(j),
+                f"{1e3 * float(gap):.3g} mm apart; consecutive waypoints must be at least "
+                f"{1e3 * float(least):g} mm apart",
+            )
+    return None
 
 
 @dataclass(frozen=True)
@@ -261,6 +291,14 @@ def load_scenario(path: str | Path) -> Scenario:
             raise toml.error("scenario", "points", "must be at least two [x, y] pairs")
         if not np.isfinite(waypoints).all():
             raise toml.error("scenario", "points", "must be finite")
+        bad = _spacing_error(waypoints)
+        if bad is not None:
+            i, j, reason = bad
+            raise toml.error(
+                "scenario",
+                "points",
+                f"point {j + 1} repeats point {i + 1} (counted from 1; {reason})",
+            )
     profile = Scenario.profile
     if "profile" in table:
         profile = str(_require(toml, table, "profile", str, "a string")).replace("-", "_")

@@ -317,11 +317,11 @@ def _sil_row(kind: str, r: dict[str, Any], limits: dict[str, float]) -> list[str
     """One SIL run: what it measured and its verdict on the limits that apply."""
     e1 = r.get("max_abs_e1_m", r.get("max_lateral_m"))
     stop = r.get("stop_position_error_m")
-    reaction = r.get("reaction_s")
+    gap = r.get("reaction_s")  # the SIL tests' name of the command gap
     measured = [
-        (e1, limits["max_lateral_error"]),
-        (stop, limits["max_stop_error"]),
-        (reaction, limits["max_reaction_time"]),
+        (e1, limits[verdicts.LATERAL_ERROR.key]),
+        (stop, limits[verdicts.STOP_ERROR.key]),
+        (gap, limits[verdicts.COMMAND_GAP.key]),
     ]
     ok = all(float(v) <= bound for v, bound in measured if v is not None)
     misses, replans = r.get("deadline_misses"), r.get("replans")
@@ -329,7 +329,7 @@ def _sil_row(kind: str, r: dict[str, Any], limits: dict[str, float]) -> list[str
         kind,
         str(r.get("variant", "?")),
         "—" if e1 is None else _cm(float(e1)),
-        _ms(reaction),
+        _ms(gap),
         _ms(r.get("trigger_to_first_command_s")),
         "—" if stop is None else f"{float(stop):.3f} m",
         str(r.get("gateway_commands", "—")),
@@ -366,8 +366,10 @@ def _sil_section(sil: Path) -> Section:
         "examples/autonomy_loop.py on estop.can) streams the SafePath, then falls silent. Path "
         "deviation: the largest distance of the driven path from the stop planned from the "
         "car's state at the gateway's first command (for the straight fallback: from the "
-        "straight line); reaction: the last autonomy command to the gateway's first command "
+        "straight line); command_gap: the autonomy's last DBW command to the gateway's first "
         "(the 50 ms command timeout included; the limit is the DBW modules' 100 ms); "
+        "reaction_time: the trigger to the gateway's first command (as estop replay "
+        "measures it); "
         "commands: the gateway's own DBW commands during the stop. The verdict applies the "
         "default limits to what each run measured. "
         f"From {', '.join(p.name for _, p in found)} in {sil}; the gateway's candump logs of "
@@ -390,10 +392,10 @@ def _sil_section(sil: Path) -> Section:
         columns=[
             "stop",
             "gateway",
-            "path deviation (max |e1|)",
-            "reaction",
-            "trigger to first command",
-            "stop error",
+            "max_lateral_error",
+            "command_gap",
+            "reaction_time",
+            "stop_error",
             "commands",
             "deadline misses / replans",
             "safe (limits)?",

@@ -37,7 +37,12 @@ from estop._core import EstopError
 from estop.gateway import Supervisor
 
 #: The limits a replayed stop is judged by (utilisation is not measurable from a CAN log).
-REPLAY_LIMITS = (verdicts.LATERAL_ERROR, verdicts.STOP_ERROR, verdicts.REACTION_TIME)
+REPLAY_LIMITS = (
+    verdicts.LATERAL_ERROR,
+    verdicts.STOP_ERROR,
+    verdicts.REACTION_TIME,
+    verdicts.COMMAND_GAP,
+)
 
 #: DBW command IDs (python/estop/estop.dbc): BrakeCmd, ThrottleCmd, SteeringCmd.
 BRAKE_CMD, THROTTLE_CMD, STEERING_CMD = 0x060, 0x062, 0x064
@@ -687,6 +692,7 @@ def _measure(result: Replay) -> dict[str, Any]:
     trig = result.event("triggered") or {}
     reasons: dict[str, str] = {}
     reaction: float | None = None
+    gap: float | None = None
     if triggered_at is not None:
         first = next(
             (
@@ -698,27 +704,34 @@ def _measure(result: Replay) -> dict[str, Any]:
             ),
             None,
         )
-        start = triggered_at
-        if trig.get("cause") == "command_timeout":
-            # The stop is owed from the silence deadline, not from when it was noticed.
-            last = [
-                max(
-                    (f.t_us - rec.origin_us) / 1e6
-                    for f in rec.received
-                    if f.id == ident
-                    and f.bus == "autonomy"
-                    and (f.t_us - rec.origin_us) / 1e6 <= triggered_at
-                )
-                for ident in DBW_COMMANDS
-                if any(f.id == ident and f.bus == "autonomy" for f in rec.received)
+        # The autonomy's last DBW command of each kind before the trigger.
+        before = [
+            [
+                (f.t_us - rec.origin_us) / 1e6
+                for f in rec.received
+                if f.id == ident
+                and f.bus == "autonomy"
+                and (f.t_us - rec.origin_us) / 1e6 <= triggered_at
             ]
-            if last:
-                start = min(last) + result.command_timeout
+            for ident in DBW_COMMANDS
+        ]
+        last = [max(times) for times in before if times]
+        start = triggered_at
+        if trig.get("cause") == "command_timeout" and last:
+            # The stop is owed from the silence deadline, not from when it was noticed.
+            start = min(last) + result.command_timeout
         reaction = None if first is None else first - start
         if first is None:
             reasons["reaction_time"] = "no command of the gateway after the trigger"
+            reasons["command_gap"] = reasons["reaction_time"]
+        elif last:
+            # What the DBW modules see: from the oldest of those last commands to the first
+            # of the gateway's own.
+            gap = first - min(last)
+        else:
+            reasons["command_gap"] = "no autonomy DBW command before the trigger"
     else:
-        reasons["reaction_time"] = "no trigger in the log"
+        reasons["reaction_time"] = reasons["command_gap"] = "no trigger in the log"
     rows = result.rows
     t = np.array([r["t_s"] for r in rows]) if rows else np.zeros(0)
     xy = np.array([(r["x_m"], r["y_m"]) for r in rows]) if rows else np.zeros((0, 2))
@@ -731,7 +744,7 @@ def _measure(result: Replay) -> dict[str, Any]:
         if plan is not None and during.any():
             deviation = float(np.max(_distance_to_polyline(xy[during], plan[:, 1:3])))
         else:
-            reasons["max_path_deviation"] = (
+            reasons["max_lateral_error"] = (
                 "a fallback stop follows no planned path"
                 if plan is None
                 else "no pose during the stop"
@@ -746,11 +759,11 @@ def _measure(result: Replay) -> dict[str, Any]:
             if len(rest) and goal is not None:
                 stop_error = float(np.hypot(*(rest[0] - goal)))
             else:
-                reasons["stop_position_error"] = "no SafePath end or no pose at rest"
+                reasons["stop_error"] = "no SafePath end or no pose at rest"
         else:
-            reasons["stop_position_error"] = "the vehicle did not stop in the log"
+            reasons["stop_error"] = "the vehicle did not stop in the log"
     else:
-        reasons["max_path_deviation"] = reasons["stop_position_error"] = "no trigger in the log"
+        reasons["max_lateral_error"] = reasons["stop_error"] = "no trigger in the log"
     if stopped_at is None:
         reasons["stopped_at"] = "the vehicle did not stop in the log"
     return {
@@ -758,11 +771,12 @@ def _measure(result: Replay) -> dict[str, Any]:
         "triggered_at": triggered_at,
         "cause": trig.get("cause"),
         "reaction_time": reaction,
+        "command_gap": gap,
         "plan_source": trig.get("source"),
         "plan_id": plan_id,
         "replans": sum(1 for _, n, _ in result.events if n == "replanned"),
-        "max_path_deviation": deviation,
-        "stop_position_error": stop_error,
+        "max_lateral_error": deviation,
+        "stop_error": stop_error,
         "stopped_at": stopped_at,
         "frames_in": len(rec.received),
         "frames_out": len(rec.sent),
@@ -781,15 +795,15 @@ def _verdict(
     checks = [
         verdicts.check_limit(
             verdicts.LATERAL_ERROR,
-            measured["max_path_deviation"],
+            measured["max_lateral_error"],
             limits[verdicts.LATERAL_ERROR.key],
-            detail=reasons.get("max_path_deviation", ""),
+            detail=reasons.get("max_lateral_error", ""),
         ),
         verdicts.check_limit(
             verdicts.STOP_ERROR,
-            measured["stop_position_error"],
+            measured["stop_error"],
             limits[verdicts.STOP_ERROR.key],
-            detail=reasons.get("stop_position_error", ""),
+            detail=reasons.get("stop_error", ""),
         ),
         verdicts.check_limit(
             verdicts.REACTION_TIME,
@@ -799,13 +813,19 @@ def _verdict(
                 "reaction_time",
                 ""
                 if measured["reaction_time"] is None
-                else f"{1e3 * measured['reaction_time']:.3f} ms from "
+                else "from "
                 + (
                     "the silence deadline"
                     if measured["cause"] == "command_timeout"
                     else "the trigger"
                 ),
             ),
+        ),
+        verdicts.check_limit(
+            verdicts.COMMAND_GAP,
+            measured["command_gap"],
+            limits[verdicts.COMMAND_GAP.key],
+            detail=reasons.get("command_gap", ""),
         ),
         verdicts.Check(
             key="stopped",
@@ -975,7 +995,7 @@ def _figures(result: Replay, name: str) -> list[tuple[str, Any]]:
         out.append(
             (
                 "Distance of the INS pose (1 cm resolution) to the planned path, trigger to "
-                "standstill: its peak is max_path_deviation",
+                "standstill: its peak is max_lateral_error",
                 fig,
             )
         )
@@ -1073,9 +1093,10 @@ def _report_html(
             ["triggered at", fmt("triggered_at", "s")],
             ["cause", fmt("cause", "")],
             ["stop", fmt("plan_source", "")],
-            ["reaction time", fmt("reaction_time", "ms", 1e3)],
-            ["max path deviation", fmt("max_path_deviation", "cm", 1e2)],
-            ["stop position error", fmt("stop_position_error", "cm", 1e2)],
+            ["reaction_time", fmt("reaction_time", "ms", 1e3)],
+            ["command_gap", fmt("command_gap", "ms", 1e3)],
+            ["max_lateral_error", fmt("max_lateral_error", "m")],
+            ["stop_error", fmt("stop_error", "m")],
             ["stopped at", fmt("stopped_at", "s")],
             ["replans", fmt("replans", "")],
         ],

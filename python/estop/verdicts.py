@@ -44,79 +44,120 @@ EXIT_CODES_TEXT = """exit codes:
 
 @dataclass(frozen=True)
 class Limit:
-    """A bound on one measured quantity of a stop; ``measured <= bound`` passes."""
+    """A bound on one measured quantity of a stop; ``measured <= bound`` passes.
+
+    ``name`` is the quantity's one name: the per-trial field of the core's schema
+    (``estop.TRIAL_FIELDS``), the result attribute, the CSV column and the summary.json key.
+    ``key`` is the limit's own name (its option ``--max-...`` and its key in summary.json's
+    ``limits``). Values print in ``display`` (the one unit of the quantity on every screen of
+    the command line: lengths in m, times in ms, ratios bare)."""
 
     key: str
-    label: str
+    name: str
     quantity: str
     unit: str
     default: float
     source: str
+    display: str = ""
 
     @property
     def option(self) -> str:
         """The command-line option that sets it."""
         return "--" + self.key.replace("_", "-")
 
+    @property
+    def label(self) -> str:
+        """The name the checks print (the quantity's name)."""
+        return self.name
+
     def format(self, value: float, digits: int = 3) -> str:
-        """``value`` in the limit's display unit (cm below a metre, ms below a second)."""
-        if self.unit == "m" and abs(value) < 1.0:
-            return f"{100 * value:.{max(digits - 1, 0)}f} cm"
-        if self.unit == "s" and abs(value) < 1.0:
-            return f"{1000 * value:.{max(digits - 1, 0)}f} ms"
-        if self.unit:
-            return f"{value:.{digits}f} {self.unit}"
-        return f"{value:.{digits}f}"
+        """``value`` (in ``unit``) in the display unit, ``digits`` decimals."""
+        return format_value(value, self.unit, self.display, digits)
 
     def format_pair(self, measured: float, bound: float) -> tuple[str, str]:
-        """Both values with enough digits to tell them apart (1.0000004 > 1 shows as such)."""
-        for digits in (3, 5, 7):
+        """Both values with enough digits to tell them apart (1.0000004 > 1 shows as such),
+        in the same unit."""
+        for digits in range(3, 13):
             a, b = self.format(measured, digits), self.format(bound, digits)
             if a != b:
                 return a, b
+        if measured != bound:  # 1 + 2e-16: the full precision tells them apart
+            return format_value(measured, self.unit, self.display, None), format_value(
+                bound, self.unit, self.display, None
+            )
         return self.format(measured, 3), self.format(bound, 3)
+
+
+#: Display units: (SI unit, display unit) -> scale.
+_SCALES = {("m", "m"): 1.0, ("m", "cm"): 100.0, ("s", "s"): 1.0, ("s", "ms"): 1000.0}
+
+
+def format_value(value: float, unit: str, display: str = "", digits: int | None = 3) -> str:
+    """``value`` in SI ``unit`` shown in ``display`` (its unit if empty) with ``digits``
+    decimals (None: every significant digit), the unit after it; not finite values in words
+    ("infinite", "not a number")."""
+    shown = display or unit
+    if not math.isfinite(value):
+        return "not a number" if math.isnan(value) else ("infinite" if value > 0 else "-infinite")
+    v = value * _SCALES.get((unit, shown), 1.0)
+    text = f"{v:.17g}" if digits is None else f"{v:.{digits}f}"
+    return f"{text} {shown}" if shown and shown != "1" else text
 
 
 #: Peak true |e₁|: the paper's live-test bound (section 5, "less than 15 cm").
 LATERAL_ERROR = Limit(
     "max_lateral_error",
-    "peak |e1|",
-    "peak |e1| (distance to the planned path)",
+    "max_lateral_error",
+    "peak |e1|, the distance to the planned path",
     "m",
     0.15,
     "the paper's live-test bound, section 5",
+    "m",
 )
 #: Distance of the rest position from the path's last waypoint.
 STOP_ERROR = Limit(
     "max_stop_error",
-    "stop error",
-    "stop error (rest position to the path's end)",
+    "stop_error",
+    "stop error, the distance of the rest position from the path's end",
     "m",
     0.5,
     "the stop belongs at the end of the safe path",
+    "m",
 )
 #: Peak per-axle friction utilisation of eq. (20): the friction circle itself.
 UTILIZATION = Limit(
     "max_utilization",
-    "peak utilisation",
-    "peak axle friction utilisation, eq. (20)",
-    "",
+    "max_utilization",
+    "peak friction utilisation of the worse axle, eq. (20) (1: the friction circle)",
+    "1",
     1.0,
     "the friction circle",
 )
-#: Trigger to the gateway's first own command (replay of a gateway log).
+#: Trigger (or the silence deadline) to the gateway's first own command (replay of a log).
 REACTION_TIME = Limit(
     "max_reaction_time",
-    "reaction time",
-    "reaction time (trigger to the gateway's first command)",
+    "reaction_time",
+    "reaction time, from the trigger (for silence: its deadline) to the gateway's first command",
     "s",
     0.1,
     "the DBW modules' 100 ms command timeout: they must never time out",
+    "ms",
+)
+#: The autonomy's last DBW command to the gateway's first: the silence the DBW modules see.
+COMMAND_GAP = Limit(
+    "max_command_gap",
+    "command_gap",
+    "command gap, from the autonomy's last DBW command to the gateway's first (the silence "
+    "timeout included)",
+    "s",
+    0.1,
+    "the DBW modules' 100 ms command timeout: they must never time out",
+    "ms",
 )
 
 #: Every limit, by key.
 LIMITS: dict[str, Limit] = {
-    lim.key: lim for lim in (LATERAL_ERROR, STOP_ERROR, UTILIZATION, REACTION_TIME)
+    lim.key: lim for lim in (LATERAL_ERROR, STOP_ERROR, UTILIZATION, REACTION_TIME, COMMAND_GAP)
 }
 #: The limits a simulated stop (and a Monte Carlo campaign) is judged by.
 SIMULATION_LIMITS = (LATERAL_ERROR, STOP_ERROR, UTILIZATION)
@@ -140,13 +181,16 @@ class Check:
     option: str = ""
 
     def line(self) -> str:
-        """``PASS  peak |e1| 0.73 cm <= 15.00 cm (--max-lateral-error)``."""
+        """``PASS  max_lateral_error 0.007 m <= 0.150 m (--max-lateral-error)``."""
         word = "PASS" if self.passed else "FAIL"
         lim = LIMITS.get(self.key)
         if lim is not None and self.measured is not None and self.bound is not None:
             relation = "<=" if self.passed else ">"
             measured, bound = lim.format_pair(self.measured, self.bound)
-            text = f"{self.quantity} {measured} {relation} {bound} ({self.option})"
+            text = f"{self.quantity} {measured} {relation} {bound}"
+            if self.passed and self.measured > self.bound:
+                text += f" (within the checks' relative tolerance {_TOLERANCE_TEXT})"
+            text += f" ({self.option})"
         else:
             text = self.quantity
         if self.detail:
@@ -218,16 +262,19 @@ class Verdict:
 #: Relative tolerance of a check, as the core's own limit checks use: a saturating tyre that
 #: sits at utilisation 1 + 1e-15 is on the friction circle, not beyond it.
 TOLERANCE = 1e-9
+_TOLERANCE_TEXT = f"{TOLERANCE:.0e}".replace("e-0", "e-")
+
+
+def within(measured: Any, bound: float) -> Any:
+    """``measured <= bound`` to :data:`TOLERANCE` (a float, or element-wise for an array; NaN is
+    never within)."""
+    return measured <= bound * (1.0 + TOLERANCE) + TOLERANCE * 1e-3
 
 
 def check_limit(limit: Limit, measured: float | None, bound: float, *, detail: str = "") -> Check:
     """``measured <= bound`` (to :data:`TOLERANCE`); a measurement that is missing or not
     finite fails."""
-    ok = (
-        measured is not None
-        and math.isfinite(measured)
-        and measured <= bound * (1.0 + TOLERANCE) + TOLERANCE * 1e-3
-    )
+    ok = measured is not None and math.isfinite(measured) and bool(within(measured, bound))
     if measured is not None and not math.isfinite(measured):
         detail = detail or f"not measurable ({measured})"
         measured = None
@@ -274,6 +321,22 @@ def resolve_limits(
     return out
 
 
+def circle(utilization: float) -> str:
+    """Where a peak friction utilisation (eq. 20) lies, in words, by the tolerance of the
+    checks: inside the friction circle, on it (the tyre saturates: a saturating tyre model
+    reaches 1 to rounding and no further), outside it (a linear tyre asks more than the road
+    gives), or undefined (an axle with no normal load left)."""
+    if math.isnan(utilization):
+        return "not measurable"
+    if math.isinf(utilization):
+        return "beyond any friction circle: an axle carries no load"
+    if utilization > 1.0 + TOLERANCE:
+        return "outside the friction circle"
+    if utilization >= 1.0 - TOLERANCE:
+        return "on the friction circle: the tyre saturates"
+    return f"inside the friction circle ({100.0 * (1.0 - utilization):.1f} % margin)"
+
+
 def plan_findings(plan: Plan) -> list[Finding]:
     """What makes a plan infeasible, in words: more than μ g or more than the worse axle's
     loaded circle, or more than the brakes give."""
@@ -283,9 +346,9 @@ def plan_findings(plan: Plan) -> list[Finding]:
             Finding(
                 "exceeds_friction",
                 f"infeasible plan: it asks {plan.peak_friction_utilization:.2f} of the road's "
-                f"friction (mu = {plan.mu:g}) at its peak and its worse axle "
-                f"{plan.peak_worse_axle_utilization:.2f} of its circle with the load transfer; "
-                "the tyres cannot give it",
+                f"friction (mu = {plan.mu:g}) at its peak and "
+                + worse_axle(plan.peak_worse_axle_utilization, 2)
+                + "; the tyres cannot give it",
             )
         )
     if plan.exceeds_brake_limit:
@@ -298,6 +361,15 @@ def plan_findings(plan: Plan) -> list[Finding]:
             )
         )
     return out
+
+
+def worse_axle(utilization: float, digits: int = 3) -> str:
+    """What a plan asks of its worse axle (``peak_worse_axle_utilization``), in words: ``its
+    worse axle 0.925 of its loaded circle``, or that the load transfer unloads it (where the
+    number is infinite)."""
+    if math.isinf(utilization):
+        return "its worse axle unloaded by the load transfer (no circle left)"
+    return f"its worse axle {utilization:.{digits}f} of its loaded circle"
 
 
 def overshoot(waypoints: npt.ArrayLike, stop_position: npt.ArrayLike) -> npt.NDArray[np.float64]:
@@ -362,16 +434,71 @@ def campaign_verdict(mc: MonteCarloResult, limits: Mapping[str, float]) -> Verdi
         (UTILIZATION, utilization),
     )
     checks: list[Check] = []
+    over = over_limits(mc, limits)  # by the checks' own rule, tolerance included
     for lim, values in per_trial:
         bound = limits[lim.key]
         worst = float(np.max(values)) if n else None
-        failing = int(np.count_nonzero(~(values <= bound)))
+        failing = over[lim.key]
         detail = f"worst of {n} trials" + (f"; {failing} trials over the limit" if failing else "")
         checks.append(check_limit(lim, worst, bound, detail=detail))
     checks.append(stopped_check(int(np.count_nonzero(mc.timed_out)), n))
     findings = plan_findings(mc.plan)
     findings += _overshoot_findings(overshoot(mc.scenario.waypoints, mc.stop_position), n)
     return Verdict(tuple(checks), tuple(findings))
+
+
+# --- A campaign's two criteria -------------------------------------------------------------------
+#
+# A campaign counts two things, each named once: a trial *fails* (the core's ``failed``, whose
+# share is the failure probability) when it leaves the path by more than the path tolerance,
+# reaches a friction circle or is still moving at the timeout; a trial is *over a limit* when it
+# exceeds one of the limits above (the verdict's). Both are reported, each with its criteria.
+
+
+def failure_criteria(probability: Mapping[str, Any]) -> str:
+    """What a failed trial is, in words, from ``MonteCarloResult.failure_probability()``'s
+    ``criteria``."""
+    c = probability["criteria"]
+    return (
+        f"off the path by more than {format_value(c['lateral_limit_m'], 'm')}, at a friction "
+        f"circle (utilisation >= {c['utilization_limit']:.9g}) or still moving at the timeout"
+    )
+
+
+def over_limits(mc: MonteCarloResult, limits: Mapping[str, float]) -> dict[str, int]:
+    """How many trials of a campaign are over each of the simulation limits (``limits``: keys
+    of :data:`LIMITS`), and over any (``"any"``)."""
+    values = {
+        LATERAL_ERROR.key: np.asarray(mc.max_lateral_error),
+        STOP_ERROR.key: np.asarray(mc.stop_error),
+        UTILIZATION.key: np.maximum(mc.max_front_utilization, mc.max_rear_utilization),
+    }
+    over = {k: ~within(v, limits[k]) for k, v in values.items()}
+    out = {k: int(np.count_nonzero(v)) for k, v in over.items()}
+    anywhere = np.logical_or.reduce([*over.values(), np.asarray(mc.timed_out, dtype=bool)])
+    out["any"] = int(np.count_nonzero(anywhere))
+    return out
+
+
+def failure_probability_check(probability: Mapping[str, Any], target: float) -> Check:
+    """The failure probability against ``target``: passes when the upper end of its 95 %
+    Clopper-Pearson interval is at most ``target`` (a campaign too small to show it fails)."""
+    if not (isinstance(target, int | float) and 0.0 < target < 1.0):
+        raise ValueError(f"`target`: a probability in (0, 1), got {target!r}")
+    low, high = probability["clopper_pearson"]
+    k, n = probability["failures"], probability["trials"]
+    passed = bool(n) and high <= target
+    relation = "<=" if passed else ">"
+    return Check(
+        key="max_failure_probability",
+        quantity="failure_probability",
+        measured=float(probability["estimate"]),
+        bound=float(target),
+        unit="1",
+        passed=passed,
+        detail=f"{k} of {n} failed: {probability['estimate']:.3g}, 95 % Clopper-Pearson "
+        f"{low:.3g} to {high:.3g} {relation} {target:g}",
+    )
 
 
 # --- Strict JSON ---------------------------------------------------------------------------------
@@ -415,6 +542,7 @@ def strict_json(document: Mapping[str, Any], reasons: Mapping[str, str] | None =
 
 
 __all__ = [
+    "COMMAND_GAP",
     "EXIT_BAD_INPUT",
     "EXIT_CODES_TEXT",
     "EXIT_FAIL",
@@ -434,10 +562,17 @@ __all__ = [
     "Verdict",
     "campaign_verdict",
     "check_limit",
+    "circle",
+    "failure_criteria",
+    "failure_probability_check",
+    "format_value",
+    "over_limits",
     "overshoot",
     "plan_findings",
     "resolve_limits",
     "simulation_verdict",
     "stopped_check",
     "strict_json",
+    "within",
+    "worse_axle",
 ]

@@ -485,7 +485,10 @@ def replay_matches(log: Path, config: Path) -> dict[str, Any]:
     return {
         "frames_out": match.logged,
         "identical": True,
-        **{k: measured[k] for k in ("reaction_time", "max_path_deviation", "stop_position_error")},
+        **{
+            k: measured[k]
+            for k in ("reaction_time", "command_gap", "max_lateral_error", "stop_error")
+        },
     }
 
 
