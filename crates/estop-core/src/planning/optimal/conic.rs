@@ -23,6 +23,12 @@ use clarabel::solver::{
 
 use crate::error::{Domain, Error, Result};
 
+#[cfg(test)]
+thread_local! {
+    /// Tests compare the plan with every program solved by clarabel alone.
+    pub(crate) static CLARABEL_ONLY: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
 /// Largest violation of a row or a cone (after scaling) with which an `AlmostSolved` point is
 /// accepted.
 pub(crate) const ALMOST_SOLVED_RESIDUAL: f64 = 1e-6;
@@ -123,6 +129,9 @@ impl Affine {
 #[derive(Debug, Default)]
 pub(crate) struct ConicProgram {
     variables: usize,
+    /// The last `border` variables may enter any row; the others enter rows and cones in
+    /// narrow bands (see [`super::ipm`]).
+    border: usize,
     /// Upper-triangle entries of P (row ≤ column).
     p: Vec<(usize, usize, f64)>,
     q: Vec<f64>,
@@ -137,6 +146,15 @@ impl ConicProgram {
             variables,
             q: vec![0.0; variables],
             ..ConicProgram::default()
+        }
+    }
+
+    /// An empty program in `variables` unknowns whose last `border` unknowns may enter any row
+    /// (the others only rows of nearby unknowns: the structure [`super::ipm`] exploits).
+    pub fn with_border(variables: usize, border: usize) -> Self {
+        ConicProgram {
+            border: border.min(variables),
+            ..ConicProgram::new(variables)
         }
     }
 
@@ -194,6 +212,30 @@ impl ConicProgram {
         }
     }
 
+    /// The cost ½ xᵀ P x + qᵀ x at `x`.
+    #[cfg(test)]
+    pub fn objective(&self, x: &[f64]) -> f64 {
+        let at = |j: usize| x.get(j).copied().unwrap_or(0.0);
+        let quadratic: f64 = self
+            .p
+            .iter()
+            .map(|&(i, j, v)| {
+                if i == j {
+                    0.5 * v * at(i) * at(i)
+                } else {
+                    v * at(i) * at(j)
+                }
+            })
+            .sum();
+        quadratic
+            + self
+                .q
+                .iter()
+                .enumerate()
+                .map(|(j, q)| q * at(j))
+                .sum::<f64>()
+    }
+
     /// Number of constraint rows.
     pub fn rows(&self) -> usize {
         self.linear.len() + 3 * self.cones.len()
@@ -215,6 +257,40 @@ impl ConicProgram {
         )
     }
 
+    /// The program in the form G x + s = h of [`super::ipm`] (clarabel's A x + s = b).
+    fn data(&self) -> super::ipm::Data {
+        let m = self.rows();
+        let mut terms = Vec::with_capacity(4 * m);
+        let mut starts = Vec::with_capacity(m + 1);
+        let mut h = Vec::with_capacity(m);
+        // Nonnegative cone: s = −e(x) ≥ 0, i.e. G = w, h = −c.
+        for e in &self.linear {
+            starts.push(terms.len());
+            terms.extend_from_slice(e.terms());
+            h.push(-e.constant);
+        }
+        // Second-order cones: s = e(x), i.e. G = −w, h = c.
+        for cone in &self.cones {
+            for e in cone {
+                starts.push(terms.len());
+                terms.extend(e.terms().iter().map(|&(j, w)| (j, -w)));
+                h.push(e.constant);
+            }
+        }
+        starts.push(terms.len());
+        super::ipm::Data {
+            n: self.variables,
+            border: self.border,
+            p: self.p.clone(),
+            q: self.q.clone(),
+            terms,
+            starts,
+            h,
+            linear: self.linear.len(),
+            cones: self.cones.len(),
+        }
+    }
+
     /// Solves the program with `settings`; `what` names it in errors. Returns x.
     pub fn solve(&self, what: &'static str, settings: DefaultSettings<f64>) -> Result<Vec<f64>> {
         self.solve_or_infeasible(what, settings)
@@ -228,33 +304,54 @@ impl ConicProgram {
         what: &'static str,
         settings: DefaultSettings<f64>,
     ) -> std::result::Result<Vec<f64>, Failure> {
+        let data = self.data();
+        #[cfg(test)]
+        if CLARABEL_ONLY.with(std::cell::Cell::get) {
+            return self.solve_clarabel(data, what, settings);
+        }
+        match self.solve_structured(&data, settings.max_iter) {
+            Some(x) => Ok(x),
+            None => self.solve_clarabel(data, what, settings),
+        }
+    }
+
+    /// The structured interior-point method of [`super::ipm`]: x at full accuracy, or at
+    /// reduced accuracy when x satisfies every row and cone (the terms on which clarabel's
+    /// `AlmostSolved` is taken); None otherwise (clarabel then solves the program).
+    fn solve_structured(&self, data: &super::ipm::Data, max_iterations: u32) -> Option<Vec<f64>> {
+        match super::ipm::solve(data, max_iterations) {
+            Some((x, super::ipm::Accuracy::Full)) => Some(x),
+            Some((x, super::ipm::Accuracy::Reduced))
+                if self.max_violation(&x) <= ALMOST_SOLVED_RESIDUAL =>
+            {
+                Some(x)
+            }
+            _ => None,
+        }
+    }
+
+    /// The program solved by clarabel (every status mapped, see the module).
+    fn solve_clarabel(
+        &self,
+        data: super::ipm::Data,
+        what: &'static str,
+        settings: DefaultSettings<f64>,
+    ) -> std::result::Result<Vec<f64>, Failure> {
         let n = self.variables;
         let m = self.rows();
         let (mut ai, mut aj, mut av) = (Vec::new(), Vec::new(), Vec::new());
-        let mut b = Vec::with_capacity(m);
-        let mut row = 0;
-        // Nonnegative cone: s = −e(x) ≥ 0, i.e. A = w, b = −c.
-        for e in &self.linear {
-            for &(j, w) in e.terms() {
+        for row in 0..m {
+            let (start, end) = (
+                data.starts.get(row).copied().unwrap_or(0),
+                data.starts.get(row + 1).copied().unwrap_or(0),
+            );
+            for &(j, w) in data.terms.get(start..end).unwrap_or(&[]) {
                 ai.push(row);
                 aj.push(j);
                 av.push(w);
             }
-            b.push(-e.constant);
-            row += 1;
         }
-        // Second-order cones: s = e(x), i.e. A = −w, b = c.
-        for cone in &self.cones {
-            for e in cone {
-                for &(j, w) in e.terms() {
-                    ai.push(row);
-                    aj.push(j);
-                    av.push(-w);
-                }
-                b.push(e.constant);
-                row += 1;
-            }
-        }
+        let b = data.h;
         let a = CscMatrix::new_from_triplets(m, n, ai, aj, av);
         let (pi, pj, pv) = self.p.iter().fold(
             (Vec::new(), Vec::new(), Vec::new()),
@@ -365,6 +462,87 @@ mod tests {
         p.add_at_most_zero(Affine::variable(0, -1.0).plus(1.0, &Affine::constant(1.0)));
         let e = p.solve("test infeasible", settings(50)).unwrap_err();
         assert!(e.to_string().contains("Infeasible"), "{e}");
+    }
+
+    /// A random program of the plan's shape (rows and cones over a few neighbouring unknowns
+    /// and one border unknown, a strictly convex cost of curvature at least 0.2), feasible by
+    /// construction around a point x₀.
+    fn random_program(seed: u64) -> ConicProgram {
+        let mut state = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let n = 4 + ((next() + 0.5) * 40.0) as usize;
+        let (rows, cones) = (
+            1 + ((next() + 0.5) * 3.0) as usize,
+            ((next() + 0.5) * 3.0) as usize,
+        );
+        let border = n - 1;
+        let x0: Vec<f64> = (0..n).map(|_| next()).collect();
+        let local = |index: usize, next: &mut dyn FnMut() -> f64| {
+            let i = index % (n - 1);
+            let mut e = Affine::constant(next());
+            for j in i..(i + 3).min(n - 1) {
+                e = e.plus_term(j, next());
+            }
+            e.plus_term(border, next())
+        };
+        let mut program = ConicProgram::with_border(n, 1);
+        for j in 0..n {
+            let centre = Affine::variable(j, 1.0).plus(next(), &Affine::constant(1.0));
+            program.add_square(0.1 + next().abs(), &centre);
+            program.add_linear_cost(j, next());
+        }
+        for r in 0..rows * n {
+            let e = local(r, &mut next);
+            // e(x₀) ≤ −0.1: x₀ is strictly feasible.
+            let shift = e.value(&x0) + 0.1 + next().abs();
+            program.add_at_most_zero(e.plus(-shift, &Affine::constant(1.0)));
+        }
+        for k in 0..cones * n {
+            let (p, q) = (local(k, &mut next), local(k + 1, &mut next));
+            let radius = p.value(&x0).hypot(q.value(&x0)) + 0.1 + next().abs();
+            let r = local(k + 2, &mut next);
+            let r = r.plus(radius - r.value(&x0), &Affine::constant(1.0));
+            program.add_cone(r, p, q);
+        }
+        program
+    }
+
+    #[test]
+    fn the_structured_method_agrees_with_clarabel() {
+        // 200 random programs: where the structured method returns a point (all but a few; the
+        // rest go to clarabel), it is clarabel's optimum to the reduced tolerance (10⁻⁶ of the
+        // cost, see `ipm`) and as near to its point as that allows (a cost within ε of the
+        // optimum lies within √(2ε/0.2) of it).
+        let mut solved = 0;
+        for seed in 0..200 {
+            let program = random_program(seed);
+            let data = program.data();
+            let reference = program
+                .solve_clarabel(data.clone(), "reference", settings(200))
+                .unwrap();
+            let Some(x) = program.solve_structured(&data, 80) else {
+                continue;
+            };
+            solved += 1;
+            let (f, f_ref) = (program.objective(&x), program.objective(&reference));
+            let epsilon = 2e-6 * (1.0 + f_ref.abs());
+            assert!((f - f_ref).abs() <= epsilon, "{seed}: cost {f} vs {f_ref}");
+            let error = x
+                .iter()
+                .zip(&reference)
+                .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+            assert!(error <= (10.0 * epsilon).sqrt(), "{seed}: {error:e}");
+            assert!(
+                program.max_violation(&x) <= ALMOST_SOLVED_RESIDUAL,
+                "{seed}"
+            );
+        }
+        assert!(solved >= 190, "{solved} of 200");
     }
 
     #[test]

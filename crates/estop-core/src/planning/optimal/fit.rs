@@ -280,7 +280,8 @@ pub(crate) fn fit(
         });
     }
     let n = layout.slacks() + 3;
-    let mut program = ConicProgram::new(n);
+    // The knots' unknowns enter the rows of their two segments only; the slacks every row.
+    let mut program = ConicProgram::with_border(n, 3);
     // J(x)/J_ref: the squared jerk of every segment and axis, Σ êᵀ G ê.
     let j_ref = (reference.jerk_cost() * unit.powi(5)).max(1e-12);
     for i in 0..layout.durations.len() {

@@ -39,6 +39,7 @@
 
 pub(crate) mod conic;
 pub(crate) mod fit;
+pub(crate) mod ipm;
 pub(crate) mod path;
 pub(crate) mod profile;
 
@@ -651,6 +652,62 @@ mod tests {
                 "{speed}: {peak} vs {}",
                 details.profile_peak
             );
+        }
+    }
+
+    /// 30 waypoints 4 m apart whose heading turns by a pseudo-random ±0.05 rad at each.
+    pub(crate) fn wandering_path(seed: u64) -> crate::planning::Waypoints {
+        let mut state = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+        let (mut x, mut y, mut heading) = (0.0, 0.0, 0.0);
+        let mut points = vec![[0.0, 0.0]];
+        for _ in 1..30 {
+            x += 4.0 * f64::cos(heading);
+            y += 4.0 * f64::sin(heading);
+            points.push([x, y]);
+            state ^= state >> 12;
+            state ^= state << 25;
+            state ^= state >> 27;
+            let u = (state.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64;
+            heading += 0.1 * (u - 0.5);
+        }
+        crate::planning::Waypoints::from_xy(&points).unwrap()
+    }
+
+    #[test]
+    fn the_structured_solver_plans_what_clarabel_plans() {
+        // Every program of the plan solved by the structured interior-point method (the
+        // default) or by clarabel alone: the same peak (within 0.1 %), the same profile.
+        use crate::planning::optimal::conic::CLARABEL_ONLY;
+        let lane = crate::scenario::lane_change(15).unwrap();
+        let cases = [
+            (lane.clone(), 13.4),
+            (lane.clone(), 15.0),
+            (lane.clone(), 18.0),
+            (lane, 20.0),
+            (wandering_path(1), 15.0),
+            (wandering_path(2), 15.0),
+        ];
+        for (w, speed) in &cases {
+            let o = options(Profile::Optimal, Vehicle::mkz(), 1.0);
+            let fast = plan_stop(w, *speed, &o).unwrap();
+            CLARABEL_ONLY.with(|c| c.set(true));
+            let reference = plan_stop(w, *speed, &o);
+            CLARABEL_ONLY.with(|c| c.set(false));
+            let reference = reference.unwrap();
+            let (peak, want) = (
+                fast.friction.worse_axle_loaded(),
+                reference.friction.worse_axle_loaded(),
+            );
+            assert!(
+                (peak - want).abs() <= 1e-3 * want,
+                "{speed}: {peak} vs {want}"
+            );
+            let (d, r) = (fast.optimal.unwrap(), reference.optimal.unwrap());
+            assert!(
+                (d.profile_peak - r.profile_peak).abs() <= 1e-3 * r.profile_peak,
+                "{speed}: {d:?} vs {r:?}"
+            );
+            assert_eq!(fast.verdict, reference.verdict);
         }
     }
 

@@ -132,7 +132,8 @@ impl ProfileProblem<'_> {
     /// `lambda`; returns the new b at the nodes.
     pub fn step(&self, previous: &[f64], lambda: f64) -> Result<Vec<f64>, Failure> {
         let n = self.n();
-        let mut program = ConicProgram::new(n);
+        // b₁ … b_{N−1} enter rows of neighbouring nodes only; t enters every cone.
+        let mut program = ConicProgram::with_border(n, 1);
         program.add_linear_cost(self.t(), 1.0);
         let a_ref = self.limits.max_deceleration.max(1.0);
         let weight = SMOOTHING / (a_ref * a_ref);
