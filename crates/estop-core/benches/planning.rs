@@ -1,4 +1,6 @@
-//! Planning benchmarks: eq. (13) with both solvers over 5-100 waypoints, and `plan_stop`.
+//! Planning benchmarks: eq. (13) with both solvers over 5-100 waypoints, and `plan_stop`
+//! (constant and friction-aware over 10-100 waypoints; the optimal profile on the paper's lane
+//! change at 13.4-20 m/s and on a 30-waypoint path 4 m apart with random turns at 15 m/s).
 //!
 //! Run with `cargo bench -p estop-core --bench planning` (or `make bench`).
 
@@ -51,5 +53,27 @@ fn stop(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, min_jerk, stop);
+fn optimal(c: &mut Criterion) {
+    let mut group = c.benchmark_group("plan_stop_optimal");
+    group.sample_size(20);
+    let options = StopOptions {
+        profile: Profile::Optimal,
+        ..StopOptions::default()
+    };
+    let lane = lane_change(15);
+    for speed in [13.4, 15.0, 18.0, 20.0] {
+        group.bench_with_input(BenchmarkId::new("lane_change", speed), &speed, |b, &v| {
+            b.iter(|| plan_stop(black_box(&lane), black_box(v), &options))
+        });
+    }
+    for seed in [1, 3] {
+        let w = estop_core::scenario::winding(30, 4.0, 0.05, seed).expect("valid benchmark path");
+        group.bench_with_input(BenchmarkId::new("random_30", seed), &seed, |b, _| {
+            b.iter(|| plan_stop(black_box(&w), black_box(15.0), &options))
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, min_jerk, stop, optimal);
 criterion_main!(benches);

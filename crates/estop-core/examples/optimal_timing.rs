@@ -14,36 +14,19 @@
 use std::hint::black_box;
 use std::time::Instant;
 
-use estop_core::planning::{Point, Profile, StopOptions, StopPlan, Waypoints, plan_stop};
+use estop_core::planning::{Profile, StopOptions, StopPlan, Waypoints, plan_stop};
 
 /// The lane change speeds and the random paths' seeds.
 const SPEEDS: [f64; 4] = [13.4, 15.0, 18.0, 20.0];
 const SEEDS: [u64; 5] = [1, 2, 3, 4, 5];
 
-/// 30 waypoints 4 m apart, the heading turning by a uniform ±0.05 rad at each (xorshift64*).
-fn random_path(seed: u64) -> Result<Waypoints, estop_core::Error> {
-    let mut state = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
-    let mut uniform = || {
-        state ^= state >> 12;
-        state ^= state << 25;
-        state ^= state >> 27;
-        (state.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
-    };
-    let (mut x, mut y, mut heading) = (0.0, 0.0, 0.0);
-    let mut points = vec![Point::new(0.0, 0.0)];
-    for _ in 1..30 {
-        x += 4.0 * f64::cos(heading);
-        y += 4.0 * f64::sin(heading);
-        points.push(Point::new(x, y));
-        heading += 0.1 * (uniform() - 0.5);
-    }
-    Waypoints::new(points)
-}
-
 fn case(name: &str) -> Result<(Waypoints, f64), Box<dyn std::error::Error>> {
     match name.split_once('/') {
         Some(("lane_change", v)) => Ok((estop_core::scenario::lane_change(15)?, v.parse()?)),
-        Some(("random", seed)) => Ok((random_path(seed.parse()?)?, 15.0)),
+        Some(("random", seed)) => Ok((
+            estop_core::scenario::winding(30, 4.0, 0.05, seed.parse()?)?,
+            15.0,
+        )),
         _ => Err(format!("unknown case {name:?}").into()),
     }
 }

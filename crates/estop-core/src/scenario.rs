@@ -1,7 +1,8 @@
 //! The specification paper's canonical scenario (section 4), the one behind Python's
 //! `estop.scenarios.lane_change()`: a 4 m single lane change starting at (0, 0) heading +x,
 //! y(x) = D (s − sin(2πs)/(2π)) with s = clip((x − 15)/25, 0, 1) and D = 4 m, stopping at
-//! x = 70 m, and a straight path for comparison.
+//! x = 70 m, a straight path for comparison, and winding paths with pseudo-random turns (the
+//! optimal profile's benchmark).
 
 use crate::error::{Domain, Error, Result};
 use crate::planning::{Point, Waypoints};
@@ -158,6 +159,42 @@ pub fn straight(length_m: f64, spacing: f64) -> Result<Waypoints> {
     Waypoints::new(straight_points(length_m, spacing)?)
 }
 
+/// A winding path for benchmarks: `count` waypoints `spacing` metres apart from (0, 0) heading
+/// +x, the heading turning by a uniform pseudo-random angle in ±`max_turn` rad after each
+/// (xorshift64* from `seed`: the same seed gives the same path on every machine).
+pub fn winding(count: usize, spacing: f64, max_turn: f64, seed: u64) -> Result<Waypoints> {
+    if !(2..=MAX_POINTS).contains(&count) {
+        return Err(Error::invalid(
+            Domain::Planning,
+            "count",
+            format!("need 2 to {MAX_POINTS} waypoints, got {count}"),
+        ));
+    }
+    let spacing = length("spacing", spacing, true)?;
+    if !(max_turn.is_finite() && (0.0..=std::f64::consts::PI).contains(&max_turn)) {
+        return Err(Error::invalid(
+            Domain::Planning,
+            "max_turn",
+            format!("must lie in [0, π], got {max_turn}"),
+        ));
+    }
+    let mut state = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+    let (mut x, mut y, mut heading) = (0.0f64, 0.0f64, 0.0f64);
+    let mut points = Vec::with_capacity(count);
+    points.push(Point::new(0.0, 0.0));
+    for _ in 1..count {
+        x += spacing * heading.cos();
+        y += spacing * heading.sin();
+        points.push(Point::new(x, y));
+        state ^= state >> 12;
+        state ^= state << 25;
+        state ^= state >> 27;
+        let u = (state.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64;
+        heading += 2.0 * max_turn * (u - 0.5);
+    }
+    Waypoints::new(points)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -225,5 +262,35 @@ mod tests {
             assert_eq!(bad.waypoints().unwrap_err().argument(), Some(name));
         }
         assert_eq!(straight(-1.0, 5.0).unwrap_err().argument(), Some("length"));
+    }
+
+    #[test]
+    fn a_winding_path_is_repeatable_and_checks_its_arguments() {
+        let w = winding(30, 4.0, 0.05, 3).unwrap();
+        assert_eq!(w.len(), 30);
+        assert_eq!(w.points(), winding(30, 4.0, 0.05, 3).unwrap().points());
+        assert_ne!(w.points(), winding(30, 4.0, 0.05, 4).unwrap().points());
+        let p = w.points();
+        for pair in p.windows(2) {
+            assert!(((pair[1] - pair[0]).norm() - 4.0).abs() < 1e-9);
+        }
+        // Turns within ±0.05 rad between consecutive chords.
+        for t in p.windows(3) {
+            let (d0, d1) = (t[1] - t[0], t[2] - t[1]);
+            let turn = (d0.x * d1.y - d0.y * d1.x).atan2(d0.x * d1.x + d0.y * d1.y);
+            assert!(turn.abs() <= 0.05 + 1e-12, "{turn}");
+        }
+        assert_eq!(
+            winding(1, 4.0, 0.05, 3).unwrap_err().argument(),
+            Some("count")
+        );
+        assert_eq!(
+            winding(30, -4.0, 0.05, 3).unwrap_err().argument(),
+            Some("spacing")
+        );
+        assert_eq!(
+            winding(30, 4.0, f64::NAN, 3).unwrap_err().argument(),
+            Some("max_turn")
+        );
     }
 }

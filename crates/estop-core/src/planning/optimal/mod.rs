@@ -20,7 +20,8 @@
 //!    steering within the angle and rate limits as the verdict measures them ([`fit`] bounds
 //!    the rate; where it cannot at the profile's times, the profile's steering limits are
 //!    lowered there),
-//!    or [`OptimalSettings::max_iterations`] have run. The best trajectory found is returned,
+//!    or [`OptimalSettings::max_iterations`] have run, or two iterations in a row have not
+//!    improved on the best trajectory found so far. The best trajectory found is returned,
 //!    with [`OptimalDetails::converged`] saying whether the tolerance was met.
 //!
 //! A program clarabel does not solve in the first iteration is a
@@ -197,6 +198,12 @@ const BRAKE_TOLERANCE: f64 = 1e-3;
 /// Largest peak a Dinkelbach step starts from (a stop this far beyond the circle is hopeless).
 const MAX_UTILIZATION: f64 = 100.0;
 
+/// Iterations in a row that do not improve on the best trajectory after which the iteration
+/// stops: on paths whose trajectory cannot follow its profile (30 waypoints 4 m apart with
+/// random turns never converge) the tightening then moves the excess around without lowering
+/// it, and each further iteration costs a profile and up to four fits.
+const STALL_ITERATIONS: usize = 2;
+
 /// Samples per segment when checking a trajectory against its profile.
 const CHECK_SAMPLES: usize = 24;
 
@@ -305,6 +312,8 @@ pub(crate) fn plan(
         .collect();
     let min_speed = (0.02 * speed).max(0.5);
     let mut best: Option<(f64, (bool, bool), OptimalPlan)> = None;
+    // Iterations since the best trajectory last improved.
+    let mut stalled = 0;
     'iterations: for iteration in 0..settings.max_iterations {
         let steps = if iteration == 0 { 2 } else { 1 };
         let mut peak = 0.0;
@@ -424,8 +433,12 @@ pub(crate) fn plan(
         };
         if better {
             best = Some((check.peak, rank, candidate));
+            stalled = 0;
+        } else {
+            stalled += 1;
         }
-        if converged {
+        // Converged, or the tightening has stopped finding a better trajectory.
+        if converged || stalled >= STALL_ITERATIONS {
             break;
         }
         // Tighten the profile where the trajectory asked for more than it (by the largest
@@ -655,24 +668,6 @@ mod tests {
         }
     }
 
-    /// 30 waypoints 4 m apart whose heading turns by a pseudo-random ±0.05 rad at each.
-    pub(crate) fn wandering_path(seed: u64) -> crate::planning::Waypoints {
-        let mut state = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
-        let (mut x, mut y, mut heading) = (0.0, 0.0, 0.0);
-        let mut points = vec![[0.0, 0.0]];
-        for _ in 1..30 {
-            x += 4.0 * f64::cos(heading);
-            y += 4.0 * f64::sin(heading);
-            points.push([x, y]);
-            state ^= state >> 12;
-            state ^= state << 25;
-            state ^= state >> 27;
-            let u = (state.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64;
-            heading += 0.1 * (u - 0.5);
-        }
-        crate::planning::Waypoints::from_xy(&points).unwrap()
-    }
-
     #[test]
     fn the_structured_solver_plans_what_clarabel_plans() {
         // Every program of the plan solved by the structured interior-point method (the
@@ -684,8 +679,8 @@ mod tests {
             (lane.clone(), 15.0),
             (lane.clone(), 18.0),
             (lane, 20.0),
-            (wandering_path(1), 15.0),
-            (wandering_path(2), 15.0),
+            (crate::scenario::winding(30, 4.0, 0.05, 1).unwrap(), 15.0),
+            (crate::scenario::winding(30, 4.0, 0.05, 2).unwrap(), 15.0),
         ];
         for (w, speed) in &cases {
             let o = options(Profile::Optimal, Vehicle::mkz(), 1.0);
