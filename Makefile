@@ -139,7 +139,7 @@ $(BENCH_STAMP): requirements-bench.txt $(ENV_STAMP)
 	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements-bench.txt
 	touch $@
 
-bench-env: $(BENCH_STAMP) ## the benchmark peers (clarabel, cvxpy) in .venv
+bench-env: $(BENCH_STAMP) ## the benchmark peers (clarabel, cvxpy, toppra) in .venv
 
 bench-deps: cross-deps ## valgrind (and the cross toolchain) for the instruction counts (as root)
 	@command -v valgrind >/dev/null || { \
@@ -152,6 +152,7 @@ bench: build bench-env bench-deps gateway ## every benchmark, then BENCHMARKS.md
 	rm -rf target/criterion
 	cargo bench --locked -p estop-core --bench planning --bench control -- $(CRITERION_ARGS)
 	$(BENCH_PY) -m bench.peers_planning $(BENCH_OUT)/peers_planning.json
+	$(BENCH_PY) -m bench.peers_optimal $(BENCH_OUT)/peers_optimal.json
 	cargo build --release --locked -p estop-core --example monte_carlo_timing \
 		--example one_plan_one_step
 	target/release/examples/monte_carlo_timing 1000 $(BENCH_THREADS) paper \

@@ -226,6 +226,80 @@ def tail_tables(tails: dict[str, Any], summary: list[str]) -> list[str]:
     return out
 
 
+def optimal_section(
+    c: dict[str, dict[str, float]], peers: dict[str, Any] | None, summary: list[str]
+) -> list[str]:
+    """The optimal profile's plan (criterion) and its peers (`bench/peers_optimal.py`)."""
+    rows = [
+        (f"lane change {v} m/s", c.get(f"plan_stop_optimal/lane_change/{v}"))
+        for v in ("13.4", "15", "18", "20")
+    ] + [
+        (f"30 waypoints, random turns (seed {k})", c.get(f"plan_stop_optimal/random_30/{k}"))
+        for k in (1, 3)
+    ]
+    out = [
+        "",
+        "### The optimal profile",
+        "",
+        "`plan_stop(..., profile=\"optimal\")`: the profile's SOCP and the constrained fit, both "
+        "solved by the structured interior-point method (`planning/optimal/ipm.rs`; clarabel "
+        "only where it does not converge). Target ≤ 1 ms median.",
+        "",
+        "| path | median (Rust) |",
+        "|---|---|",
+    ]
+    out += [f"| {name} | {fmt_time(r['median'])} ({spread(r)}) |" for name, r in rows if r]
+    measured = [r["median"] for _, r in rows if r]
+    if measured:
+        worst = max(measured)
+        summary.append(
+            f"| 2 | optimal `plan_stop` ≤ 1 ms median (lane change, random 30 wp) | "
+            f"worst {fmt_time(worst)} | {met(worst <= 1e-3)} |"
+        )
+    if not peers:
+        return out
+    socp = peers.get("socp", {})
+    if socp:
+        out += [
+            "",
+            "Peers on the lane change (`bench/peers_optimal.py`): cvxpy + clarabel on the same "
+            "profile SOCP (two Dinkelbach steps, no steering rows) against estop's whole plan; "
+            "peak = worse-axle utilisation (cvxpy: its profile on the grid; estop: the fitted "
+            "trajectory, kept within 1 % of its profile).",
+            "",
+            "| speed | estop plan (Python) | cvxpy + clarabel SOCP | ratio | estop peak | "
+            "cvxpy peak |",
+            "|---|---|---|---|---|---|",
+        ]
+        for v, r in socp.items():
+            e, p = r["estop"]["median"], r.get("cvxpy_clarabel", {}).get("median")
+            out.append(
+                f"| {v} m/s | {fmt_time(e)} | {fmt_time(p) if p else '—'} | "
+                f"{f'{p / e:.0f}×' if p else '—'} | {r['estop_peak']:.4f} | "
+                f"{r.get('cvxpy_peak', float('nan')):.4f} |"
+            )
+    sub = peers.get("subproblem", {})
+    if sub:
+        out += [
+            "",
+            "The speed- and acceleration-limited subproblem (point-mass circle, brakes, no "
+            "throttle; no jerk, no load transfer): the lowest utilisation from which a stop "
+            "within the path exists, `estop.utilization_bound` (O(N) forward pass, bisection) "
+            "against TOPP-RA's reachability analysis in a bisection.",
+            "",
+            "| speed | estop | TOPP-RA | ratio | estop u* | TOPP-RA u* |",
+            "|---|---|---|---|---|---|",
+        ]
+        for v, r in sub.items():
+            e, p = r["estop"]["median"], r.get("toppra", {}).get("median")
+            out.append(
+                f"| {v} m/s | {fmt_time(e)} | {fmt_time(p) if p else '—'} | "
+                f"{f'{p / e:.0f}×' if p else '—'} | {r['estop_bound']:.4f} | "
+                f"{r.get('toppra_bound', float('nan')):.4f} |"
+            )
+    return out
+
+
 def main() -> None:
     run = Path(sys.argv[1]) if len(sys.argv) > 1 else ROOT / "out" / "bench"
     output = Path(sys.argv[2]) if len(sys.argv) > 2 else ROOT / "BENCHMARKS.md"
@@ -386,6 +460,7 @@ def main() -> None:
                     else ""
                 ),
             ]
+    body += optimal_section(c, load(run, "peers_optimal.json"), summary)
     body.append("")
 
     # 3. Riccati.
