@@ -21,6 +21,8 @@ Writes JSON to the path given (default: stdout).
 
 from __future__ import annotations
 
+import itertools
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -46,7 +48,7 @@ def grid(plan: Any) -> tuple[float, npt.NDArray[np.float64], npt.NDArray[np.floa
     knots = np.asarray(tr.knot_times)
     t = np.concatenate(
         [knots[:1]]
-        + [np.linspace(a, b, SAMPLES_PER_SEGMENT + 1)[1:] for a, b in zip(knots, knots[1:])]
+        + [np.linspace(a, b, SAMPLES_PER_SEGMENT + 1)[1:] for a, b in itertools.pairwise(knots)]
     )
     speed = np.asarray(tr.speed(t))
     kappa = np.asarray(tr.curvature(t))
@@ -58,16 +60,16 @@ def grid(plan: Any) -> tuple[float, npt.NDArray[np.float64], npt.NDArray[np.floa
     length = s[-1]
     n = int(np.clip(round(length / GRID_SPACING), MIN_INTERVALS, MAX_INTERVALS))
     nodes = np.linspace(0.0, length, n + 1)
-    knot_distance = s[:: SAMPLES_PER_SEGMENT]
+    knot_distance = s[::SAMPLES_PER_SEGMENT]
     return length / n, np.interp(nodes, s, held), knot_distance
 
 
 def circles(vehicle: estop.Vehicle) -> list[tuple[float, float, float]]:
     """(brake share σ, load share β, transfer τ) of the front and rear circles."""
-    l, h = vehicle.wheelbase, vehicle.cg_height
+    wheelbase, h = vehicle.wheelbase, vehicle.cg_height
     return [
-        (vehicle.front_brake_share, vehicle.b / l, -h / l),
-        (1.0 - vehicle.front_brake_share, vehicle.a / l, h / l),
+        (vehicle.front_brake_share, vehicle.b / wheelbase, -h / wheelbase),
+        (1.0 - vehicle.front_brake_share, vehicle.a / wheelbase, h / wheelbase),
     ]
 
 
@@ -185,14 +187,14 @@ def main() -> None:
         plan = estop.plan_stop(w, speed, profile="optimal", vehicle=vehicle)
         row: dict[str, Any] = {
             "estop": measure(
-                lambda speed=speed: estop.plan_stop(w, speed, profile="optimal", vehicle=vehicle),
+                partial(estop.plan_stop, w, speed, profile="optimal", vehicle=vehicle),
                 samples=9,
             ).as_dict(),
             "estop_peak": plan.peak_worse_axle_utilization,
         }
         try:
             row["cvxpy_clarabel"] = measure(
-                lambda speed=speed: cvxpy_profile(w, speed, vehicle), samples=5
+                partial(cvxpy_profile, w, speed, vehicle), samples=5
             ).as_dict()
             row["cvxpy_peak"] = cvxpy_profile(w, speed, vehicle)
         except ImportError:
@@ -202,15 +204,11 @@ def main() -> None:
         # The brake limit does not bind at these speeds (u μ g stays below it), so the
         # point-mass bound is the circle's alone in both.
         row = {
-            "estop": measure(
-                lambda speed=speed: estop.utilization_bound(w, speed, vehicle=vehicle)
-            ).as_dict(),
+            "estop": measure(partial(estop.utilization_bound, w, speed, vehicle=vehicle)).as_dict(),
             "estop_bound": estop.utilization_bound(w, speed, vehicle=vehicle)[1],
         }
         try:
-            row["toppra"] = measure(
-                lambda speed=speed: toppra_bound(w, speed, vehicle), samples=3
-            ).as_dict()
+            row["toppra"] = measure(partial(toppra_bound, w, speed, vehicle), samples=3).as_dict()
             row["toppra_bound"] = toppra_bound(w, speed, vehicle)
         except ImportError:
             pass

@@ -241,7 +241,7 @@ def optimal_section(
         "",
         "### The optimal profile",
         "",
-        "`plan_stop(..., profile=\"optimal\")`: the profile's SOCP and the constrained fit, both "
+        '`plan_stop(..., profile="optimal")`: the profile\'s SOCP and the constrained fit, both '
         "solved by the structured interior-point method (`planning/optimal/ipm.rs`; clarabel "
         "only where it does not converge). Target ≤ 1 ms median.",
         "",
