@@ -197,13 +197,11 @@ impl SocScaling {
             [w1[1], k * w1[1] * w1[0], 1.0 + k * w1[1] * w1[1]],
         ];
         let j = [1.0, -1.0, -1.0];
-        let mut w = [[0.0; 3]; 3];
-        let mut w_inv = [[0.0; 3]; 3];
-        for (r, (w_row, wi_row)) in w.iter_mut().zip(w_inv.iter_mut()).enumerate() {
-            for (c, (wv, wiv)) in w_row.iter_mut().zip(wi_row.iter_mut()).enumerate() {
-                let hv = h[r][c];
-                *wv = beta * hv;
-                *wiv = j[r] * j[c] * hv / beta;
+        let w = h.map(|row| row.map(|hv| beta * hv));
+        let mut w_inv = h;
+        for (row, jr) in w_inv.iter_mut().zip(j) {
+            for (v, jc) in row.iter_mut().zip(j) {
+                *v *= jr * jc / beta;
             }
         }
         Some(SocScaling {
@@ -449,9 +447,11 @@ impl ConeVector {
             *o = a * xi + b * yi;
         }
         for ((o, xi), yi) in self.soc.iter_mut().zip(&x.soc).zip(&y.soc) {
-            for k in 0..3 {
-                o[k] = a * xi[k] + b * yi[k];
-            }
+            *o = [
+                a * xi[0] + b * yi[0],
+                a * xi[1] + b * yi[1],
+                a * xi[2] + b * yi[2],
+            ];
         }
     }
 
@@ -461,8 +461,8 @@ impl ConeVector {
             *o += a * xi;
         }
         for (o, xi) in self.soc.iter_mut().zip(&x.soc) {
-            for k in 0..3 {
-                o[k] += a * xi[k];
+            for (ok, xk) in o.iter_mut().zip(xi) {
+                *ok += a * xk;
             }
         }
     }
@@ -503,7 +503,7 @@ impl ConeVector {
 
     /// CVXOPT's shift into the interior: self if it is inside the cone, else self + (1 + α) e
     /// with α the smallest shift along e = (1, …, 1; (1, 0, 0), …) onto the cone.
-    fn into_interior(&mut self) {
+    fn shift_into_interior(&mut self) {
         let alpha = self
             .soc
             .iter()
@@ -950,8 +950,8 @@ pub(crate) fn solve(data: &Data, max_iterations: u32) -> Option<(Vec<f64>, Accur
     s.combine(1.0, &h, -1.0, &gx);
     let mut z = structure.zeros();
     z.combine(-1.0, &s, 0.0, &h);
-    s.into_interior();
-    z.into_interior();
+    s.shift_into_interior();
+    z.shift_into_interior();
     let degree = (data.linear + data.cones).max(1) as f64;
     let (h_norm, q_norm) = (h.norm_inf(), norm_inf(&data.q));
     let e = ConeVector::identity(data.linear, data.cones);
@@ -1082,6 +1082,7 @@ mod tests {
     }
 
     #[test]
+    #[allow(clippy::needless_range_loop)]
     fn the_banded_factor_with_a_border_solves_a_dense_reference() {
         // A random symmetric positive definite matrix with half-bandwidth 2 and a border of 2.
         let (nb, w, ng) = (7, 2, 2);
