@@ -226,6 +226,15 @@ def tail_tables(tails: dict[str, Any], summary: list[str]) -> list[str]:
     return out
 
 
+def peer_row(speed: str, r: dict[str, Any], peer: str, ours: str, theirs: str) -> str:
+    """One speed's row: estop's time, the peer's, their ratio and both results."""
+    e, p = r["estop"]["median"], r.get(peer, {}).get("median")
+    return (
+        f"| {speed} m/s | {fmt_time(e)} | {fmt_time(p) if p else '—'} | "
+        f"{f'{p / e:.0f}×' if p else '—'} | {r[ours]:.4f} | {r.get(theirs, float('nan')):.4f} |"
+    )
+
+
 def optimal_section(
     c: dict[str, dict[str, float]], peers: dict[str, Any] | None, summary: list[str]
 ) -> list[str]:
@@ -271,13 +280,9 @@ def optimal_section(
             "cvxpy peak |",
             "|---|---|---|---|---|---|",
         ]
-        for v, r in socp.items():
-            e, p = r["estop"]["median"], r.get("cvxpy_clarabel", {}).get("median")
-            out.append(
-                f"| {v} m/s | {fmt_time(e)} | {fmt_time(p) if p else '—'} | "
-                f"{f'{p / e:.0f}×' if p else '—'} | {r['estop_peak']:.4f} | "
-                f"{r.get('cvxpy_peak', float('nan')):.4f} |"
-            )
+        out += [
+            peer_row(v, r, "cvxpy_clarabel", "estop_peak", "cvxpy_peak") for v, r in socp.items()
+        ]
     sub = peers.get("subproblem", {})
     if sub:
         out += [
@@ -290,13 +295,7 @@ def optimal_section(
             "| speed | estop | TOPP-RA | ratio | estop u* | TOPP-RA u* |",
             "|---|---|---|---|---|---|",
         ]
-        for v, r in sub.items():
-            e, p = r["estop"]["median"], r.get("toppra", {}).get("median")
-            out.append(
-                f"| {v} m/s | {fmt_time(e)} | {fmt_time(p) if p else '—'} | "
-                f"{f'{p / e:.0f}×' if p else '—'} | {r['estop_bound']:.4f} | "
-                f"{r.get('toppra_bound', float('nan')):.4f} |"
-            )
+        out += [peer_row(v, r, "toppra", "estop_bound", "toppra_bound") for v, r in sub.items()]
     return out
 
 
