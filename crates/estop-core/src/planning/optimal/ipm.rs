@@ -970,8 +970,8 @@ pub(crate) fn solve(data: &Data, max_iterations: u32) -> Option<(Vec<f64>, Accur
     // The best iterate within the reduced tolerances (by its gap).
     let mut reduced: Option<(f64, Vec<f64>)> = None;
     let fallback = |reduced: Option<(f64, Vec<f64>)>| reduced.map(|(_, x)| (x, Accuracy::Reduced));
+    let mut saved = Newton::new(&structure, n);
     for _ in 0..=max_iterations {
-        structure.g_mul(&x, &mut gx);
         data.p_mul(&x, &mut px);
         structure.gt_mul(&z, &mut gtz);
         r_z.combine(1.0, &gx, 1.0, &s);
@@ -1025,7 +1025,11 @@ pub(crate) fn solve(data: &Data, max_iterations: u32) -> Option<(Vec<f64>, Accur
         cross.product(&a, &b);
         a.combine(-1.0, &ll, -1.0, &cross);
         a.add_scaled(sigma * mu, &e);
-        let predictor = (newton.dx.clone(), newton.ds.clone(), newton.dz.clone());
+        // Keep the predictor's direction (its buffers swapped out, not copied).
+        std::mem::swap(&mut saved.dx, &mut newton.dx);
+        std::mem::swap(&mut saved.ds, &mut newton.ds);
+        std::mem::swap(&mut saved.dz, &mut newton.dz);
+        std::mem::swap(&mut saved.g_dx, &mut newton.g_dx);
         xi.divide(lambda, &a);
         // Refined only where the normal equations lose digits (the gap small).
         let refine = gap_error < REFINE_BELOW;
@@ -1034,7 +1038,10 @@ pub(crate) fn solve(data: &Data, max_iterations: u32) -> Option<(Vec<f64>, Accur
         // Near the boundary the second-order correction can block the step the predictor
         // could take: take the predictor's then.
         if alpha < CORRECTOR_SAFEGUARD * alpha_a {
-            (newton.dx, newton.ds, newton.dz) = predictor;
+            std::mem::swap(&mut saved.dx, &mut newton.dx);
+            std::mem::swap(&mut saved.ds, &mut newton.ds);
+            std::mem::swap(&mut saved.dz, &mut newton.dz);
+            std::mem::swap(&mut saved.g_dx, &mut newton.g_dx);
             alpha = STEP_FRACTION * alpha_a;
         }
         if !(alpha > MIN_STEP && alpha.is_finite()) || (alpha < STALLED && reduced.is_some()) {
@@ -1045,6 +1052,8 @@ pub(crate) fn solve(data: &Data, max_iterations: u32) -> Option<(Vec<f64>, Accur
         }
         s.add_scaled(alpha, &newton.ds);
         z.add_scaled(alpha, &newton.dz);
+        // G x follows x: G (x + α Δx) = G x + α G Δx.
+        gx.add_scaled(alpha, &newton.g_dx);
     }
     fallback(reduced)
 }
