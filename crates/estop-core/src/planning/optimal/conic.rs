@@ -1,4 +1,4 @@
-//! The small conic programs of the optimal profile, assembled row by row and solved by clarabel:
+//! The small conic programs of the optimal profile, assembled row by row:
 //!
 //! ```text
 //!     minimise   ½ xᵀ P x + qᵀ x
@@ -7,14 +7,25 @@
 //!
 //! Constraints are written as affine expressions e(x) = c + Σ wⱼ xⱼ: a linear inequality
 //! e(x) ≤ 0 is the row s = −e(x) of the nonnegative cone, a second-order cone (r, p, q) with
-//! r ≥ ‖(p, q)‖ three rows s = (r, p, q). Every solver status but `Solved` is an error naming the
-//! status: a program that does not converge is never taken for a solution. The one exception is
-//! `AlmostSolved` (clarabel met its reduced-accuracy tolerances, 1e-4 relative, but not the full
-//! ones), taken only when the point it returns is checked here to satisfy every row and cone of
-//! the program to [`ALMOST_SOLVED_RESIDUAL`] (the rows are scaled to a largest coefficient of 1):
-//! a feasible point is a valid profile or trajectory whose peak the caller measures itself, and
-//! only its optimality is less accurate. This happens on the lane change at μ = 0.5 with the
-//! paper's vehicle at 17.06 m/s, a speed the entry-speed bisection probes.
+//! r ≥ ‖(p, q)‖ three rows s = (r, p, q).
+//!
+//! **Solvers.** Each program is solved first by the structured interior-point method of
+//! [`super::ipm`] (its unknowns enter rows of neighbouring unknowns only, plus a few border
+//! unknowns: a banded normal-equation system, where clarabel's general sparse LDLᵀ spends more
+//! on its setup than the whole solve here). Where that method does not reach clarabel's
+//! tolerances (or the reduced ones below) within the iteration limit, clarabel solves the
+//! program, and its status decides: infeasibility is only ever certified by clarabel.
+//!
+//! Every clarabel status but `Solved` is an error naming the status: a program that does not
+//! converge is never taken for a solution. The one exception is `AlmostSolved` (clarabel met
+//! its reduced-accuracy tolerances, 1e-4 relative, but not the full ones), taken only when the
+//! point it returns is checked here to satisfy every row and cone of the program to
+//! [`ALMOST_SOLVED_RESIDUAL`] (the rows are scaled to a largest coefficient of 1): a feasible
+//! point is a valid profile or trajectory whose peak the caller measures itself, and only its
+//! optimality is less accurate. This happens on the lane change at μ = 0.5 with the paper's
+//! vehicle at 17.06 m/s, a speed the entry-speed bisection probes. A point of the structured
+//! method at its reduced accuracy (gap and dual residual 10⁻⁶, the primal residual at full
+//! accuracy) is taken on the same terms.
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{

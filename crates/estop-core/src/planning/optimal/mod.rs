@@ -7,11 +7,12 @@
 //! 2. **Profile.** The second-order cone program of [`profile`] in b(s) = v(s)² gives the
 //!    profile minimising the peak utilisation of the worse axle, with the brake limit, no
 //!    throttle, the longitudinal jerk bound and the steering actuator's angle and rate; solved
-//!    by clarabel, one Dinkelbach step per iteration (two in the first).
+//!    by the structured interior-point method of [`ipm`] (clarabel where it does not converge,
+//!    see [`conic`]), one Dinkelbach step per iteration (two in the first).
 //! 3. **Timing.** The arrival times at the waypoints follow from the profile (exact for its
 //!    piecewise-constant acceleration in s).
 //! 4. **Trajectory.** Eq. (13) at those times with the friction circles at the profile's peak
-//!    and the brake limit as sampled inequality constraints ([`fit`]; clarabel).
+//!    and the brake limit as sampled inequality constraints ([`fit`]; the same solvers).
 //! 5. **Time allocation.** Where the trajectory still asks more than the profile (the quintics
 //!    cannot follow every turn of the profile between waypoints), the profile's circle (or its
 //!    brake limit) is tightened there and the path is re-sampled from the new trajectory;
@@ -24,10 +25,10 @@
 //!    improved on the best trajectory found so far. The best trajectory found is returned,
 //!    with [`OptimalDetails::converged`] saying whether the tolerance was met.
 //!
-//! A program clarabel does not solve in the first iteration is a
-//! [`crate::Error::SolverFailed`] naming its status: there is no silent fallback (a point
-//! clarabel returns `AlmostSolved` is taken only when it satisfies every constraint, checked
-//! in [`conic`]). In a later
+//! A program neither solver solves in the first iteration is a
+//! [`crate::Error::SolverFailed`] naming clarabel's status: there is no silent fallback (a point
+//! of reduced accuracy is taken only when it satisfies every constraint, checked in
+//! [`conic`]). In a later
 //! iteration the best trajectory found so far (its peak measured) is returned with
 //! [`OptimalDetails::converged`] false. When no profile can meet the actuator limits at all (the
 //! program is certified infeasible: a path too sharp for the steering at this speed, or too
