@@ -24,7 +24,7 @@
 //! point is a valid profile or trajectory whose peak the caller measures itself, and only its
 //! optimality is less accurate. This happens on the lane change at μ = 0.5 with the paper's
 //! vehicle at 17.06 m/s, a speed the entry-speed bisection probes. A point of the structured
-//! method at its reduced accuracy (gap and dual residual 10⁻⁶, the primal residual at full
+//! method at its reduced accuracy (gap and dual residual 10⁻⁵, the primal residual at full
 //! accuracy) is taken on the same terms.
 
 use clarabel::algebra::CscMatrix;
@@ -526,7 +526,7 @@ mod tests {
     #[test]
     fn the_structured_method_agrees_with_clarabel() {
         // 200 random programs: where the structured method returns a point (all but a few; the
-        // rest go to clarabel), it is clarabel's optimum to the reduced tolerance (10⁻⁶ of the
+        // rest go to clarabel), it is clarabel's optimum to the reduced tolerance (10⁻⁵ of the
         // cost, see `ipm`) and as near to its point as that allows (a cost within ε of the
         // optimum lies within √(2ε/0.2) of it).
         let mut solved = 0;
@@ -541,7 +541,7 @@ mod tests {
             };
             solved += 1;
             let (f, f_ref) = (program.objective(&x), program.objective(&reference));
-            let epsilon = 2e-6 * (1.0 + f_ref.abs());
+            let epsilon = 2e-5 * (1.0 + f_ref.abs());
             assert!((f - f_ref).abs() <= epsilon, "{seed}: cost {f} vs {f_ref}");
             let error = x
                 .iter()

@@ -34,8 +34,10 @@ const GAP_TOLERANCE: f64 = 1e-8;
 const CORRECTOR_SAFEGUARD: f64 = 0.1;
 /// Reduced accuracy (the gap and the dual residual; the primal residual keeps
 /// [`TOLERANCE`]): a point that meets it is returned when the iterations stall before the full
-/// accuracy, as clarabel's `AlmostSolved` (whose reduced tolerances are 5·10⁻⁵) is taken.
-const REDUCED_TOLERANCE: f64 = 1e-6;
+/// accuracy (the normal equations' rounding near the boundary), as clarabel's `AlmostSolved`
+/// is taken, whose reduced tolerances are 5·10⁻⁵ (the profile's peak is then known to 10⁻⁵,
+/// far below the plan's 1 % tolerance).
+const REDUCED_TOLERANCE: f64 = 1e-5;
 /// A step shorter than this fraction of the Newton step, once a point of reduced accuracy is
 /// known, ends the iterations with that point (the last digits are being lost to rounding).
 const STALLED: f64 = 0.1;
