@@ -7,11 +7,12 @@
 //! 2. **Profile.** The second-order cone program of [`profile`] in b(s) = v(s)² gives the
 //!    profile minimising the peak utilisation of the worse axle, with the brake limit, no
 //!    throttle, the longitudinal jerk bound and the steering actuator's angle and rate; solved
-//!    by clarabel, one Dinkelbach step per iteration (two in the first).
+//!    by the structured interior-point method of [`ipm`] (clarabel where it does not converge,
+//!    see [`conic`]), one Dinkelbach step per iteration (two in the first).
 //! 3. **Timing.** The arrival times at the waypoints follow from the profile (exact for its
 //!    piecewise-constant acceleration in s).
 //! 4. **Trajectory.** Eq. (13) at those times with the friction circles at the profile's peak
-//!    and the brake limit as sampled inequality constraints ([`fit`]; clarabel).
+//!    and the brake limit as sampled inequality constraints ([`fit`]; the same solvers).
 //! 5. **Time allocation.** Where the trajectory still asks more than the profile (the quintics
 //!    cannot follow every turn of the profile between waypoints), the profile's circle (or its
 //!    brake limit) is tightened there and the path is re-sampled from the new trajectory;
@@ -20,13 +21,14 @@
 //!    steering within the angle and rate limits as the verdict measures them ([`fit`] bounds
 //!    the rate; where it cannot at the profile's times, the profile's steering limits are
 //!    lowered there),
-//!    or [`OptimalSettings::max_iterations`] have run. The best trajectory found is returned,
+//!    or [`OptimalSettings::max_iterations`] have run, or two iterations in a row have not
+//!    improved on the best trajectory found so far. The best trajectory found is returned,
 //!    with [`OptimalDetails::converged`] saying whether the tolerance was met.
 //!
-//! A program clarabel does not solve in the first iteration is a
-//! [`crate::Error::SolverFailed`] naming its status: there is no silent fallback (a point
-//! clarabel returns `AlmostSolved` is taken only when it satisfies every constraint, checked
-//! in [`conic`]). In a later
+//! A program neither solver solves in the first iteration is a
+//! [`crate::Error::SolverFailed`] naming clarabel's status: there is no silent fallback (a point
+//! of reduced accuracy is taken only when it satisfies every constraint, checked in
+//! [`conic`]). In a later
 //! iteration the best trajectory found so far (its peak measured) is returned with
 //! [`OptimalDetails::converged`] false. When no profile can meet the actuator limits at all (the
 //! program is certified infeasible: a path too sharp for the steering at this speed, or too
@@ -39,6 +41,7 @@
 
 pub(crate) mod conic;
 pub(crate) mod fit;
+pub(crate) mod ipm;
 pub(crate) mod path;
 pub(crate) mod profile;
 
@@ -196,6 +199,12 @@ const BRAKE_TOLERANCE: f64 = 1e-3;
 /// Largest peak a Dinkelbach step starts from (a stop this far beyond the circle is hopeless).
 const MAX_UTILIZATION: f64 = 100.0;
 
+/// Iterations in a row that do not improve on the best trajectory after which the iteration
+/// stops: on paths whose trajectory cannot follow its profile (30 waypoints 4 m apart with
+/// random turns never converge) the tightening then moves the excess around without lowering
+/// it, and each further iteration costs a profile and up to four fits.
+const STALL_ITERATIONS: usize = 2;
+
 /// Samples per segment when checking a trajectory against its profile.
 const CHECK_SAMPLES: usize = 24;
 
@@ -304,6 +313,8 @@ pub(crate) fn plan(
         .collect();
     let min_speed = (0.02 * speed).max(0.5);
     let mut best: Option<(f64, (bool, bool), OptimalPlan)> = None;
+    // Iterations since the best trajectory last improved.
+    let mut stalled = 0;
     'iterations: for iteration in 0..settings.max_iterations {
         let steps = if iteration == 0 { 2 } else { 1 };
         let mut peak = 0.0;
@@ -423,8 +434,12 @@ pub(crate) fn plan(
         };
         if better {
             best = Some((check.peak, rank, candidate));
+            stalled = 0;
+        } else {
+            stalled += 1;
         }
-        if converged {
+        // Converged, or the tightening has stopped finding a better trajectory.
+        if converged || stalled >= STALL_ITERATIONS {
             break;
         }
         // Tighten the profile where the trajectory asked for more than it (by the largest
@@ -651,6 +666,44 @@ mod tests {
                 "{speed}: {peak} vs {}",
                 details.profile_peak
             );
+        }
+    }
+
+    #[test]
+    fn the_structured_solver_plans_what_clarabel_plans() {
+        // Every program of the plan solved by the structured interior-point method (the
+        // default) or by clarabel alone: the same peak (within 0.1 %), the same profile.
+        use crate::planning::optimal::conic::CLARABEL_ONLY;
+        let lane = crate::scenario::lane_change(15).unwrap();
+        let cases = [
+            (lane.clone(), 13.4),
+            (lane.clone(), 15.0),
+            (lane.clone(), 18.0),
+            (lane, 20.0),
+            (crate::scenario::winding(30, 4.0, 0.05, 1).unwrap(), 15.0),
+            (crate::scenario::winding(30, 4.0, 0.05, 2).unwrap(), 15.0),
+        ];
+        for (w, speed) in &cases {
+            let o = options(Profile::Optimal, Vehicle::mkz(), 1.0);
+            let fast = plan_stop(w, *speed, &o).unwrap();
+            CLARABEL_ONLY.with(|c| c.set(true));
+            let reference = plan_stop(w, *speed, &o);
+            CLARABEL_ONLY.with(|c| c.set(false));
+            let reference = reference.unwrap();
+            let (peak, want) = (
+                fast.friction.worse_axle_loaded(),
+                reference.friction.worse_axle_loaded(),
+            );
+            assert!(
+                (peak - want).abs() <= 1e-3 * want,
+                "{speed}: {peak} vs {want}"
+            );
+            let (d, r) = (fast.optimal.unwrap(), reference.optimal.unwrap());
+            assert!(
+                (d.profile_peak - r.profile_peak).abs() <= 1e-3 * r.profile_peak,
+                "{speed}: {d:?} vs {r:?}"
+            );
+            assert_eq!(fast.verdict, reference.verdict);
         }
     }
 
