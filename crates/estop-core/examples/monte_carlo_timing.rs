@@ -1,7 +1,8 @@
 //! Wall time of section 4.3's Monte Carlo on this machine:
 //! `cargo run --release -p estop-core --example monte_carlo_timing [trials] [threads] [plant]
-//! [speed]` with `plant` "paper" (default: Table 3 draws, the paper's design vehicle in the
-//! controller) or "realistic" (the MKZ controller on the realistic plant's draws).
+//! [speed] [law]` with `plant` "paper" (default: Table 3 draws, the paper's design vehicle in the
+//! controller) or "realistic" (the MKZ controller on the realistic plant's draws), and `law`
+//! the controller's tracking law (default: the controller's default).
 //!
 //! Runs the campaign (friction-aware, the paper's sensor noise, seed 1, no traces) on a rayon
 //! pool of `threads` (default: all cores) and prints its wall time, its statistics and a hash
@@ -13,7 +14,7 @@ use std::hint::black_box;
 use std::time::Instant;
 
 use estop_core::Vehicle;
-use estop_core::control::{Controller, ControllerConfig, GainSchedule};
+use estop_core::control::{Controller, ControllerConfig, GainSchedule, Law};
 use estop_core::planning::{Profile, StopOptions, Waypoints};
 use estop_core::sim::{
     ClosedLoop, Draws, LoopSettings, MonteCarlo, Plant, PlantInput, PlantParameters, Realistic,
@@ -30,6 +31,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let threads: usize = args.next().map(|a| a.parse()).transpose()?.unwrap_or(0);
     let plant = args.next().unwrap_or_else(|| "paper".into());
     let speed: f64 = args.next().map(|a| a.parse()).transpose()?.unwrap_or(15.0);
+    let law: Option<Law> = args.next().map(|a| a.parse()).transpose()?;
     let (vehicle, draws) = match plant.as_str() {
         "paper" => (Vehicle::paper(), Draws::Table3),
         "realistic" => (Vehicle::mkz(), Draws::Realistic(Realistic::default())),
@@ -42,7 +44,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         ..StopOptions::default()
     };
     let start = Instant::now();
-    let cl = ClosedLoop::new(&waypoints, speed, &options, LoopSettings::default())?;
+    let defaults = ControllerConfig::for_vehicle(&vehicle);
+    let config = ControllerConfig {
+        law: law.unwrap_or(defaults.law),
+        mu: options.mu,
+        ..defaults
+    };
+    let cl =
+        ClosedLoop::with_controller(&waypoints, speed, &options, config, LoopSettings::default())?;
     let setup = start.elapsed().as_secs_f64();
     let nominal = PlantParameters::nominal(vehicle);
     let mc = MonteCarlo::new(cl.clone(), nominal, SensorNoise::PAPER, 1)?.with_draws(draws)?;
@@ -87,9 +96,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         util = util.max(s.max_utilization());
         stop = stop.max(s.stop_error);
     }
+    let mut peaks: Vec<f64> = results
+        .iter()
+        .map(|r| r.summary.max_lateral_error)
+        .collect();
+    peaks.sort_by(f64::total_cmp);
+    let p99 = peaks
+        .get((peaks.len() * 99).div_ceil(100).saturating_sub(1))
+        .copied()
+        .unwrap_or(0.0);
     println!(
-        "{plant} plant at {speed} m/s: mean peak |e1| {:.9} m, worst utilisation {util:.9}, \
-         worst stop error {stop:.9} m, {failures} failures, {steps} steps, hash {hash:016x}",
+        "{plant} plant at {speed} m/s, law {}: mean peak |e1| {:.9} m, p99 {p99:.4} m, worst \
+         utilisation {util:.9}, worst stop error {stop:.9} m, {failures} failures, {steps} \
+         steps, hash {hash:016x}",
+        cl.controller().law.name(),
         e1 / trials.max(1) as f64,
     );
 
@@ -102,7 +122,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             *cl.vehicle(),
             GainSchedule::for_vehicle(cl.vehicle())?,
             cl.plan().trajectory.clone(),
-            ControllerConfig::for_vehicle(cl.vehicle()),
+            *cl.controller(),
         )?;
         let mut plant = Plant::new(params, &cl.initial_state())?;
         let mut sensors = Sensors::seeded(SensorNoise::PAPER, rep, 0)?;
