@@ -385,6 +385,52 @@ pub fn path_point(
     assemble(time, motion, geometry, fallback_tangent)
 }
 
+/// [`path_point`] at a sequence of times (a horizon's stages, say): each segment search starts
+/// where the last one ended and the last segment's geometry is kept, so that the points are
+/// the same bits as `path_point`'s at a fraction of the cost (the geometry is computed once
+/// per segment, not once per point).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PathSampler {
+    segment: usize,
+    geometry: Option<(usize, Segment, Option<Geometry>)>,
+}
+
+impl PathSampler {
+    /// [`path_point`]`(trajectory, t, max_curvature, fallback_tangent)`.
+    pub fn point(
+        &mut self,
+        trajectory: &Trajectory,
+        t: f64,
+        max_curvature: f64,
+        fallback_tangent: Point,
+    ) -> PathPoint {
+        let (hint, time, motion) = kinematics(trajectory, self.segment, t);
+        let (index, tau) = trajectory.locate_from(hint, time);
+        self.segment = index;
+        let geometry = trajectory
+            .segments()
+            .get(index)
+            .and_then(|s| cached_geometry(&mut self.geometry, index, s)?.at(tau, max_curvature));
+        assemble(time, motion, geometry, fallback_tangent)
+    }
+}
+
+/// The geometry of segment `index` (`s`), from `cache` when it holds that segment.
+fn cached_geometry(
+    cache: &mut Option<(usize, Segment, Option<Geometry>)>,
+    index: usize,
+    s: &Segment,
+) -> Option<Geometry> {
+    match *cache {
+        Some((i, cached, g)) if i == index && cached == *s => g,
+        _ => {
+            let g = Geometry::of(s);
+            *cache = Some((index, *s, g));
+            g
+        }
+    }
+}
+
 /// The last segment's [`Geometry`] and the speed bound of the last search window, kept by a
 /// tracker between steps (the window moves over a segment in many steps). Each entry is keyed
 /// by what it was computed from, so a tracker given another trajectory recomputes it.
@@ -560,15 +606,7 @@ impl ReferenceTracker {
         let (index, tau) = trajectory.locate_from(hint, time);
         self.segment = index;
         let geometry = trajectory.segments().get(index).and_then(|s| {
-            let g = match self.cache.geometry {
-                Some((i, cached, g)) if i == index && cached == *s => g,
-                _ => {
-                    let g = Geometry::of(s);
-                    self.cache.geometry = Some((index, *s, g));
-                    g
-                }
-            };
-            g?.at(tau, self.config.max_curvature)
+            cached_geometry(&mut self.cache.geometry, index, s)?.at(tau, self.config.max_curvature)
         });
         assemble(time, motion, geometry, self.tangent)
     }
@@ -825,6 +863,31 @@ mod tests {
         let s = taylor_shift(&c, 1.7);
         for u in [-0.5, 0.0, 0.3] {
             assert!((horner(&s, u) - horner(&c, 1.7 + u)).abs() < 1e-12);
+        }
+    }
+
+    /// The sampler gives `path_point`'s bits at any sequence of times (forward along a horizon,
+    /// backwards, jumping between segments, past both ends) and on another trajectory.
+    #[test]
+    fn the_sampler_is_path_point() {
+        let cfg = ReferenceConfig::default();
+        let mut sampler = PathSampler::default();
+        for tr in [lane_change(15.0), lane_change(9.0)] {
+            let end = tr.end_time();
+            let times = (0..400).map(|k| k as f64 * 0.05).chain([
+                end + 1.0,
+                -1.0,
+                3.3,
+                0.2,
+                end,
+                end - 1e-9,
+                f64::NAN,
+            ]);
+            for t in times {
+                let a = sampler.point(&tr, t, cfg.max_curvature, Point::x());
+                let b = path_point(&tr, t, cfg.max_curvature, Point::x());
+                assert_eq!(format!("{a:?}"), format!("{b:?}"), "t = {t}");
+            }
         }
     }
 
