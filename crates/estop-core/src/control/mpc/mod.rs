@@ -69,13 +69,13 @@ use std::sync::Arc;
 use nalgebra::SVector;
 
 use self::model::{
-    Axle, AxleForces, COMMAND, INPUTS, LateralTable, SPEED, STATES, STEERING, Vector8, brake_decay,
-    stage,
+    Axle, AxleForces, BrakeStage, COMMAND, DECELERATION, INPUT_SCALE, INPUTS, LateralTable, SPEED,
+    STATE_SCALE, STATES, STEERING, Vector8, brake_decay, scaled_stage,
 };
 use self::stage_qp::{AdmmSettings, SolveOutcome, StageQp};
 use super::lag_model::{SteeringActuatorModel, steady_state};
 use super::law::Law;
-use super::reference::{PathPoint, path_point};
+use super::reference::{PathPoint, PathSampler};
 use super::steering_identification::{CANDIDATE_LAGS, IdentificationSettings, SteeringIdentifier};
 use crate::error::{Domain, Error, Result, non_negative, positive};
 use crate::planning::Trajectory;
@@ -92,10 +92,6 @@ const ROW_COMMAND: usize = 0;
 const ROW_FACETS: usize = 1;
 const ROW_RATE: usize = 5;
 const ROW_DECELERATION: usize = 6;
-
-/// Scales of the state and input in the QP (the solver works on x / scale).
-const STATE_SCALE: [f64; STATES] = [0.1, 0.5, 0.05, 0.2, 0.05, 0.05, 1.0, 1.0];
-const INPUT_SCALE: [f64; INPUTS] = [0.3, 1.0];
 
 /// Weights of the MPC's cost (per second of horizon; see the module documentation).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -217,7 +213,7 @@ impl MpcSettings {
                 eps_abs: 3e-3,
                 eps_rel: 3e-3,
                 max_iterations: 300,
-                check_every: 5,
+                check_every: 1,
                 max_refactorisations: 3,
             },
         }
@@ -421,6 +417,8 @@ pub struct Mpc {
     bar: Vec<Vector8>,
     /// Scratch: the path along the horizon.
     preview: Vec<PathPoint>,
+    /// Samples the plan along the horizon (keeps the last segment's geometry).
+    sampler: PathSampler,
     /// The last solution, if the last solve succeeded.
     plan: Option<MpcPlan>,
     /// When `predicted` was solved (the last successful solve), s.
@@ -477,6 +475,7 @@ impl Mpc {
             predicted: vec![Vector8::zeros(); n + 1],
             bar: vec![Vector8::zeros(); n + 1],
             preview: Vec::with_capacity(n + 1),
+            sampler: PathSampler::default(),
             plan: None,
             solved_at: None,
             attempted_at: None,
@@ -591,7 +590,7 @@ impl Mpc {
         let mut v = speed.max(0.0);
         self.preview.clear();
         for k in 0..self.bar.len() {
-            let point = path_point(trajectory, tau, max_curvature, tangent);
+            let point = self.sampler.point(trajectory, tau, max_curvature, tangent);
             tangent = point.tangent;
             if cold {
                 if let Some(b) = self.bar.get_mut(k) {
@@ -767,7 +766,8 @@ impl Mpc {
         }
     }
 
-    /// Fills the QP's data: stage models, costs and rows about `self.bar` and `self.preview`.
+    /// Fills the QP's data: stage models, costs and rows about `self.bar` and `self.preview`,
+    /// in the scaled variables ([`STATE_SCALE`], [`INPUT_SCALE`]).
     // Every index is a constant of the model's layout or a loop variable bounded by the const
     // dimensions of these fixed-size matrices: none can be out of range.
     #[allow(clippy::indexing_slicing, clippy::needless_range_loop)]
@@ -786,12 +786,24 @@ impl Mpc {
         let Some(table) = self.tables.tables.get(index) else {
             return;
         };
+        let brake = BrakeStage::new(s.brake_lag, h);
         let state_weights = [
             w.e1, w.e1_rate, w.e2, w.e2_rate, w.steering, w.command, w.speed, 0.0,
+        ];
+        // Diagonal state costs of a stage and of the terminal one (`terminal` seconds), scaled.
+        let diagonal = |factor: f64| -> [f64; STATES] {
+            std::array::from_fn(|i| state_weights[i] * factor * STATE_SCALE[i] * STATE_SCALE[i])
+        };
+        let (q_stage, q_terminal) = (diagonal(h), diagonal(w.terminal));
+        let r = [
+            w.steering_rate * h * INPUT_SCALE[0] * INPUT_SCALE[0],
+            w.deceleration * h * INPUT_SCALE[1] * INPUT_SCALE[1],
         ];
         let max_angle = v.max_steering_angle;
         let max_rate = v.max_steering_rate;
         let max_deceleration = v.max_deceleration();
+        let share = s.friction_share * FACET_SPREAD.cos();
+        let spread = FACET_SPREAD.sin_cos();
         let curvature_at = |preview: &[PathPoint], at: f64| -> f64 {
             let last = preview.len().saturating_sub(1);
             let i = (at.floor().max(0.0) as usize).min(last);
@@ -811,7 +823,7 @@ impl Mpc {
             let (e2_ss, delta_ss) = steady_state(v, v_bar, kappa);
             let (_, command_ss) =
                 steady_state(v, v_bar, curvature_at(&self.preview, k as f64 + lead));
-            let mut reference = Vector8::zeros();
+            let mut reference = [0.0; STATES];
             reference[2] = e2_ss;
             reference[STEERING] = delta_ss;
             reference[COMMAND] = command_ss;
@@ -823,34 +835,34 @@ impl Mpc {
                 .get(k + 1)
                 .map_or(v_bar, |b| b[SPEED].max(model::TABLE_MIN_SPEED));
             let yaw_acceleration = next.map_or(0.0, |p| (p.curvature * v_next - kappa * v_bar) / h);
-            let model = stage(v, table, &bar, kappa, yaw_acceleration, h, s.brake_lag);
             let Some(st) = self.qp.stages.get_mut(k) else {
                 continue;
             };
             // Dynamics in scaled variables: x = S x̂, u = S_u û.
-            for i in 0..STATES {
-                for j in 0..STATES {
-                    st.a[(i, j)] = model.a[(i, j)] * STATE_SCALE[j] / STATE_SCALE[i];
-                }
-                for j in 0..INPUTS {
-                    st.b[(i, j)] = model.b[(i, j)] * INPUT_SCALE[j] / STATE_SCALE[i];
-                }
-                st.c[i] = model.c[i] / STATE_SCALE[i];
-            }
+            scaled_stage(
+                v,
+                table,
+                &bar,
+                kappa,
+                yaw_acceleration,
+                &brake,
+                &mut st.a,
+                &mut st.b,
+                &mut st.c,
+            );
             // State cost (stages 1..N; the terminal one weighted by `terminal` seconds).
-            let factor = if k == n { w.terminal } else { h };
+            let q = if k == n { &q_terminal } else { &q_stage };
             st.q = nalgebra::SMatrix::zeros();
             for i in 0..STATES {
-                let q = state_weights[i] * factor * STATE_SCALE[i] * STATE_SCALE[i];
-                st.q[(i, i)] = q;
-                st.q_lin[i] = -q * reference[i] / STATE_SCALE[i];
+                st.q[(i, i)] = q[i];
+                st.q_lin[i] = -q[i] * reference[i] / STATE_SCALE[i];
             }
             // Input cost.
             st.r = nalgebra::SMatrix::zeros();
-            st.r[(0, 0)] = w.steering_rate * h * INPUT_SCALE[0] * INPUT_SCALE[0];
-            st.r[(1, 1)] = w.deceleration * h * INPUT_SCALE[1] * INPUT_SCALE[1];
+            st.r[(0, 0)] = r[0];
+            st.r[(1, 1)] = r[1];
             st.r_lin[0] = 0.0;
-            st.r_lin[1] = -st.r[(1, 1)] * d_ref / INPUT_SCALE[1];
+            st.r_lin[1] = -r[1] * d_ref / INPUT_SCALE[1];
             // Rows.
             st.gx = nalgebra::SMatrix::zeros();
             st.gu = nalgebra::SMatrix::zeros();
@@ -867,27 +879,21 @@ impl Mpc {
             );
             for (a, axle) in [Axle::Front, Axle::Rear].into_iter().enumerate() {
                 let forces = AxleForces::of(v, axle, &bar, kappa);
-                let (fx, fy, fz) = forces.at(&bar);
-                let theta = if fx.hypot(fy) > 1e-3 * fz.abs() {
-                    fy.atan2(fx)
-                } else {
-                    std::f64::consts::PI
-                };
-                let normal = fz.abs().max(1.0) * self.mu;
-                let share = s.friction_share * FACET_SPREAD.cos();
-                for (f, side) in [-1.0, 1.0].into_iter().enumerate() {
+                let (facets, fz) = forces.facet_pair(&bar, spread, share, self.mu);
+                // Rows in units of the axle's normal load (utilisation).
+                let per_load = 1.0 / (fz.abs().max(1.0) * self.mu);
+                for (f, facet) in facets.into_iter().enumerate() {
                     let row = ROW_FACETS + 2 * a + f;
-                    let (coefficients, bound) =
-                        forces.facet(theta + side * FACET_SPREAD, share, self.mu);
-                    for j in 0..STATES {
-                        st.gx[(row, j)] = coefficients[j] * STATE_SCALE[j] / normal;
-                    }
+                    st.gx[(row, 3)] = facet.heading_rate * (STATE_SCALE[3] * per_load);
+                    st.gx[(row, SPEED)] = facet.speed * (STATE_SCALE[SPEED] * per_load);
+                    st.gx[(row, DECELERATION)] =
+                        facet.deceleration * (STATE_SCALE[DECELERATION] * per_load);
                     set_bounds(
                         st,
                         row,
                         state_rows,
                         f64::NEG_INFINITY,
-                        bound / normal,
+                        facet.bound * per_load,
                         s.friction_penalty,
                     );
                 }

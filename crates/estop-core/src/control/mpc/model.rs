@@ -76,6 +76,24 @@ pub type Vector8 = SVector<f64, STATES>;
 type Matrix6 = lag_model::Matrix6;
 type Vector6 = lag_model::Vector6;
 
+/// Scales of the state in the QP: the solver works on x̂ = x / scale (each variable of order
+/// one over a stop).
+pub const STATE_SCALE: [f64; STATES] = [0.1, 0.5, 0.05, 0.2, 0.05, 0.05, 1.0, 1.0];
+/// Scales of the input in the QP (û = u / scale).
+pub const INPUT_SCALE: [f64; INPUTS] = [0.3, 1.0];
+/// 1 / [`STATE_SCALE`].
+const INVERSE_STATE_SCALE: [f64; STATES] = reciprocals(STATE_SCALE);
+
+const fn reciprocals<const N: usize>(x: [f64; N]) -> [f64; N] {
+    let mut out = [0.0; N];
+    let mut i = 0;
+    while i < N {
+        out[i] = 1.0 / x[i];
+        i += 1;
+    }
+    out
+}
+
 /// Φ(v), Γ(v) of the lateral block over the speed grid.
 #[derive(Debug, Clone)]
 pub struct LateralTable {
@@ -120,10 +138,22 @@ impl LateralTable {
     }
 
     /// (Φ, Γ) at `speed`, linear in log speed, held outside the grid.
+    pub fn at(&self, speed: f64) -> (Matrix6, Matrix6) {
+        match self.bracket(speed) {
+            Some(([(phi0, gamma0), (phi1, gamma1)], w)) => {
+                (phi0 * (1.0 - w) + phi1 * w, gamma0 * (1.0 - w) + gamma1 * w)
+            }
+            None => (Matrix6::zeros(), Matrix6::zeros()),
+        }
+    }
+
+    /// The tables' (Φ, Γ) at the two tabulated speeds about `speed` and the weight of the
+    /// upper one, in [0, 1] ([`LateralTable::at`] interpolates between them). None only for a
+    /// table without entries, which [`LateralTable::new`] does not build.
     // Every index is a constant of the model's layout or a loop variable bounded by the const
     // dimensions of these fixed-size matrices: none can be out of range.
-    #[allow(clippy::indexing_slicing)]
-    pub fn at(&self, speed: f64) -> (Matrix6, Matrix6) {
+    #[allow(clippy::indexing_slicing, clippy::type_complexity)]
+    fn bracket(&self, speed: f64) -> Option<([(&Matrix6, &Matrix6); 2], f64)> {
         let last = TABLE_SPEEDS - 1;
         let x = if speed.is_finite() && speed > 0.0 {
             speed.ln()
@@ -134,11 +164,9 @@ impl LateralTable {
         let step = (self.log_speeds[last] - self.log_speeds[0]) / last as f64;
         let i = (((x - self.log_speeds[0]) / step) as usize).min(last - 1);
         let w = ((x - self.log_speeds[i]) / step).clamp(0.0, 1.0);
-        let pick = |m: &[Matrix6], j: usize| m.get(j).copied().unwrap_or_else(Matrix6::zeros);
-        (
-            pick(&self.phi, i) * (1.0 - w) + pick(&self.phi, i + 1) * w,
-            pick(&self.gamma, i) * (1.0 - w) + pick(&self.gamma, i + 1) * w,
-        )
+        let lower = (self.phi.get(i)?, self.gamma.get(i)?);
+        let upper = (self.phi.get(i + 1)?, self.gamma.get(i + 1)?);
+        Some(([lower, upper], w))
     }
 }
 
@@ -204,6 +232,79 @@ pub fn stage(
     StageModel { a, b, c }
 }
 
+/// The brake's lumped lag over one stage: its decay e^{−h/T_b} and T_b (1 − e^{−h/T_b})
+/// ([`brake_decay`]), the same for every stage of a solve.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BrakeStage {
+    /// Stage length h, s.
+    pub h: f64,
+    /// e^{−h/T_b}.
+    pub decay: f64,
+    /// T_b (1 − e^{−h/T_b}), s.
+    pub lag_term: f64,
+}
+
+impl BrakeStage {
+    /// The brake of lumped lag `brake_lag` over stages of `h` s.
+    pub fn new(brake_lag: f64, h: f64) -> Self {
+        let (decay, lag_term) = brake_decay(brake_lag, h);
+        BrakeStage { h, decay, lag_term }
+    }
+}
+
+/// [`stage`] in the QP's scaled variables x̂ = x / [`STATE_SCALE`], û = u / [`INPUT_SCALE`]:
+/// Â = S⁻¹ A S, B̂ = S⁻¹ B S_u, ĉ = S⁻¹ c, into `a`, `b`, `c`. The same model, computed from
+/// its structure: of g (the speed coupling), of the yaw-rate input E₆ and of the ψ̈_des term only
+/// the ė₁ and ė₂ rows are non-zero (every speed-dependent entry of eq. (9)-(10) is a
+/// coefficient over v), so only Γ's columns 1, 3 and the command's are interpolated.
+// Every index is a constant of the model's layout or a loop variable bounded by the const
+// dimensions of these fixed-size matrices: none can be out of range.
+#[allow(clippy::indexing_slicing, clippy::too_many_arguments)]
+pub fn scaled_stage(
+    vehicle: &Vehicle,
+    table: &LateralTable,
+    bar: &Vector8,
+    curvature: f64,
+    yaw_acceleration: f64,
+    brake: &BrakeStage,
+    a: &mut Matrix8,
+    b: &mut Matrix8x2,
+    c: &mut Vector8,
+) {
+    let s = &STATE_SCALE;
+    let inv = &INVERSE_STATE_SCALE;
+    let v = bar[SPEED].clamp(TABLE_MIN_SPEED, TABLE_MAX_SPEED);
+    *a = Matrix8::zeros();
+    *b = Matrix8x2::zeros();
+    *c = Vector8::zeros();
+    let Some(([(phi0, gamma0), (phi1, gamma1)], w)) = table.bracket(v) else {
+        return;
+    };
+    let st = vehicle.single_track(v);
+    // g = ∂A₆/∂v · x̄₆ − [0, 2 v κ, 0, 0, 0, 0] (rows 1 and 3), E₆ = [0, a₂₄ − v, 0, a₄₄, 0, 0].
+    let (e1_rate, e2_rate) = (bar[1], bar[3]);
+    let g1 = -st.vy_vy / v * e1_rate - st.vy_yaw_rate / v * e2_rate - 2.0 * v * curvature;
+    let g3 = -st.yaw_vy / v * e1_rate - st.yaw_yaw_rate / v * e2_rate;
+    let yaw_rate_input = (st.vy_yaw_rate - v, st.yaw_yaw_rate);
+    let w1 = yaw_rate_input.0 * (curvature * v) - g1 * v;
+    let w3 = yaw_rate_input.1 * (curvature * v) - g3 * v - yaw_acceleration;
+    let gamma = |i: usize, j: usize| gamma0[(i, j)] * (1.0 - w) + gamma1[(i, j)] * w;
+    for i in 0..6 {
+        for j in 0..6 {
+            a[(i, j)] = (phi0[(i, j)] * (1.0 - w) + phi1[(i, j)] * w) * (s[j] * inv[i]);
+        }
+        let (gamma1_i, gamma3_i) = (gamma(i, 1), gamma(i, 3));
+        a[(i, SPEED)] = (gamma1_i * g1 + gamma3_i * g3) * (s[SPEED] * inv[i]);
+        b[(i, 0)] = gamma(i, COMMAND) * (INPUT_SCALE[0] * inv[i]);
+        c[i] = (gamma1_i * w1 + gamma3_i * w3) * inv[i];
+    }
+    a[(SPEED, SPEED)] = 1.0;
+    a[(SPEED, DECELERATION)] = -brake.lag_term * (s[DECELERATION] * inv[SPEED]);
+    a[(DECELERATION, DECELERATION)] = brake.decay;
+    b[(SPEED, 1)] = -(brake.h - brake.lag_term) * (INPUT_SCALE[1] * inv[SPEED]);
+    b[(DECELERATION, 1)] = (1.0 - brake.decay) * (INPUT_SCALE[1] * inv[DECELERATION]);
+}
+
 /// An axle of the single-track model.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Axle {
@@ -213,23 +314,51 @@ pub enum Axle {
     Rear,
 }
 
-/// The axle's forces as affine functions of the state: F = coefficients · x + constant for
-/// F_x, F_y and F_z, N.
+/// The axle's forces as affine functions of the state, on the only states they depend on
+/// (F_x and F_z on the deceleration a, F_y on ė₂ and v), N.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AxleForces {
-    /// F_x.
-    pub fx: (Vector8, f64),
-    /// F_y.
-    pub fy: (Vector8, f64),
-    /// F_z.
-    pub fz: (Vector8, f64),
+    /// ∂F_x/∂a (F_x has no constant term).
+    pub fx_deceleration: f64,
+    /// ∂F_y/∂ė₂.
+    pub fy_heading_rate: f64,
+    /// ∂F_y/∂v.
+    pub fy_speed: f64,
+    /// F_y's constant term.
+    pub fy_constant: f64,
+    /// ∂F_z/∂a.
+    pub fz_deceleration: f64,
+    /// F_z's constant term (the static load).
+    pub fz_constant: f64,
+}
+
+/// One facet cos θ F_x + sin θ F_y − share μ F_z ≤ 0 of an axle's polygon as a row on the
+/// states it involves: ė₂ · `heading_rate` + v · `speed` + a · `deceleration` ≤ `bound`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Facet {
+    /// Coefficient of ė₂.
+    pub heading_rate: f64,
+    /// Coefficient of v.
+    pub speed: f64,
+    /// Coefficient of a.
+    pub deceleration: f64,
+    /// Right-hand side.
+    pub bound: f64,
+}
+
+impl Facet {
+    /// The row as a full state vector (row · x ≤ bound).
+    pub fn row(&self) -> Vector8 {
+        let mut row = Vector8::zeros();
+        row[3] = self.heading_rate;
+        row[SPEED] = self.speed;
+        row[DECELERATION] = self.deceleration;
+        row
+    }
 }
 
 impl AxleForces {
     /// The forces of `axle` about the predicted state `bar` on curvature `curvature`.
-    // Every index is a constant of the model's layout or a loop variable bounded by the const
-    // dimensions of these fixed-size matrices: none can be out of range.
-    #[allow(clippy::indexing_slicing)]
     pub fn of(vehicle: &Vehicle, axle: Axle, bar: &Vector8, curvature: f64) -> Self {
         let Vehicle {
             a,
@@ -243,43 +372,91 @@ impl AxleForces {
         let v_bar = bar[SPEED].max(0.0);
         // ψ̇ = ė₂ + κ v about (ė₂, v̄):  a_y = v ψ̇ ≈ v̄ ė₂ + (2 κ v̄ + ė₂,bar) v − v̄ (ė₂,bar + κ v̄).
         let r_bar = bar[3] + curvature * v_bar;
-        let mut ay = Vector8::zeros();
-        ay[3] = v_bar;
-        ay[SPEED] = curvature * v_bar + r_bar;
-        let ay_constant = -v_bar * r_bar;
-        let mut fx = Vector8::zeros();
-        let mut fz = Vector8::zeros();
-        let (lateral_share, fz_constant) = match axle {
-            Axle::Front => {
-                fx[DECELERATION] = -front_brake_share * m;
-                fz[DECELERATION] = m * cg_height / l;
-                (m * b / l, m * GRAVITY * b / l)
-            }
-            Axle::Rear => {
-                fx[DECELERATION] = -(1.0 - front_brake_share) * m;
-                fz[DECELERATION] = -m * cg_height / l;
-                (m * a / l, m * GRAVITY * a / l)
-            }
+        let (brake_share, lateral_share, fz_deceleration, fz_constant) = match axle {
+            Axle::Front => (
+                front_brake_share,
+                m * b / l,
+                m * cg_height / l,
+                m * GRAVITY * b / l,
+            ),
+            Axle::Rear => (
+                1.0 - front_brake_share,
+                m * a / l,
+                -m * cg_height / l,
+                m * GRAVITY * a / l,
+            ),
         };
         AxleForces {
-            fx: (fx, 0.0),
-            fy: (ay * lateral_share, ay_constant * lateral_share),
-            fz: (fz, fz_constant),
+            fx_deceleration: -brake_share * m,
+            fy_heading_rate: v_bar * lateral_share,
+            fy_speed: (curvature * v_bar + r_bar) * lateral_share,
+            fy_constant: -v_bar * r_bar * lateral_share,
+            fz_deceleration,
+            fz_constant,
         }
     }
 
     /// (F_x, F_y, F_z) at the state `x`.
     pub fn at(&self, x: &Vector8) -> (f64, f64, f64) {
-        let f = |(k, c): &(Vector8, f64)| k.dot(x) + c;
-        (f(&self.fx), f(&self.fy), f(&self.fz))
+        let (heading_rate, speed, deceleration) = (x[3], x[SPEED], x[DECELERATION]);
+        (
+            self.fx_deceleration * deceleration,
+            self.fy_heading_rate * heading_rate + self.fy_speed * speed + self.fy_constant,
+            self.fz_deceleration * deceleration + self.fz_constant,
+        )
     }
 
-    /// The facet cos θ F_x + sin θ F_y − share μ F_z ≤ 0 as (row, bound): row · x ≤ bound.
-    pub fn facet(&self, theta: f64, share: f64, mu: f64) -> (Vector8, f64) {
+    /// The facet cos θ F_x + sin θ F_y − share μ F_z ≤ 0.
+    pub fn facet(&self, theta: f64, share: f64, mu: f64) -> Facet {
         let (s, c) = theta.sin_cos();
-        let row = self.fx.0 * c + self.fy.0 * s - self.fz.0 * (share * mu);
-        let bound = share * mu * self.fz.1 - c * self.fx.1 - s * self.fy.1;
-        (row, bound)
+        self.facet_towards(c, s, share, mu)
+    }
+
+    /// [`AxleForces::facet`] with the normal (cos θ, sin θ) given.
+    pub fn facet_towards(&self, cos: f64, sin: f64, share: f64, mu: f64) -> Facet {
+        let limit = share * mu;
+        Facet {
+            heading_rate: sin * self.fy_heading_rate,
+            speed: sin * self.fy_speed,
+            deceleration: cos * self.fx_deceleration - limit * self.fz_deceleration,
+            bound: limit * self.fz_constant - sin * self.fy_constant,
+        }
+    }
+
+    /// The two facets whose normals lie `spread` = (sin, cos) of the spread angle either side
+    /// of the force's direction at `bar` (θ = atan2(F_y, F_x), or π, pure braking, where the
+    /// force vanishes), at θ − spread and θ + spread: [`AxleForces::facet`] at those angles, by
+    /// the angle-sum formulas; and F_z at `bar`.
+    pub fn facet_pair(
+        &self,
+        bar: &Vector8,
+        spread: (f64, f64),
+        share: f64,
+        mu: f64,
+    ) -> ([Facet; 2], f64) {
+        let (fx, fy, fz) = self.at(bar);
+        let magnitude = (fx * fx + fy * fy).sqrt();
+        let (cos, sin) = if magnitude > 1e-3 * fz.abs() {
+            (fx / magnitude, fy / magnitude)
+        } else {
+            (-1.0, 0.0)
+        };
+        let (sin_s, cos_s) = spread;
+        let facets = [
+            self.facet_towards(
+                cos * cos_s + sin * sin_s,
+                sin * cos_s - cos * sin_s,
+                share,
+                mu,
+            ),
+            self.facet_towards(
+                cos * cos_s - sin * sin_s,
+                sin * cos_s + cos * sin_s,
+                share,
+                mu,
+            ),
+        ];
+        (facets, fz)
     }
 }
 
@@ -327,6 +504,99 @@ mod tests {
         assert!(error.fixed_rows::<6>(0).amax() < 2e-3, "{error}");
         // Speed and brake: exact up to the Euler reference's own O(dt) error.
         assert!(error[SPEED] < 1e-6 && error[DECELERATION] < 1e-5, "{error}");
+    }
+
+    /// The scaled stage is S⁻¹ A S, S⁻¹ B S_u, S⁻¹ c of the stage model, over speeds, states,
+    /// curvatures and yaw accelerations.
+    #[test]
+    fn scaled_stage_is_the_stage_model_scaled() {
+        let v = vehicle();
+        let actuator = SteeringActuatorModel::dbw();
+        let h = 0.05;
+        let table = LateralTable::new(&v, &actuator, h).unwrap();
+        let brake = BrakeStage::new(0.12, h);
+        let s = Matrix8::from_diagonal(&Vector8::from_column_slice(&STATE_SCALE));
+        let s_inv = s.try_inverse().unwrap();
+        let s_u = SMatrix::<f64, 2, 2>::from_diagonal(&SVector::<f64, 2>::from(INPUT_SCALE));
+        for (speed, kappa, yaw) in [
+            (0.5, 0.0, 0.0),
+            (3.0, -0.05, 0.4),
+            (14.0, 0.02, -0.1),
+            (45.0, 0.01, 0.0),
+        ] {
+            let bar = Vector8::from_column_slice(&[0.05, 0.1, 0.01, -0.02, 0.03, 0.04, speed, 2.0]);
+            let model = stage(&v, &table, &bar, kappa, yaw, h, 0.12);
+            let (mut a, mut b, mut c) = (Matrix8::zeros(), Matrix8x2::zeros(), Vector8::zeros());
+            scaled_stage(&v, &table, &bar, kappa, yaw, &brake, &mut a, &mut b, &mut c);
+            let close = |x: f64, y: f64| (x - y).abs() <= 1e-12 * (1.0 + y.abs());
+            let a_ref = s_inv * model.a * s;
+            let b_ref = s_inv * model.b * s_u;
+            let c_ref = s_inv * model.c;
+            assert!(
+                a.iter().zip(a_ref.iter()).all(|(x, y)| close(*x, *y)),
+                "{speed}: {a} {a_ref}"
+            );
+            assert!(
+                b.iter().zip(b_ref.iter()).all(|(x, y)| close(*x, *y)),
+                "{speed}"
+            );
+            assert!(
+                c.iter().zip(c_ref.iter()).all(|(x, y)| close(*x, *y)),
+                "{speed}"
+            );
+        }
+    }
+
+    /// The facet pair is the facets at the force's angle ∓ the spread (π where the force
+    /// vanishes), and the facet's row is the affine forms' combination.
+    #[test]
+    fn facet_pair_is_the_facets_either_side_of_the_force() {
+        let v = vehicle();
+        let spread = 0.2618_f64;
+        for (heading_rate, speed, deceleration, kappa) in [
+            (0.02, 15.0, 2.0, 0.02),
+            (-0.1, 8.0, 0.0, -0.05),
+            (0.0, 10.0, 0.0, 0.0),
+        ] {
+            let bar = Vector8::from_column_slice(&[
+                0.0,
+                0.0,
+                0.0,
+                heading_rate,
+                0.0,
+                0.0,
+                speed,
+                deceleration,
+            ]);
+            for axle in [Axle::Front, Axle::Rear] {
+                let forces = AxleForces::of(&v, axle, &bar, kappa);
+                let (fx, fy, fz) = forces.at(&bar);
+                let theta = if fx.hypot(fy) > 1e-3 * fz.abs() {
+                    fy.atan2(fx)
+                } else {
+                    std::f64::consts::PI
+                };
+                let (pair, load) = forces.facet_pair(&bar, spread.sin_cos(), 0.9, 0.8);
+                assert_eq!(load, fz);
+                for (facet, side) in pair.iter().zip([-1.0, 1.0]) {
+                    let reference = forces.facet(theta + side * spread, 0.9, 0.8);
+                    let scale = fz.abs();
+                    assert!(
+                        (facet.row() - reference.row()).amax() < 1e-12 * scale * speed.max(1.0)
+                    );
+                    assert!((facet.bound - reference.bound).abs() < 1e-12 * scale * speed * speed);
+                    // The row at a state is cos θ F_x + sin θ F_y − share μ F_z minus its constant.
+                    let x = bar
+                        + Vector8::from_column_slice(&[0.0, 0.0, 0.0, 0.01, 0.0, 0.0, -0.3, 0.5]);
+                    let (gx, gy, gz) = forces.at(&x);
+                    let angle = theta + side * spread;
+                    let direct = angle.cos() * gx + angle.sin() * gy - 0.9 * 0.8 * gz;
+                    assert!(
+                        (reference.row().dot(&x) - reference.bound - direct).abs() < 1e-9 * scale
+                    );
+                }
+            }
+        }
     }
 
     #[test]
@@ -383,7 +653,7 @@ mod tests {
         let (fx, fy, fz) = forces.at(&x);
         let theta = fy.atan2(fx);
         let mu = (fx * fx + fy * fy).sqrt() / fz;
-        let (row, bound) = forces.facet(theta, 1.0, mu);
-        assert!((row.dot(&x) - bound).abs() < 1e-6 * fz);
+        let facet = forces.facet(theta, 1.0, mu);
+        assert!((facet.row().dot(&x) - facet.bound).abs() < 1e-6 * fz);
     }
 }

@@ -129,17 +129,25 @@ pub struct Stage<const NX: usize, const NU: usize, const NC: usize> {
     pub z: SVector<f64, NC>,
     /// Dual iterate y_k.
     pub y: SVector<f64, NC>,
-    // Workspace.
+    // Workspace. The transposes are the data in the layout of the products that need them
+    // (every product below is a sum of contiguous columns: no strided access, no copies).
     rho: SVector<f64, NC>,
-    p: SMatrix<f64, NX, NX>,
+    rho_inv: SVector<f64, NC>,
+    at: SMatrix<f64, NX, NX>,
+    bt: SMatrix<f64, NU, NX>,
+    gxt: SMatrix<f64, NX, NC>,
+    gut: SMatrix<f64, NU, NC>,
     gain: SMatrix<f64, NU, NX>,
     m_uu_inv: SMatrix<f64, NU, NU>,
-    m_ux: SMatrix<f64, NU, NX>,
+    /// M_uxᵀ = H_xu + Aᵀ P B.
+    m_uxt: SMatrix<f64, NX, NU>,
     p_next_c: SVector<f64, NX>,
     p_lin: SVector<f64, NX>,
     feedforward: SVector<f64, NU>,
     x_tilde: SVector<f64, NX>,
     u_tilde: SVector<f64, NU>,
+    /// G [x; u] of the iterate.
+    gw: SVector<f64, NC>,
 }
 
 impl<const NX: usize, const NU: usize, const NC: usize> Stage<NX, NU, NC> {
@@ -162,15 +170,20 @@ impl<const NX: usize, const NU: usize, const NC: usize> Stage<NX, NU, NC> {
             z: SVector::zeros(),
             y: SVector::zeros(),
             rho: SVector::zeros(),
-            p: SMatrix::zeros(),
+            rho_inv: SVector::zeros(),
+            at: SMatrix::zeros(),
+            bt: SMatrix::zeros(),
+            gxt: SMatrix::zeros(),
+            gut: SMatrix::zeros(),
             gain: SMatrix::zeros(),
             m_uu_inv: SMatrix::zeros(),
-            m_ux: SMatrix::zeros(),
+            m_uxt: SMatrix::zeros(),
             p_next_c: SVector::zeros(),
             p_lin: SVector::zeros(),
             feedforward: SVector::zeros(),
             x_tilde: SVector::zeros(),
             u_tilde: SVector::zeros(),
+            gw: SVector::zeros(),
         }
     }
 
@@ -181,11 +194,21 @@ impl<const NX: usize, const NU: usize, const NC: usize> Stage<NX, NU, NC> {
         u: &SVector<f64, NU>,
         with_input: bool,
     ) -> SVector<f64, NC> {
+        let mut g = SVector::zeros();
+        mul_add(&mut g, &self.gx, x);
         if with_input {
-            self.gx * x + self.gu * u
-        } else {
-            self.gx * x
+            mul_add(&mut g, &self.gu, u);
         }
+        g
+    }
+
+    /// Gᵀ v on x and u.
+    fn rows_transposed(&self, v: &SVector<f64, NC>) -> (SVector<f64, NX>, SVector<f64, NU>) {
+        let mut gx = SVector::zeros();
+        let mut gu = SVector::zeros();
+        mul_add(&mut gx, &self.gxt, v);
+        mul_add(&mut gu, &self.gut, v);
+        (gx, gu)
     }
 }
 
@@ -239,45 +262,71 @@ impl<const NX: usize, const NU: usize, const NC: usize> StageQp<NX, NU, NC> {
                 } else {
                     self.rho
                 };
+                s.rho_inv[i] = 1.0 / s.rho[i];
             }
+        }
+    }
+
+    /// The transposes of the data the recursion multiplies by (once per solve: the data do
+    /// not change between its factorisations).
+    fn transpose_data(&mut self) {
+        for s in &mut self.stages {
+            s.at = s.a.transpose();
+            s.bt = s.b.transpose();
+            s.gxt = s.gx.transpose();
+            s.gut = s.gu.transpose();
         }
     }
 
     /// Riccati factorisation of the x-update's matrices (P + σI + Gᵀ ρ G stage by stage).
     /// False if a stage's input Hessian is singular.
+    ///
+    /// The products with the dynamics skip their zeros (a stage model is sparse): P A and
+    /// P B, then Aᵀ P A = (P A)ᵀ A, Aᵀ P B = (P A)ᵀ B and Bᵀ P B = (P B)ᵀ B (P is symmetric).
     fn factorise(&mut self, sigma: f64) -> bool {
         let n = self.horizon();
-        let identity_x = SMatrix::<f64, NX, NX>::identity();
-        let identity_u = SMatrix::<f64, NU, NU>::identity();
         let Some((last, rest)) = self.stages.split_last_mut() else {
             return false;
         };
-        let rho_gx = scale_rows(&last.gx, &last.rho);
-        let mut p_next = last.q + identity_x * sigma + last.gx.transpose() * rho_gx;
-        last.p = p_next;
+        let mut p_next = last.q;
+        add_diagonal(&mut p_next, sigma);
+        add_weighted_gram(&mut p_next, &last.gxt, &last.rho, &last.gx);
         for k in (0..n).rev() {
             let Some(s) = rest.get_mut(k) else {
                 return false;
             };
-            let rho_gx = scale_rows(&s.gx, &s.rho);
-            let rho_gu = scale_rows(&s.gu, &s.rho);
-            let h_xx = s.q + identity_x * sigma + s.gx.transpose() * rho_gx;
-            let h_uu = s.r + identity_u * sigma + s.gu.transpose() * rho_gu;
-            let h_ux = s.gu.transpose() * rho_gx;
-            let p_b = p_next * s.b;
-            let m_uu = h_uu + s.b.transpose() * p_b;
-            let m_ux = h_ux + p_b.transpose() * s.a;
-            let Some(m_uu_inv) = solve(&m_uu, &identity_u) else {
+            let mut p_a = SMatrix::<f64, NX, NX>::zeros();
+            mul_add_sparse(&mut p_a, &p_next, &s.a);
+            let p_a_t = p_a.transpose();
+            let mut p_b = SMatrix::<f64, NX, NU>::zeros();
+            mul_add_sparse(&mut p_b, &p_next, &s.b);
+            // M_uu = R + σI + Guᵀ ρ Gu + Bᵀ P B.
+            let mut m_uu = s.r;
+            add_diagonal(&mut m_uu, sigma);
+            add_weighted_gram(&mut m_uu, &s.gut, &s.rho, &s.gu);
+            mul_add_sparse(&mut m_uu, &p_b.transpose(), &s.b);
+            // M_uxᵀ = Gxᵀ ρ Gu + Aᵀ P B.
+            let mut m_uxt = SMatrix::<f64, NX, NU>::zeros();
+            add_weighted_gram(&mut m_uxt, &s.gxt, &s.rho, &s.gu);
+            mul_add_sparse(&mut m_uxt, &p_a_t, &s.b);
+            let Some(m_uu_inv) = solve(&m_uu, &SMatrix::<f64, NU, NU>::identity()) else {
                 return false;
             };
-            let gain = -(m_uu_inv * m_ux);
-            let p = h_xx + s.a.transpose() * p_next * s.a + m_ux.transpose() * gain;
-            s.p_next_c = p_next * s.c;
+            // K = −M_uu⁻¹ M_ux.
+            let gain = -(m_uu_inv * m_uxt.transpose());
+            // P = Q + σI + Gxᵀ ρ Gx + Aᵀ P A + M_uxᵀ K.
+            let mut p = s.q;
+            add_diagonal(&mut p, sigma);
+            add_weighted_gram(&mut p, &s.gxt, &s.rho, &s.gx);
+            mul_add_sparse(&mut p, &p_a_t, &s.a);
+            mul_add_matrix(&mut p, &m_uxt, &gain);
+            let mut p_next_c = SVector::zeros();
+            mul_add(&mut p_next_c, &p_next, &s.c);
+            s.p_next_c = p_next_c;
             s.m_uu_inv = m_uu_inv;
-            s.m_ux = m_ux;
+            s.m_uxt = m_uxt;
             s.gain = gain;
-            s.p = (p + p.transpose()) * 0.5;
-            p_next = s.p;
+            p_next = (p + p.transpose()) * 0.5;
         }
         true
     }
@@ -289,33 +338,37 @@ impl<const NX: usize, const NU: usize, const NC: usize> StageQp<NX, NU, NC> {
         let Some((last, rest)) = self.stages.split_last_mut() else {
             return;
         };
-        let target = scale(&last.rho, &last.z) - last.y;
-        let mut p_lin_next = last.q_lin - last.x * sigma - last.gx.transpose() * target;
+        let target = last.rho.component_mul(&last.z) - last.y;
+        let mut p_lin_next = last.q_lin - last.x * sigma;
+        mul_sub(&mut p_lin_next, &last.gxt, &target);
         last.p_lin = p_lin_next;
-        for k in (0..n).rev() {
-            let Some(s) = rest.get_mut(k) else {
-                return;
-            };
-            let target = scale(&s.rho, &s.z) - s.y;
-            let h_x = s.q_lin - s.x * sigma - s.gx.transpose() * target;
-            let h_u = s.r_lin - s.u * sigma - s.gu.transpose() * target;
+        for s in rest.iter_mut().rev() {
+            let target = s.rho.component_mul(&s.z) - s.y;
+            let mut h_x = s.q_lin - s.x * sigma;
+            mul_sub(&mut h_x, &s.gxt, &target);
+            let mut m_u = s.r_lin - s.u * sigma;
+            mul_sub(&mut m_u, &s.gut, &target);
             let next = s.p_next_c + p_lin_next;
-            let m_u = h_u + s.b.transpose() * next;
-            let feedforward = -(s.m_uu_inv * m_u);
-            s.p_lin = h_x + s.a.transpose() * next + s.m_ux.transpose() * feedforward;
+            mul_add(&mut m_u, &s.bt, &next);
+            let mut feedforward = SVector::zeros();
+            mul_sub(&mut feedforward, &s.m_uu_inv, &m_u);
+            mul_add(&mut h_x, &s.at, &next);
+            mul_add(&mut h_x, &s.m_uxt, &feedforward);
+            s.p_lin = h_x;
             s.feedforward = feedforward;
-            p_lin_next = s.p_lin;
+            p_lin_next = h_x;
         }
         // Forward pass from the given x₀.
         let mut x = self.stages.first().map_or(SVector::zeros(), |s| s.x);
-        for k in 0..n {
-            let Some(s) = self.stages.get_mut(k) else {
-                return;
-            };
+        for s in self.stages.iter_mut().take(n) {
             s.x_tilde = x;
-            let u = s.gain * x + s.feedforward;
+            let mut u = s.feedforward;
+            mul_add(&mut u, &s.gain, &x);
             s.u_tilde = u;
-            x = s.a * x + s.b * u + s.c;
+            let mut next = s.c;
+            mul_add(&mut next, &s.a, &x);
+            mul_add(&mut next, &s.b, &u);
+            x = next;
         }
         if let Some(last) = self.stages.last_mut() {
             last.x_tilde = x;
@@ -332,6 +385,7 @@ impl<const NX: usize, const NU: usize, const NC: usize> StageQp<NX, NU, NC> {
         let n = self.horizon();
         let alpha = settings.alpha;
         let sigma = settings.sigma;
+        self.transpose_data();
         self.set_rho(self.warm_rho.unwrap_or(settings.rho));
         if !self.factorise(sigma) {
             return SolveOutcome::Numerical;
@@ -339,9 +393,9 @@ impl<const NX: usize, const NU: usize, const NC: usize> StageQp<NX, NU, NC> {
         // z starts as the current iterate's rows, projected (the rows may have changed since
         // the iterates were computed: a warm start from another problem).
         for (k, s) in self.stages.iter_mut().enumerate() {
-            let g = s.rows(&s.x, &s.u, k < n);
+            s.gw = s.rows(&s.x, &s.u, k < n);
             for i in 0..NC {
-                s.z[i] = g[i].clamp(s.lo[i], s.hi[i]);
+                s.z[i] = s.gw[i].clamp(s.lo[i], s.hi[i]);
             }
         }
         let mut refactorisations = 0;
@@ -350,6 +404,7 @@ impl<const NX: usize, const NU: usize, const NC: usize> StageQp<NX, NU, NC> {
         while iteration < settings.max_iterations {
             iteration += 1;
             self.x_update(sigma);
+            let check = iteration % check_every == 0;
             let mut primal: f64 = 0.0;
             let mut dual: f64 = 0.0;
             let (mut gw_scale, mut z_scale, mut y_scale): (f64, f64, f64) = (0.0, 0.0, 0.0);
@@ -362,35 +417,42 @@ impl<const NX: usize, const NU: usize, const NC: usize> StageQp<NX, NU, NC> {
                 if with_input {
                     s.u = s.u_tilde * alpha + s.u * (1.0 - alpha);
                 }
+                // G w of the relaxed iterate (G is linear: no new product).
+                s.gw = z_tilde * alpha + s.gw * (1.0 - alpha);
                 let mut dz = SVector::<f64, NC>::zeros();
                 for i in 0..NC {
                     let relaxed = alpha * z_tilde[i] + (1.0 - alpha) * s.z[i];
                     let rho = s.rho[i];
-                    let target = relaxed + s.y[i] / rho;
-                    let z = prox(target, s.lo[i], s.hi[i], s.soft[i] / rho);
+                    let target = relaxed + s.y[i] * s.rho_inv[i];
+                    let z = prox(target, s.lo[i], s.hi[i], s.soft[i] * s.rho_inv[i]);
                     s.y[i] += rho * (relaxed - z);
                     dz[i] = rho * (z - s.z[i]);
                     s.z[i] = z;
                 }
-                if iteration % check_every == 0 {
-                    let gw = s.rows(&s.x, &s.u, with_input);
-                    primal = primal.max((gw - s.z).amax());
-                    gw_scale = gw_scale.max(gw.amax());
+                if check {
+                    primal = primal.max((s.gw - s.z).amax());
+                    gw_scale = gw_scale.max(s.gw.amax());
                     z_scale = z_scale.max(s.z.amax());
                     // Dual: ρ Gᵀ Δz against the scale of the cost's gradient and Gᵀ y.
-                    dual = dual.max((s.gx.transpose() * dz).amax());
-                    y_scale = y_scale.max((s.gx.transpose() * s.y).amax());
+                    let (dual_x, dual_u) = s.rows_transposed(&dz);
+                    let (y_x, y_u) = s.rows_transposed(&s.y);
+                    dual = dual.max(dual_x.amax());
+                    y_scale = y_scale.max(y_x.amax());
                     if k > 0 {
-                        y_scale = y_scale.max((s.q * s.x + s.q_lin).amax());
+                        let mut gradient = s.q_lin;
+                        mul_add(&mut gradient, &s.q, &s.x);
+                        y_scale = y_scale.max(gradient.amax());
                     }
                     if with_input {
-                        dual = dual.max((s.gu.transpose() * dz).amax());
-                        y_scale = y_scale.max((s.gu.transpose() * s.y).amax());
-                        y_scale = y_scale.max((s.r * s.u + s.r_lin).amax());
+                        dual = dual.max(dual_u.amax());
+                        y_scale = y_scale.max(y_u.amax());
+                        let mut gradient = s.r_lin;
+                        mul_add(&mut gradient, &s.r, &s.u);
+                        y_scale = y_scale.max(gradient.amax());
                     }
                 }
             }
-            if iteration % check_every != 0 {
+            if !check {
                 continue;
             }
             if !(primal.is_finite() && dual.is_finite()) {
@@ -464,21 +526,108 @@ impl<const NX: usize, const NU: usize, const NC: usize> StageQp<NX, NU, NC> {
     }
 }
 
-/// diag(d) M.
-fn scale_rows<const R: usize, const C: usize>(
+// Fixed-size products as sums of a column-major matrix's contiguous columns: each column is
+// scaled and added to the result (vectorisable, no transposed copies), the result held in a
+// local array (registers) while the columns are added.
+
+/// y += M x.
+fn mul_add<const R: usize, const C: usize>(
+    y: &mut SVector<f64, R>,
     m: &SMatrix<f64, R, C>,
-    d: &SVector<f64, R>,
-) -> SMatrix<f64, R, C> {
-    let mut out = *m;
-    for (i, mut row) in out.row_iter_mut().enumerate() {
-        row *= d[i];
-    }
-    out
+    x: &SVector<f64, C>,
+) {
+    let [y] = &mut y.data.0;
+    let [x] = &x.data.0;
+    add_columns(y, &m.data.0, x);
 }
 
-/// Element-wise product.
-fn scale<const R: usize>(d: &SVector<f64, R>, v: &SVector<f64, R>) -> SVector<f64, R> {
-    d.component_mul(v)
+/// y −= M x.
+fn mul_sub<const R: usize, const C: usize>(
+    y: &mut SVector<f64, R>,
+    m: &SMatrix<f64, R, C>,
+    x: &SVector<f64, C>,
+) {
+    let [y] = &mut y.data.0;
+    let [x] = &x.data.0;
+    let mut acc = [0.0; R];
+    add_columns(&mut acc, &m.data.0, x);
+    for (yi, ai) in y.iter_mut().zip(acc) {
+        *yi -= ai;
+    }
+}
+
+/// Y += M N, column by column.
+fn mul_add_matrix<const R: usize, const K: usize, const C: usize>(
+    y: &mut SMatrix<f64, R, C>,
+    m: &SMatrix<f64, R, K>,
+    n: &SMatrix<f64, K, C>,
+) {
+    for (y, n) in y.data.0.iter_mut().zip(n.data.0.iter()) {
+        add_columns(y, &m.data.0, n);
+    }
+}
+
+/// y += Σ_k x_k (column k of M).
+#[inline(always)]
+fn add_columns<const R: usize, const K: usize>(y: &mut [f64; R], m: &[[f64; R]; K], x: &[f64; K]) {
+    let mut acc = *y;
+    for (column, &xk) in m.iter().zip(x) {
+        for (a, &mik) in acc.iter_mut().zip(column) {
+            *a += mik * xk;
+        }
+    }
+    *y = acc;
+}
+
+/// Y += M N, skipping N's zeros.
+fn mul_add_sparse<const R: usize, const K: usize, const C: usize>(
+    y: &mut SMatrix<f64, R, C>,
+    m: &SMatrix<f64, R, K>,
+    n: &SMatrix<f64, K, C>,
+) {
+    for (y, n) in y.data.0.iter_mut().zip(n.data.0.iter()) {
+        let mut acc = *y;
+        for (column, &nkj) in m.data.0.iter().zip(n) {
+            if nkj != 0.0 {
+                for (a, &mik) in acc.iter_mut().zip(column) {
+                    *a += mik * nkj;
+                }
+            }
+        }
+        *y = acc;
+    }
+}
+
+/// Y += Mᵀ diag(ρ) N with `mt` = Mᵀ (R × K), N (K × C): Σ_k ρ_k (column k of Mᵀ) (row k of N),
+/// skipping N's zeros (the constraint rows are sparse: a bound touches one variable, a
+/// friction facet three).
+fn add_weighted_gram<const R: usize, const K: usize, const C: usize>(
+    y: &mut SMatrix<f64, R, C>,
+    mt: &SMatrix<f64, R, K>,
+    rho: &SVector<f64, K>,
+    n: &SMatrix<f64, K, C>,
+) {
+    for (y, n) in y.data.0.iter_mut().zip(n.data.0.iter()) {
+        let mut acc = *y;
+        for ((column, &rk), &nkj) in mt.data.0.iter().zip(rho.data.0[0].iter()).zip(n) {
+            if nkj != 0.0 {
+                let w = rk * nkj;
+                for (a, &mik) in acc.iter_mut().zip(column) {
+                    *a += mik * w;
+                }
+            }
+        }
+        *y = acc;
+    }
+}
+
+/// M += σ I.
+fn add_diagonal<const D: usize>(m: &mut SMatrix<f64, D, D>, sigma: f64) {
+    for (j, column) in m.data.0.iter_mut().enumerate() {
+        if let Some(v) = column.get_mut(j) {
+            *v += sigma;
+        }
+    }
 }
 
 /// The z-update of one row: projection on [lo, hi] (`step` = ∞, a hard row) or the proximal
