@@ -1,12 +1,14 @@
 //! The model-predictive law's solves in closed loop, one by one:
-//! `cargo run --release -p estop-core --example mpc_solve_timing [trials] [speed] [replan_at]`.
+//! `cargo run --release -p estop-core --example mpc_solve_timing [trials] [speed] [replan_at]
+//! [replan]`.
 //!
 //! Runs the first `trials` (default 20) trials of the realistic campaign (seed 1, the
 //! friction-aware lane change from `speed`, default 15 m/s) with the model-predictive law at
 //! 500 Hz on one thread and times every `Controller::step` that solves (one solve every 20 ms).
-//! With `replan_at` (s) each trial's trajectory is replaced then by a replan from the
-//! vehicle's place and speed, shifted onto the stop's clock (what the gateway's replanning
-//! does), and the first solve after it is reported apart. Prints the median, p99 and largest
+//! With `replan_at` (s) each trial's trajectory is replaced then, and the first solve after it
+//! is reported apart: with `replan` "here" (default) by a replan from the vehicle's place and
+//! speed, shifted onto the stop's clock (what the gateway's replanning does), with "same" by
+//! the same trajectory again (a replan that changes nothing). Prints the median, p99 and largest
 //! step time of the solving steps, the ADMM iterations of the first solve, the steady solves
 //! and the solves after the replan, the fallbacks, and a hash of every command (two builds
 //! with the same hash computed the same stops bit for bit). A measurement, not a test.
@@ -44,6 +46,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let trials: u64 = args.next().map(|a| a.parse()).transpose()?.unwrap_or(20);
     let speed: f64 = args.next().map(|a| a.parse()).transpose()?.unwrap_or(15.0);
     let replan_at: Option<f64> = args.next().map(|a| a.parse()).transpose()?;
+    let same = match args.next().as_deref() {
+        None | Some("here") => false,
+        Some("same") => true,
+        Some(other) => return Err(format!("unknown replan {other:?}").into()),
+    };
     let vehicle = Vehicle::mkz();
     let waypoints = estop_core::scenario::lane_change(estop_core::scenario::LANE_CHANGE_WAYPOINTS)?;
     let options = StopOptions {
@@ -110,12 +117,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 && t >= at
             {
                 replanned = true;
-                let s = controller.last_command().tracking.reference_time;
-                let travelled = controller.trajectory().arc_length(s);
-                let state = plant.state();
-                let path = path_from(&waypoints, travelled)?;
-                let plan = plan_stop(&path, state.vx.max(0.1), &options)?;
-                controller.replace_trajectory(plan.trajectory.shifted(t)?);
+                if same {
+                    controller.replace_trajectory(controller.trajectory().clone());
+                } else {
+                    let s = controller.last_command().tracking.reference_time;
+                    let travelled = controller.trajectory().arc_length(s);
+                    let state = plant.state();
+                    let path = path_from(&waypoints, travelled)?;
+                    let plan = plan_stop(&path, state.vx.max(0.1), &options)?;
+                    controller.replace_trajectory(plan.trajectory.shifted(t)?);
+                }
                 after_replan = true;
             }
             let m = sensors.measure(plant.state());
@@ -134,6 +145,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     first_it.push(it);
                     first = false;
                 } else if after_replan {
+                    if std::env::var("ESTOP_MPC_TRACE").is_ok() {
+                        println!("trial {trial} t {t:.2} after the replan: {it} iterations");
+                    }
                     replan_it.push(it);
                     after_replan = false;
                 } else {

@@ -551,7 +551,7 @@ impl Controller {
             self.monitor.restart_progress();
             self.lag_steady = None;
             if let Some(mpc) = self.mpc.as_deref_mut() {
-                mpc.reset();
+                mpc.replan();
             }
         }
     }
@@ -1254,6 +1254,71 @@ mod tests {
         assert!(!build().prepare(&nan));
         assert!(!build().prepare(&on_path(1.0)));
         assert!(!controller().prepare(&on_path(15.0)));
+    }
+
+    /// A replan keeps the model-predictive law warm: after the plan is replaced by the same
+    /// plan, or by a replan from where the vehicle is (shifted onto the stop's clock), the next
+    /// solve takes about the ADMM iterations of a steady one, far fewer than a cold start.
+    #[test]
+    fn a_replan_keeps_the_model_predictive_law_warm() {
+        use crate::planning::StopOptions;
+        use crate::sim::{Plant, PlantInput, PlantParameters, PlantState};
+        let vehicle = Vehicle::mkz();
+        let waypoints = crate::control::closed_loop_check::lane_change_waypoints();
+        let plan = crate::planning::plan_stop(&waypoints, 15.0, &StopOptions::default()).unwrap();
+        let config = ControllerConfig {
+            law: Law::Mpc,
+            ..ControllerConfig::default()
+        };
+        let mut c = Controller::new(
+            vehicle,
+            GainSchedule::mkz().unwrap(),
+            plan.trajectory.clone(),
+            config,
+        )
+        .unwrap();
+        let start = PlantState::moving(waypoints.first(), plan.heading, plan.speed);
+        let mut plant = Plant::new(PlantParameters::nominal(vehicle), &start).unwrap();
+        let mut step = |c: &mut Controller, k: usize| {
+            let t = k as f64 * 0.02;
+            let s = *plant.state();
+            let m = Measurement {
+                position: s.position,
+                heading: s.heading,
+                yaw_rate: s.yaw_rate,
+                speed: s.vx,
+                steering_angle: s.steering_angle,
+            };
+            let command = c.step(t, &m);
+            let next = *plant.step(0.02, &PlantInput::from(&command)).unwrap();
+            let solved = c.mpc_in_force().unwrap();
+            assert_eq!(solved.time, t);
+            (solved.iterations, next)
+        };
+        let (cold, _) = step(&mut c, 0);
+        let steady: Vec<usize> = (1..20).map(|k| step(&mut c, k).0).collect();
+        let steady_max = steady[5..].iter().copied().max().unwrap();
+        assert!(steady_max < cold, "steady {steady:?}, cold {cold}");
+        // The same plan again.
+        c.replace_trajectory(c.trajectory().clone());
+        let (same, _) = step(&mut c, 20);
+        assert!(same <= steady_max, "same plan: {same}, steady {steady:?}");
+        let (steady, states): (Vec<usize>, Vec<PlantState>) =
+            (21..30).map(|k| step(&mut c, k)).unzip();
+        let state = states[states.len() - 1];
+        // A replan from where the vehicle is, at its speed.
+        let travelled = c
+            .trajectory()
+            .arc_length(c.last_command().tracking.reference_time);
+        let path = crate::sim::draws::path_from(&waypoints, travelled).unwrap();
+        let replan = crate::planning::plan_stop(&path, state.vx, &StopOptions::default()).unwrap();
+        c.replace_trajectory(replan.trajectory.shifted(30.0 * 0.02).unwrap());
+        let (here, _) = step(&mut c, 30);
+        let steady_max = steady.iter().copied().max().unwrap();
+        assert!(
+            here <= steady_max + 2 && here < cold,
+            "replan: {here}, steady {steady:?}, cold {cold}"
+        );
     }
 
     /// The MPC's tables, built once, serve any number of controllers; tables built for

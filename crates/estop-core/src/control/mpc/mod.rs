@@ -430,6 +430,8 @@ pub struct Mpc {
     /// The deceleration commanded since `last_update`, m/s².
     commanded: f64,
     last_update: Option<f64>,
+    /// The plan was replaced since the last solve ([`Mpc::replan`]).
+    replanned: bool,
 }
 
 impl Mpc {
@@ -482,6 +484,7 @@ impl Mpc {
             deceleration: 0.0,
             commanded: 0.0,
             last_update: None,
+            replanned: false,
         })
     }
 
@@ -495,11 +498,23 @@ impl Mpc {
         self.plan.as_ref()
     }
 
-    /// Forgets the solution (after a replan): the next solve starts cold.
+    /// Forgets the solution: the next solve starts cold.
     pub fn reset(&mut self) {
         self.plan = None;
         self.solved_at = None;
         self.attempted_at = None;
+    }
+
+    /// A new plan to follow (a replan): the plan in force is dropped, so that the next step
+    /// solves on the new plan, but the last prediction and the QP's iterates stay its warm
+    /// start. They are error states, speeds and inputs about the path, which a replan from
+    /// where the vehicle is changes little: shifted onto the next solve's time as a steady
+    /// solve's are, they start it near its solution. That solve starts from the settings' ρ
+    /// (the new plan may bind other constraints) and, should the old solution be a poor start,
+    /// restarts cold after a quarter of its iteration bound.
+    pub fn replan(&mut self) {
+        self.plan = None;
+        self.replanned = true;
     }
 
     /// Solves once for `trajectory` from `input` (its start, before the stop) and keeps the
@@ -672,12 +687,7 @@ impl Mpc {
                 for b in self.bar.iter_mut() {
                     *b = x0;
                 }
-                for st in self.qp.stages.iter_mut() {
-                    st.x = SVector::zeros();
-                    st.u = SVector::zeros();
-                    st.z = SVector::zeros();
-                    st.y = SVector::zeros();
-                }
+                self.clear_iterates();
             }
         }
         self.preview(
@@ -689,10 +699,36 @@ impl Mpc {
             warm.is_none(),
         );
         self.assemble(&x0);
-        if warm.is_none() {
+        let replanned = std::mem::take(&mut self.replanned);
+        if warm.is_none() || replanned {
             self.qp.keep_rho(false);
         }
-        let outcome = self.qp.solve(&s.admm);
+        let outcome = if replanned && warm.is_some() {
+            // The old plan's solution starts the new plan's solve; where the new plan differs
+            // much it can start it worse than a cold start would: bounded, then cold.
+            let bound = (s.admm.max_iterations / 4).max(1);
+            let first = self.qp.solve(&AdmmSettings {
+                max_iterations: bound,
+                ..s.admm
+            });
+            if let SolveOutcome::Solved { .. } = first {
+                first
+            } else {
+                self.clear_iterates();
+                if let Some(st) = self.qp.stages.first_mut() {
+                    st.x = scale_state(&x0);
+                }
+                self.qp.keep_rho(false);
+                match self.qp.solve(&s.admm) {
+                    SolveOutcome::Solved { iterations } => SolveOutcome::Solved {
+                        iterations: iterations + bound,
+                    },
+                    other => other,
+                }
+            }
+        } else {
+            self.qp.solve(&s.admm)
+        };
         self.attempted_at = Some(input.now);
         self.qp.keep_rho(true);
         let iterations = match outcome {
@@ -736,6 +772,16 @@ impl Mpc {
         };
         self.plan = Some(plan);
         Ok(plan)
+    }
+
+    /// Zero iterates: a cold start.
+    fn clear_iterates(&mut self) {
+        for st in self.qp.stages.iter_mut() {
+            st.x = SVector::zeros();
+            st.u = SVector::zeros();
+            st.z = SVector::zeros();
+            st.y = SVector::zeros();
+        }
     }
 
     /// Shifts the QP's iterates `shift` stages towards the start (the last one is held).

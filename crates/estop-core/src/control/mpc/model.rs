@@ -84,6 +84,9 @@ pub const INPUT_SCALE: [f64; INPUTS] = [0.3, 1.0];
 /// 1 / [`STATE_SCALE`].
 const INVERSE_STATE_SCALE: [f64; STATES] = reciprocals(STATE_SCALE);
 
+// Every index is a constant of the model's layout or a loop variable bounded by the const
+// dimensions of these fixed-size matrices: none can be out of range.
+#[allow(clippy::indexing_slicing)]
 const fn reciprocals<const N: usize>(x: [f64; N]) -> [f64; N] {
     let mut out = [0.0; N];
     let mut i = 0;
@@ -348,6 +351,9 @@ pub struct Facet {
 
 impl Facet {
     /// The row as a full state vector (row · x ≤ bound).
+    // Every index is a constant of the model's layout or a loop variable bounded by the const
+    // dimensions of these fixed-size matrices: none can be out of range.
+    #[allow(clippy::indexing_slicing)]
     pub fn row(&self) -> Vector8 {
         let mut row = Vector8::zeros();
         row[3] = self.heading_rate;
