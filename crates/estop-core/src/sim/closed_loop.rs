@@ -40,7 +40,9 @@ use super::parameters::PlantParameters;
 use super::plant::{Plant, PlantInput, PlantState, TireForces};
 use super::sensors::{SensorNoise, Sensors};
 use crate::angle::wrap_angle;
-use crate::control::{Command, Controller, ControllerConfig, GainSchedule, Tracking};
+use crate::control::{
+    Command, Controller, ControllerConfig, GainSchedule, Law, MpcTables, Tracking,
+};
 use crate::error::{Domain, Error, Result, positive};
 use crate::planning::{Point, StopOptions, StopPlan, Waypoints, plan_stop};
 use crate::vehicle::Vehicle;
@@ -266,6 +268,8 @@ pub struct ClosedLoop {
     /// The path and the planning options, kept to plan the same stop from another speed or
     /// trigger point ([`ClosedLoop::replanned`]); None when built from a given plan.
     planning: Option<(Waypoints, StopOptions)>,
+    /// The model-predictive law's tables, built once for every run ([`Law::Mpc`] only).
+    mpc_tables: Option<MpcTables>,
 }
 
 impl ClosedLoop {
@@ -344,6 +348,14 @@ impl ClosedLoop {
         settings.validate()?;
         vehicle.validate()?;
         controller.validate()?;
+        let mpc_tables = match controller.law {
+            Law::Mpc => Some(MpcTables::new(
+                &controller.mpc,
+                &vehicle,
+                &controller.steering_actuator,
+            )?),
+            _ => None,
+        };
         Ok(ClosedLoop {
             plan,
             vehicle,
@@ -353,6 +365,7 @@ impl ClosedLoop {
             start: waypoints.first(),
             end: waypoints.last(),
             planning: None,
+            mpc_tables,
         })
     }
 
@@ -413,12 +426,22 @@ impl ClosedLoop {
         sensors: &mut Sensors,
         mut trace: Option<&mut Trace>,
     ) -> Result<Summary> {
-        let mut controller = Controller::new(
-            self.vehicle,
-            self.schedule.clone(),
-            self.plan.trajectory.clone(),
-            self.controller,
-        )?;
+        let trajectory = self.plan.trajectory.clone();
+        let mut controller = match &self.mpc_tables {
+            Some(tables) => Controller::with_mpc_tables(
+                self.vehicle,
+                self.schedule.clone(),
+                trajectory,
+                self.controller,
+                tables,
+            )?,
+            None => Controller::new(
+                self.vehicle,
+                self.schedule.clone(),
+                trajectory,
+                self.controller,
+            )?,
+        };
         let mut plant = Plant::new(*plant, &self.initial_state())?;
         if let Some(t) = trace.as_deref_mut() {
             t.samples.clear();
