@@ -497,6 +497,11 @@ impl Controller {
         &self.last_command
     }
 
+    /// The model-predictive law ([`Law::Mpc`] only).
+    pub fn mpc(&self) -> Option<&Mpc> {
+        self.mpc.as_deref()
+    }
+
     /// The model-predictive law's plan in force ([`Law::Mpc`]; None before its first solve,
     /// after a failed one and for the other laws).
     pub fn mpc_in_force(&self) -> Option<&MpcPlan> {

@@ -493,6 +493,12 @@ impl Mpc {
         &self.settings
     }
 
+    /// The QP of the last solve: its data and, after a successful solve, its solution (in the
+    /// scaled variables, [`model::STATE_SCALE`], [`model::INPUT_SCALE`]).
+    pub fn qp(&self) -> &StageQp<STATES, INPUTS, ROWS> {
+        &self.qp
+    }
+
     /// The plan in force (None before the first solve and after a failed one).
     pub fn plan(&self) -> Option<&MpcPlan> {
         self.plan.as_ref()
