@@ -153,7 +153,8 @@ bench: build bench-env bench-deps gateway ## every benchmark, then BENCHMARKS.md
 	cargo bench --locked -p estop-core --bench planning --bench control -- $(CRITERION_ARGS)
 	$(BENCH_PY) -m bench.peers_planning $(BENCH_OUT)/peers_planning.json
 	cargo build --release --locked -p estop-core --example monte_carlo_timing \
-		--example one_plan_one_step
+		--example one_plan_one_step --example mpc_qp_export
+	$(BENCH_PY) -m bench.peers_mpc $(BENCH_OUT)/peers_mpc.json
 	target/release/examples/monte_carlo_timing 1000 $(BENCH_THREADS) paper \
 		| tee $(BENCH_OUT)/monte_carlo_1000.txt
 	target/release/examples/monte_carlo_timing 1000 $(BENCH_THREADS) realistic \

@@ -435,17 +435,43 @@ def main() -> None:
             f"| 4 | `Controller::step` ≤ 2 µs | {fmt_time(step['median'])} | "
             f"{met(step['median'] <= 2e-6)} |"
         )
-    mpc = next((v for k, v in c.items() if k.startswith("Controller::step MPC")), None)
+    mpc = next((v for k, v in c.items() if k.startswith("MPC solve")), None)
     if mpc:
         body += [
             "",
-            'The model-predictive law (`law="mpc"`), one step at 50 Hz on the same lane change: '
-            "one warm-started QP solve (24 stages, ADMM with a Riccati x-update): "
+            'The model-predictive law (`law="mpc"`), one solve: a `Controller::step` at 50 Hz '
+            "in closed loop with the drive-by-wire plant on the friction-aware lane change from "
+            "15 m/s (24 stages, ADMM with a Riccati x-update, warm-started): "
             f"{fmt_time(mpc['median'])} (95 % CI {fmt_time(mpc['lo'])}–{fmt_time(mpc['hi'])}, "
             f"{spread(mpc)}).",
         ]
-        ok = mpc["median"] <= 200e-6
-        summary.append(f"| 4 | MPC step ≤ 200 µs | {fmt_time(mpc['median'])} | {met(ok)} |")
+        ok = mpc["median"] <= 25e-6
+        summary.append(f"| 4 | MPC solve ≤ 25 µs | {fmt_time(mpc['median'])} | {met(ok)} |")
+    qp = load(run, "peers_mpc.json")
+    if qp:
+        e = qp["estop"]
+        rows = [
+            f"| {name} | {fmt_time(r['time']['median'])} | {r['ratio_to_estop_cold']:.0f}× | "
+            f"{r['objective_gap']:.2e} | {r['first_input_error']:.2e} |"
+            for name, r in qp["peers"].items()
+            if r.get("solved")
+        ]
+        body += [
+            "",
+            f"The same QP (the lane change {qp['problem']['time_s']} s in: "
+            f"{qp['problem']['variables']} variables written out in full, "
+            f"{qp['problem']['equalities']} equalities, {qp['problem']['inequalities']} "
+            "inequalities) solved by the peers through `qpsolvers` at their default settings, "
+            "cold, setup included (`bench/peers_mpc.py`); the gaps are to clarabel at 1e-9. "
+            f"estop: {fmt_time(e['cold_solve_s'])} cold ({e['cold_iterations']} iterations), "
+            f"{fmt_time(e['warm_step_s'])} for the warm step in the loop "
+            f"({e['warm_iterations']} iteration), objective gap {e['objective_gap']:.2e}, "
+            f"first input {e['first_input_error']:.2e}.",
+            "",
+            "| peer | time | ÷ estop cold | objective gap | first input error |",
+            "|---|---|---|---|---|",
+            *rows,
+        ]
     body.append("")
 
     # 5. Monte Carlo.

@@ -213,7 +213,7 @@ impl MpcSettings {
                 eps_abs: 3e-3,
                 eps_rel: 3e-3,
                 max_iterations: 300,
-                check_every: 1,
+                check_every: 2,
                 max_refactorisations: 3,
             },
         }
