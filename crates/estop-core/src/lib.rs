@@ -19,8 +19,6 @@ pub mod control;
 pub mod error;
 pub mod estimation;
 pub mod planning;
-#[cfg(test)]
-mod property_cases;
 pub mod scenario;
 pub mod sim;
 pub mod vehicle;

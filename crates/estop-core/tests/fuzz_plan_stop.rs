@@ -77,13 +77,11 @@ const ARGUMENTS: [&str; 6] = [
 ];
 
 /// Where failures are saved: beside this file (`fuzz_plan_stop.regressions`, replayed first),
-/// unless `PROPTEST_DISABLE_FAILURE_PERSISTENCE` is set (`make test`: a fixed seed, nothing
-/// written; the saved cases are named tests below).
+/// written only when `PROPTEST_DISABLE_FAILURE_PERSISTENCE` is unset (`make test` sets it).
 fn persistence() -> Option<Box<dyn proptest::test_runner::FailurePersistence>> {
-    if std::env::var_os("PROPTEST_DISABLE_FAILURE_PERSISTENCE").is_some() {
-        return None;
-    }
-    Some(Box::new(FileFailurePersistence::WithSource("regressions")))
+    Some(estop_test_support::persistence(
+        FileFailurePersistence::WithSource("regressions"),
+    ))
 }
 
 /// Plans (true) or typed errors (false); a failed property is an `Err`.

@@ -1412,7 +1412,7 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(crate::property_cases::cases(64)))]
+        #![proptest_config(estop_test_support::config(64))]
 
         /// Any sequence of bounded finite (even absurd) measurements gives finite commands
         /// within the actuator limits.

@@ -330,7 +330,7 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(crate::property_cases::cases(24)))]
+        #![proptest_config(estop_test_support::config(24))]
 
         /// Other weights on the default grid: inside 1 % of ‖K‖, and each component inside 1 %
         /// of itself unless it is within 1 % of ‖K‖ of zero (there, inside 1 % of ‖K‖).

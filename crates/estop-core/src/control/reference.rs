@@ -1135,7 +1135,7 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(crate::property_cases::cases(32)))]
+        #![proptest_config(estop_test_support::config(32))]
 
         /// Global closest point (reset) against brute-force sampling on random splines.
         #[test]

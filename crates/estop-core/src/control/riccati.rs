@@ -379,7 +379,7 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(crate::property_cases::cases(200)))]
+        #![proptest_config(estop_test_support::config(200))]
 
         /// The path model over the speed range with random diagonal weights: residual ≤ 1e-9
         /// relative and a Hurwitz closed loop.

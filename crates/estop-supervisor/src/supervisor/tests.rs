@@ -785,7 +785,7 @@ fn apply(h: &mut Harness, a: &Action) {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: property_cases(256), ..ProptestConfig::default() })]
+    #![proptest_config(estop_test_support::config(256))]
 
     /// For any frames at any times: no autonomy frame reaches the vehicle while the gateway
     /// drives, its commands keep EN set, IGNORE clear, COUNT continuous and every value inside
@@ -1845,14 +1845,4 @@ fn a_paths_points_during_a_stop_complete_nothing() {
         h.events()
     );
     assert_eq!(h.sup.plan_source(h.now), PlanSource::FallbackNoPath);
-}
-
-/// `n` property cases, times `ESTOP_PROPTEST_SCALE` when set (`make test-thorough`).
-fn property_cases(n: u32) -> u32 {
-    let scale = std::env::var("ESTOP_PROPTEST_SCALE")
-        .ok()
-        .and_then(|s| s.trim().parse::<u32>().ok())
-        .filter(|&s| s > 0)
-        .unwrap_or(1);
-    n.saturating_mul(scale)
 }

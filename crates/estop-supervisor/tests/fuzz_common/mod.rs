@@ -20,8 +20,7 @@ pub fn cases(smoke: u32) -> u32 {
 }
 
 /// The proptest configuration of a target: `cases` executions, failures saved next to the test
-/// (to be copied into a named regression test) unless `PROPTEST_DISABLE_FAILURE_PERSISTENCE`
-/// is set (`make test`: a fixed seed, nothing written), bounded shrinking.
+/// (to be copied into a named regression test; see [`persistence`]), bounded shrinking.
 pub fn config(smoke: u32) -> Config {
     Config {
         cases: cases(smoke),
@@ -34,13 +33,12 @@ pub fn config(smoke: u32) -> Config {
     }
 }
 
-/// Where failures are saved: beside the test, unless `PROPTEST_DISABLE_FAILURE_PERSISTENCE`
-/// is set.
+/// Where failures are saved: `tests/<target>.regressions`, replayed first; written only when
+/// `PROPTEST_DISABLE_FAILURE_PERSISTENCE` is unset (`make test` sets it).
 pub fn persistence() -> Option<Box<dyn proptest::test_runner::FailurePersistence>> {
-    if std::env::var_os("PROPTEST_DISABLE_FAILURE_PERSISTENCE").is_some() {
-        return None;
-    }
-    Some(Box::new(FileFailurePersistence::WithSource("regressions")))
+    Some(estop_test_support::persistence(
+        FileFailurePersistence::WithSource("regressions"),
+    ))
 }
 
 /// A CAN identifier: mostly one the gateway knows (so that payloads reach the decoders), else

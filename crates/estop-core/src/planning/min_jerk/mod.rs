@@ -519,7 +519,7 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(crate::property_cases::cases(64)))]
+        #![proptest_config(estop_test_support::config(64))]
         #[test]
         fn random_paths_interpolate_and_stop(
             steps in proptest::collection::vec((0.5f64..10.0, -0.6f64..0.6), 1..25),
@@ -591,7 +591,7 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(crate::property_cases::cases(48)))]
+        #![proptest_config(estop_test_support::config(48))]
         #[test]
         fn solvers_agree_on_random_paths(
             steps in proptest::collection::vec((1.0f64..10.0, -0.5f64..0.5), 1..20),

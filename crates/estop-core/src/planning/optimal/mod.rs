@@ -849,7 +849,7 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig { cases: crate::property_cases::cases(4), ..ProptestConfig::default() })]
+        #![proptest_config(estop_test_support::config(4))]
 
         /// On random paths long enough for the brakes (the mean deceleration a stop at its end
         /// needs is 1.5-4 m/s²), speeds and roads: the bound on the plan's own path ≤ optimal

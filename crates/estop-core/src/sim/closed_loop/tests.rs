@@ -225,7 +225,7 @@ fn bad_settings_are_named() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(crate::property_cases::cases(6)))]
+    #![proptest_config(estop_test_support::config(6))]
 
     /// Any trigger speed of the paper's range stops near the path end, tracking closely, with no
     /// fallback, whatever the noise seed, on the paper's design vehicle (brake efficiency 1.0:

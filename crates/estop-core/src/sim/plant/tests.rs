@@ -561,7 +561,7 @@ fn arb_tire() -> impl Strategy<Value = TireModel> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(crate::property_cases::cases(64)))]
+    #![proptest_config(estop_test_support::config(64))]
 
     /// Bounded inputs (any steering within lock, torque from full braking to moderate drive,
     /// Table 3 vehicles, any μ, actuator and step) never give a NaN or an infinity, never

@@ -337,7 +337,7 @@ fn prox_is_the_projection_or_the_soft_step() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(crate::property_cases::cases(16)))]
+    #![proptest_config(estop_test_support::config(16))]
 
     /// The solution is optimal against the clarabel reference for any seed and horizon.
     #[test]
