@@ -385,6 +385,52 @@ pub fn path_point(
     assemble(time, motion, geometry, fallback_tangent)
 }
 
+/// [`path_point`] at a sequence of times (a horizon's stages, say): each segment search starts
+/// where the last one ended and the last segment's geometry is kept, so that the points are
+/// the same bits as `path_point`'s at a fraction of the cost (the geometry is computed once
+/// per segment, not once per point).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PathSampler {
+    segment: usize,
+    geometry: Option<(usize, Segment, Option<Geometry>)>,
+}
+
+impl PathSampler {
+    /// [`path_point`]`(trajectory, t, max_curvature, fallback_tangent)`.
+    pub fn point(
+        &mut self,
+        trajectory: &Trajectory,
+        t: f64,
+        max_curvature: f64,
+        fallback_tangent: Point,
+    ) -> PathPoint {
+        let (hint, time, motion) = kinematics(trajectory, self.segment, t);
+        let (index, tau) = trajectory.locate_from(hint, time);
+        self.segment = index;
+        let geometry = trajectory
+            .segments()
+            .get(index)
+            .and_then(|s| cached_geometry(&mut self.geometry, index, s)?.at(tau, max_curvature));
+        assemble(time, motion, geometry, fallback_tangent)
+    }
+}
+
+/// The geometry of segment `index` (`s`), from `cache` when it holds that segment.
+fn cached_geometry(
+    cache: &mut Option<(usize, Segment, Option<Geometry>)>,
+    index: usize,
+    s: &Segment,
+) -> Option<Geometry> {
+    match *cache {
+        Some((i, cached, g)) if i == index && cached == *s => g,
+        _ => {
+            let g = Geometry::of(s);
+            *cache = Some((index, *s, g));
+            g
+        }
+    }
+}
+
 /// The last segment's [`Geometry`] and the speed bound of the last search window, kept by a
 /// tracker between steps (the window moves over a segment in many steps). Each entry is keyed
 /// by what it was computed from, so a tracker given another trajectory recomputes it.
@@ -560,15 +606,7 @@ impl ReferenceTracker {
         let (index, tau) = trajectory.locate_from(hint, time);
         self.segment = index;
         let geometry = trajectory.segments().get(index).and_then(|s| {
-            let g = match self.cache.geometry {
-                Some((i, cached, g)) if i == index && cached == *s => g,
-                _ => {
-                    let g = Geometry::of(s);
-                    self.cache.geometry = Some((index, *s, g));
-                    g
-                }
-            };
-            g?.at(tau, self.config.max_curvature)
+            cached_geometry(&mut self.cache.geometry, index, s)?.at(tau, self.config.max_curvature)
         });
         assemble(time, motion, geometry, self.tangent)
     }
@@ -828,6 +866,31 @@ mod tests {
         }
     }
 
+    /// The sampler gives `path_point`'s bits at any sequence of times (forward along a horizon,
+    /// backwards, jumping between segments, past both ends) and on another trajectory.
+    #[test]
+    fn the_sampler_is_path_point() {
+        let cfg = ReferenceConfig::default();
+        let mut sampler = PathSampler::default();
+        for tr in [lane_change(15.0), lane_change(9.0)] {
+            let end = tr.end_time();
+            let times = (0..400).map(|k| k as f64 * 0.05).chain([
+                end + 1.0,
+                -1.0,
+                3.3,
+                0.2,
+                end,
+                end - 1e-9,
+                f64::NAN,
+            ]);
+            for t in times {
+                let a = sampler.point(&tr, t, cfg.max_curvature, Point::x());
+                let b = path_point(&tr, t, cfg.max_curvature, Point::x());
+                assert_eq!(format!("{a:?}"), format!("{b:?}"), "t = {t}");
+            }
+        }
+    }
+
     #[test]
     fn heading_and_curvature_are_continuous_to_the_stop() {
         let tr = lane_change(15.0);
@@ -996,8 +1059,83 @@ mod tests {
         min_jerk(&w, &times, &bc).unwrap()
     }
 
+    /// Tracks a point moving along `tr` at `offset` to its left (61 updates over the stop) and
+    /// checks what [`ReferenceTracker::update`] documents. An update that scans finds the
+    /// window's global minimum: never farther than a 2000-sample brute force of the window,
+    /// up to 10⁻⁹ m. An update that follows finds a local minimum of the distance in
+    /// (t0, t0 + one sample spacing]: a stationary point, (r − p)·ṙ = 0 to rounding, with the
+    /// distance curving up; it may keep that minimum while another part of the window is as
+    /// near or nearer (a path that comes back, or a spline that slows to a crawl before its
+    /// end), until the next scan, at most `SCAN_EVERY` − 1 updates later. The reference never
+    /// goes back.
+    fn follow_guarantee_holds(tr: &Trajectory, offset: f64) -> std::result::Result<(), String> {
+        let mut tracker = ReferenceTracker::new(tr, ReferenceConfig::default()).unwrap();
+        let steps = 60;
+        let mut since_scan = 0;
+        for k in 0..=steps {
+            let t = tr.end_time() * k as f64 / steps as f64;
+            let on = path_point(tr, t, 10.0, Point::x());
+            let q = on.position + Point::new(-on.tangent.y, on.tangent.x) * offset;
+            let t0 = tracker.time();
+            let point = tracker.update(tr, &q);
+            let found = (point.position - q).norm();
+            if point.time < t0 {
+                return Err(format!("step {k}: went back from {t0} to {}", point.time));
+            }
+            if tracker.scan_due == SCAN_EVERY - 1 {
+                since_scan = 0;
+                let t1 = (t0 + tracker.config().horizon).min(tr.end_time());
+                let (_, brute) = brute_force(tr, &q, t0, t1, 2000);
+                if found > brute + 1e-9 {
+                    return Err(format!("step {k} (scan): found {found} brute {brute}"));
+                }
+            } else {
+                since_scan += 1;
+                let s = tr.state(point.time);
+                let offset = s.position - q;
+                let g = offset.dot(&s.velocity);
+                let dg = s.velocity.norm_squared() + offset.dot(&s.acceleration);
+                let scale = offset.norm() * s.velocity.norm();
+                if g.abs() > 1e-9 * scale || dg <= 0.0 || since_scan >= SCAN_EVERY {
+                    return Err(format!(
+                        "step {k} (follow): g {g} (scale {scale}), g' {dg}, {since_scan} since a scan"
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// A draw that failed the former form of `tracking_matches_brute_force` (seen on aarch64):
+    /// 6 m from 19 m/s (30 m/s², no car's stop), so the spline slows to 0.5 m/s in its last
+    /// centimetres and the distance to the point has two minima 4.7·10⁻⁹ m apart in the
+    /// window, at t = 0.3041 s and at the end (0.3146 s). At update 58 the tracker followed
+    /// the first (a local minimum, as documented) while the brute force of the whole window
+    /// took the end: the two references are equally near, and the next scan takes the closer.
+    #[test]
+    fn follows_a_local_minimum_where_two_are_equally_near() {
+        let lengths = [3.0, 3.0];
+        let turns = [0.0, 0.249_479_405_313_706, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        let (speed, offset) = (19.073_160_474_764_4, 1.838_594_542_487_448_4);
+        let tr = random_spline(&lengths, &turns, speed);
+        follow_guarantee_holds(&tr, offset).unwrap();
+        // The former assertion (the window's global minimum at every update) fails here.
+        let mut tracker = ReferenceTracker::new(&tr, ReferenceConfig::default()).unwrap();
+        let mut worst = 0.0f64;
+        for k in 0..=60 {
+            let t = tr.end_time() * f64::from(k) / 60.0;
+            let on = path_point(&tr, t, 10.0, Point::x());
+            let q = on.position + Point::new(-on.tangent.y, on.tangent.x) * offset;
+            let t0 = tracker.time();
+            let found = (tracker.update(&tr, &q).position - q).norm();
+            let t1 = (t0 + tracker.config().horizon).min(tr.end_time());
+            worst = worst.max(found - brute_force(&tr, &q, t0, t1, 2000).1);
+        }
+        assert!(worst > 1e-9 && worst < 1e-8, "{worst}");
+    }
+
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(32))]
+        #![proptest_config(estop_test_support::config(32))]
 
         /// Global closest point (reset) against brute-force sampling on random splines.
         #[test]
@@ -1018,8 +1156,8 @@ mod tests {
             prop_assert!(found <= brute + 1e-9, "found {} brute {}", found, brute);
         }
 
-        /// Following a point that moves along the path with a lateral offset: each step's
-        /// reference matches brute force over the search window.
+        /// Following a point that moves along the path with a lateral offset: every update
+        /// keeps the tracker's documented guarantee ([`follow_guarantee_holds`]).
         #[test]
         fn tracking_matches_brute_force(
             lengths in proptest::collection::vec(3.0f64..10.0, 2..8),
@@ -1028,19 +1166,8 @@ mod tests {
             offset in -2.0f64..2.0,
         ) {
             let tr = random_spline(&lengths, &turns, speed);
-            let mut tracker = ReferenceTracker::new(&tr, ReferenceConfig::default()).unwrap();
-            let steps = 60;
-            for k in 0..=steps {
-                let t = tr.end_time() * k as f64 / steps as f64;
-                let on = path_point(&tr, t, 10.0, Point::x());
-                let q = on.position + Point::new(-on.tangent.y, on.tangent.x) * offset;
-                let t0 = tracker.time();
-                let point = tracker.update(&tr, &q);
-                let found = (point.position - q).norm();
-                let t1 = (t0 + tracker.config().horizon).min(tr.end_time());
-                let (_, brute) = brute_force(&tr, &q, t0, t1, 2000);
-                prop_assert!(found <= brute + 1e-9, "step {}: found {} brute {}", k, found, brute);
-                prop_assert!(point.time >= t0);
+            if let Err(e) = follow_guarantee_holds(&tr, offset) {
+                prop_assert!(false, "{}", e);
             }
         }
 

@@ -786,7 +786,7 @@ fn apply(h: &mut Harness, a: &Action) {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
+    #![proptest_config(estop_test_support::config(256))]
 
     /// For any frames at any times: no autonomy frame reaches the vehicle while the gateway
     /// drives, its commands keep EN set, IGNORE clear, COUNT continuous and every value inside
@@ -1108,7 +1108,7 @@ fn a_pose_jump_before_the_trigger_is_not_held_against_the_stop() {
     assert_eq!(h.sup.plan_source(h.now), PlanSource::SafePath);
 }
 
-/// dbc/estop.dbc: any frame with EstopTrigger's ID triggers, however short or corrupt.
+/// python/estop/estop.dbc: any frame with EstopTrigger's ID triggers, however short or corrupt.
 #[test]
 fn a_malformed_trigger_frame_still_triggers() {
     for data in [&[][..], &[0xFF][..], &[0xFF; 8][..]] {
