@@ -38,12 +38,14 @@ pub enum ConfigError {
         reason: String,
     },
     /// A value is outside its domain.
-    #[error("{path}: {source}")]
+    #[error("{}:{} {source}", path.display(), line.map_or_else(String::new, |n| format!("{n}:")))]
     Invalid {
         /// The file.
         path: PathBuf,
         /// The offending setting.
         source: SettingsError,
+        /// The line that sets it, when the file sets it.
+        line: Option<usize>,
     },
 }
 
@@ -71,9 +73,10 @@ pub fn check_permissions(path: &Path, mode: u32, owner: u32, user: u32) -> Resul
 /// Parses TOML text ([`Config::from_toml`]); `path` names the file in errors.
 pub fn parse(text: &str, path: &Path) -> Result<Config, ConfigError> {
     Config::from_toml(text).map_err(|e| match e {
-        TextError::Invalid(source) => ConfigError::Invalid {
+        TextError::Invalid { source, line } => ConfigError::Invalid {
             path: path.to_owned(),
             source,
+            line,
         },
         other => ConfigError::Parse {
             path: path.to_owned(),

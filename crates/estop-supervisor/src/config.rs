@@ -414,8 +414,46 @@ pub enum ConfigError {
         message: String,
     },
     /// A value is outside its domain.
-    #[error(transparent)]
-    Invalid(#[from] SettingsError),
+    #[error("{}{source}", line.map_or_else(String::new, |n| format!("line {n}: ")))]
+    Invalid {
+        /// The setting and why.
+        source: SettingsError,
+        /// The line of the text that sets it (1-based), when the text sets it.
+        line: Option<usize>,
+    },
+}
+
+impl From<SettingsError> for ConfigError {
+    fn from(source: SettingsError) -> Self {
+        ConfigError::Invalid { source, line: None }
+    }
+}
+
+/// The line (1-based) of `text` that sets the setting `field` (`table.key` as the errors name
+/// it, the key possibly without its unit suffix: `timing.command_timeout` is set by
+/// `command_timeout_s` under `[timing]`); None when the text leaves it at its default.
+pub fn line_of(text: &str, field: &str) -> Option<usize> {
+    let (table, key) = field.split_once('.').unwrap_or(("", field));
+    let mut current = "";
+    for (n, line) in text.lines().enumerate() {
+        let line = line.split('#').next().unwrap_or("").trim();
+        if let Some(header) = line.strip_prefix('[').and_then(|l| l.strip_suffix(']')) {
+            current = header.trim();
+            continue;
+        }
+        let Some((name, _)) = line.split_once('=') else {
+            continue;
+        };
+        let name = name.trim();
+        let matches = name == key || name.strip_prefix(key).is_some_and(|r| r.starts_with('_'));
+        if current == table && matches {
+            return Some(n + 1);
+        }
+    }
+    // A whole table's error (`control`, `buses`): its header.
+    text.lines()
+        .position(|l| l.trim() == format!("[{field}]"))
+        .map(|n| n + 1)
 }
 
 fn seconds(field: &'static str, s: f64) -> Result<Duration, SettingsError> {
@@ -447,8 +485,12 @@ impl Config {
         let config: Config = toml::from_str(text).map_err(|e| ConfigError::Parse {
             message: e.to_string().trim_end().to_owned(),
         })?;
-        config.settings()?;
-        config.check_shell()?;
+        let at_line = |source: SettingsError| ConfigError::Invalid {
+            line: line_of(text, source.field),
+            source,
+        };
+        config.settings().map_err(at_line)?;
+        config.check_shell().map_err(at_line)?;
         Ok(config)
     }
 
@@ -702,5 +744,24 @@ mod tests {
         assert!(e.to_string().contains("buses"), "{e}");
         let e = parse("[reset]\ntoken = -1\n").unwrap_err();
         assert!(matches!(e, ConfigError::Parse { .. }), "{e}");
+    }
+}
+
+#[cfg(test)]
+mod line_tests {
+    use super::*;
+
+    #[test]
+    fn an_invalid_value_is_reported_at_its_line() {
+        let text = "# comment\n[timing]\ncommand_rate_hz = 50.0\ncommand_timeout_s = 0.5\n\n[planning]\nprofile = \"fast\" # no\n";
+        assert_eq!(line_of(text, "timing.command_timeout"), Some(4));
+        assert_eq!(line_of(text, "planning.profile"), Some(7));
+        assert_eq!(line_of(text, "planning.mu"), None);
+        match Config::from_toml(&text.replace("fast", "constant")) {
+            Err(e @ ConfigError::Invalid { line: Some(4), .. }) => {
+                assert!(e.to_string().starts_with("line 4: invalid `timing.command_timeout`"), "{e}");
+            }
+            other => panic!("{other:?}"),
+        }
     }
 }
