@@ -117,6 +117,47 @@ def _noise(noise: bool | Mapping[str, float] | None) -> bool | dict[str, float] 
     )
 
 
+#: What a ``gateway_config=`` argument may be: a path to a gateway TOML file, or its text.
+GatewayConfig = str | os.PathLike[str] | None
+
+
+def _gateway_config(config: GatewayConfig) -> tuple[str | None, str | None]:
+    """The TOML text of a ``gateway_config=`` argument and the name its errors give: a path
+    (an ``os.PathLike``, or a string without a newline or ``=``) is read; other strings are
+    the text itself. None: the shipped configuration (the gateway's defaults)."""
+    if config is None:
+        return None, None
+    if isinstance(config, str) and ("\n" in config or "=" in config or not config.strip()):
+        return config, "<gateway_config text>"
+    if not isinstance(config, str | os.PathLike):
+        raise TypeError(
+            "`gateway_config`: expected a path to a gateway TOML file, its text or None, "
+            f"got {type(config).__name__}"
+        )
+    path = Path(os.fspath(config))
+    try:
+        return path.read_text(encoding="utf-8"), str(path)
+    except (OSError, UnicodeDecodeError) as e:
+        raise SimulationError(f"invalid `gateway_config`: {path}: {e}") from None
+
+
+def _loop_arguments(
+    loop: str | None,
+    gateway_config: GatewayConfig,
+    fault: str | None,
+    fault_duration: float | None,
+) -> dict[str, Any]:
+    """The core's keywords of the ``loop=`` arguments."""
+    text, name = _gateway_config(gateway_config)
+    return {
+        "loop": loop,
+        "gateway_config": text,
+        "gateway_config_file": name,
+        "fault": fault,
+        "fault_duration": fault_duration,
+    }
+
+
 def _path(path: object) -> Path:
     """A file-system path argument: TypeError naming `path` for anything else."""
     try:
@@ -164,7 +205,15 @@ class SimResult:
     summary : dict
         The per-trial fields of this run.
     plan : Plan
-        The planned stop.
+        The planned stop (the gateway loop's: the plan from the path's start, which the
+        gateway re-makes from the car's state every 0.2 s before the fault).
+    loop : str
+        "core" or "gateway" (which loop ran the stop).
+    gateway : dict or None
+        The gateway loop's record: ``cause`` (what triggered), ``plan_source`` (the stop the
+        supervisor chose), ``trigger_time`` (s after the fault), ``tracker_fault``,
+        ``plans_ready``, ``replans_requested``, ``deadline_misses``, ``dbw_faults`` (breaches
+        of the DBW modules' rules) and ``state`` at the end; None for the core loop.
     """
 
     def __init__(self, raw: Mapping[str, Any], *, speed: float, profile: str, mu: float):
@@ -188,6 +237,9 @@ class SimResult:
         self.front = _axle(c, "front")
         self.rear = _axle(c, "rear")
         self.stop_position = np.asarray(self.summary["stop_position"], dtype=float)
+        self.loop = str(raw.get("loop", "core"))
+        gateway = raw.get("gateway")
+        self.gateway: dict[str, Any] | None = None if gateway is None else dict(gateway)
 
     def __getattr__(self, name: str) -> Any:
         if not name.startswith("_"):
@@ -251,6 +303,10 @@ def simulate(
     path_tolerance: float | None = None,
     trial: int | None = None,
     law: str | None = None,
+    loop: str | None = None,
+    gateway_config: GatewayConfig = None,
+    fault: str | None = None,
+    fault_duration: float | None = None,
 ) -> SimResult:
     """Simulate one e-stop in closed loop.
 
@@ -292,14 +348,34 @@ def simulate(
     law : {"lqr", "lag_lqr", "mpc"}, optional
         The path-tracking law (see :class:`estop.Controller`); None takes
         ``estop.DEFAULTS["law"]``.
+    loop : {"core", "gateway"}, optional
+        What runs the stop. "core" (None): the controller at ``control_rate`` measuring the
+        plant directly and actuating it directly, the trigger at t = 0 at the path's start.
+        "gateway": the gateway's own supervisor, configured as the binary is by
+        ``gateway_config``, driving the plant through the frames of both buses (the INS, the
+        DBW modules' reports and commands at their rates, the autonomy's commands and SafePath
+        until the ``fault``), the fault when the car reaches the path's start. With the gateway
+        loop the configuration gives the controller's vehicle, profile, μ and law;
+        ``vehicle``, ``profile``, ``mu`` and ``law`` given here override it, and
+        ``control_rate`` is the configuration's.
+    gateway_config : path or str, optional
+        The gateway's TOML (a file, or its text; None: the shipped defaults). Only with
+        ``loop="gateway"``.
+    fault : str, optional
+        What goes wrong (gateway loop): "silence" (None: the autonomy falls silent),
+        "trigger_frame", "local_trigger", "stale_path", "no_path" or "nonsense".
+    fault_duration : float, optional
+        A stale path's age or the nonsense's length before the silence, s.
 
     Raises
     ------
     PlanningError
         For bad waypoints, speed, profile or μ.
     SimulationError
-        For bad plant, noise or loop settings; the message names the argument.
+        For bad plant, noise, loop settings, loop, gateway configuration or fault; the message
+        names the argument (and the configuration's file, line and key).
     """
+    loop_arguments = _loop_arguments(loop, gateway_config, fault, fault_duration)
     if trial is not None:
         raw = run_trial(
             waypoints,
@@ -316,6 +392,7 @@ def simulate(
             record_every=record_every,
             path_tolerance=path_tolerance,
             law=law,
+            **loop_arguments,
         )
         summary = raw["summary"]
         plan: Plan = raw["plan"]
@@ -350,6 +427,7 @@ def simulate(
         record_every=record_every,
         path_tolerance=path_tolerance,
         law=law,
+        **loop_arguments,
     )
     return SimResult(raw, speed=speed, profile=raw["plan"].profile, mu=raw["plan"].mu)
 
@@ -380,6 +458,13 @@ class Campaign:
     all_traces: bool = False
     worst: int = 0
     sample_traces: int = 0
+    #: The tracking law asked for (None: the default), and the loop that runs the trials with
+    #: the gateway loop's configuration (TOML text), fault and fault duration.
+    law: str | None = None
+    loop: str = "core"
+    gateway_config: str | None = None
+    fault: str | None = None
+    fault_duration: float | None = None
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Campaign):
@@ -400,6 +485,11 @@ class Campaign:
                 "all_traces",
                 "worst",
                 "sample_traces",
+                "law",
+                "loop",
+                "gateway_config",
+                "fault",
+                "fault_duration",
             )
         )
         return (
@@ -449,6 +539,11 @@ class Campaign:
             record_every=record_every,
             path_tolerance=self.path_tolerance,
             trial=trial,
+            law=self.law,
+            loop=self.loop,
+            gateway_config=self.gateway_config,
+            fault=self.fault,
+            fault_duration=self.fault_duration,
         )
 
 
@@ -907,6 +1002,10 @@ def monte_carlo(
     executor: Any = None,
     chunk: int | None = None,
     progress: Callable[[int], None] | None = None,
+    loop: str | None = None,
+    gateway_config: GatewayConfig = None,
+    fault: str | None = None,
+    fault_duration: float | None = None,
 ) -> MonteCarloResult:
     """Section 4.3's Monte Carlo: the e-stop of :func:`simulate` on drawn plants.
 
@@ -937,11 +1036,17 @@ def monte_carlo(
         worker, at most 1000). Without an executor, chunks run one after another, calling
         ``progress(done)`` after each.
 
+    loop, gateway_config, fault, fault_duration
+        As :func:`simulate`: ``loop="gateway"`` runs every trial through the gateway's own
+        supervisor (with its configuration), the fault when the car reaches the path's start
+        (or the drawn trigger point).
+
     The other arguments are those of :func:`simulate` (the profile by default section 4.3's,
     ``estop.DEFAULTS["monte_carlo_profile"]``, friction-aware); None takes ``estop.DEFAULTS``.
     Results are identical for a seed whatever ``threads``, ``chunk`` or ``executor`` is.
     """
     indices = _trial_indices(trials if trials is not None else int(_core.DEFAULTS["trials"]))
+    loop_arguments = _loop_arguments(loop, gateway_config, fault, fault_duration)
     v = vehicle if vehicle is not None else Vehicle.mkz()
     campaign_plant = _campaign_plant(plant)
     spec: dict[str, Any] = {
@@ -960,10 +1065,15 @@ def monte_carlo(
         "sample_traces": sample_traces,
         "path_tolerance": path_tolerance,
         "law": law,
+        "loop": loop,
+        # The text travels to the chunks (and a cluster's workers), not the path.
+        "gateway_config": loop_arguments["gateway_config"],
+        "fault": fault,
+        "fault_duration": fault_duration,
     }
     if executor is not None or chunk is not None:
         return _chunked(waypoints, speed, indices, spec, executor, chunk, progress)
-    raw = run_monte_carlo(waypoints, speed, trials=indices, **spec)
+    raw = run_monte_carlo(waypoints, speed, trials=indices, **{**spec, **loop_arguments})
     d = _core.DEFAULTS
     plan: Plan = raw["plan"]
     scenario = Campaign(
@@ -984,6 +1094,11 @@ def monte_carlo(
         all_traces=bool(traces),
         worst=int(d["worst"] if worst is None else worst),
         sample_traces=int(d["sample_traces"] if sample_traces is None else sample_traces),
+        law=law,
+        loop=str(loop or "core"),
+        gateway_config=loop_arguments["gateway_config"],
+        fault=fault,
+        fault_duration=fault_duration,
     )
     result = MonteCarloResult._from_raw(raw, scenario)
     if progress is not None:

@@ -359,10 +359,11 @@ impl GatewayLoop {
             path: Periodic::new(5 * grid, period(r.path_rate)),
         };
 
-        // The curve runs at about 1 m/s: a window of 20 m of it, sampled every 0.3 m.
+        // The curve runs at about 1 m/s: a window of 5 m of it (the car moves a few
+        // centimetres between two samples), sampled every 0.16 m.
         let reference_config = ReferenceConfig {
-            horizon: 20.0,
-            samples: 64,
+            horizon: 5.0,
+            samples: 32,
             ..ReferenceConfig::for_vehicle(&self.settings.vehicle)
         };
         let mut tracker = ReferenceTracker::new(world.reference(), reference_config)?;

@@ -133,8 +133,9 @@ impl Fault {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GatewayLoopSettings {
     /// Seconds the autonomy drives well (along the path, at the entry speed) before the fault
-    /// or, for a fault with a lead, before its misbehaviour. Default 1 s: five of the
-    /// gateway's pre-planning periods.
+    /// or, for a fault with a lead, before its misbehaviour. Default 0.5 s: the gateway has
+    /// armed, received SafePaths and re-planned twice (every 0.2 s) when the fault comes, so
+    /// the plan in use is as old as it is in steady driving.
     pub pre_fault: f64,
     /// The fault (default [`Fault::Silence`]).
     pub fault: Fault,
@@ -162,7 +163,7 @@ pub struct GatewayLoopSettings {
 impl Default for GatewayLoopSettings {
     fn default() -> Self {
         GatewayLoopSettings {
-            pre_fault: 1.0,
+            pre_fault: 0.5,
             fault: Fault::Silence,
             bus_latency: 270e-6,
             plan_latency: 0.02,

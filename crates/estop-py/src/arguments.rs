@@ -150,3 +150,8 @@ pub fn record_every(obj: &Bound<'_, PyAny>) -> PyResult<Option<i128>> {
         integer(obj, "record_every").map(Some)
     }
 }
+
+/// `fault_duration`: seconds, or None.
+pub fn fault_duration(obj: &Bound<'_, PyAny>) -> PyResult<Option<f64>> {
+    optional_real(obj, "fault_duration")
+}

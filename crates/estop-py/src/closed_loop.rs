@@ -10,7 +10,7 @@ use estop_core::planning::{Profile, Solver, StopOptions};
 use estop_core::sim::schema::{Kind, STATUS_NAMES, TRACE_COLUMNS, TRIAL_FIELDS, Value};
 use estop_core::sim::{
     ActuatorSettings, ClosedLoop, Integration, LoopSettings, PlantParameters, Sample, SensorNoise,
-    TireModel, TrialResult,
+    Sensors, TireModel, TrialDraw, TrialResult,
 };
 use numpy::PyArray1;
 use pyo3::prelude::*;
@@ -20,6 +20,7 @@ use crate::convert::to_array1;
 use crate::errors::{IntoPyResult, invalid, type_error};
 use crate::planning::{PyPlan, waypoints};
 use crate::plant::{index, tire_model};
+use crate::stop_loop::{Chosen, LoopArgs};
 use crate::vehicle::{PyVehicle, or_mkz};
 
 const D: Domain = Domain::Simulation;
@@ -499,7 +500,8 @@ pub fn run_dict<'py>(
 #[pyo3(signature = (
     waypoints, speed, *, profile = None, mu = None, vehicle = None, plant = None, seed = 0,
     noise = None, control_rate = None, timeout = None, record_every = None,
-    path_tolerance = None, law = None,
+    path_tolerance = None, law = None, r#loop = None, gateway_config = None,
+    gateway_config_file = None, fault = None, fault_duration = None,
 ))]
 #[allow(clippy::too_many_arguments)]
 fn run_closed_loop<'py>(
@@ -517,6 +519,11 @@ fn run_closed_loop<'py>(
     #[pyo3(from_py_with = crate::arguments::record_every)] record_every: Option<i128>,
     #[pyo3(from_py_with = crate::arguments::path_tolerance)] path_tolerance: Option<f64>,
     #[pyo3(from_py_with = crate::arguments::law)] law: Option<&str>,
+    r#loop: Option<&str>,
+    gateway_config: Option<&str>,
+    gateway_config_file: Option<&str>,
+    fault: Option<&str>,
+    #[pyo3(from_py_with = crate::arguments::fault_duration)] fault_duration: Option<f64>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let speed = crate::convert::real(speed, "speed")?;
     let seed = index(seed, "seed")?;
@@ -528,45 +535,71 @@ fn run_closed_loop<'py>(
         path_tolerance,
         defaults.record_every,
     )?;
-    let vehicle = or_mkz(vehicle.as_ref());
-    let defaults = StopOptions::default();
-    let closed_loop = plan_closed_loop(
+    let args = LoopArgs {
+        kind: r#loop,
+        gateway_config,
+        gateway_config_file,
+        fault,
+        fault_duration,
+    };
+    let chosen = crate::stop_loop::choose(
         py,
         waypoints,
         speed,
         profile,
-        defaults.profile,
+        StopOptions::default().profile,
         mu,
-        vehicle,
+        vehicle.as_ref().map(|v| v.inner),
         law,
         settings,
+        control_rate.is_some(),
+        &args,
     )?;
+    let nominal = chosen.nominal();
+    let plan_mu = nominal.plan().friction.mu;
     let noise = sensor_noise(noise)?;
     let plant = plant
         .unwrap_or_else(PyPlantSettings::ideal)
-        .parameters(vehicle, mu.unwrap_or(defaults.mu))
+        .parameters(*nominal.vehicle(), plan_mu)
         .py()?;
-    let run = py.detach(|| {
-        let mut trace = closed_loop.trace_buffer();
-        closed_loop
-            .simulate(&plant, noise, seed, Some(&mut trace))
-            .map(|summary| TrialResult {
-                trial: 0,
-                plant,
-                noise,
-                speed: closed_loop.plan().speed,
-                trigger: 0.0,
-                sample_key: 0,
-                failed: estop_core::sim::monte_carlo::failed(
-                    &summary,
-                    closed_loop.settings().path_tolerance,
-                ),
-                summary,
-                trace: Some(trace),
-            })
-    });
-    let result = run.py()?;
-    run_dict(py, &closed_loop, &result)
+    let draw = TrialDraw {
+        plant,
+        noise,
+        speed: nominal.plan().speed,
+        trigger: 0.0,
+    };
+    let (summary, trace, gateway) = py
+        .detach(|| {
+            let mut trace = nominal.trace_buffer();
+            let mut sensors = Sensors::seeded(noise, seed, 0)?;
+            let (summary, gateway) = match &chosen {
+                Chosen::Core(c) => (c.run(&plant, &mut sensors, Some(&mut trace))?, None),
+                Chosen::Gateway(g) => {
+                    let r = g.run(&draw, &mut sensors, Some(&mut trace), None)?;
+                    (r.summary, Some(r))
+                }
+            };
+            Ok::<_, estop_core::Error>((summary, trace, gateway))
+        })
+        .py()?;
+    let result = TrialResult {
+        trial: 0,
+        plant,
+        noise,
+        speed: draw.speed,
+        trigger: 0.0,
+        sample_key: 0,
+        failed: estop_core::sim::monte_carlo::failed(&summary, nominal.settings().path_tolerance),
+        summary,
+        trace: Some(trace),
+    };
+    let out = run_dict(py, nominal, &result)?;
+    out.set_item("loop", chosen.name())?;
+    match gateway {
+        Some(r) => out.set_item("gateway", crate::stop_loop::gateway_dict(py, &r)?)?,
+        None => out.set_item("gateway", py.None())?,
+    }
+    Ok(out)
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

@@ -17,6 +17,7 @@ mod monte_carlo;
 mod planning;
 mod plant;
 mod schema;
+mod stop_loop;
 mod vehicle;
 
 /// The extension module; its name matches `[lib] name` and `module-name = "estop._core"`.

@@ -3,7 +3,6 @@
 //! (`Realistic::default`, `estop_core::sim::monte_carlo`'s constants, `LoopSettings`).
 
 use estop_core::Domain;
-use estop_core::planning::StopOptions;
 use estop_core::sim::monte_carlo::{
     DEFAULT_PROFILE, DEFAULT_RECORD_EVERY, DEFAULT_SAMPLE_TRACES, DEFAULT_TRIALS, DEFAULT_WORST,
     MAX_TRIALS,
@@ -16,14 +15,15 @@ use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyString, PyTuple};
 
 use crate::closed_loop::{
-    PyPlantSettings, loop_settings, noise_dict, plan_closed_loop, plant_dict, run_dict,
-    sensor_noise, trace_dict, trial_arrays,
+    PyPlantSettings, loop_settings, noise_dict, plant_dict, run_dict, sensor_noise, trace_dict,
+    trial_arrays,
 };
 use crate::convert::{optional_integer, pair};
 use crate::errors::{IntoPyResult, invalid, type_error};
 use crate::planning::PyPlan;
 use crate::plant::{index, tire_model};
-use crate::vehicle::{PyVehicle, or_mkz};
+use crate::stop_loop::LoopArgs;
+use crate::vehicle::PyVehicle;
 
 const D: Domain = Domain::Simulation;
 
@@ -215,21 +215,25 @@ fn campaign(
     noise: Option<&Bound<'_, PyAny>>,
     law: Option<&str>,
     settings: LoopSettings,
+    control_rate_given: bool,
+    args: &LoopArgs<'_>,
 ) -> PyResult<MonteCarlo> {
-    let vehicle = or_mkz(vehicle);
     let kind = plant_kind(plant)?;
-    let closed_loop = plan_closed_loop(
+    let chosen = crate::stop_loop::choose(
         py,
         waypoints,
         speed,
         profile,
         DEFAULT_PROFILE,
         mu,
-        vehicle,
+        vehicle.map(|v| v.inner),
         law,
         settings,
+        control_rate_given,
+        args,
     )?;
-    let mu = mu.unwrap_or(StopOptions::default().mu);
+    let vehicle = *chosen.nominal().vehicle();
+    let mu = chosen.nominal().plan().friction.mu;
     let noise = sensor_noise(noise)?;
     let (nominal, draws) = match kind {
         PlantKind::Paper(s) => (s.parameters(vehicle, mu).py()?, Draws::Table3),
@@ -238,7 +242,7 @@ fn campaign(
             Draws::Realistic(r),
         ),
     };
-    MonteCarlo::new(closed_loop, nominal, noise, seed)
+    MonteCarlo::with_loop(chosen.into_stop_loop(), nominal, noise, seed)
         .and_then(|mc| mc.with_draws(draws))
         .py()
 }
@@ -329,7 +333,8 @@ fn describe<'py>(py: Python<'py>, mc: &MonteCarlo) -> PyResult<Bound<'py, PyDict
     waypoints, speed, *, trials = None, seed = 0, profile = None, mu = None,
     vehicle = None, plant = None, noise = None, control_rate = None, timeout = None,
     traces = false, record_every = None, threads = None, worst = None, sample_traces = None,
-    path_tolerance = None, law = None,
+    path_tolerance = None, law = None, r#loop = None, gateway_config = None,
+    gateway_config_file = None, fault = None, fault_duration = None,
 ))]
 #[allow(clippy::too_many_arguments)]
 fn run_monte_carlo<'py>(
@@ -352,9 +357,21 @@ fn run_monte_carlo<'py>(
     #[pyo3(from_py_with = optional_integer)] sample_traces: Option<i128>,
     path_tolerance: Option<f64>,
     law: Option<&str>,
+    r#loop: Option<&str>,
+    gateway_config: Option<&str>,
+    gateway_config_file: Option<&str>,
+    fault: Option<&str>,
+    #[pyo3(from_py_with = crate::arguments::fault_duration)] fault_duration: Option<f64>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let speed = crate::convert::real(speed, "speed")?;
     let seed = index(seed, "seed")?;
+    let args = LoopArgs {
+        kind: r#loop,
+        gateway_config,
+        gateway_config_file,
+        fault,
+        fault_duration,
+    };
     let indices = match trials {
         Some(t) => trial_indices(t)?,
         None => (0..DEFAULT_TRIALS).collect(),
@@ -384,6 +401,8 @@ fn run_monte_carlo<'py>(
         noise,
         law,
         settings,
+        control_rate.is_some(),
+        &args,
     )?;
     let pool = match threads {
         None => None,
@@ -436,7 +455,8 @@ fn run_monte_carlo<'py>(
 #[pyo3(signature = (
     waypoints, speed, *, trial, seed = 0, profile = None, mu = None,
     vehicle = None, plant = None, noise = None, control_rate = None, timeout = None,
-    record_every = None, path_tolerance = None, law = None,
+    record_every = None, path_tolerance = None, law = None, r#loop = None,
+    gateway_config = None, gateway_config_file = None, fault = None, fault_duration = None,
 ))]
 #[allow(clippy::too_many_arguments)]
 fn run_trial<'py>(
@@ -455,10 +475,22 @@ fn run_trial<'py>(
     #[pyo3(from_py_with = crate::arguments::record_every)] record_every: Option<i128>,
     #[pyo3(from_py_with = crate::arguments::path_tolerance)] path_tolerance: Option<f64>,
     #[pyo3(from_py_with = crate::arguments::law)] law: Option<&str>,
+    r#loop: Option<&str>,
+    gateway_config: Option<&str>,
+    gateway_config_file: Option<&str>,
+    fault: Option<&str>,
+    #[pyo3(from_py_with = crate::arguments::fault_duration)] fault_duration: Option<f64>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let speed = crate::convert::real(speed, "speed")?;
     let seed = index(seed, "seed")?;
     let trial = index(trial, "trial")?;
+    let args = LoopArgs {
+        kind: r#loop,
+        gateway_config,
+        gateway_config_file,
+        fault,
+        fault_duration,
+    };
     let settings = loop_settings(
         control_rate,
         timeout,
@@ -478,6 +510,8 @@ fn run_trial<'py>(
         noise,
         law,
         settings,
+        control_rate.is_some(),
+        &args,
     )?;
     let result: TrialResult = py.detach(|| mc.trial(trial, true)).py()?;
     // The trial's own stop (another speed or trigger point plans another one).
@@ -490,6 +524,8 @@ fn run_trial<'py>(
     };
     let out = run_dict(py, &closed_loop, &result)?;
     out.set_item("campaign", describe(py, &mc)?)?;
+    out.set_item("loop", args.kind.unwrap_or("core"))?;
+    out.set_item("gateway", py.None())?;
     Ok(out)
 }
 

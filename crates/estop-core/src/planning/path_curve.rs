@@ -179,7 +179,10 @@ mod tests {
         assert!((from.heading - on.heading).abs() < 1e-6);
         let path = curve.ahead_of(&from).unwrap();
         assert_eq!(path.first(), from.position);
-        assert!(path.points()[1].x > 29.0, "the waypoint 0.6 m ahead is dropped");
+        assert!(
+            path.points()[1].x > 29.0,
+            "the waypoint 0.6 m ahead is dropped"
+        );
         assert_eq!(path.last(), w.last());
         // At the path's end only the last waypoint remains ahead.
         let near_end = curve.closest(&Point::new(69.0, 4.0)).unwrap();

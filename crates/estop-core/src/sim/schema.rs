@@ -2,7 +2,7 @@
 //! campaign and the status codes, each with its unit. The Python bindings export these tables
 //! and `estop` builds its result attributes, CSV headers and files from them.
 
-use super::closed_loop::Sample;
+use super::closed_loop::{Sample, StopKind};
 use super::monte_carlo::TrialResult;
 use super::plant::{PlantState, TireForces};
 use crate::control::Status;
@@ -213,7 +213,7 @@ const fn field(
 
 /// The per-trial fields of a campaign, in order: the trial, its summary (every control step),
 /// then what it drew.
-pub const TRIAL_FIELDS: [TrialField; 41] = [
+pub const TRIAL_FIELDS: [TrialField; 45] = [
     field(Kind::Count, "trial", "", "trial index", |r| {
         Value::Count(r.trial)
     }),
@@ -306,6 +306,34 @@ pub const TRIAL_FIELDS: [TrialField; 41] = [
     field(Kind::Count, "fallbacks", "", "fallback commands", |r| {
         Value::Count(r.summary.fallbacks as u64)
     }),
+    field(
+        Kind::Real,
+        "reaction_time",
+        "s",
+        "fault to the first stop command",
+        |r| Value::Real(r.summary.reaction_time),
+    ),
+    field(
+        Kind::Count,
+        "replans",
+        "",
+        "plans followed after the trigger",
+        |r| Value::Count(u64::from(r.summary.replans)),
+    ),
+    field(
+        Kind::Flag,
+        "fallback_stop",
+        "",
+        "the straight fallback stop from the trigger",
+        |r| Value::Flag(r.summary.stop_kind == StopKind::Fallback),
+    ),
+    field(
+        Kind::Flag,
+        "handed_over",
+        "",
+        "the planned stop handed over to the fallback",
+        |r| Value::Flag(r.summary.stop_kind == StopKind::HandedOver),
+    ),
     field(Kind::Count, "steps", "", "control steps", |r| {
         Value::Count(r.summary.steps as u64)
     }),
