@@ -71,7 +71,7 @@ fmt: env ## format Rust and Python sources
 	$(BIN)/ruff check --fix python tests
 
 test-rust: ## Rust unit and property tests (fixed seeds)
-	$(DETERMINISTIC) cargo test --workspace --locked
+	$(DETERMINISTIC) cargo test --profile optimised-test --workspace --locked
 
 test-thorough: build ## property tests from random seeds, THOROUGH_SCALE times the cases (not in CI)
 	ESTOP_PROPTEST_SCALE=$(THOROUGH_SCALE) PROPTEST_CASES=$$((256 * $(THOROUGH_SCALE))) \
@@ -109,16 +109,16 @@ gateway-aarch64: cross-deps ## build the gateway for the Pi Zero 2 (aarch64, Cor
 	$(CROSS_CARGO) build --release --locked --target $(CROSS_TARGET) -p estop-gateway --bins
 	@echo "built $(GATEWAY_AARCH64)"
 
-# The binary (release), then the unit-test harnesses `test-aarch64` runs (profile cross-test, see
+# The binary (release), then the unit-test harnesses `test-aarch64` runs (profile optimised-test, see
 # Cargo.toml; the integration tests under tests/ — fuzz, soak, bad input — run on x86-64 only:
 # building them for aarch64 would only cost time).
 cross-build: cross-deps
 	$(CROSS_CARGO) build --release --locked --target $(CROSS_TARGET) -p estop-gateway --bins
-	$(CROSS_CARGO) test --no-run --profile cross-test --locked --target $(CROSS_TARGET) \
+	$(CROSS_CARGO) test --no-run --profile optimised-test --locked --target $(CROSS_TARGET) \
 		-p estop-gateway -p estop-supervisor -p estop-core --lib --bins
 
 test-aarch64: cross-build ## the gateway's, the supervisor's and estop-core's tests under qemu-aarch64-static
-	$(DETERMINISTIC) $(CROSS_CARGO) test --profile cross-test --locked --target $(CROSS_TARGET) \
+	$(DETERMINISTIC) $(CROSS_CARGO) test --profile optimised-test --locked --target $(CROSS_TARGET) \
 		-p estop-gateway -p estop-supervisor -p estop-core --lib --bins
 
 stubtest: build ## check python/estop/_core.pyi against the extension

@@ -13,7 +13,7 @@ import estop
 
 W = estop.scenarios.lane_change()
 #: Arguments whose valid values are strings: "1" is a bad value there, not a bad type.
-STRINGS = {"profile", "solver", "law", "plant"}
+STRINGS = {"profile", "solver", "law", "plant", "loop", "gateway_config", "fault"}
 
 
 def arguments(function: Callable[..., Any]) -> list[str]:

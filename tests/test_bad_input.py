@@ -112,7 +112,8 @@ def test_huge_inputs_are_clear_errors_or_bounded(case_id: str) -> None:
 
 
 def test_every_public_name_has_an_entry() -> None:
-    covered = {e.name for e in catalog.ENTRIES}
+    # An entry may check one way of calling a name ("simulate(loop=gateway)").
+    covered = {e.name.split("(", 1)[0] for e in catalog.ENTRIES}
     missing = [n for n in catalog.public_names() if n not in covered]
     assert not missing, f"public names without bad-input coverage: {missing}"
     stale = sorted(covered - set(catalog.public_names()))

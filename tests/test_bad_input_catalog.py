@@ -622,6 +622,15 @@ def _scenario_args(*, monte_carlo: bool) -> dict[str, Arg]:
         ),
         "path_tolerance": Arg(0.3, _optional_reals(positive=True)),
         "law": Arg("lqr", _optional(_choices("lag_lqr"))),
+        "loop": Arg("core", _optional(_choices("gateway"))),
+        # The gateway loop's options without the gateway loop.
+        "gateway_config": Arg(
+            None, [Case("core loop", "", "reject"), Case("None", None, "accept")]
+        ),
+        "fault": Arg(None, [Case("core loop", "silence", "reject"), Case("None", None, "accept")]),
+        "fault_duration": Arg(
+            None, [Case("core loop", 0.5, "reject"), Case("None", None, "accept")]
+        ),
     }
     if monte_carlo:
         args["seed"] = Arg(0, [c for c in _ints(big=2**64) if c.label != "absurd"])
@@ -650,11 +659,62 @@ def _scenario_args(*, monte_carlo: bool) -> dict[str, Arg]:
     return args
 
 
+def _gateway_loop_args(*, monte_carlo: bool) -> dict[str, Arg]:
+    """The gateway loop's own options (the rest as :func:`_scenario_args` checks them)."""
+    args = {
+        "waypoints": Arg(W, []),
+        "speed": Arg(10.0, []),
+        "loop": Arg("gateway", []),
+        "noise": Arg(False, []),
+        "gateway_config": Arg("", _optional(_configs())),
+        # (None is the silence, which takes no fault_duration: that error names the duration.)
+        "fault": Arg("nonsense", [c for c in _choices("nonsense") if c.label != "None"]),
+        "fault_duration": Arg(
+            0.2, [c for c in _optional_reals(positive=True) if c.label != "None"]
+        ),
+        "control_rate": Arg(None, [Case("any", 500.0, "reject")]),
+    }
+    if monte_carlo:
+        args["trials"] = Arg(2, [])
+    return args
+
+
 def _cli(argv: list[str]) -> Case:
     return Case(" ".join(argv), argv, "reject")
 
 
 CLI_CASES = [
+    _cli(["simulate", "--speed", "10", "--loop", "bogus", "--out", "OUT"]),
+    _cli(["simulate", "--speed", "10", "--fault", "silence", "--out", "OUT"]),
+    _cli(["simulate", "--speed", "10", "--loop", "gateway", "--fault", "bogus", "--out", "OUT"]),
+    _cli(
+        [
+            "simulate",
+            "--speed",
+            "10",
+            "--loop",
+            "gateway",
+            "--gateway-config",
+            "/nonexistent.toml",
+            "--out",
+            "OUT",
+        ]
+    ),
+    _cli(
+        [
+            "simulate",
+            "--speed",
+            "10",
+            "--loop",
+            "gateway",
+            "--fault",
+            "nonsense",
+            "--fault-duration",
+            "nan",
+            "--out",
+            "OUT",
+        ]
+    ),
     _cli(["simulate", "--speed", "nan", "--out", "OUT"]),
     _cli(["simulate", "--speed", "inf", "--out", "OUT"]),
     _cli(["simulate", "--speed", "-3", "--out", "OUT"]),
@@ -1341,6 +1401,10 @@ ENTRIES: list[Entry] = [
     # Simulation.
     Entry("simulate", lambda: estop.simulate, _scenario_args(monte_carlo=False)),
     Entry("monte_carlo", lambda: estop.monte_carlo, _scenario_args(monte_carlo=True)),
+    Entry("simulate(loop=gateway)", lambda: estop.simulate, _gateway_loop_args(monte_carlo=False)),
+    Entry(
+        "monte_carlo(loop=gateway)", lambda: estop.monte_carlo, _gateway_loop_args(monte_carlo=True)
+    ),
     Entry(
         "trial_chunks",
         lambda: estop.trial_chunks,

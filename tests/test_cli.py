@@ -81,7 +81,8 @@ def test_simulate_writes_figures_summary_and_time_series(tmp_path: Path) -> None
     ):
         assert (out / name).stat().st_size > 0
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["settings"]["profile"] == "constant"
+    assert summary["settings"]["profile"] == estop.DEFAULTS["profile"] == "friction_aware"
+    assert summary["settings"]["law"] == estop.DEFAULTS["law"] == "mpc"
     assert not summary["settings"]["noise"]
     assert summary["results"]["max_lateral_error"] <= 0.02
     header = (out / "timeseries.csv").read_text().splitlines()[0].split(",")
@@ -377,8 +378,19 @@ def strict_load(path: Path) -> Any:
 def test_a_stop_outside_the_friction_circle_fails_with_exit_code_one(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    # The paper's 20 m/s constant stop: it leaves the friction circle (Figure 10).
-    args = ["simulate", "--speed", "20", "--no-noise", "--no-figures", "--out", str(tmp_path)]
+    # The paper's 20 m/s constant stop, asked for by name: it leaves the friction circle
+    # (Figure 10).
+    paper = ["--profile", "constant", "--law", "lqr"]
+    args = [
+        "simulate",
+        "--speed",
+        "20",
+        *paper,
+        "--no-noise",
+        "--no-figures",
+        "--out",
+        str(tmp_path),
+    ]
     assert cli.main(args) == 1
     out = capsys.readouterr().out
     assert "FAIL  max_utilization" in out
@@ -395,7 +407,7 @@ def test_a_stop_outside_the_friction_circle_fails_with_exit_code_one(
     assert util["measured"] == pytest.approx(
         max(summary["results"]["max_front_utilization"], summary["results"]["max_rear_utilization"])
     )
-    assert util["bound"] == 1.0
+    assert util["bound"] == estop.DEFAULTS["utilization_limit"]
     assert next(f["code"] for f in verdict["findings"]) == "exceeds_friction"
     assert summary["plan"]["exceeds_friction"]
     assert not summary["plan"]["feasible"]
@@ -412,15 +424,16 @@ def test_limits_are_options_with_defaults(
     assert summary["limits"] == {
         "max_lateral_error": 0.15,
         "max_stop_error": 0.5,
-        "max_utilization": 1.0,
+        "max_utilization": estop.DEFAULTS["utilization_limit"],
     }
+    assert summary["limits"]["max_utilization"] < 1.0  # a saturated tyre fails
     assert summary["verdict"]["passed"]
     capsys.readouterr()
-    # A tighter lateral limit than the run's 0.73 cm fails, the others still pass.
-    args = [*base, "--max-lateral-error", "0.005", "--max-utilization", "0.9"]
+    # A tighter lateral limit than the run's 0.46 cm fails, the others still pass.
+    args = [*base, "--max-lateral-error", "0.002", "--max-utilization", "0.9"]
     assert cli.main([*args, "--out", str(tmp_path / "b")]) == 1
     out = capsys.readouterr().out
-    assert "FAIL  max_lateral_error 0.007 m > 0.005 m (--max-lateral-error)" in out
+    assert "FAIL  max_lateral_error 0.005 m > 0.002 m (--max-lateral-error)" in out
     assert "PASS  max_utilization" in out
     checks = strict_load(tmp_path / "b" / "summary.json")["verdict"]["checks"]
     assert [c["passed"] for c in checks] == [False, True, True, True]
@@ -677,7 +690,7 @@ def test_one_vocabulary_and_one_unit_on_every_screen(
     text = capsys.readouterr().out
     header = text.splitlines()[0]
     assert header.startswith("e-stop 'lane change' at 17 m/s: realistic (nominal) plant, law")
-    assert " law lag_lqr, profile constant, mu 1" in header
+    assert " law lag_lqr, profile friction_aware, mu 1" in header
     summary = json.loads((tmp_path / "lag_lqr" / "summary.json").read_text())
     results = summary["results"]
     # summary.json's results are the schema's fields, under their names, with their units.

@@ -56,7 +56,7 @@ def test_a_diverging_lqr_still_stops_at_standstill() -> None:
     """The LQR leaves the path with a 0.15 s steering lag on Fiala tyres; the lost-tracking stop
     brakes it to rest instead of letting it drive on."""
     plant = estop.PlantSettings(tire="fiala", steering_time_constant=0.15)
-    r = estop.simulate(W, 15.0, noise=False, plant=plant, law="lqr")
+    r = estop.simulate(W, 15.0, noise=False, plant=plant, profile="constant", law="lqr")
     assert r.summary["max_lateral_error"] > 2.0  # it did diverge
     assert not r.summary["timed_out"]
     assert "tracking_lost" in set(r.status)

@@ -18,12 +18,16 @@ from estop import figures
 @pytest.fixture(scope="module")
 def runs() -> dict[str, object]:
     lane = estop.scenarios.lane_change()
+    # The paper's figures, in the paper's configuration (asked for by name).
+    paper = {"profile": "constant", "law": "lqr"}
     return {
         "lane": lane,
-        "base": estop.simulate(lane, 15.0, noise=False, record_every=5),
-        "constant20": estop.simulate(lane, 20.0, noise=False, record_every=5),
-        "aware20": estop.simulate(lane, 20.0, profile="friction_aware", noise=False),
-        "mc": estop.monte_carlo(lane, 15.0, trials=12, seed=1, traces=True),
+        "base": estop.simulate(lane, 15.0, noise=False, record_every=5, **paper),
+        "constant20": estop.simulate(lane, 20.0, noise=False, record_every=5, **paper),
+        "aware20": estop.simulate(lane, 20.0, profile="friction_aware", noise=False, law="lqr"),
+        "mc": estop.monte_carlo(
+            lane, 15.0, trials=12, seed=1, traces=True, profile="friction_aware", law="lqr"
+        ),
     }
 
 

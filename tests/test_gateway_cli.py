@@ -6,6 +6,7 @@ import os
 import shutil
 import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -46,8 +47,8 @@ def test_check_config_accepts_the_shipped_file() -> None:
     assert "autonomy can0, vehicle can1" in r.stdout
     assert "for 50 ms once armed" in r.stdout
     # Every setting that changes the stop: profile, mu, the law and its weights, the vehicle.
-    assert "stop       profile constant, mu 1," in r.stdout
-    assert "control    law lqr (" in r.stdout
+    assert "stop       profile friction_aware, mu 1," in r.stdout
+    assert "control    law mpc (" in r.stdout
     assert "Q diag(0.3, 0, 1, 0.5), R 1" in r.stdout
     assert "vehicle    MKZ (Table 3), no overrides; brake efficiency 0.85" in r.stdout
     assert "Settings {" not in r.stdout
@@ -56,6 +57,43 @@ def test_check_config_accepts_the_shipped_file() -> None:
     strict = run("--check-config", str(shipped), "--strict")
     assert strict.returncode == 1
     assert "1 warning(s) with --strict" in strict.stderr
+
+
+def test_the_defaults_agree_everywhere(tmp_path: Path) -> None:
+    """One configuration: the gateway's built-in defaults (an empty file), the shipped file,
+    the core's defaults as Python sees them (estop.DEFAULTS) and the CLI's."""
+    import tomllib
+
+    import estop
+
+    empty = tmp_path / "empty.toml"
+    empty.write_text("")
+    shipped_path = ROOT / "deploy" / "estop-gateway.toml"
+    built_in = run("--check-config", str(empty))
+    shipped = run("--check-config", str(shipped_path))
+    assert built_in.returncode == shipped.returncode == 0, built_in.stderr + shipped.stderr
+
+    # Field by field: the summary of every setting, after its first line (the file's name),
+    # but for where the installation keeps its logs (paths on the Pi, not a setting of a stop).
+    def settings(stdout: str) -> list[str]:
+        return [line for line in stdout.splitlines()[1:] if not line.startswith("logs ")]
+
+    assert settings(built_in.stdout) == settings(shipped.stdout)
+    d = estop.DEFAULTS
+    assert f"stop       profile {d['profile']}, mu {d['mu']:g}," in built_in.stdout
+    assert f"control    law {d['law']} (" in built_in.stdout
+    toml = tomllib.loads(shipped_path.read_text())
+    assert toml["planning"]["profile"] == d["profile"]
+    assert toml["planning"]["mu"] == d["mu"]
+    assert toml["control"]["law"] == d["law"]
+    assert toml["timing"]["control_rate_hz"] == d["control_rate"]
+    # The CLI's defaults are estop.DEFAULTS' (its help says so, and a run reports them).
+    cli = Path(sys.executable).parent / "estop"
+    help_text = subprocess.run(
+        [str(cli), "simulate", "--help"], capture_output=True, text=True, check=True
+    ).stdout
+    assert f"default {d['law']};" in " ".join(help_text.split())
+    assert f"default: {d['profile']}," in " ".join(help_text.split())
 
 
 def test_check_config_warns_about_an_unreadable_gpio_input(tmp_path: Path) -> None:

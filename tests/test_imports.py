@@ -211,5 +211,5 @@ def test_defaults_live_in_the_core() -> None:
     assert (r.profile, r.mu) == (d["profile"], d["mu"])
     assert r.t[1] == 1 / d["control_rate"]
     mc = estop.monte_carlo(lane, 8.0, trials=1, worst=0, sample_traces=0)
-    assert mc.scenario.profile == d["monte_carlo_profile"] == "friction_aware"
+    assert mc.scenario.profile == d["profile"] == "friction_aware"
     assert mc.scenario.path_tolerance == d["path_tolerance"]

@@ -240,7 +240,11 @@ def test_tail_statistics_and_the_failure_probability(realistic: estop.MonteCarlo
         assert e1[level]["low"] <= e1[level]["value"] <= e1[level]["high"]
     assert e1["max"]["value"] == mc.max_lateral_error.max()
     f = mc.failure_probability()
-    expected = (mc.max_lateral_error > 0.3) | (mc.max_utilization >= 1 - 1e-9) | mc.timed_out
+    expected = (
+        (mc.max_lateral_error > 0.3)
+        | (mc.max_utilization > estop.DEFAULTS["utilization_limit"])
+        | mc.timed_out
+    )
     assert f["failures"] == int(np.count_nonzero(expected)) == mc.failures
     assert np.array_equal(mc.failed, expected)
     lo, hi = f["clopper_pearson"]

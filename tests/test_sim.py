@@ -96,8 +96,10 @@ def test_position_integrates_the_body_velocities(baseline: estop.SimResult) -> N
 def test_friction_aware_keeps_the_front_inside_at_20_m_s(lane: Waypoints) -> None:
     # The paper's Figures 10-11, on its design vehicle (brake efficiency 1.0).
     paper = estop.Vehicle.paper()
-    constant = estop.simulate(lane, 20.0, noise=False, vehicle=paper)
-    aware = estop.simulate(lane, 20.0, profile="friction_aware", noise=False, vehicle=paper)
+    constant = estop.simulate(lane, 20.0, noise=False, vehicle=paper, profile="constant", law="lqr")
+    aware = estop.simulate(
+        lane, 20.0, profile="friction_aware", noise=False, vehicle=paper, law="lqr"
+    )
     assert constant.max_front_utilization > 1.0
     assert aware.max_front_utilization < 1.0
     assert (constant.front_utilization > 1.0).any()

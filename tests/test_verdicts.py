@@ -20,7 +20,7 @@ def test_limits_have_documented_defaults_and_options() -> None:
     assert {k: lim.default for k, lim in verdicts.LIMITS.items()} == {
         "max_lateral_error": 0.15,
         "max_stop_error": 0.5,
-        "max_utilization": 1.0,
+        "max_utilization": 0.99,
         "max_reaction_time": 0.1,
         "max_command_gap": 0.1,
     }
@@ -42,8 +42,10 @@ def test_limits_have_documented_defaults_and_options() -> None:
     assert verdicts.resolve_limits({"max_stop_error": 0.2, "max_utilization": None}) == {
         "max_lateral_error": 0.15,
         "max_stop_error": 0.2,
-        "max_utilization": 1.0,
+        "max_utilization": 0.99,
     }
+    # Strictly inside the friction circle, the core's own failure limit.
+    assert UTILIZATION.default == estop.DEFAULTS["utilization_limit"] < 1.0
 
 
 @given(
@@ -123,7 +125,8 @@ def test_the_verdict_of_a_simulated_stop_matches_its_numbers() -> None:
         max(good.max_front_utilization, good.max_rear_utilization),
     ]
     assert v.findings == ()
-    bad = estop.simulate(w, 20.0, noise=False)  # the paper's Figure 10: outside the circle
+    # The paper's Figure 10 (its configuration, asked for): outside the circle.
+    bad = estop.simulate(w, 20.0, noise=False, profile="constant", law="lqr")
     v = verdicts.simulation_verdict(bad, w, limits)
     assert not v.passed
     assert v.exit_code == verdicts.EXIT_FAIL

@@ -648,6 +648,11 @@ def run_closed_loop(
     record_every: int | None = None,
     path_tolerance: float | None = None,
     law: str | None = None,
+    loop: str | None = None,
+    gateway_config: str | None = None,
+    gateway_config_file: str | None = None,
+    fault: str | None = None,
+    fault_duration: float | None = None,
 ) -> dict[str, Any]: ...
 def run_monte_carlo(
     waypoints: npt.ArrayLike,
@@ -669,6 +674,11 @@ def run_monte_carlo(
     sample_traces: int | None = None,
     path_tolerance: float | None = None,
     law: str | None = None,
+    loop: str | None = None,
+    gateway_config: str | None = None,
+    gateway_config_file: str | None = None,
+    fault: str | None = None,
+    fault_duration: float | None = None,
 ) -> dict[str, Any]: ...
 def run_trial(
     waypoints: npt.ArrayLike,
@@ -686,6 +696,11 @@ def run_trial(
     record_every: int | None = None,
     path_tolerance: float | None = None,
     law: str | None = None,
+    loop: str | None = None,
+    gateway_config: str | None = None,
+    gateway_config_file: str | None = None,
+    fault: str | None = None,
+    fault_duration: float | None = None,
 ) -> dict[str, Any]: ...
 def lane_change(
     offset: float | None = None,

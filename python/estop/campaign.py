@@ -52,6 +52,22 @@ class Setup:
     plant: PlantArgument
     #: The path-tracking law (None: ``estop.DEFAULTS["law"]``).
     law: str | None = None
+    #: The loop that runs the stop: "core" (estop's controller) or "gateway" (the gateway's own
+    #: supervisor, configured by ``gateway_config``: a TOML file, None the shipped defaults),
+    #: with the gateway loop's ``fault`` and ``fault_duration`` (None: their defaults).
+    loop: str = "core"
+    gateway_config: str | None = None
+    fault: str | None = None
+    fault_duration: float | None = None
+
+    def loop_arguments(self) -> dict[str, Any]:
+        """The loop's keyword arguments of ``estop.simulate`` and ``estop.monte_carlo``."""
+        return {
+            "loop": self.loop,
+            "gateway_config": self.gateway_config,
+            "fault": self.fault,
+            "fault_duration": self.fault_duration,
+        }
 
 
 class Progress:
@@ -129,6 +145,7 @@ def run_campaign(
         worst=worst,
         sample_traces=sample_traces,
         law=setup.law,
+        **setup.loop_arguments(),
         executor=executor,
         chunk=chunk,
         progress=progress,

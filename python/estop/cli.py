@@ -290,7 +290,28 @@ def _setup(args: argparse.Namespace, *, default_profile: str, default_speed: flo
         noise=noise,
         plant=_plant(args, vehicle),
         law=getattr(args, "law", None),
+        **_loop(args),
     )
+
+
+def _loop(args: argparse.Namespace) -> dict[str, Any]:
+    """The loop options of a command line: ``--gateway-config``, ``--fault`` and
+    ``--fault-duration`` describe the gateway loop and need ``--loop gateway``."""
+    loop = getattr(args, "loop", None) or str(DEFAULTS["loop"])
+    options = {
+        "gateway_config": getattr(args, "gateway_config", None),
+        "fault": getattr(args, "fault", None),
+        "fault_duration": getattr(args, "fault_duration", None),
+    }
+    given = [k for k, v in options.items() if v is not None]
+    if loop != "gateway" and given:
+        raise _UsageError(
+            f"--{given[0].replace('_', '-')} describes the gateway loop (use --loop gateway)"
+        )
+    config = options["gateway_config"]
+    if config is not None and not Path(config).is_file():
+        raise _UsageError(f"--gateway-config {config}: no such file")
+    return {"loop": loop, **options}
 
 
 #: The path-tracking laws (the core's names, as summary.json and the gateway's TOML spell them).
@@ -339,6 +360,33 @@ def _add_scenario_arguments(p: argparse.ArgumentParser, *, profile: str) -> None
         help="path-tracking law: the paper's LQR, the steering-lag-aware LQR or the "
         f"model-predictive stop control (default {DEFAULTS['law']}; mpc stays on the path "
         "where the actuators or the tyres are near their limits; a '-' may stand for a '_')",
+    )
+    p.add_argument(
+        "--loop",
+        type=_name(tuple(DEFAULTS["loops"]), "loop"),
+        metavar="{" + ",".join(DEFAULTS["loops"]) + "}",
+        help="what runs the stop: core (estop's controller at its control rate, direct "
+        "actuation) or gateway (the gateway's own supervisor, as shipped or as --gateway-config "
+        "configures it, driving the plant through the frames of both buses: the INS, the "
+        f"drive-by-wire modules, the autonomy until its fault) (default {DEFAULTS['loop']})",
+    )
+    p.add_argument(
+        "--gateway-config",
+        metavar="TOML",
+        help="the gateway loop's configuration, a file as estop-gateway --config reads it "
+        "(default: the gateway's defaults, deploy/estop-gateway.toml)",
+    )
+    p.add_argument(
+        "--fault",
+        type=_name(tuple(DEFAULTS["faults"]), "fault"),
+        metavar="{" + ",".join(DEFAULTS["faults"]) + "}",
+        help=f"the gateway loop's fault (default {DEFAULTS['fault']}: the autonomy falls silent)",
+    )
+    p.add_argument(
+        "--fault-duration",
+        type=float,
+        metavar="S",
+        help="the gateway loop: seconds of a stale_path's age or of nonsense before the silence",
     )
     p.add_argument("--seed", type=int, help="noise (and Monte Carlo) seed (default 0)")
     p.add_argument("--no-noise", action="store_true", help="exact measurements")
@@ -422,8 +470,14 @@ def _describe(setup: Setup) -> dict[str, Any]:
         "seed": setup.seed,
         "noise": setup.noise,
         "law": setup.law if setup.law is not None else DEFAULTS["law"],
+        "loop": setup.loop,
         "waypoints": len(setup.waypoints),
     }
+    if setup.loop == "gateway":
+        out["gateway_config"] = setup.gateway_config or "the gateway's defaults"
+        out["fault"] = setup.fault or DEFAULTS["fault"]
+        if setup.fault_duration is not None:
+            out["fault_duration"] = setup.fault_duration
     if isinstance(plant, RealisticPlant):
         out["plant"] = "realistic"
         out["realistic"] = plant.as_dict()
@@ -480,6 +534,7 @@ def _run_simulation(setup: Setup, trial: int | None = None) -> SimResult:
         noise=setup.noise,
         trial=trial,
         law=setup.law,
+        **setup.loop_arguments(),
     )
 
 
@@ -516,6 +571,7 @@ def _header(setup: Setup, what: str) -> str:
     return (
         f"{what} '{setup.name}' at {setup.speed:g} m/s: {d['plant']} plant, law {d['law']}, "
         f"profile {setup.profile}, mu {setup.mu:g}"
+        + (f", through the gateway loop (fault {d['fault']})" if setup.loop == "gateway" else "")
     )
 
 
@@ -537,7 +593,7 @@ def _plan_summary_of(plan: Any) -> dict[str, Any]:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     """One closed-loop e-stop: figures, a summary, the time series and the verdict."""
-    default_profile = str(DEFAULTS["monte_carlo_profile" if args.trial is not None else "profile"])
+    default_profile = str(DEFAULTS["profile"])
     setup = _setup(args, default_profile=default_profile, default_speed=None)
     out = _output_directory(args.out)
     limits = _limits(args)
@@ -638,6 +694,13 @@ def _rerun_command(args: argparse.Namespace, setup: Setup, trial: str) -> str:
     argv += ["--profile", setup.profile, "--mu", f"{setup.mu!r}", "--plant", _plant_kind(args)]
     if setup.law is not None:
         argv += ["--law", setup.law]
+    if setup.loop != DEFAULTS["loop"]:
+        argv += ["--loop", setup.loop]
+    for name in ("gateway_config", "fault"):
+        if getattr(setup, name) is not None:
+            argv += [f"--{name.replace('_', '-')}", str(getattr(setup, name))]
+    if setup.fault_duration is not None:
+        argv += ["--fault-duration", f"{setup.fault_duration!r}"]
     for name in ("waypoints", "scenario"):
         if getattr(args, name) is not None:
             argv += [f"--{name}", str(getattr(args, name))]
@@ -663,7 +726,7 @@ def cmd_monte_carlo(args: argparse.Namespace) -> int:
     exceedance curve and a summary. Nothing is written unless the whole campaign ran."""
     if args.trials < 1:
         raise _UsageError(f"--trials must be at least 1, got {args.trials}")
-    setup = _setup(args, default_profile=str(DEFAULTS["monte_carlo_profile"]), default_speed=15.0)
+    setup = _setup(args, default_profile=str(DEFAULTS["profile"]), default_speed=15.0)
     out = _output_directory(args.out)
     limits = _limits(args)
     client = None
@@ -884,7 +947,7 @@ def build_parser() -> argparse.ArgumentParser:
         epilog=verdicts.EXIT_CODES_TEXT,
         formatter_class=formatter,
     )
-    _add_scenario_arguments(m, profile=str(DEFAULTS["monte_carlo_profile"]))
+    _add_scenario_arguments(m, profile=str(DEFAULTS["profile"]))
     m.add_argument(
         "--trials",
         type=int,

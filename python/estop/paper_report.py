@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from estop import figures, scenarios, verdicts
-from estop._core import PlantSettings, Vehicle, plan_stop, utilization_bound
+from estop._core import DEFAULTS, PlantSettings, Vehicle, plan_stop, utilization_bound
 from estop.campaign import Setup, run_campaign
 from estop.report import Row, Section, render
 from estop.simulation import MonteCarloResult, SimResult, simulate
@@ -30,6 +30,21 @@ from estop.simulation import MonteCarloResult, SimResult, simulate
 PAPER = Vehicle.paper()
 #: The realistic plant's vehicle: the MKZ with brake efficiency 0.85 (controller and plant).
 MKZ = Vehicle.mkz()
+
+#: The paper's configuration, asked for by name wherever the report reproduces the paper: the
+#: constant braking of eq. (11) unless a row names its profile, and the LQR of eq. (15).
+#: estop's defaults (``estop.DEFAULTS``) are the safer configuration the realistic campaign
+#: judges; the paper's figures stay the paper's whatever those defaults are.
+PAPER_PROFILE = "constant"
+PAPER_LAW = "lqr"
+
+
+def _paper_stop(waypoints: Any, speed: float, **options: Any) -> SimResult:
+    """``estop.simulate`` in the paper's configuration (:data:`PAPER_PROFILE`,
+    :data:`PAPER_LAW`)."""
+    options.setdefault("profile", PAPER_PROFILE)
+    return simulate(waypoints, speed, law=PAPER_LAW, **options)
+
 
 #: The settings every nominal result uses, stated in the report.
 SETTINGS_TEXT = (
@@ -145,7 +160,7 @@ def _both_plants(lane: Any) -> Section:
     cells: list[list[str]] = []
     for speed, profile in cases:
         for label, vehicle, plant in plants:
-            r = simulate(lane, speed, profile=profile, noise=False, vehicle=vehicle, plant=plant)
+            r = _paper_stop(lane, speed, profile=profile, noise=False, vehicle=vehicle, plant=plant)
             cells.append(
                 [
                     f"{speed:g} m/s, {profile.replace('_', '-')}",
@@ -162,7 +177,7 @@ def _both_plants(lane: Any) -> Section:
     sweep = [
         (
             speed,
-            simulate(
+            _paper_stop(
                 lane, speed, profile="friction_aware", noise=False, vehicle=MKZ, plant=_realistic()
             ),
         )
@@ -251,7 +266,7 @@ def _steering_actuator(lane: Any, rate: float) -> Section:
     for tire in ("linear", "fiala"):
         for label, settings in variants:
             plant = PlantSettings(MKZ, tire=tire, **settings)
-            r = simulate(lane, 15.0, noise=False, vehicle=MKZ, plant=plant)
+            r = _paper_stop(lane, 15.0, noise=False, vehicle=MKZ, plant=plant)
             peaks[(tire, label)] = r.max_lateral_error
             rates[(tire, label)] = _peak_rate(r)
             i = int(np.argmax(np.abs(r.lateral_error)))
@@ -474,8 +489,8 @@ def build_report(
     sections.append(_optimal_planning(lane))
 
     # Baseline (section 4.1).
-    base = simulate(lane, 15.0, noise=False, vehicle=PAPER)
-    noisy = simulate(lane, 15.0, seed=seed, vehicle=PAPER)
+    base = _paper_stop(lane, 15.0, noise=False, vehicle=PAPER)
+    noisy = _paper_stop(lane, 15.0, seed=seed, vehicle=PAPER)
     base_rows = [
         Row(
             "Peak |e1|, 15 m/s, constant, exact parameters, no noise",
@@ -520,9 +535,9 @@ def build_report(
     )
 
     # Friction-aware planning at 20 m/s (section 4.2).
-    const20 = simulate(lane, 20.0, noise=False, vehicle=PAPER)
-    aware20 = simulate(lane, 20.0, profile="friction_aware", noise=False, vehicle=PAPER)
-    aware13 = simulate(lane, 13.4, profile="friction_aware", noise=False, vehicle=PAPER)
+    const20 = _paper_stop(lane, 20.0, noise=False, vehicle=PAPER)
+    aware20 = _paper_stop(lane, 20.0, profile="friction_aware", noise=False, vehicle=PAPER)
+    aware13 = _paper_stop(lane, 13.4, profile="friction_aware", noise=False, vehicle=PAPER)
     fa_rows = [
         Row(
             "Peak front utilisation, 20 m/s, constant profile",
@@ -598,15 +613,17 @@ def build_report(
         seed=seed,
         noise=True,
         plant=None,
+        law=PAPER_LAW,
     )
     start = time.perf_counter()
     mc: MonteCarloResult = run_campaign(setup, trials, traces=True, progress=progress)
     wall = time.perf_counter() - start
+    # The realistic campaign runs estop's default configuration: the one that ships.
     realistic_setup = Setup(
         name="lane change",
         waypoints=lane,
         speed=15.0,
-        profile="friction_aware",
+        profile=str(DEFAULTS["profile"]),
         mu=1.0,
         vehicle=Vehicle.mkz(),
         seed=seed,
@@ -728,11 +745,11 @@ def build_report(
 
     # Actuator bandwidth and the live test (section 5).
     dbw = PlantSettings.dbw()
-    dbw15 = simulate(lane, 15.0, noise=False, plant=dbw)
-    real15 = simulate(lane, 15.0, noise=False, vehicle=MKZ, plant=_realistic())
-    live_ideal = simulate(lane, 13.4, profile="friction_aware", seed=seed)
-    live_dbw = simulate(lane, 13.4, profile="friction_aware", seed=seed, plant=dbw)
-    live_real = simulate(
+    dbw15 = _paper_stop(lane, 15.0, noise=False, plant=dbw)
+    real15 = _paper_stop(lane, 15.0, noise=False, vehicle=MKZ, plant=_realistic())
+    live_ideal = _paper_stop(lane, 13.4, profile="friction_aware", seed=seed)
+    live_dbw = _paper_stop(lane, 13.4, profile="friction_aware", seed=seed, plant=dbw)
+    live_real = _paper_stop(
         lane, 13.4, profile="friction_aware", seed=seed, vehicle=MKZ, plant=_realistic()
     )
     tau, rate, delay = dbw.steering
@@ -836,17 +853,21 @@ def _tail_section(paper: MonteCarloResult, realistic: MonteCarloResult) -> Secti
         (name, mc.failure_probability())
         for name, mc in (("paper", paper), ("realistic", realistic))
     ]
-    for name, f in failures:
+    target = verdicts.FAILURE_PROBABILITY_TARGET
+    for (name, f), mc in zip(failures, (paper, realistic), strict=True):
         lo, hi = f["clopper_pearson"]
+        check = verdicts.failure_probability_check(f, target)
         rows.append(
             Row(
-                f"Failed stops, {name} plant (off the path by more than "
-                f"{100 * f['criteria']['lateral_limit_m']:g} cm, an axle at its circle, or "
-                "a timeout)",
+                f"Failed stops, {name} plant, {mc.scenario.profile.replace('_', '-')} "
+                f"profile and the {mc.scenario.law or DEFAULTS['law']} law (off the path by "
+                f"more than {100 * f['criteria']['lateral_limit_m']:g} cm, an axle within 1 % "
+                "of its circle, or a timeout)",
                 f"{f['failures']} of {f['trials']}: {f['estimate']:.3g} "
                 f"(95 % CI {lo:.3g}-{hi:.3g})",
                 "—",
                 "",
+                _safe_limit(check.passed, f"P(fail) ≤ {target:g} at 95 % confidence"),
             )
         )
     units = {"max_lateral_error": (100.0, "cm"), "stop_error": (1.0, "m")}

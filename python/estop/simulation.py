@@ -806,9 +806,9 @@ class MonteCarloResult:
         """The probability that a stop fails, with its Wilson and Clopper-Pearson intervals.
 
         A trial fails when it leaves the path (peak |e1| above ``lateral_limit``, by default
-        the campaign's ``path_tolerance``), an axle reaches its friction circle (peak
-        utilisation at or above ``utilization_limit``, by default ``estop.DEFAULTS
-        ["utilization_limit"]``: 1 less rounding, where the Fiala tyre saturates) or it is still
+        the campaign's ``path_tolerance``), an axle comes too near its friction circle
+        (peak utilisation above ``utilization_limit``, by default ``estop.DEFAULTS
+        ["utilization_limit"]``, 1 % inside the circle) or it is still
         moving at the timeout; with both limits at their defaults this is the ``failed`` field.
         """
         default_util = float(_core.DEFAULTS["utilization_limit"])
@@ -826,9 +826,7 @@ class MonteCarloResult:
         if lateral_limit is None and utilization_limit is None:
             failed = f["failed"]
         else:
-            failed = (
-                (f["max_lateral_error"] > lat) | (f["max_utilization"] >= util) | f["timed_out"]
-            )
+            failed = (f["max_lateral_error"] > lat) | (f["max_utilization"] > util) | f["timed_out"]
         k, n = int(np.count_nonzero(failed)), self.trials
         return {
             "failures": k,
@@ -843,7 +841,7 @@ class MonteCarloResult:
                 "timed_out": True,
             },
             "off_path": int(np.count_nonzero(f["max_lateral_error"] > lat)),
-            "at_friction_limit": int(np.count_nonzero(f["max_utilization"] >= util)),
+            "at_friction_limit": int(np.count_nonzero(f["max_utilization"] > util)),
             "timed_out": int(np.count_nonzero(f["timed_out"])),
         }
 
@@ -1042,7 +1040,7 @@ def monte_carlo(
         (or the drawn trigger point).
 
     The other arguments are those of :func:`simulate` (the profile by default section 4.3's,
-    ``estop.DEFAULTS["monte_carlo_profile"]``, friction-aware); None takes ``estop.DEFAULTS``.
+    ``estop.DEFAULTS["profile"]``, friction-aware); None takes ``estop.DEFAULTS``.
     Results are identical for a seed whatever ``threads``, ``chunk`` or ``executor`` is.
     """
     indices = _trial_indices(trials if trials is not None else int(_core.DEFAULTS["trials"]))

@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import numpy.typing as npt
 
+from estop import _core
 from estop._core import Plan
 
 if TYPE_CHECKING:
@@ -124,14 +125,15 @@ STOP_ERROR = Limit(
     "the stop belongs at the end of the safe path",
     "m",
 )
-#: Peak per-axle friction utilisation of eq. (20): the friction circle itself.
+#: Peak per-axle friction utilisation of eq. (20), strictly inside the friction circle (1): a
+#: saturated tyre fails (the core's ``UTILIZATION_LIMIT``, ``estop.DEFAULTS["utilization_limit"]``).
 UTILIZATION = Limit(
     "max_utilization",
     "max_utilization",
     "peak friction utilisation of the worse axle, eq. (20) (1: the friction circle)",
     "1",
-    1.0,
-    "the friction circle",
+    float(_core.DEFAULTS["utilization_limit"]),
+    "strictly inside the friction circle (a margin of 0.01)",
 )
 #: Trigger (or the silence deadline) to the gateway's first own command (replay of a log).
 REACTION_TIME = Limit(
@@ -451,8 +453,9 @@ def campaign_verdict(mc: MonteCarloResult, limits: Mapping[str, float]) -> Verdi
 #
 # A campaign counts two things, each named once: a trial *fails* (the core's ``failed``, whose
 # share is the failure probability) when it leaves the path by more than the path tolerance,
-# reaches a friction circle or is still moving at the timeout; a trial is *over a limit* when it
-# exceeds one of the limits above (the verdict's). Both are reported, each with its criteria.
+# comes within 1 % of a friction circle or is still moving at the timeout; a trial is *over a
+# limit* when it exceeds one of the limits above (the verdict's). Both are reported, each with
+# its criteria.
 
 
 def failure_criteria(probability: Mapping[str, Any]) -> str:
@@ -478,6 +481,12 @@ def over_limits(mc: MonteCarloResult, limits: Mapping[str, float]) -> dict[str, 
     anywhere = np.logical_or.reduce([*over.values(), np.asarray(mc.timed_out, dtype=bool)])
     out["any"] = int(np.count_nonzero(anywhere))
     return out
+
+
+#: The largest failure probability a campaign may show, by the upper end of its 95 %
+#: Clopper-Pearson interval: 1 in 100 stops (so 1000 trials pass with at most 3 failures, and a
+#: campaign of fewer than 300 trials cannot pass at all).
+FAILURE_PROBABILITY_TARGET = 0.01
 
 
 def failure_probability_check(probability: Mapping[str, Any], target: float) -> Check:
@@ -548,6 +557,7 @@ __all__ = [
     "EXIT_FAIL",
     "EXIT_INTERNAL",
     "EXIT_PASS",
+    "FAILURE_PROBABILITY_TARGET",
     "LATERAL_ERROR",
     "LIMITS",
     "OVERSHOOT_TOLERANCE",

@@ -83,6 +83,27 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .copied()
             .unwrap_or(f64::NAN)
     );
+    // One line for tables: P(fail) with its 95 % Wilson interval.
+    let (n, k) = (results.len() as f64, failed.len() as f64);
+    let z = 1.959_963_984_540_054_f64;
+    let p = k / n;
+    let centre = (p + z * z / (2.0 * n)) / (1.0 + z * z / n);
+    let half = z / (1.0 + z * z / n) * (p * (1.0 - p) / n + z * z / (4.0 * n * n)).sqrt();
+    println!(
+        "json: {{\"speed\": {speed}, \"law\": \"{}\", \"profile\": \"{}\", \"trials\": {}, \"failed\": {}, \"p_fail\": {p:.6}, \"wilson\": [{:.6}, {:.6}], \"p99_e1\": {:.4}, \"max_e1\": {:.4}, \"reaction_p99_ms\": {:.2}, \"fallbacks\": {fallbacks}, \"wall_s\": {wall:.1}}}",
+        args.get(3).map_or("default", String::as_str),
+        args.get(4).map_or("default", String::as_str),
+        results.len(),
+        failed.len(),
+        (centre - half).max(0.0),
+        (centre + half).min(1.0),
+        q(0.99),
+        q(1.0),
+        1e3 * reaction
+            .get(reaction.len() * 99 / 100)
+            .copied()
+            .unwrap_or(f64::NAN)
+    );
     for r in failed.iter().take(12) {
         let s = &r.summary;
         println!(

@@ -261,11 +261,11 @@ mod tests {
         assert!(text.contains("(the shipped default)"), "{text}");
         assert!(text.contains("candump log off"), "{text}");
         assert!(
-            text.contains("stop       profile constant, mu 1,"),
+            text.contains("stop       profile friction_aware, mu 1,"),
             "{text}"
         );
         assert!(
-            text.contains("control    law lqr (") && text.contains("Q diag(0.3, 0, 1, 0.5), R 1"),
+            text.contains("control    law mpc (") && text.contains("Q diag(0.3, 0, 1, 0.5), R 1"),
             "{text}"
         );
         assert!(

@@ -118,14 +118,18 @@ mod tests {
         assert!(matches!(e, ConfigError::Invalid { .. }), "{e}");
         assert!(
             e.to_string()
-                .starts_with("test.toml: invalid `timing.command_timeout`"),
+                .starts_with("test.toml:2: invalid `timing.command_timeout`"),
             "{e}"
         );
         let e = parse("[timing\n", path).unwrap_err();
         assert!(matches!(e, ConfigError::Parse { .. }), "{e}");
         assert!(e.to_string().starts_with("test.toml: "), "{e}");
         let e = parse("[buses]\nautonomy = \"can0\"\nvehicle = \"can0\"\n", path).unwrap_err();
-        assert!(e.to_string().contains("test.toml: invalid `buses`"), "{e}");
+        // A whole section's error names the section's header line.
+        assert!(
+            e.to_string().starts_with("test.toml:1: invalid `buses`"),
+            "{e}"
+        );
         assert_eq!(parse("", path).unwrap(), Config::default());
         let e = load(Path::new("/nonexistent/estop.toml")).unwrap_err();
         assert!(matches!(e, ConfigError::Io { .. }), "{e}");

@@ -151,7 +151,36 @@ pub fn record_every(obj: &Bound<'_, PyAny>) -> PyResult<Option<i128>> {
     }
 }
 
-/// `fault_duration`: seconds, or None.
+/// A string argument or None.
+fn optional_text(obj: &Bound<'_, PyAny>, argument: &'static str) -> PyResult<Option<String>> {
+    if obj.is_none() {
+        Ok(None)
+    } else {
+        text(obj, argument).map(Some)
+    }
+}
+
+/// `loop`: "core", "gateway" or None.
+pub fn stop_loop(obj: &Bound<'_, PyAny>) -> PyResult<Option<String>> {
+    optional_text(obj, "loop")
+}
+
+/// `gateway_config`: a gateway TOML's text or None.
+pub fn gateway_config(obj: &Bound<'_, PyAny>) -> PyResult<Option<String>> {
+    optional_text(obj, "gateway_config")
+}
+
+/// `gateway_config_file`: the name the errors of `gateway_config` give, or None.
+pub fn gateway_config_file(obj: &Bound<'_, PyAny>) -> PyResult<Option<String>> {
+    optional_text(obj, "gateway_config_file")
+}
+
+/// `fault`: a fault's name or None.
+pub fn fault(obj: &Bound<'_, PyAny>) -> PyResult<Option<String>> {
+    optional_text(obj, "fault")
+}
+
+/// `fault_duration`: seconds or None.
 pub fn fault_duration(obj: &Bound<'_, PyAny>) -> PyResult<Option<f64>> {
     optional_real(obj, "fault_duration")
 }

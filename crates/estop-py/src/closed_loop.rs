@@ -519,10 +519,12 @@ fn run_closed_loop<'py>(
     #[pyo3(from_py_with = crate::arguments::record_every)] record_every: Option<i128>,
     #[pyo3(from_py_with = crate::arguments::path_tolerance)] path_tolerance: Option<f64>,
     #[pyo3(from_py_with = crate::arguments::law)] law: Option<&str>,
-    r#loop: Option<&str>,
-    gateway_config: Option<&str>,
-    gateway_config_file: Option<&str>,
-    fault: Option<&str>,
+    #[pyo3(from_py_with = crate::arguments::stop_loop)] r#loop: Option<String>,
+    #[pyo3(from_py_with = crate::arguments::gateway_config)] gateway_config: Option<String>,
+    #[pyo3(from_py_with = crate::arguments::gateway_config_file)] gateway_config_file: Option<
+        String,
+    >,
+    #[pyo3(from_py_with = crate::arguments::fault)] fault: Option<String>,
     #[pyo3(from_py_with = crate::arguments::fault_duration)] fault_duration: Option<f64>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let speed = crate::convert::real(speed, "speed")?;
@@ -536,10 +538,10 @@ fn run_closed_loop<'py>(
         defaults.record_every,
     )?;
     let args = LoopArgs {
-        kind: r#loop,
-        gateway_config,
-        gateway_config_file,
-        fault,
+        kind: r#loop.as_deref(),
+        gateway_config: gateway_config.as_deref(),
+        gateway_config_file: gateway_config_file.as_deref(),
+        fault: fault.as_deref(),
         fault_duration,
     };
     let chosen = crate::stop_loop::choose(

@@ -4,8 +4,7 @@
 
 use estop_core::Domain;
 use estop_core::sim::monte_carlo::{
-    DEFAULT_PROFILE, DEFAULT_RECORD_EVERY, DEFAULT_SAMPLE_TRACES, DEFAULT_TRIALS, DEFAULT_WORST,
-    MAX_TRIALS,
+    DEFAULT_RECORD_EVERY, DEFAULT_SAMPLE_TRACES, DEFAULT_TRIALS, DEFAULT_WORST, MAX_TRIALS,
 };
 use estop_core::sim::{
     Draws, Interval, LoopSettings, MonteCarlo, Realistic, Sample, Selection, TrialResult,
@@ -224,7 +223,7 @@ fn campaign(
         waypoints,
         speed,
         profile,
-        DEFAULT_PROFILE,
+        estop_core::planning::Profile::default(),
         mu,
         vehicle.map(|v| v.inner),
         law,
@@ -357,19 +356,21 @@ fn run_monte_carlo<'py>(
     #[pyo3(from_py_with = optional_integer)] sample_traces: Option<i128>,
     path_tolerance: Option<f64>,
     law: Option<&str>,
-    r#loop: Option<&str>,
-    gateway_config: Option<&str>,
-    gateway_config_file: Option<&str>,
-    fault: Option<&str>,
+    #[pyo3(from_py_with = crate::arguments::stop_loop)] r#loop: Option<String>,
+    #[pyo3(from_py_with = crate::arguments::gateway_config)] gateway_config: Option<String>,
+    #[pyo3(from_py_with = crate::arguments::gateway_config_file)] gateway_config_file: Option<
+        String,
+    >,
+    #[pyo3(from_py_with = crate::arguments::fault)] fault: Option<String>,
     #[pyo3(from_py_with = crate::arguments::fault_duration)] fault_duration: Option<f64>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let speed = crate::convert::real(speed, "speed")?;
     let seed = index(seed, "seed")?;
     let args = LoopArgs {
-        kind: r#loop,
-        gateway_config,
-        gateway_config_file,
-        fault,
+        kind: r#loop.as_deref(),
+        gateway_config: gateway_config.as_deref(),
+        gateway_config_file: gateway_config_file.as_deref(),
+        fault: fault.as_deref(),
         fault_duration,
     };
     let indices = match trials {
@@ -475,20 +476,22 @@ fn run_trial<'py>(
     #[pyo3(from_py_with = crate::arguments::record_every)] record_every: Option<i128>,
     #[pyo3(from_py_with = crate::arguments::path_tolerance)] path_tolerance: Option<f64>,
     #[pyo3(from_py_with = crate::arguments::law)] law: Option<&str>,
-    r#loop: Option<&str>,
-    gateway_config: Option<&str>,
-    gateway_config_file: Option<&str>,
-    fault: Option<&str>,
+    #[pyo3(from_py_with = crate::arguments::stop_loop)] r#loop: Option<String>,
+    #[pyo3(from_py_with = crate::arguments::gateway_config)] gateway_config: Option<String>,
+    #[pyo3(from_py_with = crate::arguments::gateway_config_file)] gateway_config_file: Option<
+        String,
+    >,
+    #[pyo3(from_py_with = crate::arguments::fault)] fault: Option<String>,
     #[pyo3(from_py_with = crate::arguments::fault_duration)] fault_duration: Option<f64>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let speed = crate::convert::real(speed, "speed")?;
     let seed = index(seed, "seed")?;
     let trial = index(trial, "trial")?;
     let args = LoopArgs {
-        kind: r#loop,
-        gateway_config,
-        gateway_config_file,
-        fault,
+        kind: r#loop.as_deref(),
+        gateway_config: gateway_config.as_deref(),
+        gateway_config_file: gateway_config_file.as_deref(),
+        fault: fault.as_deref(),
         fault_duration,
     };
     let settings = loop_settings(

@@ -8,8 +8,8 @@ use estop_core::planning::Point;
 use estop_core::planning::StopOptions;
 use estop_core::scenario::{LaneChange, straight_points};
 use estop_core::sim::monte_carlo::{
-    DEFAULT_PROFILE, DEFAULT_RECORD_EVERY, DEFAULT_SAMPLE_TRACES, DEFAULT_TRIALS, DEFAULT_WORST,
-    MAX_KEPT_TRACES, MAX_TRIALS, UTILIZATION_LIMIT,
+    DEFAULT_RECORD_EVERY, DEFAULT_SAMPLE_TRACES, DEFAULT_TRIALS, DEFAULT_WORST, MAX_KEPT_TRACES,
+    MAX_TRIALS, UTILIZATION_LIMIT,
 };
 use estop_core::sim::schema::{PLANT_COLUMNS, STATUS_NAMES, TRACE_COLUMNS, TRIAL_FIELDS};
 use estop_core::sim::{Integration, LoopSettings, Realistic, SensorNoise};
@@ -27,8 +27,16 @@ fn defaults<'py>(py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
     let o = StopOptions::default();
     out.set_item("profile", o.profile.name())?;
     out.set_item("mu", o.mu)?;
-    out.set_item("monte_carlo_profile", DEFAULT_PROFILE.name())?;
     out.set_item("law", ControllerConfig::default().law.name())?;
+    out.set_item("loop", crate::stop_loop::LOOPS[0])?;
+    out.set_item("loops", crate::stop_loop::LOOPS.to_vec())?;
+    out.set_item(
+        "fault",
+        estop_gateway_loop::GatewayLoopSettings::default()
+            .fault
+            .name(),
+    )?;
+    out.set_item("faults", estop_gateway_loop::Fault::NAMES.to_vec())?;
     let l = LoopSettings::default();
     out.set_item("control_rate", l.control_rate)?;
     out.set_item("timeout", l.timeout)?;

@@ -15,8 +15,8 @@ use estop_core::planning::Profile;
 use serde::Deserialize;
 
 use crate::settings::{
-    ControlSettings, FallbackSettings, GATEWAY_LAW, GATEWAY_LQR_Q, GATEWAY_LQR_R, ReplanSettings,
-    Settings, SettingsError,
+    ControlSettings, FallbackSettings, GATEWAY_LQR_Q, GATEWAY_LQR_R, ReplanSettings, Settings,
+    SettingsError,
 };
 
 /// The whole file.
@@ -231,7 +231,7 @@ impl Default for Planning {
             replan_period_s: 0.2,
             path_max_age_s: 1.0,
             mu: 1.0,
-            profile: "constant".into(),
+            profile: Profile::default().name().into(),
         }
     }
 }
@@ -256,7 +256,7 @@ impl Default for Control {
     fn default() -> Self {
         Control {
             path_tracking: true,
-            law: GATEWAY_LAW.name().into(),
+            law: Law::default().name().into(),
             lqr_q: GATEWAY_LQR_Q,
             lqr_r: GATEWAY_LQR_R,
             steering_hold_speed: ControlSettings::default().steering_hold_speed,
@@ -672,7 +672,7 @@ mod tests {
         assert_eq!(s2.control.weights.q[(0, 0)], 2.0);
         assert_eq!(s2.control.weights.r, 3.0);
         assert_eq!(s2.replan.interval, Duration::from_secs(1));
-        assert_eq!(s.control.law, GATEWAY_LAW);
+        assert_eq!(s.control.law, Law::default());
         for (text, law) in [
             ("lqr", Law::Lqr),
             ("LAG-LQR", Law::LagLqr),
@@ -759,7 +759,11 @@ mod line_tests {
         assert_eq!(line_of(text, "planning.mu"), None);
         match Config::from_toml(&text.replace("fast", "constant")) {
             Err(e @ ConfigError::Invalid { line: Some(4), .. }) => {
-                assert!(e.to_string().starts_with("line 4: invalid `timing.command_timeout`"), "{e}");
+                assert!(
+                    e.to_string()
+                        .starts_with("line 4: invalid `timing.command_timeout`"),
+                    "{e}"
+                );
             }
             other => panic!("{other:?}"),
         }

@@ -154,7 +154,7 @@ impl Default for ReplanSettings {
 pub struct ControlSettings {
     /// Follow the planned stop along the SafePath; false makes every stop the fallback.
     pub path_tracking: bool,
-    /// The path-tracking law (`control.law`, default [`GATEWAY_LAW`]).
+    /// The path-tracking law (`control.law`, default [`Law::default`]).
     pub law: Law,
     /// LQR weights of eq. (15) (see [`GATEWAY_LQR_Q`]): the LQR law's, and the
     /// model-predictive law's fallback.
@@ -188,40 +188,6 @@ pub const GATEWAY_LQR_Q: [f64; 4] = [0.3, 0.0, 1.0, 0.5];
 /// The gateway's LQR steering weight R.
 pub const GATEWAY_LQR_R: f64 = 1.0;
 
-/// The gateway's path-tracking law (`control.law`): the LQR of [`GATEWAY_LQR_Q`], with the
-/// model-predictive law (estop-core's tuning, `MpcSettings::mkz`, the same in the core, the
-/// CLI and the gateway; this LQR as its fallback) selectable as `"mpc"`.
-///
-/// The MPC is the more robust tracker where it keeps its period: through the x86-64 gateway binary
-/// (the SIL lane change at 13.4 m/s, Fiala tyres, the DBW actuators,
-/// `tests/sil/test_gateway_sil.py`) its peak distance to the path was 0.020 and 0.042 m in two
-/// runs, the LQR's 0.032 to 0.039 m in three; on the realistic plant's 1000-trial Monte Carlo (Fiala tyres, DBW actuators,
-/// brake efficiency 0.85, friction_aware plans) the LQR with the core's weights leaves the
-/// path by more than 0.3 m in 22 (13.4 m/s) and 114 (15 m/s) trials, the MPC in none (worst
-/// 0.031 and 0.043 m). Through the aarch64 binary under qemu it holds too since its first
-/// solve is made when the plan becomes ready (`PathTracking`'s prepared tracker): 0.017 and
-/// 0.018 m (before, the cold first solves at the trigger stalled the loop by 55 ms, the INS
-/// pose looked like a jump and the stop went to the straight fallback). It is not the default
-/// because the gateway's loop below does not favour it: with a slower steering actuator than
-/// the drive-by-wire estimate the LQR with these weights tracks constant plans closer. The
-/// loop of the table of [`GATEWAY_LQR_Q`] (50 Hz, 1 cm position and the paper's heading noise,
-/// worst of 5 seeds):
-///
-/// | law | plan | nominal DBW | lag 0.15 s + delay 0.04 s | lag 0.1 s + delay 0.06 s |
-/// |---|---|---|---|---|
-/// | LQR, core weights | constant | 18.9 m | 18.5 m | 18.2 m |
-/// | LQR, core weights | friction_aware | 11.4 m | 13.5 m | 13.6 m |
-/// | **LQR, [`GATEWAY_LQR_Q`]** | constant | **0.026 m** | **0.076 m** | **0.057 m** |
-/// | **LQR, [`GATEWAY_LQR_Q`]** | friction_aware | **0.022 m** | **0.027 m** | **0.020 m** |
-/// | lag-augmented LQR | constant | 0.027 m | 15.0 m | 14.7 m |
-/// | lag-augmented LQR | friction_aware | 0.013 m | 0.019 m | 9.0 m |
-/// | MPC | constant | 0.032 m | 0.087 m | 0.143 m |
-/// | MPC | friction_aware | 0.020 m | 0.044 m | 0.067 m |
-///
-/// (`cargo run --release -p estop-core --example control_laws -- gateway <law>`, with
-/// `lqr_gateway` for the LQR with [`GATEWAY_LQR_Q`].)
-pub const GATEWAY_LAW: Law = Law::Lqr;
-
 impl ControlSettings {
     /// The LQR weights of [`GATEWAY_LQR_Q`] and [`GATEWAY_LQR_R`].
     pub fn gateway_weights() -> LqrWeights {
@@ -233,11 +199,28 @@ impl ControlSettings {
     }
 }
 
+/// The gateway's path-tracking law (`control.law`) and braking profile (`planning.profile`):
+/// estop-core's defaults, [`Law::default`] (the model-predictive law, this LQR as its fallback)
+/// and [`estop_core::planning::Profile::default`] (friction-aware), one configuration in the
+/// core, the CLI and the gateway.
+///
+/// Chosen from campaigns through this supervisor (the gateway loop of `estop-gateway-loop`:
+/// realistic draws, Fiala tyres, the DBW actuators, brake efficiency 0.85 ± 0.05, μ 0.8-1.0,
+/// 1 cm INS position noise, the SafePath at 20 Hz, heartbeat silence at the first waypoint;
+/// failed = more than 0.3 m off the path, an axle at its circle or not at rest in 15 s):
+///
+/// | law, profile | 13.4 m/s | 15 m/s | 17 m/s | 18 m/s |
+/// |---|---|---|---|---|
+/// | LQR ([`GATEWAY_LQR_Q`]), constant | 0 / 200 | 54 / 200 | 200 / 200 | 200 / 200 |
+/// | **MPC, friction_aware** | **0 / 200** | **0 / 200** | **1 / 200** | **27 / 200** |
+///
+/// (`cargo run --release -p estop-gateway-loop --example gateway_campaign -- 200 SPEED [law]
+/// [profile]`; the full table is in BENCHMARKS.md.)
 impl Default for ControlSettings {
     fn default() -> Self {
         ControlSettings {
             path_tracking: true,
-            law: GATEWAY_LAW,
+            law: Law::default(),
             weights: Self::gateway_weights(),
             steering_hold_speed: ControllerConfig::default().steering_hold_speed,
         }

@@ -21,7 +21,7 @@ pub(crate) fn lane_change_waypoints() -> Waypoints {
 }
 
 pub(crate) fn lane_change(speed: f64) -> Trajectory {
-    plan_stop(&lane_change_waypoints(), speed, &StopOptions::default())
+    plan_stop(&lane_change_waypoints(), speed, &StopOptions::paper())
         .unwrap()
         .trajectory
 }

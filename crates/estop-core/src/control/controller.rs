@@ -281,6 +281,15 @@ impl Default for ControllerConfig {
 }
 
 impl ControllerConfig {
+    /// The paper's controller: the defaults with the LQR of eq. (15) (and eq. 12's braking).
+    /// For reproducing the paper, and for tests written against it.
+    pub fn paper() -> Self {
+        ControllerConfig {
+            law: Law::Lqr,
+            ..ControllerConfig::default()
+        }
+    }
+
     /// Defaults with the curvature limit and the brake torque limit of `vehicle`.
     pub fn for_vehicle(vehicle: &Vehicle) -> Self {
         let defaults = Self::default();
@@ -964,7 +973,7 @@ mod tests {
             Vehicle::mkz(),
             GainSchedule::mkz().unwrap(),
             lane_change(15.0),
-            ControllerConfig::default(),
+            ControllerConfig::paper(),
         )
         .unwrap()
     }
@@ -1270,7 +1279,7 @@ mod tests {
         use crate::sim::{Plant, PlantInput, PlantParameters, PlantState};
         let vehicle = Vehicle::mkz();
         let waypoints = crate::control::closed_loop_check::lane_change_waypoints();
-        let plan = crate::planning::plan_stop(&waypoints, 15.0, &StopOptions::default()).unwrap();
+        let plan = crate::planning::plan_stop(&waypoints, 15.0, &StopOptions::paper()).unwrap();
         let config = ControllerConfig {
             law: Law::Mpc,
             ..ControllerConfig::default()
@@ -1316,7 +1325,7 @@ mod tests {
             .trajectory()
             .arc_length(c.last_command().tracking.reference_time);
         let path = crate::sim::draws::path_from(&waypoints, travelled).unwrap();
-        let replan = crate::planning::plan_stop(&path, state.vx, &StopOptions::default()).unwrap();
+        let replan = crate::planning::plan_stop(&path, state.vx, &StopOptions::paper()).unwrap();
         c.replace_trajectory(replan.trajectory.shifted(30.0 * 0.02).unwrap());
         let (here, _) = step(&mut c, 30);
         let steady_max = steady.iter().copied().max().unwrap();

@@ -15,12 +15,14 @@ use crate::error::{Domain, Error};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[non_exhaustive]
 pub enum Law {
-    /// Eq. (15) with the feed-forward of eq. (18)-(19); braking by eq. (12).
-    #[default]
+    /// Eq. (15) with the feed-forward of eq. (18)-(19); braking by eq. (12). The paper's law.
     Lqr,
     /// The lag-augmented LQR on the steering rate; braking by eq. (12).
     LagLqr,
-    /// The unified model-predictive law.
+    /// The unified model-predictive law. The default: the only law that kept every stop on the
+    /// path on the realistic plant, in the core loop and through the gateway's own supervisor
+    /// (BENCHMARKS.md, "The shipped configuration through the gateway loop").
+    #[default]
     Mpc,
 }
 
@@ -68,6 +70,6 @@ mod tests {
         }
         assert_eq!("LAG-LQR".parse::<Law>().unwrap(), Law::LagLqr);
         assert_eq!("pid".parse::<Law>().unwrap_err().argument(), Some("law"));
-        assert_eq!(Law::default(), Law::Lqr);
+        assert_eq!(Law::default(), Law::Mpc);
     }
 }

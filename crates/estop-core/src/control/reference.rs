@@ -845,7 +845,7 @@ mod tests {
     }
 
     fn lane_change(speed: f64) -> Trajectory {
-        plan_stop(&lane_change_waypoints(), speed, &StopOptions::default())
+        plan_stop(&lane_change_waypoints(), speed, &StopOptions::paper())
             .unwrap()
             .trajectory
     }
@@ -929,7 +929,7 @@ mod tests {
     #[test]
     fn straight_stop_has_zero_curvature_to_the_end() {
         let w = Waypoints::new((0..=8).map(|i| Point::new(5.0 * i as f64, 0.0)).collect()).unwrap();
-        let tr = plan_stop(&w, 12.0, &StopOptions::default())
+        let tr = plan_stop(&w, 12.0, &StopOptions::paper())
             .unwrap()
             .trajectory;
         for k in 0..=200 {

@@ -34,10 +34,13 @@ use crate::vehicle::Vehicle;
 /// Braking profile of a stop.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
 pub enum Profile {
-    /// Eq. (11): one constant deceleration to rest at the last waypoint.
-    #[default]
+    /// Eq. (11): one constant deceleration to rest at the last waypoint. The paper's profile.
     Constant,
-    /// Section 4.2: two phases split at the peak lateral demand.
+    /// Section 4.2: two phases split at the peak lateral demand. The default: it lowers the
+    /// peak utilisation of the constant profile and, unlike the optimal profile, keeps spare
+    /// friction where the road is slipperier than planned, and plans in well under a
+    /// millisecond.
+    #[default]
     FrictionAware,
     /// The profile that asks least of the worse axle's friction circle within the brakes,
     /// the jerk bound and the steering actuator ([`super::optimal`]).
@@ -107,12 +110,23 @@ impl Default for StopOptions {
         StopOptions {
             heading: None,
             start_acceleration: 0.0,
-            profile: Profile::Constant,
+            profile: Profile::default(),
             mu: 1.0,
             vehicle: Vehicle::mkz(),
             solver: Solver::default(),
             optimal: OptimalSettings::default(),
             margin: DEFAULT_MARGIN,
+        }
+    }
+}
+
+impl StopOptions {
+    /// The paper's planning: the defaults with the constant braking of eq. (11). For
+    /// reproducing the paper, and for tests written against it.
+    pub fn paper() -> Self {
+        StopOptions {
+            profile: Profile::Constant,
+            ..StopOptions::default()
         }
     }
 }

@@ -540,7 +540,7 @@ mod shift_tests {
     #[test]
     fn shifting_moves_the_clock_not_the_curve() {
         let w = Waypoints::from_xy(&[[0.0, 0.0], [10.0, 0.0], [20.0, 2.0], [40.0, 3.5]]).unwrap();
-        let t = plan_stop(&w, 12.0, &StopOptions::default())
+        let t = plan_stop(&w, 12.0, &StopOptions::paper())
             .unwrap()
             .trajectory;
         let s = t.shifted(1.5).unwrap();

@@ -35,13 +35,9 @@ use super::draws::{Draws, TrialDraw, draw_trial};
 use super::parameters::{PlantParameters, Stream, Table3, trial_rng};
 use super::sensors::{SensorNoise, Sensors};
 use crate::error::{Domain, Error, Result};
-use crate::planning::Profile;
 
 /// Most traces a [`Selection`] keeps of each kind.
 pub const MAX_KEPT_TRACES: usize = 100_000;
-
-/// The braking profile of a campaign unless asked otherwise (section 4.3's).
-pub const DEFAULT_PROFILE: Profile = Profile::FrictionAware;
 
 /// Trials of a campaign unless asked otherwise (section 4.3's 1000).
 pub const DEFAULT_TRIALS: u64 = 1000;
@@ -60,15 +56,17 @@ pub const DEFAULT_WORST: usize = 10;
 /// trials' traces run to the timeout (500 traces put a realistic campaign near 600 MB).
 pub const DEFAULT_SAMPLE_TRACES: usize = 200;
 
-/// A peak utilisation at or above this is an axle at or beyond its friction circle: the
-/// linear tyre exceeds 1, the Fiala tyre saturates at 1 (up to rounding, hence the margin).
-pub const UTILIZATION_LIMIT: f64 = 1.0 - 1e-9;
+/// The largest peak utilisation (eq. 20) of a stop that passes, strictly inside the friction
+/// circle: a tyre at its circle fails (the linear tyre exceeds 1, the Fiala tyre saturates at
+/// 1), and so does one within 1 % of it, where nothing is left for the road being slipperier
+/// than planned. The CLI's and the report's verdicts use the same value.
+pub const UTILIZATION_LIMIT: f64 = 0.99;
 
 /// Whether a run failed: it left the path (peak |e₁| above `path_tolerance`), an axle reached
-/// its friction circle ([`UTILIZATION_LIMIT`]) or it was still moving at the timeout.
+/// its friction circle (above [`UTILIZATION_LIMIT`]) or it was still moving at the timeout.
 pub fn failed(summary: &Summary, path_tolerance: f64) -> bool {
     summary.max_lateral_error > path_tolerance
-        || summary.max_utilization() >= UTILIZATION_LIMIT
+        || summary.max_utilization() > UTILIZATION_LIMIT
         || summary.timed_out
 }
 

@@ -265,7 +265,7 @@ mod tests {
             heading: 0.0,
             start,
             origin,
-            options: StopOptions::default(),
+            options: StopOptions::paper(),
         }
         .execute();
         ReadyPlan {
@@ -449,7 +449,11 @@ mod tests {
             .unwrap();
         assert_eq!(iterations(&mut other)[0], cold[0]);
         // The other laws prepare nothing.
-        let mut lqr = PathTracking::new(&v, &ControlSettings::default(), 1.0, 3250.0).unwrap();
+        let lqr_control = ControlSettings {
+            law: Law::Lqr,
+            ..ControlSettings::default()
+        };
+        let mut lqr = PathTracking::new(&v, &lqr_control, 1.0, 3250.0).unwrap();
         lqr.prepare(&p, &measurement(-2.68, 13.4));
         assert!(lqr.prepared.is_none());
     }
