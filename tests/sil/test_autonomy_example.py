@@ -136,7 +136,8 @@ def test_the_autonomy_example_drives_then_the_gateway_stops_along_its_safe_path(
     active = [s for s in statuses if int(s["STATE"]) == 1]
     assert active, "the gateway never took over"
     assert int(active[0]["CAUSE"]) == 2  # COMMAND_TIMEOUT
-    assert {int(s["PLAN_SOURCE"]) for s in active} == {1}  # SAFE_PATH, no fallback
+    sources = {int(s["PLAN_SOURCE"]) for s in active}
+    assert sources == {1}, (sources, events[-30:])  # SAFE_PATH, no fallback
     assert int(statuses[-1]["STATE"]) == 2
 
     # It drove the path: within the paper's 15 cm of it, at rest near its end.
