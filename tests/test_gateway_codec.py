@@ -2,23 +2,25 @@
 python/estop/estop.dbc: the signal tables, encoding, decoding, edge values and out-of-range
 rejection.
 
-The Rust side is reached through the gateway's hidden `codec` subcommand (one process, a line
-protocol on stdin/stdout); cantools loads the DBC independently.
+The Rust side is reached through the bindings (``estop._core``: ``CAN_MESSAGES``,
+``encode_message``, ``decode_message``: the registry and the very encode/decode the gateway
+runs); cantools loads the DBC independently. :func:`run_codec` answers requests of the form
+``encode NAME SIG=VALUE ...`` (``ok HEX``) and ``decode NAME HEX`` (``ok SIG=VALUE ...``), or
+``err MESSAGE``, so that thousands of cases are listed as text.
 """
 
 from __future__ import annotations
 
 import math
 import random
-import subprocess
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import cantools
 import pytest
 
-from tests.sil.binary import DBC, gateway_binary
+from estop import _core
+from tests.sil.binary import DBC
 
 # Values are compared in DBC units; the Rust codec goes through SI and back.
 REL_TOL = 1e-9
@@ -29,22 +31,29 @@ def db() -> Any:
     return cantools.database.load_file(str(DBC))
 
 
-@pytest.fixture(scope="module")
-def binary() -> Path:
-    return gateway_binary()
+def _answer(line: str) -> str:
+    words = line.split()
+    try:
+        if len(words) >= 2 and words[0] == "encode":
+            values: dict[str, float | None] = {}
+            for pair in words[2:]:
+                key, _, text = pair.partition("=")
+                values[key] = None if text == "INVALID" else float(text)
+            return "ok " + _core.encode_message(words[1], values).hex()
+        if len(words) in (2, 3) and words[0] == "decode":
+            data = bytes.fromhex(words[2] if len(words) == 3 else "")
+            decoded = _core.decode_message(words[1], data)
+            return "ok " + " ".join(
+                f"{k}=INVALID" if v is None else f"{k}={float(v)!r}" for k, v in decoded.items()
+            )
+    except (_core.CanCodecError, ValueError, TypeError) as e:
+        return f"err {e}"
+    return f"err unknown command {line!r}"
 
 
-def run_codec(binary: Path, lines: list[str]) -> list[str]:
-    """Sends `lines` to one codec session and returns its answers."""
-    result = subprocess.run(
-        [str(binary), "codec"],
-        input="\n".join(lines) + "\n",
-        capture_output=True,
-        text=True,
-        check=True,
-        timeout=120,
-    )
-    return result.stdout.splitlines()
+def run_codec(lines: list[str]) -> list[str]:
+    """The Rust codec's answer to each request line."""
+    return [_answer(line) for line in lines]
 
 
 @dataclass
@@ -59,39 +68,18 @@ class RustSignal:
     maximum: float
     unit: str
     invalid: int | None
+    choices: dict[int, str]
 
 
-def rust_tables(binary: Path) -> dict[str, tuple[int, int, list[RustSignal]]]:
-    out = run_codec(binary, ["list"])
-    tables: dict[str, tuple[int, int, list[RustSignal]]] = {}
-    current: list[RustSignal] = []
-    for line in out:
-        words = line.split()
-        if words[0] == "message":
-            current = []
-            tables[words[1]] = (int(words[2]), int(words[3]), current)
-        elif words[0] == "signal":
-            current.append(
-                RustSignal(
-                    name=words[1],
-                    start=int(words[2]),
-                    length=int(words[3]),
-                    signed=words[4] == "1",
-                    scale=float(words[5]),
-                    offset=float(words[6]),
-                    minimum=float(words[7]),
-                    maximum=float(words[8]),
-                    unit="" if words[9] == "-" else words[9],
-                    invalid=None if words[10] == "-" else int(words[10]),
-                )
-            )
-        else:
-            assert words == ["end"]
-    return tables
+def rust_tables() -> dict[str, tuple[int, int, list[RustSignal]]]:
+    return {
+        m["name"]: (m["id"], m["dlc"], [RustSignal(**s) for s in m["signals"]])
+        for m in _core.CAN_MESSAGES
+    }
 
 
-def test_signal_tables_match_the_dbc(db: Any, binary: Path) -> None:
-    tables = rust_tables(binary)
+def test_signal_tables_match_the_dbc(db: Any) -> None:
+    tables = rust_tables()
     assert set(tables) == {m.name for m in db.messages}
     for m in db.messages:
         frame_id, length, signals = tables[m.name]
@@ -104,8 +92,11 @@ def test_signal_tables_match_the_dbc(db: Any, binary: Path) -> None:
             assert (r.scale, r.offset) == (s.scale, s.offset), where
             assert (r.minimum, r.maximum) == (s.minimum, s.maximum), where
             assert r.unit == (s.unit or ""), where
-            invalid = [raw for raw, name in (s.choices or {}).items() if str(name) == "INVALID"]
+            named = {raw: str(name) for raw, name in (s.choices or {}).items()}
+            invalid = [raw for raw, name in named.items() if name == "INVALID"]
             assert r.invalid == (invalid[0] if invalid else None), where
+            # The value tables (VAL_), the invalid marker apart.
+            assert r.choices == {k: v for k, v in named.items() if v != "INVALID"}, where
 
 
 def test_estop_ids_stay_out_of_the_dbw_range(db: Any) -> None:
@@ -148,7 +139,7 @@ def encode_line(name: str, values: dict[str, Any]) -> str:
     return f"encode {name} {pairs}"
 
 
-def test_encode_matches_cantools(db: Any, binary: Path) -> None:
+def test_encode_matches_cantools(db: Any) -> None:
     rng = random.Random(20260101)
     lines: list[str] = []
     expected: list[str] = []
@@ -156,7 +147,7 @@ def test_encode_matches_cantools(db: Any, binary: Path) -> None:
         for v in vectors(m, rng, 150):
             lines.append(encode_line(m.name, v))
             expected.append("ok " + m.encode(v, scaling=True, strict=True).hex())
-    answers = run_codec(binary, lines)
+    answers = run_codec(lines)
     assert len(answers) == len(lines)
     for line, want, got in zip(lines, expected, answers, strict=True):
         assert got == want, line
@@ -194,7 +185,7 @@ def parse_ok(answer: str) -> dict[str, Any]:
     return out
 
 
-def test_decode_matches_cantools_and_rejects_out_of_range_raw_values(db: Any, binary: Path) -> None:
+def test_decode_matches_cantools_and_rejects_out_of_range_raw_values(db: Any) -> None:
     rng = random.Random(7)
     cases: list[tuple[Any, bytes]] = []
     for m in db.messages:
@@ -205,7 +196,7 @@ def test_decode_matches_cantools_and_rejects_out_of_range_raw_values(db: Any, bi
             cases.append((m, m.encode(v, scaling=True, strict=True)))
         cases.append((m, bytes(m.length)))
         cases.append((m, bytes([0xFF] * m.length)))
-    answers = run_codec(binary, [f"decode {m.name} {data.hex()}" for m, data in cases])
+    answers = run_codec([f"decode {m.name} {data.hex()}" for m, data in cases])
     accepted = rejected = 0
     for (m, data), answer in zip(cases, answers, strict=True):
         want = decoded_values(m, data)
@@ -229,7 +220,7 @@ def test_decode_matches_cantools_and_rejects_out_of_range_raw_values(db: Any, bi
     assert rejected > 100
 
 
-def test_out_of_range_values_are_rejected_like_cantools(db: Any, binary: Path) -> None:
+def test_out_of_range_values_are_rejected_like_cantools(db: Any) -> None:
     rng = random.Random(3)
     lines: list[str] = []
     for m in db.messages:
@@ -249,16 +240,15 @@ def test_out_of_range_values_are_rejected_like_cantools(db: Any, binary: Path) -
                 v = dict(base)
                 v[s.name] = bad_text
                 lines.append(encode_line(m.name, v))
-    answers = run_codec(binary, lines)
+    answers = run_codec(lines)
     for line, answer in zip(lines, answers, strict=True):
         assert answer.startswith("err "), (line, answer)
 
 
-def test_malformed_requests_are_errors(db: Any, binary: Path) -> None:
+def test_malformed_requests_are_errors(db: Any) -> None:
     gyro = db.get_message_by_name("Gyro")
     flags = db.get_message_by_name("EstopTrigger")
     answers = run_codec(
-        binary,
         [
             "decode Gyro 000000",  # DLC 3 instead of 4
             "decode Gyro 0000000000",  # DLC 5

@@ -7,6 +7,7 @@ import numpy as np
 import numpy.typing as npt
 
 __all__ = [
+    "CAN_MESSAGES",
     "DEFAULTS",
     "GRAVITY",
     "PLANT_COLUMNS",
@@ -14,6 +15,7 @@ __all__ = [
     "TRACE_COLUMNS",
     "TRIAL_FIELDS",
     "AxleForces",
+    "CanCodecError",
     "ControlCommand",
     "ControlError",
     "Controller",
@@ -29,6 +31,7 @@ __all__ = [
     "PlantSettings",
     "PlantState",
     "RealisticPlant",
+    "SafePathAssembler",
     "Sensors",
     "SimulationError",
     "SolverError",
@@ -43,7 +46,10 @@ __all__ = [
     "axle_utilization",
     "constant_acceleration",
     "cubic_spline",
+    "decode_frame",
+    "decode_message",
     "default_lqr_weights",
+    "encode_message",
     "lag_lqr_gain",
     "lane_change",
     "loaded_axle_utilization",
@@ -55,6 +61,7 @@ __all__ = [
     "run_closed_loop",
     "run_monte_carlo",
     "run_trial",
+    "safe_path_to_world",
     "sample_plant_parameters",
     "static_axle_utilization",
     "steering_feedforward",
@@ -87,6 +94,7 @@ class EstimationError(EstopError, ValueError): ...
 class SimulationError(EstopError, ValueError): ...
 class SolverError(EstopError, RuntimeError): ...
 class GatewayError(EstopError, ValueError): ...
+class CanCodecError(EstopError, ValueError): ...
 
 @final
 class Vehicle:
@@ -730,4 +738,27 @@ class Supervisor:
     @property
     def speed(self) -> float | None: ...
     @property
+    def safe_path(self) -> _FloatArray | None: ...
+    @property
     def command(self) -> dict[str, float]: ...
+
+# The gateway's CAN codec (estop_supervisor::codec).
+CAN_MESSAGES: tuple[dict[str, Any], ...]
+
+def encode_message(
+    name: str, values: Mapping[str, float | None], *, argument: str = "values"
+) -> bytes: ...
+def decode_message(name: str, data: bytes) -> dict[str, Any]: ...
+def decode_frame(
+    id: int, data: bytes, extended: bool = False, remote: bool = False
+) -> tuple[str, dict[str, Any]] | None: ...
+def safe_path_to_world(
+    points: npt.ArrayLike, x: float, y: float, heading: float
+) -> _FloatArray: ...
+
+@final
+class SafePathAssembler:
+    def __new__(cls) -> SafePathAssembler: ...
+    def feed(
+        self, id: int, data: bytes, extended: bool = False, remote: bool = False
+    ) -> tuple[int, int, _FloatArray] | None: ...

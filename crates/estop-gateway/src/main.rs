@@ -12,7 +12,6 @@
 //! and the systemd unit does not retry it (`RestartPreventExitStatus=2`). 1 is any other
 //! failure to run.
 
-use std::io::BufRead;
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -20,8 +19,6 @@ use std::process::ExitCode;
 use estop_gateway::check;
 use estop_gateway::config::{self, Config};
 use estop_gateway::shell::{self, TransportChoice};
-use estop_supervisor::codec::{self, Values};
-use estop_supervisor::frame::CanFrame;
 use estop_supervisor::stop::tracking::PathTracking;
 
 const USAGE: &str = "usage:
@@ -39,7 +36,6 @@ enum Mode {
         path: PathBuf,
         strict: bool,
     },
-    Codec,
     Version,
     Help,
 }
@@ -78,8 +74,6 @@ fn parse_args(args: &[String]) -> Result<Mode, String> {
                     strict,
                 });
             }
-            // Hidden: the codec test interface (see tests/test_gateway_codec.py).
-            "codec" if args.len() == 1 => return Ok(Mode::Codec),
             "--version" => return Ok(Mode::Version),
             "--help" | "-h" => return Ok(Mode::Help),
             other => return Err(format!("unknown argument {other:?}")),
@@ -102,7 +96,6 @@ fn main() -> ExitCode {
             println!("{USAGE}");
             ExitCode::SUCCESS
         }
-        Ok(Mode::Codec) => codec_session(),
         Ok(Mode::Check { path, strict }) => check_config(&path, strict),
         Ok(Mode::Run { config, sil }) => {
             let loaded = match &config {
@@ -174,128 +167,5 @@ fn check_config(path: &Path, strict: bool) -> ExitCode {
             eprintln!("error: {}: {e}", path.display());
             ExitCode::from(2)
         }
-    }
-}
-
-/// Line protocol on stdin/stdout for checking the codec against cantools:
-/// `list`, `encode NAME SIG=VALUE …` → `ok HEX`, `decode NAME HEX` → `ok SIG=VALUE …`;
-/// failures answer `err MESSAGE`. `INVALID` stands for a signal's invalid value.
-fn codec_session() -> ExitCode {
-    let stdin = std::io::stdin();
-    for line in stdin.lock().lines() {
-        let Ok(line) = line else { break };
-        println!("{}", codec_line(&line));
-    }
-    ExitCode::SUCCESS
-}
-
-fn codec_line(line: &str) -> String {
-    let mut words = line.split_whitespace();
-    match (words.next(), words.next()) {
-        (Some("list"), None) => {
-            let mut out = Vec::new();
-            for c in codec::REGISTRY {
-                out.push(format!("message {} {} {}", c.name, c.id, c.dlc));
-                for s in c.signals {
-                    out.push(format!(
-                        "signal {} {} {} {} {:?} {:?} {:?} {:?} {} {}",
-                        s.name,
-                        s.start,
-                        s.length,
-                        u8::from(s.signed),
-                        s.scale,
-                        s.offset,
-                        s.min,
-                        s.max,
-                        if s.unit.is_empty() { "-" } else { s.unit },
-                        s.invalid.map_or_else(|| "-".to_owned(), |v| v.to_string())
-                    ));
-                }
-            }
-            out.push("end".into());
-            out.join("\n")
-        }
-        (Some("encode"), Some(name)) => {
-            let Some(c) = codec::by_name(name) else {
-                return format!("err unknown message {name}");
-            };
-            let mut values: Values = [0.0; codec::MAX_SIGNALS];
-            let mut given = vec![false; c.signals.len()];
-            for pair in words {
-                let Some((key, value)) = pair.split_once('=') else {
-                    return format!("err bad pair {pair}");
-                };
-                let Some(i) = c.signals.iter().position(|s| s.name == key) else {
-                    return format!("err unknown signal {key}");
-                };
-                let v = if value == "INVALID" {
-                    f64::NAN
-                } else {
-                    match value.parse::<f64>() {
-                        // NaN is reserved for INVALID.
-                        Ok(v) if v.is_nan() => return format!("err {key}: NaN is not a value"),
-                        Ok(v) => v,
-                        Err(e) => return format!("err {key}: {e}"),
-                    }
-                };
-                if let (Some(slot), Some(g)) = (values.get_mut(i), given.get_mut(i)) {
-                    *slot = v;
-                    *g = true;
-                }
-            }
-            if let Some(i) = given.iter().position(|g| !g) {
-                let missing = c.signals.get(i).map_or("?", |s| s.name);
-                return format!("err missing signal {missing}");
-            }
-            match (c.encode)(&values) {
-                Ok(frame) => format!(
-                    "ok {}",
-                    frame
-                        .data()
-                        .iter()
-                        .map(|b| format!("{b:02x}"))
-                        .collect::<String>()
-                ),
-                Err(e) => format!("err {e}"),
-            }
-        }
-        (Some("decode"), Some(name)) => {
-            let Some(c) = codec::by_name(name) else {
-                return format!("err unknown message {name}");
-            };
-            let hex = words.next().unwrap_or("");
-            let bytes: Option<Vec<u8>> = (0..hex.len() / 2)
-                .map(|i| {
-                    hex.get(2 * i..2 * i + 2)
-                        .and_then(|b| u8::from_str_radix(b, 16).ok())
-                })
-                .collect();
-            let Some(bytes) = bytes.filter(|_| hex.len().is_multiple_of(2)) else {
-                return format!("err bad hex {hex}");
-            };
-            let frame = match CanFrame::standard(c.id, &bytes) {
-                Ok(f) => f,
-                Err(e) => return format!("err {e}"),
-            };
-            match (c.decode)(&frame) {
-                Ok(values) => {
-                    let pairs: Vec<String> = c
-                        .signals
-                        .iter()
-                        .zip(values.iter())
-                        .map(|(s, v)| {
-                            if v.is_nan() {
-                                format!("{}=INVALID", s.name)
-                            } else {
-                                format!("{}={v:?}", s.name)
-                            }
-                        })
-                        .collect();
-                    format!("ok {}", pairs.join(" "))
-                }
-                Err(e) => format!("err {e}"),
-            }
-        }
-        _ => format!("err unknown command {line:?}"),
     }
 }

@@ -8,6 +8,7 @@
 //! ├── EstimationError(EstopError, ValueError)
 //! ├── SimulationError(EstopError, ValueError)
 //! ├── GatewayError(EstopError, ValueError)
+//! ├── CanCodecError(EstopError, ValueError)
 //! └── SolverError(EstopError, RuntimeError)
 //! ```
 //!
@@ -48,6 +49,12 @@ static SIMULATION_ERROR: Class = Class::new("SimulationError", "Invalid simulati
 static GATEWAY_ERROR: Class = Class::new(
     "GatewayError",
     "Invalid input of the gateway's supervisor (configuration, frames, times).",
+    true,
+);
+static CAN_CODEC_ERROR: Class = Class::new(
+    "CanCodecError",
+    "A value that does not fit its CAN signal, or a frame that is not a valid message; the \
+     message names the argument and the signal.",
     true,
 );
 static SOLVER_ERROR: Class = Class::new(
@@ -95,13 +102,14 @@ impl Class {
     }
 }
 
-const CLASSES: [&Class; 7] = [
+const CLASSES: [&Class; 8] = [
     &VEHICLE_ERROR,
     &PLANNING_ERROR,
     &CONTROL_ERROR,
     &ESTIMATION_ERROR,
     &SIMULATION_ERROR,
     &GATEWAY_ERROR,
+    &CAN_CODEC_ERROR,
     &SOLVER_ERROR,
 ];
 
@@ -154,6 +162,11 @@ pub fn domain_error(domain: Domain, message: String) -> PyErr {
 /// A `GatewayError` naming the argument (the supervisor's inputs are not a core domain).
 pub fn gateway_error(argument: &str, reason: impl std::fmt::Display) -> PyErr {
     Python::attach(|py| GATEWAY_ERROR.err(py, format!("`{argument}`: {reason}")))
+}
+
+/// A `CanCodecError` naming the argument.
+pub fn codec_error(argument: &str, reason: impl std::fmt::Display) -> PyErr {
+    Python::attach(|py| CAN_CODEC_ERROR.err(py, format!("`{argument}`: {reason}")))
 }
 
 /// A `TypeError` naming the argument.

@@ -421,6 +421,15 @@ impl PySupervisor {
         }
     }
 
+    /// The latest complete SafePath the supervisor holds, in the world frame (the pose its
+    /// header names applied, as the gateway does): an (n, 2) array, m, or None before the first.
+    #[getter]
+    fn safe_path<'py>(&mut self, py: Python<'py>) -> Option<Bound<'py, PyArray2<f64>>> {
+        self.sup()
+            .safe_path()
+            .map(|path| crate::convert::to_array2(py, &path.points))
+    }
+
     /// The stop controller's latest command: a dict with `steering_angle` (rad),
     /// `steering_wheel_angle` (rad), `brake_torque` (N·m), `throttle` (0–1), `lateral_error`
     /// (e₁, m) and `reference_speed` (the plan's speed at the closest point, m/s).

@@ -8,6 +8,7 @@ use pyo3::prelude::*;
 
 mod arguments;
 mod closed_loop;
+mod codec;
 mod control;
 mod convert;
 mod errors;
@@ -33,5 +34,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     control::register(m)?;
     estimation::register(m)?;
     gateway::register(m)?;
+    codec::register(m)?;
     Ok(())
 }

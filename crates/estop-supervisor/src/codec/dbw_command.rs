@@ -1,7 +1,7 @@
 //! DBW commands (autonomy → vehicle): BrakeCmd 0x060, ThrottleCmd 0x062, SteeringCmd 0x064,
 //! GearCmd 0x066.
 
-use super::{CodecError, Gear, Message, Reader, Signal, Values, Writer};
+use super::{CodecError, GEAR_NAMES, Gear, Message, Reader, Signal, Values, Writer};
 
 /// Pedal fraction per PCMD bit (pedal and percent modes).
 pub const PEDAL_PER_BIT: f64 = 1.0 / 65_535.0;
@@ -126,7 +126,13 @@ impl Message for BrakeCmd {
         Signal::uint("PCMD", 0, 16, 0.0, 65_535.0),
         Signal::flag("BCMD", 16),
         Signal::flag("ABOO", 17),
-        Signal::uint("CMD_TYPE", 20, 4, 0.0, 4.0),
+        Signal::uint("CMD_TYPE", 20, 4, 0.0, 4.0).with_choices(&[
+            (0, "NONE"),
+            (1, "PEDAL"),
+            (2, "PERCENT"),
+            (3, "TORQUE"),
+            (4, "TORQUE_RQ"),
+        ]),
         Signal::flag("EN", 24),
         Signal::flag("CLEAR", 25),
         Signal::flag("IGNORE", 26),
@@ -248,7 +254,11 @@ impl Message for ThrottleCmd {
     const DLC: u8 = 8;
     const SIGNALS: &'static [Signal] = &[
         Signal::uint("PCMD", 0, 16, 0.0, 65_535.0),
-        Signal::uint("CMD_TYPE", 20, 4, 0.0, 2.0),
+        Signal::uint("CMD_TYPE", 20, 4, 0.0, 2.0).with_choices(&[
+            (0, "NONE"),
+            (1, "PEDAL"),
+            (2, "PERCENT"),
+        ]),
         Signal::flag("EN", 24),
         Signal::flag("CLEAR", 25),
         Signal::flag("IGNORE", 26),
@@ -355,7 +365,7 @@ impl Message for GearCmd {
     const ID: u16 = 0x066;
     const DLC: u8 = 1;
     const SIGNALS: &'static [Signal] = &[
-        Signal::uint("GCMD", 0, 3, 0.0, 5.0),
+        Signal::uint("GCMD", 0, 3, 0.0, 5.0).with_choices(GEAR_NAMES),
         Signal::flag("CLEAR", 7),
     ];
 

@@ -2,7 +2,7 @@
 //! 0x065, GearReport 0x067, WheelSpeed 0x06A, Accel 0x06B, Gyro 0x06C, BrakeInfo 0x074.
 
 use super::dbw_command::PEDAL_PER_BIT;
-use super::{CodecError, Gear, Message, Reader, Signal, Values, Writer};
+use super::{CodecError, GEAR_NAMES, Gear, Message, Reader, Signal, Values, Writer};
 
 /// km/h per m/s.
 const KMH_PER_MS: f64 = 3.6;
@@ -295,9 +295,9 @@ impl Message for GearReport {
     const ID: u16 = 0x067;
     const DLC: u8 = 2;
     const SIGNALS: &'static [Signal] = &[
-        Signal::uint("STATE", 0, 3, 0.0, 5.0),
+        Signal::uint("STATE", 0, 3, 0.0, 5.0).with_choices(GEAR_NAMES),
         Signal::flag("OVERRIDE", 3),
-        Signal::uint("CMD", 4, 3, 0.0, 5.0),
+        Signal::uint("CMD", 4, 3, 0.0, 5.0).with_choices(GEAR_NAMES),
         Signal::flag("FLTBUS", 7),
         Signal::uint("REJECT", 8, 3, 0.0, 7.0),
     ];

@@ -53,7 +53,12 @@ impl Message for EstopTrigger {
     const ID: u16 = 0x050;
     const DLC: u8 = 2;
     const SIGNALS: &'static [Signal] = &[
-        Signal::uint("SOURCE", 0, 4, 0.0, 3.0),
+        Signal::uint("SOURCE", 0, 4, 0.0, 3.0).with_choices(&[
+            (0, "UNSPECIFIED"),
+            (1, "AUTONOMY"),
+            (2, "REMOTE"),
+            (3, "OPERATOR"),
+        ]),
         Signal::uint("REASON", 8, 8, 0.0, 255.0),
     ];
 
@@ -278,11 +283,30 @@ impl Message for EstopStatus {
     const ID: u16 = 0x058;
     const DLC: u8 = 8;
     const SIGNALS: &'static [Signal] = &[
-        Signal::uint("STATE", 0, 2, 0.0, 2.0),
+        Signal::uint("STATE", 0, 2, 0.0, 2.0).with_choices(&[
+            (0, "PASSIVE"),
+            (1, "ACTIVE"),
+            (2, "STOPPED"),
+        ]),
         Signal::flag("ARMED", 2),
         Signal::flag("PLAN_READY", 3),
-        Signal::uint("CAUSE", 4, 4, 0.0, 5.0),
-        Signal::uint("PLAN_SOURCE", 8, 4, 0.0, 6.0),
+        Signal::uint("CAUSE", 4, 4, 0.0, 5.0).with_choices(&[
+            (0, "NONE"),
+            (1, "TRIGGER_FRAME"),
+            (2, "COMMAND_TIMEOUT"),
+            (3, "LOCAL_SIGNAL"),
+            (4, "GPIO"),
+            (5, "RESUMED"),
+        ]),
+        Signal::uint("PLAN_SOURCE", 8, 4, 0.0, 6.0).with_choices(&[
+            (0, "NONE"),
+            (1, "SAFE_PATH"),
+            (2, "FALLBACK_NO_PATH"),
+            (3, "FALLBACK_STALE_PATH"),
+            (4, "FALLBACK_PLAN_ERROR"),
+            (5, "FALLBACK_NO_TRACKER"),
+            (6, "FALLBACK_TRACKER"),
+        ]),
         Signal::uint("DEADLINE_MISSES", 16, 16, 0.0, 65_535.0),
         Signal::uint("BLOCKED", 32, 16, 0.0, 65_535.0),
         Signal::uint("REPLANS", 48, 8, 0.0, 255.0),

@@ -51,6 +51,8 @@ pub struct Signal {
     pub unit: &'static str,
     /// A raw value meaning "invalid" (decoded as NaN), if any.
     pub invalid: Option<i64>,
+    /// The names of its values (the DBC's `VAL_` table, without the invalid marker).
+    pub choices: &'static [(i64, &'static str)],
 }
 
 impl Signal {
@@ -67,6 +69,7 @@ impl Signal {
             max,
             unit: "",
             invalid: None,
+            choices: &[],
         }
     }
 
@@ -98,6 +101,7 @@ impl Signal {
             max,
             unit,
             invalid: None,
+            choices: &[],
         }
     }
 
@@ -105,6 +109,20 @@ impl Signal {
     pub const fn with_invalid(mut self, raw: i64) -> Self {
         self.invalid = Some(raw);
         self
+    }
+
+    /// The same signal with named values (an enumeration).
+    pub const fn with_choices(mut self, choices: &'static [(i64, &'static str)]) -> Self {
+        self.choices = choices;
+        self
+    }
+
+    /// The name of raw value `raw`, if the DBC names it.
+    pub fn choice_name(&self, raw: i64) -> Option<&'static str> {
+        self.choices
+            .iter()
+            .find(|(v, _)| *v == raw)
+            .map(|(_, n)| *n)
     }
 
     fn tolerance(&self) -> f64 {
@@ -457,8 +475,8 @@ impl Writer {
     }
 }
 
-/// An entry of the message registry: what the `codec` subcommand and the tests need to reach a
-/// message by name.
+/// An entry of the message registry: a message reached by name or identifier (the Python
+/// bindings' codec and the tests).
 #[derive(Debug, Clone, Copy)]
 pub struct Codec {
     /// Message name.
@@ -521,6 +539,21 @@ pub const REGISTRY: &[Codec] = &[
 pub fn by_name(name: &str) -> Option<&'static Codec> {
     REGISTRY.iter().find(|c| c.name == name)
 }
+
+/// The registry entry of the message with standard identifier `id`.
+pub fn by_id(id: u16) -> Option<&'static Codec> {
+    REGISTRY.iter().find(|c| c.id == id)
+}
+
+/// The DBC's names of the gear positions (GearCmd.GCMD, GearReport.STATE and CMD).
+pub const GEAR_NAMES: &[(i64, &str)] = &[
+    (0, "NONE"),
+    (1, "PARK"),
+    (2, "REVERSE"),
+    (3, "NEUTRAL"),
+    (4, "DRIVE"),
+    (5, "LOW"),
+];
 
 /// Gear positions shared by GearCmd and GearReport.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
@@ -592,6 +625,37 @@ mod tests {
         }
         assert!(by_name("SteeringCmd").is_some());
         assert!(by_name("Nope").is_none());
+        assert_eq!(by_id(0x058).map(|c| c.name), Some("EstopStatus"));
+        assert!(by_id(0x123).is_none());
+        // Named values are within the signal's range and unique.
+        for s in REGISTRY.iter().flat_map(|c| c.signals) {
+            for (i, (raw, name)) in s.choices.iter().enumerate() {
+                assert!(
+                    (s.min..=s.max).contains(&(*raw as f64)),
+                    "{} {name}",
+                    s.name
+                );
+                assert_eq!(s.choice_name(*raw), Some(*name));
+                assert!(
+                    s.choices
+                        .iter()
+                        .skip(i + 1)
+                        .all(|(r, n)| r != raw && n != name)
+                );
+            }
+        }
+        assert_eq!(
+            by_name("EstopStatus")
+                .and_then(|c| c.signals.first())
+                .and_then(|s| s.choice_name(2)),
+            Some("STOPPED")
+        );
+        assert_eq!(
+            by_name("Gyro")
+                .and_then(|c| c.signals.first())
+                .and_then(|s| s.choice_name(0)),
+            None
+        );
     }
 
     #[test]

@@ -82,6 +82,7 @@ use crate::frame::{Bus, CanFrame};
 use crate::measurement::MeasurementState;
 use crate::planning::{PlanOutcome, PlanRequest};
 use crate::rules::{self, Mode, Verdict};
+use crate::safe_path::WorldPath;
 use crate::stop::{NoTracker, TrackerFactory};
 
 pub use crate::settings::{Settings, SettingsError};
@@ -342,6 +343,12 @@ impl Supervisor {
         self.scheduler
             .usable_plan(now, self.s.path_max_age)
             .is_some()
+    }
+
+    /// The latest complete SafePath, in the world frame (the pose its header names applied),
+    /// however old; None before the first.
+    pub fn safe_path(&self) -> Option<&WorldPath> {
+        self.scheduler.path()
     }
 
     /// The counters.

@@ -130,6 +130,11 @@ impl PlanScheduler {
         })
     }
 
+    /// The SafePath held (the latest complete one, in the world frame), however old.
+    pub fn path(&self) -> Option<&WorldPath> {
+        self.path.as_ref()
+    }
+
     fn fresh_path(&self, now: Duration, max_age: Duration) -> Option<&WorldPath> {
         self.path
             .as_ref()
