@@ -56,21 +56,25 @@ class Pose:
     """The latest INS sample (Pose + PoseMotion with the same STAMP)."""
 
     def __init__(self) -> None:
-        db = estop.can.database()
-        self._pose = db.get_message_by_name("Pose")
-        self._motion = db.get_message_by_name("PoseMotion")
         self._xy: dict[int, tuple[float, float]] = {}
         self.latest: tuple[int, float, float, float, float] | None = None  # stamp, x, y, ψ, v
 
     def feed(self, msg: can.Message) -> None:
-        if msg.is_extended_id:
+        try:
+            decoded = estop.can.decode_frame(
+                msg.arbitration_id,
+                bytes(msg.data),
+                extended=msg.is_extended_id,
+                remote=msg.is_remote_frame,
+            )
+        except estop.can.CanCodecError:
+            return  # not a valid INS frame: the gateway drops it too
+        if decoded is None:
             return
-        if msg.arbitration_id == self._pose.frame_id and len(msg.data) == self._pose.length:
-            v = self._pose.decode(bytes(msg.data))
-            if v["VALID"]:
-                self._xy = {int(v["STAMP"]): (float(v["X"]), float(v["Y"]))}
-        elif msg.arbitration_id == self._motion.frame_id and len(msg.data) == 8:
-            v = self._motion.decode(bytes(msg.data))
+        name, v = decoded
+        if name == "Pose" and v["VALID"]:
+            self._xy = {int(v["STAMP"]): (float(v["X"]), float(v["Y"]))}
+        elif name == "PoseMotion":
             stamp = int(v["STAMP"])
             if stamp in self._xy:
                 x, y = self._xy[stamp]

@@ -48,7 +48,9 @@ import estop.cli
 import estop.gateway
 import estop.inputs
 import estop.replay
+import estop.ros
 import estop.scenarios
+import estop.timeseries
 
 W = estop.scenarios.lane_change()
 N = len(W)
@@ -692,6 +694,10 @@ CLI_CASES = [
     _cli(["monitor", "--interface", "no-such-interface", "--channel", "x", "--count", "1"]),
     _cli(["monitor", "--interface", "virtual", "--channel", "x", "--count", "0"]),
     _cli(["monitor", "--interface", "virtual"]),
+    _cli(["simulate", "--path", "/nonexistent.mcap", "--out", "OUT"]),
+    _cli(["simulate", "--path", "/nonexistent.mcap:/planning@x", "--out", "OUT"]),
+    _cli(["simulate", "--speed", "10", "--format", "mdf", "--out", "OUT"]),
+    _cli(["replay", "/nonexistent.blf", "--config", "/nonexistent.toml", "--out", "OUT"]),
     _cli(["frobnicate"]),
     _cli([]),
 ]
@@ -792,6 +798,57 @@ def _journals(*, optional: bool = True) -> list[Case]:
         Case("int", 3, "reject"),
         Case("None", None, "accept" if optional else "reject"),
     ]
+
+
+def _bus_map_texts() -> list[Case]:
+    return [
+        Case("no pair", "autonomy", "reject"),
+        Case("unknown bus", "1=chassis,2=vehicle", "reject"),
+        Case("a bus twice", "1=autonomy,2=autonomy", "reject"),
+        Case("empty channel", "=autonomy", "reject"),
+        Case("int", 3, "reject"),
+        Case("None", None, "reject"),
+        Case("ignore", "1=autonomy,2=vehicle,3=ignore", "accept"),
+    ]
+
+
+def _bus_maps() -> list[Case]:
+    return [
+        *[c for c in _bus_map_texts() if c.label not in ("None", "ignore")],
+        Case("dict", {"1": "autonomy", "2": "vehicle"}, "either"),
+        Case("dict with a bad bus", {"1": "chassis"}, "reject"),
+        Case("list", ["1=autonomy"], "reject"),
+    ]
+
+
+def _valid_bag() -> Path:
+    """A small MCAP recording (rosbags' writer) with a nav_msgs path at 1.5 s."""
+    from tests import bags
+
+    directory = _TMP / "bag"
+    if not directory.exists():
+        _TMP.mkdir(parents=True, exist_ok=True)
+        store = estop.ros._typestore()
+        t = bags.START_NS + 1_500_000_000
+        path = bags.nav_path(store, np.array([[0.0, 0.0], [10.0, 0.0], [20.0, 1.0]]), t)
+        header = store.types["std_msgs/msg/String"](data="start")
+        bags.write_bag(
+            directory,
+            [
+                ("/start", "std_msgs/msg/String", bags.START_NS, header),
+                ("/planning/path", estop.ros.PATH, t, path),
+            ],
+        )
+    (storage,) = directory.glob("*.mcap")
+    return storage
+
+
+def _valid_csv() -> Path:
+    """A small waypoint CSV."""
+    _TMP.mkdir(parents=True, exist_ok=True)
+    path = _TMP / "valid.csv"
+    path.write_text("0,0\n10,0\n20,1\n")
+    return path
 
 
 def _signal_values() -> list[Case]:
@@ -1595,8 +1652,22 @@ ENTRIES: list[Entry] = [
         lambda: estop.can.frame_id,
         {"name": Arg("EstopReset", _choices("EstopReset"))},
     ),
-    Entry("can.database", lambda: estop.can.database, {}),
     Entry("can.dbc_path", lambda: estop.can.dbc_path, {}),
+    Entry(
+        "can.decode",
+        lambda: estop.can.decode,
+        {"name": Arg("EstopStatus", _choices("EstopStatus")), "data": Arg(bytes(8), _payloads())},
+    ),
+    Entry(
+        "can.decode_frame",
+        lambda: estop.can.decode_frame,
+        {
+            "frame_id": Arg(0x058, _ints(big=2**29)),
+            "data": Arg(bytes(8), _payloads()),
+            "extended": Arg(False, _bools()),
+            "remote": Arg(False, _bools()),
+        },
+    ),
     # The gateway's supervisor (estop.gateway) and the replay of a CAN log (estop.replay).
     Entry("gateway.Supervisor", lambda: estop.gateway.Supervisor, {"config": Arg("", _configs())}),
     Entry(
@@ -1639,6 +1710,7 @@ ENTRIES: list[Entry] = [
             "log": Arg(_valid_log(), _logs()),
             "config": Arg("", [c for c in _configs() if c.label != "empty"]),
             "journal": Arg(None, _journals()),
+            "bus_map": Arg(None, _bus_maps()),
         },
     ),
     Entry(
@@ -1648,7 +1720,88 @@ ENTRIES: list[Entry] = [
             "log": Arg(_valid_log(), _logs()),
             "config_text": Arg("", [Case("int", 3, "reject"), Case("bytes", b"", "reject")]),
             "journal": Arg(None, _journals()),
+            "bus_map": Arg(None, _bus_maps()),
         },
+    ),
+    # Paths from ROS bags (estop.ros, estop.inputs.load_path) and time series (estop.timeseries).
+    Entry(
+        "inputs.load_path",
+        lambda: estop.inputs.load_path,
+        {
+            "path": Arg(
+                _valid_csv(),
+                [c for c in _paths("csv") if c.label != "duplicates"]
+                + [Case("not a bag", "FILE:not a bag", "reject")],
+            ),
+            "topic": Arg("/planning/scenario_planning/trajectory", [Case("int", 3, "either")]),
+            "at": Arg(None, [Case("nan", math.nan, "either"), Case("str", "1", "either")]),
+        },
+    ),
+    Entry(
+        "ros.load_bag_path",
+        lambda: estop.ros.load_bag_path,
+        {
+            "path": Arg(
+                _valid_bag(),
+                [
+                    Case("None", None, "reject"),
+                    Case("missing", _TMP / "missing.mcap", "reject"),
+                    Case("not a bag", "FILE:not a bag", "reject"),
+                ],
+            ),
+            "topic": Arg(
+                "/planning/path",
+                [
+                    Case("int", 3, "reject"),
+                    Case("None", None, "reject"),
+                    Case("absent", "/nope", "reject"),
+                ],
+            ),
+            "at": Arg(
+                None,
+                [
+                    Case("None", None, "accept"),
+                    Case("at the message", 1.5, "accept"),
+                    Case("numpy float", np.float64(2.0), "accept"),
+                    Case("before the message", 0.5, "reject"),
+                    Case("negative", -1.0, "reject"),
+                    Case("nan", math.nan, "reject"),
+                    Case("inf", math.inf, "reject"),
+                    Case("bool", True, "reject"),
+                    Case("str", "1", "reject"),
+                ],
+            ),
+        },
+    ),
+    Entry(
+        "timeseries.check_format",
+        lambda: estop.timeseries.check_format,
+        {"fmt": Arg("mf4", _choices("mf4"))},
+    ),
+    Entry(
+        "timeseries.write",
+        lambda: estop.timeseries.write,
+        {
+            "path": Arg(_TMP / "series.mf4", [Case("directory", "DIRECTORY", "reject")]),
+            "columns": Arg(
+                {"t": np.arange(3.0), "x": np.ones(3)},
+                [
+                    Case("no time", {"x": np.ones(3)}, "reject"),
+                    Case("ragged", {"t": np.arange(3.0), "x": np.ones(2)}, "reject"),
+                    Case("None", None, "reject"),
+                ],
+            ),
+            "units": Arg({"t": "s", "x": "m"}, [Case("None", None, "reject")]),
+            "fmt": Arg("mf4", _choices("mf4")),
+            "time": Arg("t", [Case("unknown", "time", "reject")]),
+            "start": Arg(None, [Case("str", "2024", "reject")]),
+            "comment": Arg("estop", [Case("int", 3, "reject")]),
+        },
+    ),
+    Entry(
+        "replay.parse_bus_map",
+        lambda: estop.replay.parse_bus_map,
+        {"bus_map": Arg("1=autonomy,2=vehicle", _bus_map_texts())},
     ),
     Entry(
         "replay.read_journal",
@@ -1682,7 +1835,8 @@ def public_names() -> list[str]:
             k for k in vars(module) if not k.startswith("_")
         ]:
             obj = getattr(module, n)
-            if inspect.isfunction(obj) and obj.__module__ == module.__name__:
+            # A package's names are defined in its submodules (estop.replay.logs, ...).
+            if inspect.isfunction(obj) and obj.__module__.startswith(module.__name__):
                 names.append(prefix + n)
 
     for n in estop.__all__:
@@ -1706,6 +1860,8 @@ def public_names() -> list[str]:
     functions("inputs.", estop.inputs)
     functions("can.", estop.can)
     functions("replay.", estop.replay)
+    functions("ros.", estop.ros)
+    functions("timeseries.", estop.timeseries)
     names.append("gateway.Supervisor")
     for m in vars(estop.gateway.Supervisor):
         raw = vars(estop.gateway.Supervisor)[m]

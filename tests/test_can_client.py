@@ -1,8 +1,9 @@
-"""estop.can, the autonomy side of the gateway: every frame it builds or decodes agrees with the
-gateway's Rust codec (through the hidden `estop-gateway codec` line protocol of
-tests/test_gateway_codec.py), values outside the DBC are typed errors naming the argument, and
-the client and the monitor work over a python-can bus (the virtual interface here; the SIL test
-runs them on the gateway's socketcand server)."""
+"""estop.can, the autonomy side of the gateway: every frame it builds or decodes agrees with
+cantools reading the DBC (the independent reference; estop.can itself runs the gateway's Rust
+codec through the bindings, checked against cantools in tests/test_gateway_codec.py), values
+outside the DBC are typed errors naming the argument, and the client and the monitor work over a
+python-can bus (the virtual interface here; the SIL test runs them on the gateway's socketcand
+server)."""
 
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 import can
+import cantools
 import numpy as np
 import pytest
 from hypothesis import given
@@ -24,24 +26,39 @@ from hypothesis import strategies as st
 import estop.can
 from estop.can import CanCodecError, decode_status, reset_frame, safe_path_frames, trigger_frame
 from estop.monitor import StatusMonitor, run_monitor
-from tests.sil.binary import gateway_binary
-from tests.test_gateway_codec import run_codec
+from tests.sil.binary import DBC
 
 MM = 0.001
 LIMIT = 8388.607
 
 
 @pytest.fixture(scope="module")
-def binary() -> Path:
-    return gateway_binary()
+def db() -> Any:
+    return cantools.database.load_file(str(DBC))
 
 
-def rust_encode(binary: Path, requests: list[tuple[str, dict[str, float]]]) -> list[str]:
-    lines = [
-        f"encode {name} " + " ".join(f"{k}={float(v)!r}" for k, v in values.items())
-        for name, values in requests
-    ]
-    return run_codec(binary, lines)
+def cantools_encode(db: Any, requests: list[tuple[str, dict[str, float]]]) -> list[str]:
+    """cantools' payloads, as ``ok HEX`` (``err`` where it refuses the values)."""
+    out = []
+    for name, values in requests:
+        try:
+            out.append("ok " + db.get_message_by_name(name).encode(values, strict=True).hex())
+        except cantools.database.EncodeError as e:
+            out.append(f"err {e}")
+    return out
+
+
+def cantools_decode(db: Any, name: str, data: bytes) -> dict[str, int] | None:
+    """cantools' raw values of a payload, or None when one is outside the DBC's range or
+    table (what the gateway rejects)."""
+    m = db.get_message_by_name(name)
+    raw = m.decode(data, decode_choices=False, scaling=False)
+    for s in m.signals:
+        if s.choices is not None and raw[s.name] not in s.choices:
+            return None
+        if not s.minimum <= raw[s.name] <= s.maximum:
+            return None
+    return {k: int(v) for k, v in raw.items()}
 
 
 def random_points(rng: random.Random, n: int) -> np.ndarray[Any, np.dtype[np.float64]]:
@@ -60,7 +77,7 @@ def random_points(rng: random.Random, n: int) -> np.ndarray[Any, np.dtype[np.flo
     return np.array(out).reshape(-1, 2)
 
 
-def test_safe_path_frames_match_the_rust_codec(binary: Path) -> None:
+def test_safe_path_frames_match_cantools(db: Any) -> None:
     rng = random.Random(11)
     requests: list[tuple[str, dict[str, float]]] = []
     ours: list[bytes] = []
@@ -73,16 +90,22 @@ def test_safe_path_frames_match_the_rust_codec(binary: Path) -> None:
         assert len(frames) == n + 1
         requests.append(("SafePathHeader", {"SEQ": seq, "POINTS": n, "POSE_STAMP": stamp}))
         for i, (x, y) in enumerate(points):
-            requests.append(("SafePath", {"SEQ": seq, "INDEX": i, "X": x, "Y": y}))
+            # Raw millimetres rounded half away from zero (the gateway's f64::round): cantools
+            # itself rounds halves to even, so it is given the raw values.
+            raw = [int(Decimal(v / MM).to_integral_value(rounding=ROUND_HALF_UP)) for v in (x, y)]
+            requests.append(("SafePath", {"SEQ": seq, "INDEX": i, "X": raw[0], "Y": raw[1]}))
         ours += [bytes(f.data) for f in frames]
         ids += [f.arbitration_id for f in frames]
         assert not any(f.is_extended_id for f in frames)
-    answers = rust_encode(binary, requests)
-    assert answers == ["ok " + data.hex() for data in ours]
+    expected = []
+    for name, values in requests:
+        m = db.get_message_by_name(name)
+        expected.append(m.encode(values, scaling=False, strict=False))
+    assert [d.hex() for d in ours] == [bytes(d).hex() for d in expected]
     assert set(ids) == {0x0B0, 0x0B1}
 
 
-def test_trigger_and_reset_frames_match_the_rust_codec(binary: Path) -> None:
+def test_trigger_and_reset_frames_match_cantools(db: Any) -> None:
     rng = random.Random(5)
     requests: list[tuple[str, dict[str, float]]] = []
     ours = []
@@ -102,7 +125,7 @@ def test_trigger_and_reset_frames_match_the_rust_codec(binary: Path) -> None:
         assert (f.arbitration_id, len(f.data)) == (0x051, 4)
         ours.append(bytes(f.data))
         requests.append(("EstopReset", {"TOKEN": token}))
-    assert rust_encode(binary, requests) == ["ok " + d.hex() for d in ours]
+    assert cantools_encode(db, requests) == ["ok " + d.hex() for d in ours]
 
 
 STATUS_NAMES = {
@@ -120,7 +143,7 @@ STATUS_NAMES = {
 }
 
 
-def test_status_decoding_agrees_with_the_rust_codec(binary: Path) -> None:
+def test_status_decoding_agrees_with_cantools(db: Any) -> None:
     rng = random.Random(9)
     # Statuses the gateway encodes: every state, cause and plan source, counters at both ends.
     valid = []
@@ -140,9 +163,7 @@ def test_status_decoding_agrees_with_the_rust_codec(binary: Path) -> None:
                         "COUNTER": rng.randrange(256),
                     }
                 )
-    encoded = rust_encode(
-        binary, [("EstopStatus", {k: float(x) for k, x in v.items()}) for v in valid]
-    )
+    encoded = cantools_encode(db, [("EstopStatus", dict(v)) for v in valid])
     for values, answer in zip(valid, encoded, strict=True):
         assert answer.startswith("ok "), answer
         s = decode_status(bytes.fromhex(answer[3:]))
@@ -159,15 +180,14 @@ def test_status_decoding_agrees_with_the_rust_codec(binary: Path) -> None:
     # Arbitrary payloads: we reject exactly what the gateway rejects (a STATE of 3, a CAUSE or a
     # PLAN_SOURCE beyond the DBC's) and agree on what both accept.
     payloads = [bytes(rng.getrandbits(8) for _ in range(8)) for _ in range(600)]
-    answers = run_codec(binary, [f"decode EstopStatus {p.hex()}" for p in payloads])
     accepted = 0
-    for data, answer in zip(payloads, answers, strict=True):
-        if answer.startswith("err "):
+    for data in payloads:
+        rust = cantools_decode(db, "EstopStatus", data)
+        if rust is None:
             with pytest.raises(CanCodecError, match="`data`: EstopStatus"):
                 decode_status(data)
             continue
         accepted += 1
-        rust = {k: float(v) for k, v in (p.split("=") for p in answer[3:].split())}
         s = decode_status(data)
         assert s.state == STATUS_NAMES["STATE"][int(rust["STATE"])]
         assert s.cause == STATUS_NAMES["CAUSE"][int(rust["CAUSE"])]
@@ -175,9 +195,11 @@ def test_status_decoding_agrees_with_the_rust_codec(binary: Path) -> None:
         assert s.counter == int(rust["COUNTER"])
         assert s.deadline_misses == int(rust["DEADLINE_MISSES"])
     assert 50 < accepted < 550  # both kinds were exercised
-    for length in (0, 7, 9):
-        with pytest.raises(CanCodecError, match="EstopStatus has 8 bytes"):
+    for length in (0, 7):
+        with pytest.raises(CanCodecError, match="`data`: EstopStatus: expected DLC 8"):
             decode_status(bytes(length))
+    with pytest.raises(CanCodecError, match=r"`data`: EstopStatus: .* at most 8 bytes, got 9"):
+        decode_status(bytes(9))
 
 
 @given(
@@ -189,11 +211,8 @@ def test_status_decoding_agrees_with_the_rust_codec(binary: Path) -> None:
 )
 def test_points_round_to_the_millimetre_half_away_from_zero(x: float, y: float) -> None:
     frames = safe_path_frames([[0.0, 0.0], [x, y]], seq=1, pose_stamp=2)
-    raw = (
-        estop.can.database()
-        .get_message_by_name("SafePath")
-        .decode(bytes(frames[2].data), scaling=False)
-    )
+    db: Any = cantools.database.load_file(str(DBC))
+    raw = db.get_message_by_name("SafePath").decode(bytes(frames[2].data), scaling=False)
     for value, got in ((x, raw["X"]), (y, raw["Y"])):
         # Exact decimal rounding of the same quotient the Rust codec rounds (f64::round).
         want = int(Decimal(value / MM).to_integral_value(rounding=ROUND_HALF_UP))
@@ -231,12 +250,12 @@ def bad(value: object) -> Any:
         (
             lambda: safe_path_frames(bad([[0, 0], [8388.61, 0]]), seq=0, pose_stamp=0),
             CanCodecError,
-            "`points`: X must lie in",
+            "`points`: SafePath.X: 8388.61 is outside",
         ),
         (
             lambda: safe_path_frames(bad([[0, 0], [0, -9000]]), seq=0, pose_stamp=0),
             CanCodecError,
-            "`points`: Y must lie in",
+            "`points`: SafePath.Y: -9000 is outside",
         ),
         (lambda: safe_path_frames(bad("0,0"), seq=0, pose_stamp=0), TypeError, "`points`"),
         (
@@ -306,7 +325,9 @@ def status_message(**values: int) -> can.Message:
     return can.Message(arbitration_id=0x058, data=data, is_extended_id=False)
 
 
-def test_the_client_publishes_triggers_resets_and_reads_status_over_a_bus(buses: Any) -> None:
+def test_the_client_publishes_triggers_resets_and_reads_status_over_a_bus(
+    buses: Any, db: Any
+) -> None:
     gateway_side, autonomy_side = buses
     client = estop.can.GatewayClient(autonomy_side)
     path = np.column_stack([np.linspace(0.0, 30.0, 7), np.linspace(0.0, 1.5, 7)])
@@ -316,7 +337,6 @@ def test_the_client_publishes_triggers_resets_and_reads_status_over_a_bus(buses:
     client.reset(0x5AFE57A2)
     got = [gateway_side.recv(1.0) for _ in range(2 * 8 + 2)]
     assert [m.arbitration_id for m in got] == ([0x0B0] + [0x0B1] * 7) * 2 + [0x050, 0x051]
-    db = estop.can.database()
     header = db.get_message_by_name("SafePathHeader").decode(bytes(got[8].data))
     assert (header["SEQ"], header["POINTS"], header["POSE_STAMP"]) == (1, 7, 10)
     points = [db.get_message_by_name("SafePath").decode(bytes(m.data)) for m in got[1:8]]
@@ -387,27 +407,78 @@ def test_run_monitor_prints_one_json_line_per_status(buses: Any) -> None:
     assert all(r["plan_age_s"] is None for r in records)
 
 
-def test_the_dbc_is_package_data_and_estop_dbc_overrides_it(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
+def test_the_dbc_is_package_data_and_the_codec_its_one_table(db: Any) -> None:
     from importlib import resources
 
-    from tests.sil.binary import DBC
-
-    monkeypatch.delenv("ESTOP_DBC", raising=False)
     packaged = estop.can.dbc_path()
     assert packaged == Path(str(resources.files("estop") / estop.can.PACKAGE_DBC))
     assert packaged.read_bytes() == DBC.read_bytes()  # one file: the tree's is the package's
     assert estop.can.frame_id("EstopStatus") == 0x058
-    # Another copy, with EstopStatus moved to 0x059.
-    other = tmp_path / "other.dbc"
-    text = DBC.read_text()
-    assert text.count("BO_ 88 EstopStatus") == 1
-    assert "BO_ 89 " not in text
-    other.write_text(text.replace("BO_ 88 ", "BO_ 89 ").replace("VAL_ 88 ", "VAL_ 89 "))
-    monkeypatch.setenv("ESTOP_DBC", str(other))
-    assert estop.can.dbc_path() == other
-    assert estop.can.frame_id("EstopStatus") == 0x059
-    monkeypatch.setenv("ESTOP_DBC", str(tmp_path / "missing.dbc"))
-    with pytest.raises(CanCodecError, match=r"missing\.dbc \(\$ESTOP_DBC\) does not exist"):
-        estop.can.database()
+    # estop.can's table is the Rust codec's (checked against this DBC in test_gateway_codec).
+    assert set(estop.can.MESSAGES) == {m.name for m in db.messages}
+    for m in db.messages:
+        assert estop.can.frame_id(m.name) == m.frame_id
+    assert estop.can.TRIGGER_SOURCES == ("UNSPECIFIED", "AUTONOMY", "REMOTE", "OPERATOR")
+    with pytest.raises(CanCodecError, match=r"`name`: no message 'Nope'"):
+        estop.can.frame_id("Nope")
+
+
+def test_decode_frame_finds_the_message_by_its_id(db: Any) -> None:
+    data = db.get_message_by_name("Pose").encode({"X": 12.34, "Y": -5.0, "STAMP": 7, "VALID": 1})
+    assert estop.can.decode_frame(0x0A0, data) == (
+        "Pose",
+        {"X": pytest.approx(12.34), "Y": pytest.approx(-5.0), "STAMP": 7, "VALID": 1},
+    )
+    assert estop.can.decode_frame(0x123, data) is None  # not one of the DBC's
+    assert estop.can.decode_frame(0x0A0, data, extended=True) is None
+    with pytest.raises(CanCodecError, match="`data`: Pose: expected DLC 8"):
+        estop.can.decode_frame(0x0A0, data[:5])
+    # SteeringReport's invalid angle decodes as None, and encodes back from None.
+    report = estop.can.MESSAGES["SteeringReport"]
+    values: dict[str, float | None] = {s["name"]: 0 for s in report["signals"]}
+    values["ANGLE"] = None
+    payload = estop.can.encode("SteeringReport", values)  # type: ignore[arg-type]
+    assert db.get_message_by_name("SteeringReport").decode(payload)["ANGLE"] == "INVALID"
+    assert estop.can.decode("SteeringReport", payload)["ANGLE"] is None
+
+
+def test_the_status_maps_onto_autoware_mrm_states() -> None:
+    for state, mrm, behavior in (
+        ("PASSIVE", "NORMAL", "NONE"),
+        ("ACTIVE", "MRM_OPERATING", "EMERGENCY_STOP"),
+        ("STOPPED", "MRM_SUCCEEDED", "EMERGENCY_STOP"),
+    ):
+        code = estop.can.MESSAGES["EstopStatus"]["signals"][0]["choices"]
+        raw = next(k for k, v in code.items() if v == state)
+        s = decode_status(bytes(status_message(STATE=raw).data))
+        assert (s.mrm_state, s.mrm_behavior) == (mrm, behavior)
+        assert s.as_dict()["mrm_state"] == mrm
+    assert estop.can.MRM_STATE_CODES["MRM_SUCCEEDED"] == 3  # Autoware's MrmState constants
+    assert estop.can.MRM_BEHAVIOR_CODES["EMERGENCY_STOP"] == 2
+
+
+def test_safe_path_to_world_is_the_gateways_rotation() -> None:
+    from estop import _core
+
+    rng = np.random.default_rng(3)
+    body = rng.uniform(-50, 50, (20, 2))
+    x, y, heading = 120.0, -40.0, 2.4
+    c, s = math.cos(heading), math.sin(heading)
+    want = np.column_stack(
+        (x + c * body[:, 0] - s * body[:, 1], y + s * body[:, 0] + c * body[:, 1])
+    )
+    np.testing.assert_allclose(_core.safe_path_to_world(body, x, y, heading), want, atol=1e-12)
+    with pytest.raises(CanCodecError, match="`heading`: must be finite"):
+        _core.safe_path_to_world(body, x, y, math.nan)
+    with pytest.raises(CanCodecError, match=r"`points`: must have shape \(n, 2\)"):
+        _core.safe_path_to_world(np.zeros((3, 3)), x, y, heading)
+    # The assembler completes a path from its frames, in any order, as the gateway does.
+    frames = safe_path_frames(body[:5], seq=9, pose_stamp=4)
+    assembler = _core.SafePathAssembler()
+    assert assembler.feed(frames[0].arbitration_id, bytes(frames[0].data)) is None
+    done = [assembler.feed(f.arbitration_id, bytes(f.data)) for f in reversed(frames[1:])]
+    assert done[:-1] == [None] * 4
+    assert done[-1] is not None
+    seq, stamp, points = done[-1]
+    assert (seq, stamp) == (9, 4)
+    np.testing.assert_allclose(points, body[:5], atol=MM / 2)

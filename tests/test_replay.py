@@ -14,7 +14,6 @@ import json
 import math
 from pathlib import Path
 
-import can
 import pytest
 
 import estop
@@ -190,38 +189,6 @@ def test_a_changed_frame_is_the_first_difference(
     assert not match.identical
     assert match.first_difference is not None
     assert match.first_difference["index"] == 500
-
-
-def test_python_can_formats_replay_without_the_journal(
-    recorded: tuple[World, Path], tmp_path: Path
-) -> None:
-    _, log = recorded
-    asc = tmp_path / "frames.asc"
-    exact = replay.replay(log, CONFIG)
-    with can.Logger(str(asc)) as writer:
-        for f in exact.recording.frames:
-            writer.on_message_received(
-                can.Message(
-                    timestamp=f.t_us / 1e6,
-                    arbitration_id=f.id,
-                    data=f.data,
-                    is_extended_id=f.extended,
-                    is_rx=f.rx,
-                    channel=f"can{0 if f.bus == 'autonomy' else 1}",
-                )
-            )
-    # ASC numbers its channels (python-can reads them back as 0 and 1): map them with [buses].
-    config = '[buses]\nautonomy = "0"\nvehicle = "1"\n' + CONFIG
-    result = replay.replay(asc, config)
-    assert not result.exact
-    m, e = result.measure(), exact.measure()
-    assert m["frames_in"] == e["frames_in"]
-    assert (m["cause"], m["plan_source"]) == (e["cause"], e["plan_source"])
-    # Ticks at the deadlines rather than when the shell woke: the same stop within a tick.
-    assert m["triggered_at"] == pytest.approx(e["triggered_at"], abs=0.003)
-    assert m["stopped_at"] == pytest.approx(e["stopped_at"], abs=0.01)
-    with pytest.raises(replay.ReplayError, match="channel"):
-        replay.replay(asc, CONFIG)
 
 
 def test_bad_logs_are_clear_errors(tmp_path: Path, recorded: tuple[World, Path]) -> None:

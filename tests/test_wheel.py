@@ -1,11 +1,12 @@
 """The built wheel, installed into a fresh virtual environment outside the source tree, has
-everything it needs: its DBC (package data) for `estop.can`, `estop monitor` and
-`examples/autonomy_loop.py`.
+everything it needs: its codec and DBC (package data) for `estop.can`, `estop monitor` and
+`examples/autonomy_loop.py`, Autoware's message definitions for `estop simulate --path` on a
+ROS 2 bag, and the replay of a foreign (BLF) log.
 
 The wheel is `maturin build --release` of this tree (reusing `make build`'s Cargo artefacts,
 seconds), or `$ESTOP_WHEEL`. The environment gets the wheel alone (`pip install --no-deps`); its
-third-party dependencies (numpy, matplotlib, python-can, cantools, pinned in
-requirements-dev.txt) come from the test's own environment through a path file, so the test
+third-party dependencies (numpy, matplotlib, python-can, rosbags, asammdf, pinned
+in requirements-dev.txt) come from the test's own environment through a path file, so the test
 needs no network and what it checks is the wheel's own content.
 """
 
@@ -146,3 +147,43 @@ def test_the_autonomy_example_runs_on_the_installed_package(venv: Path, tmp_path
     assert done.stdout.startswith("published 0 SafePaths and "), done.stdout
     sent = int(done.stdout.split(" and ")[1].split()[0])
     assert sent >= 9
+
+
+def test_the_installed_package_simulates_a_ros_bag_and_replays_a_blf(
+    venv: Path, tmp_path: Path
+) -> None:
+    """Autoware's message definitions (package data) read a bag, and a foreign log replays."""
+    import json
+
+    import numpy as np
+
+    import estop.scenarios
+    from estop import replay
+    from tests import bags
+    from tests.test_log_formats import BUS_MAP, write_with_python_can
+    from tests.test_replay import CONFIG, World
+
+    bag = bags.drive(tmp_path / "drive", estop.scenarios.lane_change(), 15.0)
+    estop_cli = str(venv / "bin" / "estop")
+    out = tmp_path / "sim"
+    done = run(venv, tmp_path, estop_cli, "simulate", "--path", f"{bag}@1.2", "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["settings"]["speed"] == 15.0  # the trajectory's own speed at 1 s
+    assert np.isfinite(summary["results"]["max_lateral_error"])
+    world = World()
+    world.run()
+    (tmp_path / "run").mkdir()
+    exact = replay.replay(world.write(tmp_path / "run"), CONFIG)
+    blf = write_with_python_can(exact, tmp_path / "drive.blf")
+    config = tmp_path / "gateway.toml"
+    config.write_text(CONFIG)
+    out = tmp_path / "replay"
+    done = run(
+        venv,
+        tmp_path,
+        *[estop_cli, "replay", str(blf), "--config", str(config), "--bus-map", BUS_MAP],
+        *["--out", str(out)],
+    )
+    assert done.returncode in (0, 1), done.stderr
+    assert json.loads((out / "summary.json").read_text())["mrm_state"] == "MRM_SUCCEEDED"

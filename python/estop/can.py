@@ -8,12 +8,14 @@ in this package, :data:`PACKAGE_DBC`):
   ``POSE_STAMP`` (origin at the centre of gravity, x forward, y left, metres);
 * ``EstopTrigger``: stop now;
 * ``EstopReset`` with the configured token: end a stop (only honoured at standstill);
-* ``EstopStatus``: the gateway's 10 Hz heartbeat (state, cause, plan source, counters).
+* ``EstopStatus``: the gateway's 10 Hz heartbeat (state, cause, plan source, counters), which
+  maps onto Autoware's MRM state (:data:`MRM_STATES`).
 
-The DBC is the single source of the layout: this module reads every ID, bit position, scale and
-range from it (with cantools). Physical values are rounded to the signal's grid half away from
-zero, as the gateway's Rust codec does (``tests/test_can_client.py`` checks every frame against
-it). ``python-can`` and ``cantools`` are the optional dependencies of ``estop[can]``.
+Every frame is encoded and decoded by the gateway's own Rust codec (``estop_supervisor::codec``,
+through ``estop._core``): the same layouts, range checks and rounding (half away from zero) as
+the binary on the car, from one table that ``tests/test_gateway_codec.py`` checks against the
+DBC with cantools. :data:`MESSAGES` is that table. ``python-can`` is the optional dependency of
+``estop[can]`` (for :class:`GatewayClient` and the frames as ``can.Message``).
 
 Example::
 
@@ -32,10 +34,8 @@ from __future__ import annotations
 
 import math
 import operator
-import os
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass
-from functools import cache
 from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -43,96 +43,78 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import numpy.typing as npt
 
-from estop._core import EstopError
+from estop import _core
+from estop._core import CanCodecError
 
 if TYPE_CHECKING:
     import can
 
 #: The DBC of every frame the gateway reads or writes: package data of ``estop`` (the one copy
-#: in the repository, ``python/estop/estop.dbc``, which the Rust codec follows), found with
-#: :mod:`importlib.resources` wherever the package is installed. ``$ESTOP_DBC`` overrides it.
+#: in the repository, ``python/estop/estop.dbc``, which the Rust codec follows), for the tools
+#: of the vehicle's own (CAN loggers, viewers), found with :mod:`importlib.resources`.
 PACKAGE_DBC = "estop.dbc"
+
+#: Every message of the gateway's codec by name: ``{"name", "id", "dlc", "signals"}``, each
+#: signal ``{"name", "start", "length", "signed", "scale", "offset", "minimum", "maximum",
+#: "unit", "invalid", "choices"}`` (the DBC's table, little-endian throughout).
+MESSAGES: Mapping[str, Mapping[str, Any]] = {m["name"]: m for m in _core.CAN_MESSAGES}
 
 #: Most points of one SafePath (POINTS is 8 bits, INDEX 0 to 254).
 MAX_POINTS = 255
 #: Fewest points of a SafePath.
 MIN_POINTS = 2
+
+
+def _choices(message: str, signal: str) -> tuple[str, ...]:
+    (s,) = (s for s in MESSAGES[message]["signals"] if s["name"] == signal)
+    return tuple(s["choices"][k] for k in sorted(s["choices"]))
+
+
 #: Trigger sources of EstopTrigger.SOURCE.
-TRIGGER_SOURCES = ("UNSPECIFIED", "AUTONOMY", "REMOTE", "OPERATOR")
+TRIGGER_SOURCES = _choices("EstopTrigger", "SOURCE")
 
-
-class CanCodecError(EstopError, ValueError):
-    """A value that does not fit its CAN signal, or a frame that is not a valid message; the
-    message names the argument or the signal."""
+#: Autoware's MRM state (``autoware_adapi_v1_msgs/msg/MrmState``: state, behavior) of each
+#: EstopStatus STATE. The gateway is the vehicle's last resort below Autoware: its stop is an
+#: emergency stop (along the SafePath, or the straight fallback), never a comfortable stop,
+#: which stays Autoware's own while Autoware runs.
+MRM_STATES: Mapping[str, tuple[str, str]] = {
+    "PASSIVE": ("NORMAL", "NONE"),
+    "ACTIVE": ("MRM_OPERATING", "EMERGENCY_STOP"),
+    "STOPPED": ("MRM_SUCCEEDED", "EMERGENCY_STOP"),
+}
+#: Autoware's numbers of the MRM states and behaviours (MrmState's constants).
+MRM_STATE_CODES = {
+    "UNKNOWN": 0,
+    "NORMAL": 1,
+    "MRM_OPERATING": 2,
+    "MRM_SUCCEEDED": 3,
+    "MRM_FAILED": 4,
+}
+MRM_BEHAVIOR_CODES = {"UNKNOWN": 0, "NONE": 1, "EMERGENCY_STOP": 2, "COMFORTABLE_STOP": 3}
 
 
 def dbc_path() -> Path:
-    """The DBC in use: ``$ESTOP_DBC`` when set, else the package's own :data:`PACKAGE_DBC`."""
-    env = os.environ.get("ESTOP_DBC")
-    if env:
-        return Path(env)
+    """The package's own DBC (:data:`PACKAGE_DBC`), for other tools; estop's codec is compiled
+    from the same table and reads no file."""
     # The package is always installed as files (its extension module cannot be imported from
     # an archive), so its resources are files too.
     return Path(str(resources.files("estop").joinpath(PACKAGE_DBC)))
 
 
-@cache
-def _database(path: str) -> Any:
-    import cantools
-
-    return cantools.database.load_file(path)
-
-
-def database() -> Any:
-    """The cantools database of :func:`dbc_path` (loaded once)."""
-    path = dbc_path()
-    if not path.is_file():
-        where = "$ESTOP_DBC" if os.environ.get("ESTOP_DBC") else "the package's DBC"
-        raise CanCodecError(f"the DBC {path} ({where}) does not exist")
-    return _database(str(path))
-
-
-def _message(name: str) -> Any:
+def _message(name: str) -> Mapping[str, Any]:
     if not isinstance(name, str):
         raise TypeError(f"`name`: expected a DBC message name, got {type(name).__name__}")
     try:
-        return database().get_message_by_name(name)
+        return MESSAGES[name]
     except KeyError:
-        raise CanCodecError(f"`name`: no message {name!r} in {dbc_path().name}") from None
+        raise CanCodecError(
+            f"`name`: no message {name!r} in {PACKAGE_DBC} (the messages: {', '.join(MESSAGES)})"
+        ) from None
 
 
 def frame_id(name: str) -> int:
     """The CAN ID of message ``name`` in the DBC."""
-    return int(_message(name).frame_id)
-
-
-def _round_half_away(q: float) -> int:
-    """Round to the nearest integer, halves away from zero (Rust's ``f64::round``)."""
-    r = math.trunc(q)
-    if abs(q - r) >= 0.5:
-        r += 1 if q > 0 else -1
-    return int(r)
-
-
-def _raw(signal: Any, value: float, argument: str) -> int:
-    """The raw integer of a physical ``value`` of ``signal``: range-checked like the gateway's
-    codec (within [minimum, maximum], then rounded to the signal's grid)."""
-    if not math.isfinite(value):
-        raise CanCodecError(f"`{argument}`: {signal.name} must be finite, got {value}")
-    tolerance = abs(signal.scale) * 1e-6
-    lo, hi = float(signal.minimum), float(signal.maximum)
-    if not lo - tolerance <= value <= hi + tolerance:
-        raise CanCodecError(
-            f"`{argument}`: {signal.name} must lie in [{lo:g}, {hi:g}], got {value:g}"
-        )
-    raw = _round_half_away((value - signal.offset) / signal.scale)
-    bits = signal.length
-    low, high = (
-        (-(1 << (bits - 1)), (1 << (bits - 1)) - 1) if signal.is_signed else (0, (1 << bits) - 1)
-    )
-    if not low <= raw <= high:
-        raise CanCodecError(f"`{argument}`: {signal.name} {value:g} does not fit {bits} bits")
-    return raw
+    return int(_message(name)["id"])
 
 
 def _integer(value: object, argument: str, low: int, high: int) -> int:
@@ -146,23 +128,26 @@ def _integer(value: object, argument: str, low: int, high: int) -> int:
 
 def encode(name: str, values: Mapping[str, float], *, argument: str = "values") -> bytes:
     """The payload of DBC message ``name`` from physical ``values`` (every signal, in the DBC's
-    units), range-checked and rounded like the gateway's codec."""
-    message = _message(name)
-    if not isinstance(values, Mapping):
-        raise TypeError(
-            f"`{argument}`: expected a dict of signal values, got {type(values).__name__}"
-        )
-    missing = [s.name for s in message.signals if s.name not in values]
-    extra = sorted(str(k) for k in set(values) - {s.name for s in message.signals})
-    if missing or extra:
-        raise CanCodecError(f"`{argument}`: {name} needs {missing} (unknown: {extra})")
-    raw = {}
-    for s in message.signals:
-        v = values[s.name]
-        if isinstance(v, bool) or not isinstance(v, int | float | np.integer | np.floating):
-            raise TypeError(f"`{argument}`: {s.name} must be a number, got {type(v).__name__}")
-        raw[s.name] = _raw(s, float(v), argument)
-    return bytes(message.encode(raw, scaling=False, strict=True))
+    units; None for a signal's invalid value), range-checked and rounded by the gateway's
+    codec. ``argument`` names the argument in errors."""
+    _message(name)
+    return _core.encode_message(name, values, argument=argument)
+
+
+def decode(name: str, data: bytes) -> dict[str, Any]:
+    """The signal values of a payload of message ``name`` (DBC units; integer signals as int,
+    an invalid value as None), checked like the gateway checks it (length, every range)."""
+    _message(name)
+    return _core.decode_message(name, data)
+
+
+def decode_frame(
+    frame_id: int, data: bytes, *, extended: bool = False, remote: bool = False
+) -> tuple[str, dict[str, Any]] | None:
+    """The message a frame carries and its values, or None when its ID is none of the DBC's;
+    a frame with one of the DBC's IDs that does not decode is a :class:`CanCodecError`."""
+    ident = _integer(frame_id, "frame_id", 0, 0x1FFF_FFFF)
+    return _core.decode_frame(ident, data, extended, remote)
 
 
 def _message_frame(name: str, data: bytes) -> can.Message:
@@ -264,39 +249,42 @@ class EstopStatus:
     replans: int
     counter: int
 
+    @property
+    def mrm_state(self) -> str:
+        """Autoware's MRM state of this status (:data:`MRM_STATES`): NORMAL, MRM_OPERATING or
+        MRM_SUCCEEDED."""
+        return MRM_STATES[self.state][0]
+
+    @property
+    def mrm_behavior(self) -> str:
+        """Autoware's MRM behaviour: NONE (PASSIVE) or EMERGENCY_STOP."""
+        return MRM_STATES[self.state][1]
+
     def as_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        return {**asdict(self), "mrm_state": self.mrm_state, "mrm_behavior": self.mrm_behavior}
 
 
 def decode_status(data: bytes) -> EstopStatus:
     """Decode an ``EstopStatus`` payload; a wrong length or a value outside the DBC's ranges
     (an unknown STATE, CAUSE or PLAN_SOURCE) is a :class:`CanCodecError`, as in the gateway."""
-    message = _message("EstopStatus")
     if not isinstance(data, bytes | bytearray | memoryview):
         raise TypeError(f"`data`: expected bytes, got {type(data).__name__}")
-    data = bytes(data)
-    if len(data) != message.length:
-        raise CanCodecError(f"`data`: EstopStatus has {message.length} bytes, got {len(data)}")
-    raw = message.decode(data, decode_choices=False, scaling=False)
-    for s in message.signals:
-        value = raw[s.name]
-        if s.choices is not None and value not in s.choices:
-            raise CanCodecError(f"`data`: EstopStatus {s.name} = {value} is not in the DBC")
-        if not s.minimum <= value <= s.maximum:
-            raise CanCodecError(
-                f"`data`: EstopStatus {s.name} = {value} outside [{s.minimum}, {s.maximum}]"
-            )
-    names = {s.name: s.choices for s in message.signals if s.choices is not None}
+    v = decode("EstopStatus", bytes(data))
+
+    def name(signal: str) -> str:
+        (s,) = (s for s in MESSAGES["EstopStatus"]["signals"] if s["name"] == signal)
+        return str(s["choices"][v[signal]])
+
     return EstopStatus(
-        state=str(names["STATE"][raw["STATE"]]),
-        armed=bool(raw["ARMED"]),
-        plan_ready=bool(raw["PLAN_READY"]),
-        cause=str(names["CAUSE"][raw["CAUSE"]]),
-        plan_source=str(names["PLAN_SOURCE"][raw["PLAN_SOURCE"]]),
-        deadline_misses=int(raw["DEADLINE_MISSES"]),
-        blocked=int(raw["BLOCKED"]),
-        replans=int(raw["REPLANS"]),
-        counter=int(raw["COUNTER"]),
+        state=name("STATE"),
+        armed=bool(v["ARMED"]),
+        plan_ready=bool(v["PLAN_READY"]),
+        cause=name("CAUSE"),
+        plan_source=name("PLAN_SOURCE"),
+        deadline_misses=int(v["DEADLINE_MISSES"]),
+        blocked=int(v["BLOCKED"]),
+        replans=int(v["REPLANS"]),
+        counter=int(v["COUNTER"]),
     )
 
 
@@ -367,14 +355,19 @@ class GatewayClient:
 
 __all__ = [
     "MAX_POINTS",
+    "MESSAGES",
     "MIN_POINTS",
+    "MRM_BEHAVIOR_CODES",
+    "MRM_STATES",
+    "MRM_STATE_CODES",
     "PACKAGE_DBC",
     "TRIGGER_SOURCES",
     "CanCodecError",
     "EstopStatus",
     "GatewayClient",
-    "database",
     "dbc_path",
+    "decode",
+    "decode_frame",
     "decode_status",
     "encode",
     "frame_id",

@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from estop import executor, figures, scenarios, verdicts
+from estop import executor, figures, scenarios, timeseries, verdicts
 from estop._core import (
     DEFAULTS,
     EstopError,
@@ -51,8 +51,10 @@ from estop.campaign import (
     run_campaign,
     tail_summary,
 )
-from estop.inputs import load_scenario, load_waypoints
+from estop.inputs import load_path, load_scenario, load_waypoints
+from estop.ros import AUTOWARE_TRAJECTORY_TOPIC
 from estop.simulation import (
+    COLUMN_UNITS,
     FIELD_UNITS,
     TRIAL_FIELDS,
     MonteCarloResult,
@@ -264,6 +266,15 @@ def _setup(args: argparse.Namespace, *, default_profile: str, default_speed: flo
     if args.waypoints is not None:
         waypoints = load_waypoints(args.waypoints)
         name = Path(args.waypoints).stem
+    if getattr(args, "path", None) is not None:
+        file, topic, at = args.path
+        recorded = load_path(file, topic=topic, at=at)
+        waypoints, speed = recorded.waypoints, recorded.speed
+        name = f"{Path(file).name}:{topic}@{recorded.time:.3f}"
+        if speed is None and args.speed is None:
+            raise _UsageError(
+                f"--path {file}: a {recorded.message_type} carries no speed; give --speed"
+            )
     if args.speed is not None:
         speed = args.speed
     if speed is None:
@@ -319,10 +330,38 @@ def _range(text: str) -> float:
         raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
 
 
+def _recorded_path(text: str) -> tuple[str, str, float | None]:
+    """``BAG[:TOPIC][@T]`` of ``--path``: the file, the topic (a ROS name, from its ``/``) and
+    the time."""
+    at: float | None = None
+    head, sep, tail = text.rpartition("@")
+    if sep:
+        try:
+            at = float(tail)
+        except ValueError:
+            at = math.nan
+        if not (math.isfinite(at) and at >= 0.0):
+            raise argparse.ArgumentTypeError(
+                f"@{tail}: not a time in seconds at or after the start"
+            ) from None
+        text = head
+    file, sep, topic = text.partition(":/")
+    return file, ("/" + topic) if sep else AUTOWARE_TRAJECTORY_TOPIC, at
+
+
 def _add_scenario_arguments(p: argparse.ArgumentParser, *, profile: str) -> None:
     where = p.add_mutually_exclusive_group()
     where.add_argument("--waypoints", metavar="CSV", help="waypoints, one 'x,y' per line")
     where.add_argument("--scenario", metavar="TOML", help="a scenario file (see estop.inputs)")
+    where.add_argument(
+        "--path",
+        type=_recorded_path,
+        metavar="BAG[:TOPIC][@T]",
+        help="the path of a ROS 2 recording (a rosbag2 directory, .mcap or .db3; needs "
+        "estop[ros]): the autoware_planning_msgs/msg/Trajectory or nav_msgs/msg/Path on TOPIC "
+        f"(default {AUTOWARE_TRAJECTORY_TOPIC}), the last message at or before T s after the "
+        "start (default: the last); --speed defaults to the trajectory's speed at its first point",
+    )
     p.add_argument("--speed", type=float, help="speed at the trigger, m/s")
     p.add_argument(
         "--profile",
@@ -541,6 +580,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     setup = _setup(args, default_profile=default_profile, default_speed=None)
     out = _output_directory(args.out)
     limits = _limits(args)
+    if args.format in timeseries.FORMATS:
+        timeseries.check_format(args.format)
     trial = None if args.trial is None else args.trial[1]
     result = _run_simulation(setup, trial)
     _create(out)
@@ -557,8 +598,16 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     series = out / f"timeseries.{args.format}"
     if args.format == "csv":
         result.save_csv(series)
-    else:
+    elif args.format == "npz":
         result.save_npz(series)
+    else:
+        timeseries.write(
+            series,
+            result.columns(),
+            COLUMN_UNITS,
+            fmt=args.format,
+            comment=f"estop simulate {setup.name}",
+        )
     verdict = verdicts.simulation_verdict(result, setup.waypoints, limits)
     summary: dict[str, Any] = {
         "settings": _describe(setup),
@@ -860,9 +909,10 @@ def build_parser() -> argparse.ArgumentParser:
     _add_scenario_arguments(s, profile=str(DEFAULTS["profile"]))
     s.add_argument(
         "--format",
-        choices=("csv", "npz"),
+        choices=("csv", "npz", "mf4", "mcap"),
         default="csv",
-        help="time-series file: timeseries.csv or .npz (default csv)",
+        help="time-series file: timeseries.csv, .npz, .mf4 (ASAM MDF 4, needs estop[mf4]) or "
+        ".mcap (Foxglove, needs estop[ros]); default csv",
     )
     s.add_argument("--no-figures", action="store_true", help="summary and time series only")
     s.add_argument(
@@ -978,7 +1028,8 @@ def build_parser() -> argparse.ArgumentParser:
         "replay",
         help="replay a recorded CAN log through the gateway's supervisor and judge the stop",
         description="Feed every frame of LOG (the gateway's candump log, or any log python-can "
-        "reads: candump, ASC, BLF, CSV) with its timestamp into the gateway's own supervisor, "
+        "reads: candump, Vector ASC and BLF, MF4, TRC, CSV) with its timestamp into the "
+        "gateway's own supervisor, "
         "configured by the gateway's TOML. With the gateway's journal beside the log "
         "(LOG.journal) the replay makes the run's very calls at their recorded microseconds and "
         "compares every output frame with the log's. Writes DIR/summary.json, "
@@ -1002,6 +1053,20 @@ def build_parser() -> argparse.ArgumentParser:
         "--no-journal",
         action="store_true",
         help="ignore the journal: tick at the deadlines and deliver each plan at once",
+    )
+    rp.add_argument(
+        "--bus-map",
+        metavar="CH=BUS,...",
+        help="which channel of LOG is which bus, as the logging tool numbers them (BLF and ASC "
+        "from 1): 1=autonomy,2=vehicle; a channel mapped to 'ignore' is left out (default: "
+        "channels named autonomy and vehicle, or the [buses] interfaces of --config)",
+    )
+    rp.add_argument(
+        "--format",
+        choices=("csv", "mf4", "mcap"),
+        default="csv",
+        help="timeline file: timeline.csv, .mf4 (ASAM MDF 4, needs estop[mf4]) or .mcap "
+        "(Foxglove, needs estop[ros]); default csv",
     )
     _add_limit_arguments(rp, replay_limits())
     rp.set_defaults(func=cmd_replay)
@@ -1031,9 +1096,11 @@ def cmd_replay(args: argparse.Namespace) -> int:
         {lim.key: getattr(args, lim.key) for lim in replay_limits()}, replay_limits()
     )
     journal = "" if args.no_journal else args.journal
-    result = replay.replay(args.log, config_text, journal=journal)
+    if args.format != "csv":
+        timeseries.check_format(args.format)
+    result = replay.replay(args.log, config_text, journal=journal, bus_map=args.bus_map)
     command = "estop " + " ".join(shlex.quote(a) for a in args.argv)
-    measured, judged = result.write(_create(out), limits, command=command)
+    measured, judged = result.write(_create(out), limits, command=command, fmt=args.format)
     reasons = measured["reasons"]
     recording = result.recording
     match = result.compare()
@@ -1059,12 +1126,14 @@ def cmd_replay(args: argparse.Namespace) -> int:
         + row("max_lateral_error", "m", words="peak distance of the INS pose to the plan")
         + row("stop_error", "m", words="rest position to the SafePath's end")
         + row("stopped_at", "s")
+        + row("mrm_state", words="Autoware's MRM state at the end of the log")
         + f"  match: {match.line()}\n"
+        + "".join(f"  cannot prove: {c}\n" for c in measured["cannot_prove"])
         + "".join(f"  problem: {p}\n" for p in result.problems)
         + "".join(line + "\n" for line in judged.lines())
     )
     sys.stdout.write(text)
-    sys.stdout.write(f"wrote summary.json, timeline.csv, report.html to {out}\n")
+    sys.stdout.write(f"wrote summary.json, timeline.{args.format}, report.html to {out}\n")
     return judged.exit_code
 
 

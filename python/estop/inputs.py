@@ -1,4 +1,5 @@
-"""Reading waypoints (CSV) and scenarios (TOML) with errors that say what is wrong and where."""
+"""Reading waypoints (CSV), scenarios (TOML) and recorded paths (ROS 2 bags, :mod:`estop.ros`)
+with errors that say what is wrong and where."""
 
 from __future__ import annotations
 
@@ -18,6 +19,7 @@ import numpy as np
 import numpy.typing as npt
 
 from estop._core import DEFAULTS, EstopError, PlanningError, Vehicle, arrival_times, plan_stop
+from estop.ros import AUTOWARE_TRAJECTORY_TOPIC, BAG_SUFFIXES, RecordedPath, load_bag_path
 
 
 class InputFileError(EstopError, ValueError):
@@ -80,6 +82,50 @@ def load_waypoints(path: str | Path) -> npt.NDArray[np.float64]:
             f"{p}:{lines[j]}: the waypoint repeats the one on line {lines[i]} ({reason})"
         )
     return array
+
+
+def load_path(
+    path: str | Path, *, topic: str = AUTOWARE_TRAJECTORY_TOPIC, at: float | None = None
+) -> RecordedPath:
+    """A safe path from a file: a waypoint CSV (:func:`load_waypoints`) or a ROS bag (a rosbag2
+    directory, ``.mcap``, ``.db3`` or ``.bag``; see :func:`estop.ros.load_bag_path`): the
+    ``autoware_planning_msgs/msg/Trajectory`` or ``nav_msgs/msg/Path`` on ``topic`` (by default
+    Autoware's trajectory), the last message at or before ``at`` s after the recording's start
+    (the last of all without ``at``).
+
+    Returns
+    -------
+    RecordedPath
+        Waypoints in the path's frame, and the recorded speed at its first point (None for a
+        CSV or a ``nav_msgs/msg/Path``).
+
+    Raises
+    ------
+    estop.ros.BagError
+        For a bag that holds no usable path (naming the file and what is missing).
+    InputFileError
+        For a CSV that cannot be used, or consecutive points closer than the planner accepts.
+    """
+    p = _path(path)
+    if p.is_dir() or p.suffix in BAG_SUFFIXES:
+        recorded = load_bag_path(p, topic=topic, at=at)
+        bad = _spacing_error(recorded.waypoints)
+        if bad is not None:
+            i, j, reason = bad
+            raise InputFileError(
+                f"{p}: the {recorded.message_type} on {recorded.topic} at {recorded.time:.3f} s: "
+                f"point {j} repeats point {i} (counted from 0; {reason})"
+            )
+        return recorded
+    return RecordedPath(
+        waypoints=load_waypoints(p),
+        speed=None,
+        frame_id="",
+        time=0.0,
+        topic="",
+        message_type="waypoint CSV",
+        source=p,
+    )
 
 
 def _spacing_error(waypoints: npt.NDArray[np.float64]) -> tuple[int, int, str] | None:

@@ -1,9 +1,10 @@
 """``estop monitor``: the gateway's state, live, from any python-can bus.
 
-One line per ``EstopStatus`` heartbeat (10 Hz): the decoded status (state, armed, cause, plan
-source, counters) and what the monitor sees on the bus itself — how long ago the last complete
-SafePath went by (the plan's age) and the DBW command rate (BrakeCmd, ThrottleCmd and
-SteeringCmd frames per second over the last second). ``--json`` prints one JSON object per line
+One line per ``EstopStatus`` heartbeat (10 Hz): the decoded status (state and the Autoware MRM
+state it maps onto, :data:`estop.can.MRM_STATES`; armed, cause, plan source, counters) and what
+the monitor sees on the bus itself — how long ago the last complete SafePath went by (the plan's
+age) and the DBW command rate (BrakeCmd, ThrottleCmd and SteeringCmd frames per second over the
+last second). ``--json`` prints one JSON object per line
 instead.
 """
 
@@ -11,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import collections
+import contextlib
 import json
 import logging
 import signal
@@ -22,6 +24,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, TextIO
 
+from estop import _core
 from estop import can as estop_can
 
 if TYPE_CHECKING:
@@ -40,24 +43,13 @@ class StatusMonitor:
     plan_time: float | None = None
     bad_status_frames: int = 0
     _commands: collections.deque[float] = field(default_factory=collections.deque)
-    _path: dict[int, tuple[int, set[int]]] = field(default_factory=dict)
+    _paths: _core.SafePathAssembler = field(default_factory=_core.SafePathAssembler)
 
     def __post_init__(self) -> None:
-        self._ids = {
-            name: estop_can.frame_id(name)
-            for name in (
-                "EstopStatus",
-                "BrakeCmd",
-                "ThrottleCmd",
-                "SteeringCmd",
-                "SafePathHeader",
-                "SafePath",
-            )
+        self._status_id = estop_can.frame_id("EstopStatus")
+        self._command_ids = {
+            estop_can.frame_id(n) for n in ("BrakeCmd", "ThrottleCmd", "SteeringCmd")
         }
-        self._command_ids = {self._ids[n] for n in ("BrakeCmd", "ThrottleCmd", "SteeringCmd")}
-        db = estop_can.database()
-        self._header = db.get_message_by_name("SafePathHeader")
-        self._point = db.get_message_by_name("SafePath")
 
     def feed(self, frame_id: int, data: bytes, t: float, *, extended: bool = False) -> bool:
         """Account for one frame seen at time ``t``; True if it was an EstopStatus."""
@@ -65,19 +57,7 @@ class StatusMonitor:
             return False
         if frame_id in self._command_ids:
             self._commands.append(t)
-        elif frame_id == self._ids["SafePathHeader"] and len(data) == self._header.length:
-            v = self._header.decode(data, decode_choices=False, scaling=False)
-            self._path[int(v["SEQ"])] = (int(v["POINTS"]), set())
-        elif frame_id == self._ids["SafePath"] and len(data) == self._point.length:
-            v = self._point.decode(data, decode_choices=False, scaling=False)
-            seq = int(v["SEQ"])
-            if seq in self._path:
-                count, seen = self._path[seq]
-                seen.add(int(v["INDEX"]))
-                if len(seen) >= count:
-                    self.plan_time = t
-                    del self._path[seq]
-        elif frame_id == self._ids["EstopStatus"]:
+        elif frame_id == self._status_id:
             try:
                 self.status = estop_can.decode_status(data)
             except estop_can.CanCodecError:
@@ -85,6 +65,14 @@ class StatusMonitor:
                 return False
             self.status_time = t
             return True
+        else:
+            # The gateway's own reassembly of the SafePath stream (a frame that does not
+            # decode is one the gateway drops too).
+            try:
+                if self._paths.feed(frame_id, data) is not None:
+                    self.plan_time = t
+            except estop_can.CanCodecError:
+                pass
         while self._commands and self._commands[0] < t - RATE_WINDOW:
             self._commands.popleft()
         return False
@@ -117,7 +105,8 @@ class StatusMonitor:
         plan = f"{s.plan_source}{' ready' if s.plan_ready else ''}"
         return (
             f"{time.strftime('%H:%M:%S', time.localtime(t))}.{int(t % 1 * 1000):03d} "
-            f"{s.state:<8} {'armed' if s.armed else 'unarmed':<7} cause {s.cause:<15} "
+            f"{s.state:<8} {s.mrm_state:<13} {'armed' if s.armed else 'unarmed':<7} "
+            f"cause {s.cause:<15} "
             f"plan {plan:<24} age {'-' if age is None else f'{age:.2f} s':>7}  "
             f"commands {self.commands_per_second(t):5.1f}/s  misses {s.deadline_misses} "
             f"blocked {s.blocked} replans {s.replans}"
@@ -398,6 +387,10 @@ def cmd_monitor(args: argparse.Namespace) -> int:
     run, the attempts to open the bus included; Ctrl-C ends it like ``--duration``."""
     if args.count is not None and args.count < 1:
         return _fail(f"--count must be at least 1, got {args.count}")
+    # python-can's import (a second or more where it finds asammdf, which it imports for MF4)
+    # is no part of the wait for the bus.
+    with contextlib.suppress(ImportError):
+        import can  # noqa: F401
     start = time.monotonic()
     end = None if args.duration is None else start + args.duration
     wait = args.open_timeout if args.open_timeout is not None else args.duration or OPEN_TIMEOUT
