@@ -165,3 +165,28 @@ def test_the_summary_says_what_a_replay_without_the_journal_cannot_prove(
     exact_summary = json.loads((tmp_path / "exact" / "summary.json").read_text())
     assert exact_summary["cannot_prove"] == []
     assert exact_summary["match"]["identical"] is True
+
+
+@pytest.mark.parametrize("fmt", ["mf4", "mcap"])
+def test_the_timeline_as_mf4_and_mcap_holds_the_csv_columns(
+    run: tuple[Path, replay.Replay], tmp_path: Path, fmt: str
+) -> None:
+    import numpy as np
+
+    from estop.replay import report
+    from tests.test_ros_paths import read_mcap, read_mf4
+
+    _, exact = run
+    want = report.timeline(exact)
+    path = report.write_timeline(exact, tmp_path / f"timeline.{fmt}", fmt)
+    got = read_mf4(path) if fmt == "mf4" else read_mcap(path)
+    if fmt == "mf4":
+        got["t_s"] = got.pop("t")  # the master channel
+    assert set(got) == set(want)
+    for name, values in want.items():
+        if values.dtype.kind in "USO":
+            assert [v.decode() if isinstance(v, bytes) else v for v in got[name]] == list(values)
+        else:
+            np.testing.assert_array_equal(
+                got[name].astype(float), values.astype(float), err_msg=name
+            )

@@ -138,14 +138,14 @@ def test_time_series_as_mf4_and_mcap_read_back_to_the_bit(tmp_path: Path, fmt: s
     with np.load(tmp_path / "npz" / "timeseries.npz") as z:
         want = {k: z[k] for k in z.files}
     path = tmp_path / fmt / f"timeseries.{fmt}"
-    got = _read_mf4(path) if fmt == "mf4" else _read_mcap(path)
+    got = read_mf4(path) if fmt == "mf4" else read_mcap(path)
     assert set(got) == set(want)
     for name, values in want.items():
         np.testing.assert_array_equal(got[name], values, err_msg=name)
     assert not list((tmp_path / fmt).glob(".timeseries*"))  # the temporary file is gone
 
 
-def _read_mf4(path: Path) -> dict[str, Any]:
+def read_mf4(path: Path) -> dict[str, Any]:
     from asammdf import MDF
 
     with MDF(path) as mdf:
@@ -154,7 +154,7 @@ def _read_mf4(path: Path) -> dict[str, Any]:
     return out
 
 
-def _read_mcap(path: Path) -> dict[str, Any]:
+def read_mcap(path: Path) -> dict[str, Any]:
     from mcap.reader import make_reader
 
     with path.open("rb") as f:

@@ -85,10 +85,18 @@ def _write_mf4(
     for name, values in columns.items():
         if name == time:
             continue
-        samples = (
-            np.asarray(values).astype("S") if _is_text(np.asarray(values)) else np.asarray(values)
+        text = _is_text(np.asarray(values))
+        samples = np.char.encode(np.asarray(values).astype(str)) if text else np.asarray(values)
+        signals.append(
+            Signal(
+                samples,
+                t,
+                name=name,
+                unit=units.get(name, ""),
+                # A string channel needs its encoding stated.
+                encoding="utf-8" if text else None,
+            )
         )
-        signals.append(Signal(samples, t, name=name, unit=units.get(name, "")))
     mdf = MDF(version="4.10")
     mdf.header.start_time = start
     mdf.append(signals, comment=comment)
