@@ -90,6 +90,32 @@ pub fn vector(
     }
 }
 
+/// Rows of `width` numbers: an (n, width) array, or one row as a 1-D array of `width`.
+pub fn rows(
+    obj: &Bound<'_, PyAny>,
+    argument: &'static str,
+    domain: Domain,
+    width: usize,
+) -> PyResult<Vec<Vec<f64>>> {
+    let array = as_float_array(obj, argument)?;
+    let shape = array.shape().to_vec();
+    let ok = match shape.as_slice() {
+        [w] => *w == width,
+        [n, w] => *w == width && *n >= 1,
+        _ => false,
+    };
+    if !ok {
+        return Err(invalid(
+            domain,
+            argument,
+            format!("must have shape (n, {width}) with n >= 1, or ({width},), got {shape:?}"),
+        ));
+    }
+    let view = array.readonly();
+    let values: Vec<f64> = view.as_array().iter().copied().collect();
+    Ok(values.chunks(width).map(<[f64]>::to_vec).collect())
+}
+
 /// A 2-vector given as any length-2 sequence.
 pub fn pair(obj: &Bound<'_, PyAny>, argument: &'static str, domain: Domain) -> PyResult<Point> {
     let array = as_float_array(obj, argument)?;

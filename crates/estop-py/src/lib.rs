@@ -16,6 +16,7 @@ mod gateway;
 mod monte_carlo;
 mod planning;
 mod plant;
+mod reliability;
 mod schema;
 mod vehicle;
 
@@ -29,6 +30,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     plant::register(m)?;
     closed_loop::register(m)?;
     monte_carlo::register(m)?;
+    reliability::register(m)?;
     schema::register(m)?;
     control::register(m)?;
     estimation::register(m)?;

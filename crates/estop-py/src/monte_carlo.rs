@@ -203,7 +203,7 @@ fn plant_kind(plant: Option<&Bound<'_, PyAny>>) -> PyResult<PlantKind> {
 
 /// The campaign of the shared arguments.
 #[allow(clippy::too_many_arguments)]
-fn campaign(
+pub(crate) fn campaign(
     py: Python<'_>,
     waypoints: &Bound<'_, PyAny>,
     speed: f64,
@@ -292,7 +292,7 @@ fn count(value: Option<i128>, default: usize, argument: &'static str) -> PyResul
 
 /// The campaign's settings as a dict: what the plant kind is, the realistic ranges, the
 /// nominal plant and noise.
-fn describe<'py>(py: Python<'py>, mc: &MonteCarlo) -> PyResult<Bound<'py, PyDict>> {
+pub(crate) fn describe<'py>(py: Python<'py>, mc: &MonteCarlo) -> PyResult<Bound<'py, PyDict>> {
     let out = PyDict::new(py);
     out.set_item("draws", mc.draws.name())?;
     match mc.draws {
@@ -313,6 +313,24 @@ fn describe<'py>(py: Python<'py>, mc: &MonteCarlo) -> PyResult<Bound<'py, PyDict
     out.set_item("end", (mc.closed_loop.end().x, mc.closed_loop.end().y))?;
     out.set_item("path_tolerance", mc.closed_loop.settings().path_tolerance)?;
     Ok(out)
+}
+
+/// The rayon pool of a `threads=` argument (None: the global pool, all cores).
+pub(crate) fn thread_pool(threads: Option<i128>) -> PyResult<Option<rayon::ThreadPool>> {
+    match threads {
+        None => Ok(None),
+        Some(n) if (1..=1024).contains(&n) => Ok(Some(
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(n as usize)
+                .build()
+                .map_err(|e| invalid(D, "threads", e.to_string()))?,
+        )),
+        Some(n) => Err(invalid(
+            D,
+            "threads",
+            format!("must lie in [1, 1024], got {n}"),
+        )),
+    }
 }
 
 /// Section 4.3's Monte Carlo: `trials` (an int n ≥ 1 for trials 0..n, or a sequence of
@@ -385,22 +403,7 @@ fn run_monte_carlo<'py>(
         law,
         settings,
     )?;
-    let pool = match threads {
-        None => None,
-        Some(n) if (1..=1024).contains(&n) => Some(
-            rayon::ThreadPoolBuilder::new()
-                .num_threads(n as usize)
-                .build()
-                .map_err(|e| invalid(D, "threads", e.to_string()))?,
-        ),
-        Some(n) => {
-            return Err(invalid(
-                D,
-                "threads",
-                format!("must lie in [1, 1024], got {n}"),
-            ));
-        }
-    };
+    let pool = thread_pool(threads)?;
     let results = py
         .detach(|| match &pool {
             Some(pool) => pool.install(|| mc.run_selected(&indices, selection)),

@@ -44,7 +44,7 @@
 use rand::{Rng, RngExt};
 
 use super::actuator::{ActuatorSettings, MAX_DELAY};
-use super::parameters::{PlantParameters, Table3};
+use super::parameters::{PlantParameters, RngSource, Source, Table3};
 use super::sensors::SensorNoise;
 use super::tire::TireModel;
 use crate::error::{Domain, Error, Result};
@@ -104,12 +104,17 @@ impl Interval {
     }
 
     /// One uniform draw: lo + (hi − lo) u with u in [0, 1) (53 bits).
-    fn draw<R: Rng + ?Sized>(&self, rng: &mut R) -> f64 {
+    pub(crate) fn draw<R: Rng + ?Sized>(&self, rng: &mut R) -> f64 {
         let u: f64 = rng.random();
+        self.at(u)
+    }
+
+    /// The point a fraction `f` ∈ [0, 1] of the way from lo to hi (lo itself when lo = hi).
+    pub(crate) fn at(&self, f: f64) -> f64 {
         if self.lo == self.hi {
             self.lo
         } else {
-            self.lo + (self.hi - self.lo) * u
+            self.lo + (self.hi - self.lo) * f
         }
     }
 
@@ -281,7 +286,20 @@ pub fn draw_trial<R: Rng + ?Sized>(
     speed: f64,
     rng: &mut R,
 ) -> Result<TrialDraw> {
-    let plant = table.sample(nominal, rng)?;
+    draw_from(draws, table, nominal, noise, speed, &mut RngSource(rng))
+}
+
+/// [`draw_trial`] with every input taken from `source`, in the order of the module
+/// documentation (the one place that order is written down).
+pub(crate) fn draw_from<S: Source + ?Sized>(
+    draws: &Draws,
+    table: &Table3,
+    nominal: &PlantParameters,
+    noise: &SensorNoise,
+    speed: f64,
+    source: &mut S,
+) -> Result<TrialDraw> {
+    let plant = table.sample_from(nominal, source)?;
     let Draws::Realistic(r) = draws else {
         return Ok(TrialDraw {
             plant,
@@ -290,25 +308,29 @@ pub fn draw_trial<R: Rng + ?Sized>(
             trigger: 0.0,
         });
     };
-    let eta = Interval::new(
-        r.brake_efficiency - r.brake_efficiency_spread,
-        r.brake_efficiency + r.brake_efficiency_spread,
-    )
-    .draw(rng);
-    let mu = r.mu.draw(rng);
+    let eta = source.uniform(
+        "brake_efficiency",
+        "1",
+        Interval::new(
+            r.brake_efficiency - r.brake_efficiency_spread,
+            r.brake_efficiency + r.brake_efficiency_spread,
+        ),
+    )?;
+    let mu = source.uniform("mu", "1", r.mu)?;
     let steering = ActuatorSettings {
-        time_constant: r.steering_time_constant.draw(rng),
-        rate_limit: r.steering_rate_factor.draw(rng) * plant.vehicle.max_steering_rate,
-        delay: r.steering_delay.draw(rng),
+        time_constant: source.uniform("steering_time_constant", "s", r.steering_time_constant)?,
+        rate_limit: source.uniform("steering_rate_factor", "1", r.steering_rate_factor)?
+            * plant.vehicle.max_steering_rate,
+        delay: source.uniform("steering_delay", "s", r.steering_delay)?,
     };
     let torque = ActuatorSettings {
-        time_constant: r.torque_time_constant.draw(rng),
+        time_constant: source.uniform("torque_time_constant", "s", r.torque_time_constant)?,
         rate_limit: f64::INFINITY,
-        delay: r.torque_delay.draw(rng),
+        delay: source.uniform("torque_delay", "s", r.torque_delay)?,
     };
     let mut scale = [0.0; 5];
-    for s in &mut scale {
-        *s = r.noise_scale.draw(rng);
+    for (s, name) in scale.iter_mut().zip(NOISE_SCALES) {
+        *s = source.uniform(name, "1", r.noise_scale)?;
     }
     let [sp, sh, sr, sv, sd] = scale;
     let noise = SensorNoise {
@@ -318,8 +340,8 @@ pub fn draw_trial<R: Rng + ?Sized>(
         speed: noise.speed * sv,
         steering_angle: noise.steering_angle * sd,
     };
-    let speed = r.speed.unwrap_or(Interval::fixed(speed)).draw(rng);
-    let trigger = r.trigger.unwrap_or(Interval::fixed(0.0)).draw(rng);
+    let speed = source.optional_uniform("speed", "m/s", r.speed, speed)?;
+    let trigger = source.optional_uniform("trigger", "m", r.trigger, 0.0)?;
     let plant = PlantParameters {
         mu,
         tire: r.tire,
@@ -335,6 +357,15 @@ pub fn draw_trial<R: Rng + ?Sized>(
         trigger,
     })
 }
+
+/// The five sensor-noise scales, in draw order (position, heading, yaw rate, speed, steering).
+const NOISE_SCALES: [&str; 5] = [
+    "position_noise_scale",
+    "heading_noise_scale",
+    "yaw_rate_noise_scale",
+    "speed_noise_scale",
+    "steering_noise_scale",
+];
 
 /// The path from `distance` metres of arc length along `waypoints` to its end: the point at
 /// that distance on the polyline, then the later waypoints (one closer than

@@ -224,17 +224,8 @@ impl MonteCarlo {
     /// Runs trial `trial` recording into `trace` when given; the result has no trace.
     fn trial_into(&self, trial: u64, trace: Option<&mut Trace>) -> Result<TrialResult> {
         let draw = self.draw(trial)?;
-        let mut sensors = Sensors::new(draw.noise, trial_rng(self.seed, trial, Stream::Sensors))?;
-        let nominal = self.closed_loop.plan().speed;
-        let summary = if draw.speed == nominal && draw.trigger == 0.0 {
-            self.closed_loop.run(&draw.plant, &mut sensors, trace)?
-        } else {
-            self.closed_loop.replanned(draw.speed, draw.trigger)?.run(
-                &draw.plant,
-                &mut sensors,
-                trace,
-            )?
-        };
+        let sensors = Sensors::new(draw.noise, trial_rng(self.seed, trial, Stream::Sensors))?;
+        let (summary, _) = self.run_draw(&draw, sensors, trace)?;
         Ok(TrialResult {
             trial,
             plant: draw.plant,
@@ -246,6 +237,27 @@ impl MonteCarlo {
             summary,
             trace: None,
         })
+    }
+
+    /// Runs one drawn trial with `sensors`: the campaign's e-stop, planned again when the draw
+    /// has another speed or trigger point. Returns its summary and its timeout instant (the
+    /// plan's end + the timeout, rounded up to a control step), s.
+    pub(crate) fn run_draw(
+        &self,
+        draw: &TrialDraw,
+        mut sensors: Sensors,
+        trace: Option<&mut Trace>,
+    ) -> Result<(Summary, f64)> {
+        let replanned;
+        let closed_loop = if draw.speed == self.closed_loop.plan().speed && draw.trigger == 0.0 {
+            &self.closed_loop
+        } else {
+            replanned = self.closed_loop.replanned(draw.speed, draw.trigger)?;
+            &replanned
+        };
+        let summary = closed_loop.run(&draw.plant, &mut sensors, trace)?;
+        let horizon = closed_loop.max_steps() as f64 * closed_loop.settings().period();
+        Ok((summary, horizon))
     }
 
     /// Runs `trials` (any indices, any order) in parallel on rayon's current pool; results come

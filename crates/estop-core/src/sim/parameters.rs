@@ -11,6 +11,7 @@ use rand_chacha::rand_core::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 
 use super::actuator::ActuatorSettings;
+use super::draws::Interval;
 use super::tire::TireModel;
 use crate::error::{Domain, Error, Result, finite, positive};
 use crate::planning::friction::MAX_MU;
@@ -232,14 +233,15 @@ impl Table3 {
         }
     }
 
-    fn fields(&self) -> [(&'static str, Gaussian); 6] {
+    /// The six distributions in draw order, with their names and units.
+    pub fn fields(&self) -> [(&'static str, &'static str, Gaussian); 6] {
         [
-            ("a", self.a),
-            ("b", self.b),
-            ("m", self.m),
-            ("iz", self.iz),
-            ("c_af", self.c_af),
-            ("c_ar", self.c_ar),
+            ("a", "m", self.a),
+            ("b", "m", self.b),
+            ("m", "kg", self.m),
+            ("iz", "kg·m²", self.iz),
+            ("c_af", "N/rad", self.c_af),
+            ("c_ar", "N/rad", self.c_ar),
         ]
     }
 
@@ -247,7 +249,7 @@ impl Table3 {
     /// efficiency in (0, 1].
     pub fn validate(&self) -> Result<()> {
         let d = Domain::Simulation;
-        for (name, g) in self.fields() {
+        for (name, _, g) in self.fields() {
             positive(d, name, g.mean)?;
             finite(d, name, g.std_dev)?;
             if g.std_dev < 0.0 {
@@ -276,10 +278,20 @@ impl Table3 {
         nominal: &PlantParameters,
         rng: &mut R,
     ) -> Result<PlantParameters> {
+        self.sample_from(nominal, &mut RngSource(rng))
+    }
+
+    /// [`Table3::sample`] with the six values taken from `source` (a random stream, or a
+    /// point of the standard-normal input space: [`super::inputs`]).
+    pub(crate) fn sample_from<S: Source + ?Sized>(
+        &self,
+        nominal: &PlantParameters,
+        source: &mut S,
+    ) -> Result<PlantParameters> {
         self.validate()?;
         let mut values = [0.0; 6];
-        for ((name, g), value) in self.fields().into_iter().zip(values.iter_mut()) {
-            *value = draw(name, g, rng)?;
+        for ((name, unit, g), value) in self.fields().into_iter().zip(values.iter_mut()) {
+            *value = source.gaussian(name, unit, g)?;
         }
         let [a, b, m, iz, c_af, c_ar] = values;
         let vehicle = Vehicle {
@@ -296,6 +308,54 @@ impl Table3 {
             vehicle,
             ..*nominal
         })
+    }
+}
+
+/// Where a trial's random inputs come from, in the fixed order of [`super::draws`]: a random
+/// stream ([`RngSource`]) or a point of the standard-normal input space
+/// ([`super::inputs`]). Each call names the input and its unit.
+pub(crate) trait Source {
+    /// One of Table 3's Gaussians, truncated below at [`Table3::FLOOR`] × its mean.
+    fn gaussian(&mut self, name: &'static str, unit: &'static str, g: Gaussian) -> Result<f64>;
+    /// One uniform draw on `interval`.
+    fn uniform(
+        &mut self,
+        name: &'static str,
+        unit: &'static str,
+        interval: Interval,
+    ) -> Result<f64>;
+    /// A uniform draw on `interval` when the campaign draws this input, else `default`.
+    fn optional_uniform(
+        &mut self,
+        name: &'static str,
+        unit: &'static str,
+        interval: Option<Interval>,
+        default: f64,
+    ) -> Result<f64>;
+}
+
+/// A random stream as a [`Source`]: each Gaussian by [`StandardNormal`] with redraws below the
+/// floor, each uniform one 53-bit draw (also for a single value or an input not drawn, so
+/// that fixing one range leaves the later draws unchanged).
+pub(crate) struct RngSource<'a, R: Rng + ?Sized>(pub &'a mut R);
+
+impl<R: Rng + ?Sized> Source for RngSource<'_, R> {
+    fn gaussian(&mut self, name: &'static str, _: &'static str, g: Gaussian) -> Result<f64> {
+        draw(name, g, self.0)
+    }
+
+    fn uniform(&mut self, _: &'static str, _: &'static str, interval: Interval) -> Result<f64> {
+        Ok(interval.draw(self.0))
+    }
+
+    fn optional_uniform(
+        &mut self,
+        _: &'static str,
+        _: &'static str,
+        interval: Option<Interval>,
+        default: f64,
+    ) -> Result<f64> {
+        Ok(interval.unwrap_or(Interval::fixed(default)).draw(self.0))
     }
 }
 
