@@ -18,6 +18,8 @@ Quick start::
     print(mc.max_lateral_error.max(), mc.violations)
     real = estop.monte_carlo(waypoints, 15.0, trials=10_000, plant="realistic")
     print(real.failure_probability(), real.quantiles()["max_lateral_error"]["p99"])
+    rare = estop.failure_probability(waypoints, 15.0, method="subset")   # rare events
+    print(rare.probability, rare.cov, rare.simulations)
 
 Units are SI throughout; angles are radians, counter-clockwise positive.
 """
@@ -67,6 +69,15 @@ from estop._core import (
     steering_feedforward,
     utilization_bound,
 )
+from estop.reliability import (
+    FailureProbability,
+    WorstCase,
+    campaign_inputs,
+    failure_probability,
+    run_trial_at,
+    simulate_at,
+    worst_case,
+)
 from estop.simulation import (
     MonteCarloResult,
     SimResult,
@@ -84,6 +95,7 @@ __all__ = [
     "Controller",
     "EstimationError",
     "EstopError",
+    "FailureProbability",
     "FrictionAwareDetails",
     "GainSchedule",
     "LateralVelocityFilter",
@@ -103,12 +115,15 @@ __all__ = [
     "TrajectorySample",
     "Vehicle",
     "VehicleError",
+    "WorstCase",
     "__version__",
     "arrival_times",
     "axle_utilization",
+    "campaign_inputs",
     "constant_acceleration",
     "cubic_spline",
     "default_lqr_weights",
+    "failure_probability",
     "lag_lqr_gain",
     "loaded_axle_utilization",
     "lqr_gain",
@@ -117,12 +132,15 @@ __all__ = [
     "monte_carlo",
     "path_model",
     "plan_stop",
+    "run_trial_at",
     "sample_plant_parameters",
     "scenarios",
     "simulate",
+    "simulate_at",
     "static_axle_utilization",
     "steering_feedforward",
     "tails",
     "trial_chunks",
     "utilization_bound",
+    "worst_case",
 ]

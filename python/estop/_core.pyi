@@ -687,6 +687,54 @@ def run_trial(
     path_tolerance: float | None = None,
     law: str | None = None,
 ) -> dict[str, Any]: ...
+def campaign_inputs(
+    waypoints: npt.ArrayLike,
+    speed: float,
+    *,
+    profile: str | None = None,
+    mu: float | None = None,
+    vehicle: Vehicle | None = None,
+    plant: _CampaignPlant = None,
+    noise: bool | Mapping[str, float] | None = None,
+    law: str | None = None,
+) -> list[dict[str, Any]]: ...
+def run_trials_at(
+    waypoints: npt.ArrayLike,
+    speed: float,
+    u: npt.ArrayLike,
+    *,
+    seed: int = 0,
+    profile: str | None = None,
+    mu: float | None = None,
+    vehicle: Vehicle | None = None,
+    plant: _CampaignPlant = None,
+    noise: bool | Mapping[str, float] | None = None,
+    control_rate: float | None = None,
+    timeout: float | None = None,
+    path_tolerance: float | None = None,
+    law: str | None = None,
+    threads: int | None = None,
+) -> dict[str, Any]: ...
+def run_point(
+    waypoints: npt.ArrayLike,
+    speed: float,
+    u: npt.ArrayLike,
+    *,
+    seed: int = 0,
+    profile: str | None = None,
+    mu: float | None = None,
+    vehicle: Vehicle | None = None,
+    plant: _CampaignPlant = None,
+    noise: bool | Mapping[str, float] | None = None,
+    control_rate: float | None = None,
+    timeout: float | None = None,
+    record_every: int | None = None,
+    path_tolerance: float | None = None,
+    law: str | None = None,
+) -> dict[str, Any]: ...
+
+NUMERICAL_FAILURE_MARGIN: float
+
 def lane_change(
     offset: float | None = None,
     start: float | None = None,
