@@ -79,7 +79,9 @@ PROBLEMS = [
 ]
 
 
-def estimate(problem: Problem, method: str, seed: int, **kwargs: object) -> estop.FailureProbability:
+def estimate(
+    problem: Problem, method: str, seed: int, **kwargs: object
+) -> estop.FailureProbability:
     return estop.failure_probability(
         limit_state=problem.g,
         dimension=problem.dimension,
@@ -114,7 +116,8 @@ def test_crude_sampling_covers_the_exact_answer_and_stops_at_the_target() -> Non
         low, high = r.interval
         covered += low <= problem.exact <= high
         # k failures give CoV √((1 − p̂)/k): about 25 for 0.2, where sampling stops.
-        assert r.cov <= 0.2 and r.failures < 40
+        assert r.cov <= 0.2
+        assert r.failures < 40
     assert covered >= 18
 
 
@@ -124,13 +127,15 @@ def test_the_targets_at_one_in_a_million_in_20_dimensions() -> None:
     problem = linear(20, 1e-6)
     for seed in range(5):
         s = estimate(problem, "subset", seed, target_cov=0.2, max_simulations=30_000)
-        assert s.converged and s.cov <= 0.2 and s.simulations <= 30_000, s
         c = estimate(problem, "cross_entropy", seed, target_cov=0.2, max_simulations=5_000)
-        assert c.converged and c.cov <= 0.2 and c.simulations <= 5_000, c
-        for r in (s, c):
-            assert r.interval[0] <= problem.exact <= r.interval[1] or abs(
-                math.log(r.probability / problem.exact)
-            ) < 3 * r.cov
+        for r, most in ((s, 30_000), (c, 5_000)):
+            assert r.converged, r
+            assert r.cov <= 0.2, r
+            assert r.simulations <= most, r
+            assert (
+                r.interval[0] <= problem.exact <= r.interval[1]
+                or abs(math.log(r.probability / problem.exact)) < 3 * r.cov
+            )
 
 
 def test_the_most_likely_failure_is_near_the_design_point() -> None:
@@ -153,7 +158,8 @@ def test_subset_levels_are_the_exceedance_curve() -> None:
     beta = -PHI.inv_cdf(1e-5)
     r = estimate(problem, "subset", 1, target_cov=1.0)
     b, p = r.exceedance()
-    assert b[-1] == 0.0 and (np.diff(b) < 0).all()
+    assert b[-1] == 0.0
+    assert (np.diff(b) < 0).all()
     # The levels are the first run's; its estimate is their product.
     assert p[-1] == pytest.approx(math.prod(lv.probability for lv in r.levels))
     assert r.runs >= 3
@@ -320,12 +326,15 @@ def test_a_margin_that_is_not_a_finite_number_per_point_is_an_error(
 def test_no_failure_within_the_budget_is_a_bound_not_an_estimate() -> None:
     problem = linear(5, 1e-12)
     s = estimate(problem, "subset", 0, max_simulations=3000)
-    assert not s.converged and s.simulations <= 3000
+    assert not s.converged
+    assert s.simulations <= 3000
     # The levels it reached (1000 + 900 + 900 samples): the bound is p0 per level.
     assert len(s.levels) == 3
-    assert s.probability == pytest.approx(0.1**3) and s.interval == (0.0, s.probability)
+    assert s.probability == pytest.approx(0.1**3)
+    assert s.interval == (0.0, s.probability)
     c = estimate(problem, "crude", 0, max_simulations=3000)
-    assert not c.converged and c.failures == 0
+    assert not c.converged
+    assert c.failures == 0
     assert c.probability == pytest.approx(-math.log(0.025) / 3000, rel=0.01)
 
 
@@ -366,9 +375,8 @@ def test_the_mixture_density_is_scipys(d: int, k: int, seed: int) -> None:
     weights = rng.dirichlet(np.ones(k))
     u = rng.normal(size=(7, d)) * 2
     ours = reliability._logsumexp(reliability._log_mixture(u, means, weights))
-    ref = np.log(
-        sum(w * stats.multivariate_normal(m, np.eye(d)).pdf(u) for m, w in zip(means, weights))
-    )
+    densities = [stats.multivariate_normal(m, np.eye(d)).pdf(u) for m in means]
+    ref = np.log(sum(w * f for f, w in zip(densities, weights, strict=True)))
     np.testing.assert_allclose(ours, np.atleast_1d(ref), rtol=1e-10, atol=1e-10)
     np.testing.assert_allclose(
         reliability._log_phi(u), stats.multivariate_normal(np.zeros(d), np.eye(d)).logpdf(u)
@@ -391,15 +399,14 @@ def test_the_campaign_inputs_are_documented(lane: Array) -> None:
     assert names[:6] == ["a", "b", "m", "iz", "c_af", "c_ar"]
     assert names[-1] == "sensor_stream"
     mu = dims[names.index("mu")]
-    assert mu.transform == "uniform" and dict(mu.parameters) == {"lo": 0.8, "hi": 1.0}
+    assert mu.transform == "uniform"
+    assert dict(mu.parameters) == {"lo": 0.8, "hi": 1.0}
     assert "Φ(u)" in mu.describe()
     m = dims[2]
     assert (m.unit, m.transform, m.parameters["std_dev"]) == ("kg", "normal", 100.0)
     paper = estop.campaign_inputs(lane, 13.4, plant="paper")
     assert [d.name for d in paper] == [*names[:6], "sensor_stream"]
-    moving = estop.campaign_inputs(
-        lane, 13.4, plant=estop.RealisticPlant(speed_range=(12.0, 14.0))
-    )
+    moving = estop.campaign_inputs(lane, 13.4, plant=estop.RealisticPlant(speed_range=(12.0, 14.0)))
     assert [d.name for d in moving][-2:] == ["speed", "sensor_stream"]
 
 
@@ -409,7 +416,8 @@ def test_a_point_is_one_run_on_any_thread_and_the_margin_is_failed(lane: Array) 
     one = estop.run_trial_at(lane, 13.4, u, law="lqr", threads=1)
     two = estop.run_trial_at(lane, 13.4, u, law="lqr", threads=2)
     assert np.array_equal(one.margin, two.margin)
-    assert one.completed.all() and one.errors == ()
+    assert one.completed.all()
+    assert one.errors == ()
     assert np.array_equal(one.failed, one.fields["failed"])
     alone = estop.run_trial_at(lane, 13.4, u[2], law="lqr")
     assert alone.margin[0] == one.margin[2]
@@ -450,11 +458,13 @@ def test_a_campaign_estimate_is_the_same_on_an_executor(lane: Array) -> None:
         there.failures,
         there.simulations,
     )
-    assert here.simulations == 60 and here.dimension == 19
+    assert here.simulations == 60
+    assert here.dimension == 19
     # The LQR at 13.4 m/s leaves the path often (P ≈ 0.27): some of the 60 fail.
     assert 0 < here.failures < 60
     point = here.most_likely_failure
-    assert point is not None and point.inputs is not None
+    assert point is not None
+    assert point.inputs is not None
     assert set(point.inputs) >= {"mu", "steering_delay", "brake_efficiency", "sensor_stream"}
     rerun = point.rerun(record_every=50)
     assert rerun.summary["margin"] == point.margin <= 0.0

@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from estop import executor, figures, scenarios, verdicts
+from estop import executor, figures, reliability_cli, scenarios, verdicts
 from estop._core import (
     DEFAULTS,
     EstopError,
@@ -52,6 +52,7 @@ from estop.campaign import (
     tail_summary,
 )
 from estop.inputs import load_scenario, load_waypoints
+from estop.reliability import simulate_at
 from estop.simulation import (
     FIELD_UNITS,
     TRIAL_FIELDS,
@@ -221,9 +222,14 @@ def _plant_kind(args: argparse.Namespace) -> str:
     kind: str | None = getattr(args, "plant", None)
     if kind is not None:
         return kind
-    if args.command == "monte-carlo" or getattr(args, "trial", None) is not None:
+    if args.command in ("monte-carlo", "falsify") or _campaign_run(args):
         return "realistic"
     return "paper"
+
+
+def _campaign_run(args: argparse.Namespace) -> bool:
+    """Whether `simulate` re-runs a campaign's run: a trial (--trial) or a point (--u)."""
+    return getattr(args, "trial", None) is not None or getattr(args, "u", None) is not None
 
 
 def _plant(args: argparse.Namespace, vehicle: Vehicle) -> PlantArgument:
@@ -234,7 +240,7 @@ def _plant(args: argparse.Namespace, vehicle: Vehicle) -> PlantArgument:
                 "--actuators and --tire describe the paper's nominal plant; the realistic plant "
                 "draws its own (use --plant paper to set them)"
             )
-        if args.command == "simulate" and getattr(args, "trial", None) is None:
+        if args.command == "simulate" and not _campaign_run(args):
             return "realistic"
         return _realistic(args)
     ranges = ("mu_range", "speed_range", "trigger_range", "brake_efficiency_spread")
@@ -537,12 +543,18 @@ def _plan_summary_of(plan: Any) -> dict[str, Any]:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     """One closed-loop e-stop: figures, a summary, the time series and the verdict."""
-    default_profile = str(DEFAULTS["monte_carlo_profile" if args.trial is not None else "profile"])
+    default_profile = str(DEFAULTS["monte_carlo_profile" if _campaign_run(args) else "profile"])
     setup = _setup(args, default_profile=default_profile, default_speed=None)
     out = _output_directory(args.out)
     limits = _limits(args)
     trial = None if args.trial is None else args.trial[1]
-    result = _run_simulation(setup, trial)
+    if args.u is not None:
+        if trial is not None:
+            raise _UsageError("--u and --trial each say which run to re-run: give one")
+        u = reliability_cli.load_point(args.u)
+        result = simulate_at(setup.waypoints, setup.speed, u, **reliability_cli.kwargs(setup))
+    else:
+        result = _run_simulation(setup, trial)
     _create(out)
     written: dict[str, Any] = {}
     if not args.no_figures:
@@ -570,10 +582,15 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     }
     if trial is not None:
         summary["trial"] = f"{setup.seed}:{trial}"
+    if args.u is not None:
+        summary["point"] = {"u": args.u, "margin": result.summary["margin"]}
+    if _campaign_run(args):
         summary["drawn"] = drawn({k: result.summary[k] for k in _DRAWN})
     (out / "summary.json").write_text(verdicts.strict_json(summary, _NULL_REASONS))
     r = summary["results"]
     which = "e-stop" if trial is None else f"trial {setup.seed}:{trial} of the campaign"
+    if args.u is not None:
+        which = f"the campaign's run at {args.u}"
     header = _header(replace(setup, speed=result.speed_at_trigger), which)
     text = (
         header
@@ -669,6 +686,12 @@ def cmd_monte_carlo(args: argparse.Namespace) -> int:
     client = None
     if args.scheduler is not None:
         client = executor.connect(args.scheduler, timeout=args.scheduler_timeout)
+    if args.method is not None:
+        try:
+            return reliability_cli.cmd_estimate(args, setup, out, client)
+        finally:
+            if client is not None:
+                client.close()
     bar = _progress(args, args.trials)
     start = time.perf_counter()
     try:
@@ -872,6 +895,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="re-run trial INDEX of the Monte Carlo campaign seeded SEED alone (the same "
         "campaign arguments as monte-carlo; its summary.json lists the worst trials' lines)",
     )
+    s.add_argument(
+        "--u",
+        metavar="FILE",
+        help="re-run the campaign's run at one point of its standard-normal inputs alone (a "
+        "most_likely_failure.json or worst_case.json of monte-carlo --method or falsify)",
+    )
     _add_limit_arguments(s, verdicts.SIMULATION_LIMITS)
     s.set_defaults(func=cmd_simulate)
 
@@ -924,8 +953,13 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="S",
         help=f"seconds to wait for the scheduler (default {SCHEDULER_TIMEOUT:g})",
     )
+    reliability_cli.add_estimate_arguments(m)
     _add_limit_arguments(m, verdicts.SIMULATION_LIMITS)
     m.set_defaults(func=cmd_monte_carlo)
+
+    reliability_cli.add_falsify_parser(
+        sub, lambda p: _add_scenario_arguments(p, profile=str(DEFAULTS["monte_carlo_profile"]))
+    )
 
     r = sub.add_parser(
         "report",

@@ -59,7 +59,7 @@ import math
 import os
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from statistics import NormalDist
 from typing import Any
 
@@ -637,9 +637,9 @@ class FailureProbability:
         P(g ≤ b_j) (empty for the other methods)."""
         if not self.levels:
             return np.zeros(0), np.zeros(0)
-        b = np.array([lv.threshold for lv in self.levels])
-        p = np.cumprod([lv.probability for lv in self.levels])
-        return b, p
+        b = np.array([lv.threshold for lv in self.levels], dtype=float)
+        p = np.cumprod(np.array([lv.probability for lv in self.levels], dtype=float))
+        return b, np.asarray(p, dtype=float)
 
     def as_dict(self) -> dict[str, Any]:
         """Every number, as strict-JSON-ready types."""
@@ -743,7 +743,7 @@ def _crude(
 def _gamma(indicator: npt.NDArray[np.bool_], p: float) -> float:
     """Au & Beck's γ = 2 Σ_k (1 − k/Ns) ρ(k) of a level from its chains' indicators (shape
     (chains, Ns)): ρ(k) the indicator correlation at lag k along the chains."""
-    nc, ns = indicator.shape
+    _nc, ns = indicator.shape
     if ns < 2 or p <= 0.0 or p >= 1.0:
         return 0.0
     x = indicator.astype(float)
@@ -1038,9 +1038,7 @@ def _study(
                 "campaign's waypoints and speed, not both"
             )
         if not callable(limit_state):
-            raise TypeError(
-                f"`limit_state`: expected a callable, got {type(limit_state).__name__}"
-            )
+            raise TypeError(f"`limit_state`: expected a callable, got {type(limit_state).__name__}")
         if dimension is None:
             raise SimulationError("invalid `dimension`: a limit_state needs its dimension")
         d = _count(dimension, "dimension", maximum=100_000)
@@ -1171,6 +1169,8 @@ def failure_probability(
         "cross_entropy": max(SAMPLES_PER_STAGE, SAMPLES_PER_STAGE_PER_DIMENSION * d),
     }.get(m, 1000)
     n = default_n if samples_per_level is None else int(samples_per_level)
+    if m == "crude" and samples_per_level is None:
+        n = min(n, budget)  # crude sampling has no levels: its batches fit the budget
     if m == "subset" and n * p0 < 2:
         raise SimulationError(
             f"invalid `samples_per_level`: {n} samples at p0 = {p0:g} leave fewer than two "
@@ -1180,10 +1180,7 @@ def failure_probability(
         raise SimulationError(
             f"invalid `max_simulations`: {budget} is too small for one level of {n} samples"
         )
-    if components is None:
-        k = COMPONENTS if d <= MIXTURE_DIMENSIONS else 1
-    else:
-        k = int(components)
+    k = (COMPONENTS if d <= MIXTURE_DIMENSIONS else 1) if components is None else int(components)
     rng = np.random.default_rng(s)
     if m == "crude":
         est = _crude(ev, d, rng, target, budget, n)
