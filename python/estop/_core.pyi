@@ -9,6 +9,7 @@ import numpy.typing as npt
 __all__ = [
     "DEFAULTS",
     "GRAVITY",
+    "MAX_COORDINATE",
     "NUMERICAL_FAILURE_MARGIN",
     "PLANT_COLUMNS",
     "STATUS_NAMES",
@@ -738,6 +739,7 @@ def run_point(
 ) -> dict[str, Any]: ...
 
 NUMERICAL_FAILURE_MARGIN: float
+MAX_COORDINATE: float
 
 def lane_change(
     offset: float | None = None,

@@ -1277,7 +1277,8 @@ def worst_case(
     :func:`failure_probability`'s; ``population`` is CMA-ES's λ (default 4 + 3 ln d, at
     least the threads)."""
     start = time.perf_counter()
-    r = _positive(radius, "radius", maximum=40.0)
+    # A ball within ±MAX_COORDINATE in every coordinate: every input it holds is finite.
+    r = _positive(radius, "radius", maximum=float(_core.MAX_COORDINATE))
     b = _count(budget, "budget", minimum=2, maximum=10**7)
     s = _count(seed, "seed", minimum=0, maximum=2**32 - 1)
     campaign_args = {

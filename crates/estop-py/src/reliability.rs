@@ -4,7 +4,9 @@
 //! of the coordinates and the margin are the core's (`estop_core::sim::inputs`).
 
 use estop_core::Domain;
-use estop_core::sim::inputs::{MAX_POINTS, NUMERICAL_FAILURE_MARGIN};
+use estop_core::sim::inputs::{
+    MAX_COORDINATE, MAX_POINTS, NUMERICAL_FAILURE_MARGIN, check_coordinates,
+};
 use estop_core::sim::{InputSpace, LoopSettings, MonteCarlo, PointResult, Transform};
 use numpy::PyArray1;
 use pyo3::prelude::*;
@@ -53,12 +55,8 @@ fn points(u: &Bound<'_, PyAny>, space: &InputSpace) -> PyResult<Vec<Vec<f64>>> {
             format!("at most {MAX_POINTS} points per call, got {}", points.len()),
         ));
     }
-    if let Some(bad) = points.iter().flatten().find(|x| !x.is_finite()) {
-        return Err(invalid(
-            D,
-            "u",
-            format!("coordinates must be finite, got {bad}"),
-        ));
+    for point in &points {
+        check_coordinates(point).py()?;
     }
     Ok(points)
 }
@@ -277,5 +275,6 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(run_trials_at, m)?)?;
     m.add_function(wrap_pyfunction!(run_point, m)?)?;
     m.add("NUMERICAL_FAILURE_MARGIN", NUMERICAL_FAILURE_MARGIN)?;
+    m.add("MAX_COORDINATE", MAX_COORDINATE)?;
     Ok(())
 }

@@ -62,6 +62,22 @@ pub const NUMERICAL_FAILURE_MARGIN: f64 = -1.0;
 /// Most points of one call.
 pub const MAX_POINTS: usize = 10_000_000;
 
+/// Largest |u_i| of a point: beyond about 38, Φ(−|u|) underflows to 0 and a Gaussian input's
+/// upper tail would be infinite (the probability of |u_i| > 37 is 10⁻²⁹⁹).
+pub const MAX_COORDINATE: f64 = 37.0;
+
+/// A point's coordinates must be finite and within ±[`MAX_COORDINATE`] (errors name `u`).
+pub fn check_coordinates(u: &[f64]) -> Result<()> {
+    match u.iter().find(|x| x.is_nan() || x.abs() > MAX_COORDINATE) {
+        Some(bad) => Err(Error::invalid(
+            D,
+            "u",
+            format!("coordinates must be finite and within ±{MAX_COORDINATE}, got {bad}"),
+        )),
+        None => Ok(()),
+    }
+}
+
 /// The standard normal CDF Φ(x) = erfc(−x/√2)/2 (accurate in the lower tail).
 pub fn normal_cdf(x: f64) -> f64 {
     0.5 * libm::erfc(-x / std::f64::consts::SQRT_2)
@@ -376,13 +392,7 @@ impl InputSpace {
                 ),
             ));
         }
-        if let Some(bad) = u.iter().find(|x| !x.is_finite()) {
-            return Err(Error::invalid(
-                D,
-                "u",
-                format!("coordinates must be finite, got {bad}"),
-            ));
-        }
+        check_coordinates(u)?;
         let mut point = Point { u, next: 0 };
         let draw = draw_from(
             &self.draws,

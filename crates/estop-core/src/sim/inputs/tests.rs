@@ -308,13 +308,20 @@ fn bad_points_are_named() {
         vec![],
         vec![f64::NAN, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
         vec![0.0, 0.0, f64::INFINITY, 0.0, 0.0, 0.0, 0.0],
+        // Beyond ±MAX_COORDINATE Φ saturates and an upper tail would be infinite.
+        vec![0.0, 40.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        vec![0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1e308],
     ] {
         assert_eq!(space.draw(&u).unwrap_err().argument(), Some("u"), "{u:?}");
     }
-    // Far tails stay physical: the truncated Gaussians keep their floor.
-    let (draw, stream) = space
-        .draw(&[-40.0, 40.0, -40.0, 0.0, 0.0, 0.0, 40.0])
-        .unwrap();
+    // Far tails stay physical: the truncated Gaussians keep their floor, and the upper tails
+    // are finite up to the bound.
+    let m = MAX_COORDINATE;
+    let (draw, stream) = space.draw(&[-m, m, -m, m, m, m, m]).unwrap();
+    let v = draw.plant.vehicle;
+    for x in [v.a, v.b, v.m, v.iz, v.c_af, v.c_ar] {
+        assert!(x.is_finite() && x > 0.0, "{v:?}");
+    }
     let floor = |x: f64, mean: f64| x >= 0.25 * mean && x - 0.25 * mean < 1e-12 * mean;
     assert!(
         floor(draw.plant.vehicle.a, 1.257),
