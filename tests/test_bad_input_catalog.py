@@ -682,6 +682,17 @@ CLI_CASES = [
     _cli(["simulate", "--speed", "10", "--trial", "1", "--out", "OUT"]),
     _cli(["simulate", "--speed", "10", "--trial", "a:b", "--out", "OUT"]),
     _cli(["simulate", "--speed", "10", "--trial", "-1:3", "--out", "OUT"]),
+    _cli(["monte-carlo", "--method", "importance", "--out", "OUT"]),
+    _cli(["monte-carlo", "--method", "subset", "--target-cov", "0", "--out", "OUT"]),
+    _cli(["monte-carlo", "--method", "subset", "--target-cov", "nan", "--out", "OUT"]),
+    _cli(["monte-carlo", "--method", "subset", "--max-simulations", "10", "--out", "OUT"]),
+    _cli(["monte-carlo", "--method", "crude", "--max-simulations", "-1", "--out", "OUT"]),
+    _cli(["simulate", "--speed", "10", "--u", "/nonexistent.json", "--out", "OUT"]),
+    _cli(["simulate", "--speed", "10", "--u", "FILE:0,0,0", "--out", "OUT"]),
+    _cli(["simulate", "--speed", "10", "--u", "FILE:nan", "--out", "OUT"]),
+    _cli(["falsify", "--radius", "0", "--out", "OUT"]),
+    _cli(["falsify", "--radius", "100", "--out", "OUT"]),
+    _cli(["falsify", "--budget", "1", "--out", "OUT"]),
     _cli(["plan", "--speeds", "nan", "--out", "OUT"]),
     _cli(["plan", "--speeds", "-1", "--out", "OUT"]),
     _cli(["plan", "--mu", "inf", "--out", "OUT"]),
@@ -810,6 +821,165 @@ def _signal_values() -> list[Case]:
     ]
 
 
+# --------------------------------------------------------------------------------------------
+# Rare-event estimation (estop.reliability).
+
+#: The realistic campaign's input space at the catalogue's speed (its dimension d).
+D_REAL = len(estop.campaign_inputs(W, 10.0, plant="realistic", law="lqr"))
+
+
+def _point_plants() -> list[Case]:
+    """A campaign's plants for a call that also takes a point u of the realistic plant's
+    dimension: a valid plant with another input space (the paper's) may reject u instead."""
+    out = []
+    for c in _campaign_plants():
+        if c.expect == "accept":
+            d = len(estop.campaign_inputs(W, 10.0, plant=c.value, law="lqr"))
+            if d != D_REAL:
+                c = Case(c.label, c.value, "either")
+        out.append(c)
+    return out
+
+
+def _points_u(*, single: bool) -> list[Case]:
+    """Points of the input space: one of d (single) or rows of d."""
+    d = D_REAL
+    ok = np.zeros(d) if single else np.zeros((2, d))
+    nan = ok.copy()
+    nan.flat[3] = math.nan
+    inf = ok.copy()
+    inf.flat[-1] = -math.inf
+    cases = [
+        Case("nan", nan, "reject"),
+        Case("inf", inf, "reject"),
+        Case("short", np.zeros(d - 1), "reject"),
+        Case("long", np.zeros(d + 1), "reject"),
+        Case("wide rows", np.zeros((2, d + 1)), "reject"),
+        Case("3-D", np.zeros((1, 2, d)), "reject"),
+        Case("scalar", 0.0, "reject"),
+        Case("None", None, "reject"),
+        Case("str", "0", "reject"),
+        Case("strings", ["a"] * d, "reject"),
+        Case("complex", ok + 1j, "reject"),
+        Case("list", ok.tolist(), "accept"),
+        Case("int", np.zeros(d, dtype=np.int64), "accept"),
+        # Far tails: each input at the end of its range (a truncated Gaussian's floor).
+        Case("8 sigma", np.full(d, 8.0), "either"),
+        Case("-8 sigma", np.full(d, -8.0), "either"),
+        Case("40 sigma", np.full(d, 40.0), "reject"),
+        Case("1e308", np.full(d, 1e308), "reject"),
+    ]
+    if single:
+        cases.append(Case("rows", np.zeros((2, d)), "reject"))
+    else:
+        cases += [
+            Case("empty", np.zeros((0, d)), "reject"),
+            Case("one point", np.zeros(d), "accept"),
+        ]
+    return cases
+
+
+def _point_args(*, single: bool) -> dict[str, Arg]:
+    """The arguments of run_trial_at and simulate_at: a campaign and a point of it."""
+    args = _scenario_args(monte_carlo=False)
+    del args["trial"]
+    if not single:
+        del args["record_every"]
+    args["u"] = Arg(np.zeros(D_REAL) if single else np.zeros((2, D_REAL)), _points_u(single=single))
+    args["plant"] = Arg("realistic", _point_plants(), aliases=("u",))
+    args["seed"] = Arg(0, [c for c in _ints(big=2**64) if c.label != "absurd"])
+    if not single:
+        args["threads"] = Arg(1, _optional([c for c in _ints(big=10**6)]))
+    return args
+
+
+def _estimator_args() -> dict[str, Arg]:
+    """failure_probability's and worst_case's shared arguments on a small realistic campaign
+    (a few LQR runs at 10 m/s per call)."""
+    return {
+        "waypoints": Arg(W, _points(W, huge=False)),
+        "speed": Arg(10.0, _reals(positive=True)),
+        "plant": Arg("realistic", _campaign_plants()),
+        "law": Arg("lqr", _optional(_choices("lag_lqr"))),
+        "profile": Arg("constant", _optional(_choices("constant"))),
+        "mu": Arg(None, _optional_reals(positive=True)),
+        "vehicle": OPT_VEHICLE,
+        "noise": Arg(None, [*_noise(), Case("None", None, "accept")]),
+        "control_rate": Arg(500.0, _optional_reals(positive=True)),
+        "timeout": Arg(5.0, _optional_reals(positive=True)),
+        "path_tolerance": Arg(0.3, _optional_reals(positive=True)),
+        "threads": Arg(1, _optional([c for c in _ints(big=10**6)])),
+        "chunk": Arg(
+            None,
+            [
+                Case("zero", 0, "reject"),
+                Case("negative", -1, "reject"),
+                Case("float", 1.5, "reject"),
+                Case("str", "3", "reject"),
+                Case("one", 1, "accept"),
+                Case("None", None, "accept"),
+            ],
+        ),
+        "executor": Arg(None, _objects("executor", optional=True)),
+        # A limit state or a dimension beside a campaign: one or the other.
+        "limit_state": Arg(
+            None,
+            [
+                Case("with a campaign", lambda u: np.ones(len(u)), "reject"),
+                Case("int", 3, "reject"),
+                Case("None", None, "accept"),
+            ],
+        ),
+        "dimension": Arg(
+            None, [Case("with a campaign", D_REAL, "reject"), Case("None", None, "accept")]
+        ),
+    }
+
+
+def _failure_probability_args() -> dict[str, Arg]:
+    return {
+        **_estimator_args(),
+        "method": Arg("crude", _choices("crude")),
+        "target_cov": Arg(0.5, _reals(positive=True)),
+        "max_simulations": Arg(4, [*_ints(big=10**12), Case("fewer than one level", 1, "reject")]),
+        "samples_per_level": Arg(
+            2,
+            [
+                *_optional([c for c in _ints(big=10**12) if c.label != "absurd"]),
+                Case("zero", 0, "reject"),
+                Case("more than the budget", 5, "reject"),
+            ],
+            aliases=("max_simulations",),
+        ),
+        "seed": Arg(0, [c for c in _ints(big=2**64) if c.label != "absurd"]),
+        "p0": Arg(0.1, [*_reals(positive=True), Case("above a half", 0.9, "reject")]),
+        "chain": Arg("acs", _choices("acs")),
+        "components": Arg(None, _optional(_ints())),
+    }
+
+
+def _worst_case_args() -> dict[str, Arg]:
+    return {
+        **_estimator_args(),
+        "radius": Arg(3.0, _reals(positive=True)),
+        "budget": Arg(4, [*_ints(big=10**12), Case("one", 1, "reject"), Case("zero", 0, "reject")]),
+        "seed": Arg(0, [c for c in _ints(big=2**64) if c.label not in ("absurd",)]),
+        "population": Arg(None, _optional([*_ints(), Case("zero", 0, "reject")])),
+    }
+
+
+def _fp() -> Any:
+    return estop.failure_probability(
+        limit_state=lambda u: 3.0 - u.sum(axis=1), dimension=2, method="subset", seed=1
+    )
+
+
+def _wc() -> Any:
+    return estop.worst_case(
+        limit_state=lambda u: 3.0 - u.sum(axis=1), dimension=2, budget=40, seed=1
+    )
+
+
 #: What `_run_cli` writes on stderr when a rejected command line left its --out behind.
 _CREATED_OUT = "catalogue: --out was created"
 
@@ -817,7 +987,8 @@ _CREATED_OUT = "catalogue: --out was created"
 def _run_cli(argv: list[str]) -> int:
     out = _TMP / "cli-out"
     shutil.rmtree(out, ignore_errors=True)
-    argv = [str(out) if a == "OUT" else a for a in argv]
+    # "FILE:..." arguments become files with that content.
+    argv = [str(out) if a == "OUT" else str(_materialize(a)) for a in argv]
     try:
         return estop.cli.main(argv)
     except SystemExit as e:
@@ -1358,6 +1529,23 @@ ENTRIES: list[Entry] = [
             ),
         },
     ),
+    # Rare-event estimation.
+    Entry(
+        "campaign_inputs",
+        lambda: estop.campaign_inputs,
+        {
+            k: v
+            for k, v in _scenario_args(monte_carlo=True).items()
+            if k in ("waypoints", "speed", "profile", "mu", "vehicle", "plant", "noise", "law")
+        },
+    ),
+    Entry("run_trial_at", lambda: estop.run_trial_at, _point_args(single=False)),
+    Entry("simulate_at", lambda: estop.simulate_at, _point_args(single=True)),
+    Entry("failure_probability", lambda: estop.failure_probability, _failure_probability_args()),
+    Entry("worst_case", lambda: estop.worst_case, _worst_case_args()),
+    Entry("FailureProbability.as_dict", lambda: _fp().as_dict),
+    Entry("FailureProbability.exceedance", lambda: _fp().exceedance),
+    Entry("WorstCase.as_dict", lambda: _wc().as_dict),
     Entry("SimResult.columns", lambda: _sim().columns),
     Entry(
         "SimResult.save_csv",
@@ -1662,6 +1850,7 @@ ENTRIES: list[Entry] = [
 RESULT_CLASSES = {
     "AxleForces",
     "ControlCommand",
+    "FailureProbability",
     "FrictionAwareDetails",
     "MonteCarloResult",
     "Plan",
@@ -1670,6 +1859,7 @@ RESULT_CLASSES = {
     "TireForces",
     "Trajectory",
     "TrajectorySample",
+    "WorstCase",
 }
 
 

@@ -188,6 +188,73 @@ def test_the_realistic_campaign_reports_tails_and_re_runnable_worst_trials(
     )
 
 
+def test_a_rare_event_estimate_writes_its_most_likely_failure_and_re_runs_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """`estop monte-carlo --method`: the estimate, the failing point nearest the nominal trial
+    and the line that re-runs it alone, to the same margin; on the paper's plant too (its
+    input space has 7 coordinates, the realistic plant's 19)."""
+    base = ["monte-carlo", "--method", "crude", "--max-simulations", "60", "--seed", "2"]
+    base += ["--law", "lqr"]
+    # No failure in 60 stops on the paper's plant at 16 m/s: a bound, and no point.
+    out = tmp_path / "bound"
+    assert cli.main([*base, "--speed", "16", "--plant", "paper", "--out", str(out)]) == 0
+    estimate = json.loads((out / "summary.json").read_text())["estimate"]
+    assert not estimate["converged"]
+    assert estimate["failures"] == 0
+    assert estimate["interval"] == [0.0, estimate["probability"]]
+    assert "p_fail <= (no failure reached: a bound)" in capsys.readouterr().out
+    assert not (out / "most_likely_failure.json").exists()
+    for plant, speed, d in (("realistic", "16", 19), ("paper", "20", 7)):
+        out = tmp_path / plant
+        args = [*base, "--speed", speed, "--plant", plant, "--out", str(out)]
+        assert cli.main(args) == 0
+        text = capsys.readouterr().out
+        estimate = json.loads((out / "summary.json").read_text())["estimate"]
+        assert estimate["method"] == "crude"
+        assert estimate["simulations"] == 60
+        assert estimate["dimension"] == d
+        low, high = estimate["interval"]
+        assert low <= estimate["probability"] <= high
+        assert f"p_fail {estimate['probability']:.3g}" in text
+        # The LQR leaves the path in some of these stops (on the paper's plant at 20 m/s,
+        # in all).
+        assert estimate["failures"] > 0
+        point = json.loads((out / "most_likely_failure.json").read_text())
+        assert len(point["u"]) == len(point["names"]) == d
+        assert point["margin"] <= 0.0
+        line = estimate["most_likely_failure"]["command"]
+        assert line in text
+        argv = shlex.split(line)
+        assert argv[:2] == ["estop", "simulate"]
+        assert argv[argv.index("--u") + 1] == str(out / "most_likely_failure.json")
+        argv[argv.index("--out") + 1] = str(tmp_path / f"{plant}-alone")
+        assert cli.main([*argv[1:], "--no-figures"]) == 1  # the run fails, as estimated
+        alone = json.loads((tmp_path / f"{plant}-alone" / "summary.json").read_text())
+        assert alone["point"]["margin"] == point["margin"]
+        capsys.readouterr()
+
+
+def test_falsify_writes_the_worst_case_and_its_exit_code_says_whether_it_fails(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "f"
+    args = ["falsify", "--speed", "16", "--law", "lqr", "--radius", "3", "--budget", "40"]
+    code = cli.main([*args, "--out", str(out)])
+    summary = json.loads((out / "summary.json").read_text())["worst_case"]
+    assert code == (1 if summary["margin"] <= 0 else 0)
+    assert summary["simulations"] <= 40
+    assert summary["radius"] == 3.0
+    worst = json.loads((out / "worst_case.json").read_text())
+    assert np.linalg.norm(worst["u"]) <= 3.0 + 1e-9
+    assert worst["margin"] == summary["margin"]
+    assert summary["command"] in capsys.readouterr().out
+    # --u and --trial each name a run: both is a usage error.
+    bad = ["simulate", "--speed", "16", "--u", str(out / "worst_case.json"), "--trial", "0:1"]
+    assert cli.main([*bad, "--out", str(tmp_path / "both")]) == 2
+    assert not (tmp_path / "both").exists()
+
+
 def test_an_unreachable_scheduler_fails_fast_and_writes_nothing(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -655,7 +722,7 @@ def test_every_subcommand_has_a_description_and_shows_its_defaults() -> None:
     parser = cli.build_parser()
     (commands,) = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
     assert set(commands.choices) == {
-        "plan", "simulate", "monte-carlo", "report", "demo", "monitor", "replay",
+        "plan", "simulate", "monte-carlo", "falsify", "report", "demo", "monitor", "replay",
     }  # fmt: skip
     for name, sub in commands.choices.items():
         assert sub.description, name

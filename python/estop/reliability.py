@@ -1045,7 +1045,8 @@ def _study(
         return _Evaluator(limit_state, d), d, None
     if waypoints is None or speed is None:
         raise SimulationError(
-            "invalid `waypoints`: give a campaign's waypoints and speed, or a limit_state"
+            "invalid `waypoints`: give a campaign's `waypoints` and `speed`, or a `limit_state` "
+            "with its `dimension`"
         )
     if dimension is not None:
         raise SimulationError(
@@ -1053,6 +1054,8 @@ def _study(
         )
     if executor is not None:
         _executor.check(executor)
+    if chunk is not None:
+        _count(chunk, "chunk")
     campaign = _campaign(waypoints, speed, **campaign_args)
     d = len(campaign.inputs())
     ev = _Evaluator(None, d, campaign=campaign, executor=executor, threads=threads, chunk=chunk)

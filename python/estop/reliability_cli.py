@@ -92,7 +92,9 @@ def kwargs(setup: Setup) -> dict[str, Any]:
 
 
 def _write_point(path: Path, point: reliability.FailurePoint, setup: Setup) -> None:
-    names = [d.name for d in reliability.campaign_inputs(setup.waypoints, setup.speed)]
+    settings = {k: v for k, v in kwargs(setup).items() if k != "seed"}
+    inputs = reliability.campaign_inputs(setup.waypoints, setup.speed, **settings)
+    names = [d.name for d in inputs]
     data = {**point.as_dict(), "names": names, "seed": setup.seed}
     path.write_text(json.dumps(data, indent=2, default=float) + "\n")
 
