@@ -205,7 +205,10 @@ def test_the_same_seed_gives_the_same_estimate() -> None:
 # OpenTURNS on the same problems.
 
 
-def _ot_event(problem: Problem) -> object:
+def openturns(problem: Problem, method: str, seed: int) -> tuple[float, float, int]:
+    """OpenTURNS' estimate of the problem (SubsetSampling at 100 samples per block, 10 blocks,
+    p0 = 0.1; or standard-space cross-entropy importance sampling, quantile level 0.1): p̂,
+    its CoV and the limit-state evaluations it took."""
     d = problem.dimension
 
     def g(x: object) -> list[float]:
@@ -214,16 +217,10 @@ def _ot_event(problem: Problem) -> object:
     def gs(x: object) -> list[list[float]]:
         return [[float(v)] for v in problem.g(np.asarray(x, dtype=float))]
 
-    f = ot.PythonFunction(d, 1, func=g, func_sample=gs)
-    dist = ot.Normal(d)
-    vector = ot.RandomVector(dist)
-    output = ot.CompositeRandomVector(f, vector)
-    return ot.ThresholdEvent(output, ot.LessOrEqual(), 0.0)
-
-
-def _openturns(problem: Problem, method: str, seed: int) -> tuple[float, float]:
     ot.RandomGenerator.SetSeed(seed)
-    event = _ot_event(problem)
+    f = ot.PythonFunction(d, 1, func=g, func_sample=gs)
+    output = ot.CompositeRandomVector(f, ot.RandomVector(ot.Normal(d)))
+    event = ot.ThresholdEvent(output, ot.LessOrEqual(), 0.0)
     if method == "subset":
         algo = ot.SubsetSampling(event)
         algo.setMaximumOuterSampling(10)
@@ -234,7 +231,8 @@ def _openturns(problem: Problem, method: str, seed: int) -> tuple[float, float]:
         algo.setMaximumOuterSampling(1000)
     algo.run()
     result = algo.getResult()
-    return result.getProbabilityEstimate(), result.getCoefficientOfVariation()
+    calls = int(f.getEvaluationCallsNumber())
+    return result.getProbabilityEstimate(), result.getCoefficientOfVariation(), calls
 
 
 @pytest.mark.parametrize(
@@ -247,7 +245,7 @@ def test_openturns_agrees_on_the_same_problem(problem: Problem, method: str) -> 
     """Ours and OpenTURNS' (same method, 1000 samples per level or stage) agree within three
     combined standard deviations of the log-estimates, and both cover the exact answer."""
     ours = estimate(problem, method, 11, target_cov=0.1, max_simulations=100_000)
-    p, cov = _openturns(problem, method, 11)
+    p, cov, _ = openturns(problem, method, 11)
     assert p > 0
     spread = math.sqrt(math.log1p(ours.cov**2) + math.log1p(cov**2))
     assert abs(math.log(ours.probability / p)) < 3 * spread, (ours, p, cov)

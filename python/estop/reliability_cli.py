@@ -23,6 +23,24 @@ import numpy as np
 from estop import reliability, verdicts
 from estop.campaign import Setup
 
+#: The inputs a failing point's summary shows, in physical units.
+SHOWN_INPUTS = (
+    "mu",
+    "brake_efficiency",
+    "steering_time_constant",
+    "steering_delay",
+    "steering_rate_limit",
+    "torque_time_constant",
+    "torque_delay",
+    "a",
+    "b",
+    "m",
+    "c_af",
+    "c_ar",
+    "speed",
+    "trigger",
+)
+
 
 def add_estimate_arguments(p: argparse.ArgumentParser) -> None:
     """``--method``, ``--target-cov``, ``--max-simulations`` of ``estop monte-carlo``."""
@@ -113,23 +131,7 @@ def _rerun_line(args: argparse.Namespace, setup: Setup, path: Path) -> str:
 def _inputs_text(point: reliability.FailurePoint) -> str:
     if point.inputs is None:
         return ""
-    shown = (
-        "mu",
-        "brake_efficiency",
-        "steering_time_constant",
-        "steering_delay",
-        "steering_rate_limit",
-        "torque_time_constant",
-        "torque_delay",
-        "a",
-        "b",
-        "m",
-        "c_af",
-        "c_ar",
-        "speed",
-        "trigger",
-    )
-    parts = [f"{k} {point.inputs[k]:.4g}" for k in shown if k in point.inputs]
+    parts = [f"{k} {point.inputs[k]:.4g}" for k in SHOWN_INPUTS if k in point.inputs]
     return "  inputs: " + ", ".join(parts) + "\n"
 
 
@@ -232,6 +234,7 @@ def load_point(path: str) -> np.ndarray[Any, np.dtype[np.float64]]:
 
 
 __all__ = [
+    "SHOWN_INPUTS",
     "add_estimate_arguments",
     "add_falsify_parser",
     "cmd_estimate",
