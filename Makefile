@@ -194,6 +194,22 @@ bench-tails: build ## the 10^5-trial realistic campaigns at 13.4 and 18 m/s per 
 		--trials $(BENCH_TAIL_TRIALS) --speeds 13.4 18 --profiles $(BENCH_PROFILES)
 	$(PY) -m bench.report $(BENCH_OUT) BENCHMARKS.md
 
+# The rare-event figures of RELIABILITY.md ("How likely is a stop to leave the path?"): the
+# analytic table and OpenTURNS, subset simulation against crude sampling on the realistic plant
+# (the default LQR at 13.4, 15 and 17 m/s; the model-predictive law at 13.4-18 m/s), the
+# falsification and the Dask check, into $(BENCH_OUT)/reliability.json (about 40 minutes on 2 cores).
+RELIABILITY := $(PY) -m bench.reliability $(BENCH_OUT)/reliability.json
+.PHONY: reliability
+reliability: build ## the rare-event estimates of RELIABILITY.md (about 40 minutes)
+	mkdir -p $(BENCH_OUT)
+	rm -f $(BENCH_OUT)/reliability.json
+	$(RELIABILITY) --sections analytic
+	$(RELIABILITY) --sections campaign --laws lqr --speeds 13.4 15 17 --crude 4000
+	$(RELIABILITY) --sections campaign --laws mpc --speeds 18 17 --crude 4000 --budget 30000
+	$(RELIABILITY) --sections falsify --laws mpc --speeds 13.4 15 17 --falsify-budget 600
+	$(RELIABILITY) --sections dask --laws lqr --speeds 13.4 --budget 3000
+	$(RELIABILITY) --sections campaign --laws mpc --speeds 15 13.4 --crude 0 --budget 15000
+
 # ---- Fault injection and soak (reliability: fault injection, soak) ----
 # `make test` runs the short forms: the SIL fault tests (tests/sil/test_faults.py), a 25 s
 # SIL soak (tests/sil/test_soak.py), the bus-off and babbling tests and a 600 s simulated
