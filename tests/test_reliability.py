@@ -399,7 +399,8 @@ def test_the_campaign_inputs_are_documented(lane: Array) -> None:
     mu = dims[names.index("mu")]
     assert mu.transform == "uniform"
     assert dict(mu.parameters) == {"lo": 0.8, "hi": 1.0}
-    assert "Φ(u)" in mu.describe()
+    assert mu.describe() == "mu = 0.8 + (1 − 0.8) Φ(u)"  # dimensionless: no unit
+    assert dims[0].describe() == "a = N(1.257, 0.2) truncated at 0.31425 m"
     m = dims[2]
     assert (m.unit, m.transform, m.parameters["std_dev"]) == ("kg", "normal", 100.0)
     paper = estop.campaign_inputs(lane, 13.4, plant="paper")

@@ -189,13 +189,14 @@ class InputDimension:
     def describe(self) -> str:
         """The transform as one line."""
         p = self.parameters
+        unit = "" if self.unit in ("", "1") else f" {self.unit}"  # "1": dimensionless
         if self.transform == "normal":
             return (
                 f"{self.name} = N({p['mean']:g}, {p['std_dev']:g}) truncated at {p['floor']:g}"
-                f" {self.unit}".rstrip()
+                f"{unit}"
             )
         if self.transform == "uniform":
-            return f"{self.name} = {p['lo']:g} + ({p['hi']:g} − {p['lo']:g}) Φ(u) {self.unit}"
+            return f"{self.name} = {p['lo']:g} + ({p['hi']:g} − {p['lo']:g}) Φ(u){unit}"
         return f"{self.name} = ⌊Φ(u) · 2^53⌋ (the sensor-noise stream)"
 
 
