@@ -439,8 +439,9 @@ def test_a_point_is_one_run_on_any_thread_and_the_margin_is_failed(lane: Array) 
 
 
 def test_a_campaign_estimate_is_the_same_on_an_executor(lane: Array) -> None:
-    """A campaign's crude estimate in u-space, in this process and on a thread pool in
-    chunks: the same numbers (every point's run depends on the point only)."""
+    """A campaign's crude estimate in u-space, in this process, on a thread pool and on a
+    process pool (which pickles each chunk and its result, as Dask does) in chunks: the same
+    numbers (every point's run depends on the point only)."""
     kwargs: dict[str, object] = {
         "method": "crude",
         "max_simulations": 60,
@@ -450,13 +451,15 @@ def test_a_campaign_estimate_is_the_same_on_an_executor(lane: Array) -> None:
         "law": "lqr",
     }
     here = estop.failure_probability(lane, 13.4, **kwargs)  # type: ignore[arg-type]
-    with concurrent.futures.ThreadPoolExecutor(2) as pool:
-        there = estop.failure_probability(lane, 13.4, executor=pool, chunk=7, **kwargs)  # type: ignore[arg-type]
-    assert (here.probability, here.failures, here.simulations) == (
-        there.probability,
-        there.failures,
-        there.simulations,
-    )
+    pools = (concurrent.futures.ThreadPoolExecutor, concurrent.futures.ProcessPoolExecutor)
+    for pool_type in pools:
+        with pool_type(2) as pool:
+            there = estop.failure_probability(lane, 13.4, executor=pool, chunk=7, **kwargs)  # type: ignore[arg-type]
+        assert (here.probability, here.failures, here.simulations) == (
+            there.probability,
+            there.failures,
+            there.simulations,
+        ), pool_type
     assert here.simulations == 60
     assert here.dimension == 19
     # The LQR at 13.4 m/s leaves the path often (P ≈ 0.27): some of the 60 fail.

@@ -438,10 +438,15 @@ def simulate_at(
 # Limit states.
 
 
+#: What a chunk sends back from an executor (picklable: the run's plan is not).
+_CHUNK_KEYS = ("margin", "completed", "errors", "fields")
+
+
 def _run_chunk(spec: tuple[Campaign, _FloatArray]) -> dict[str, Any]:
     """One chunk of points (what an executor runs)."""
     campaign, u = spec
-    return campaign.run(u, threads=1)
+    raw = campaign.run(u, threads=1)
+    return {k: raw[k] for k in _CHUNK_KEYS}
 
 
 @dataclass
