@@ -171,6 +171,22 @@ def test_subset_levels_are_the_exceedance_curve() -> None:
         ), (threshold, prob, exact, level)
 
 
+def test_the_exceedance_figure_draws_the_levels_and_the_interval() -> None:
+    problem = linear(10, 1e-5)
+    s = estimate(problem, "subset", 1, target_cov=1.0)
+    c = estimate(problem, "cross_entropy", 1, target_cov=0.3)
+    fig = reliability.exceedance_figure([("subset", s), ("cross-entropy", c)])
+    (ax,) = fig.axes
+    b, p = s.exceedance()
+    # One curve (the subset levels; cross-entropy has none) and an error bar per estimate.
+    (curve,) = [line for line in ax.get_lines() if str(line.get_label()).startswith("subset")]
+    assert "cross-entropy" not in " ".join(str(line.get_label()) for line in ax.get_lines())
+    np.testing.assert_array_equal(curve.get_xdata(), b)
+    np.testing.assert_array_equal(curve.get_ydata(), p)
+    assert len(ax.containers) == 2
+    assert ax.get_yscale() == "log"
+
+
 def test_modified_metropolis_chains_agree() -> None:
     problem = linear(10, 1e-5)
     covered = sum(

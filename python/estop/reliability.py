@@ -58,7 +58,7 @@ from __future__ import annotations
 import math
 import os
 import time
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from statistics import NormalDist
 from typing import Any
@@ -1354,27 +1354,6 @@ def _fields_at(ev: _Evaluator, u: _FloatArray) -> dict[str, Any] | None:
     return {k: v[0].item() for k, v in fields.items()}
 
 
-def table(results: Iterable[tuple[str, FailureProbability, float | None]]) -> list[dict[str, Any]]:
-    """Rows of an estimates table: name, method, p̂, CoV, interval, exact (when known),
-    simulations, and whether the exact value lies in the interval."""
-    rows = []
-    for name, r, exact in results:
-        low, high = r.interval
-        rows.append(
-            {
-                "problem": name,
-                "method": r.method,
-                "probability": r.probability,
-                "cov": r.cov,
-                "interval": (low, high),
-                "exact": exact,
-                "simulations": r.simulations,
-                "covered": None if exact is None else bool(low <= exact <= high),
-            }
-        )
-    return rows
-
-
 def exceedance_figure(results: Sequence[tuple[str, FailureProbability]]) -> Any:
     """The margin's exceedance curves P(g ≤ b) of subset results (a matplotlib Figure),
     with each estimate of P(g ≤ 0) and its interval."""
@@ -1420,6 +1399,5 @@ __all__ = [
     "failure_probability",
     "run_trial_at",
     "simulate_at",
-    "table",
     "worst_case",
 ]
