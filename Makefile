@@ -206,6 +206,7 @@ reliability: build ## the rare-event estimates of RELIABILITY.md (about 40 minut
 	$(RELIABILITY) --sections analytic
 	$(RELIABILITY) --sections campaign --laws lqr --speeds 13.4 15 17 --crude 4000
 	$(RELIABILITY) --sections campaign --laws mpc --speeds 18 17 --crude 4000 --budget 30000
+	$(RELIABILITY) --sections campaign --laws mpc --speeds 17 --crude 16000 --no-subset --seed 1
 	$(RELIABILITY) --sections falsify --laws mpc --speeds 13.4 15 17 --falsify-budget 600
 	$(RELIABILITY) --sections dask --laws lqr --speeds 13.4 --budget 3000
 	$(RELIABILITY) --sections campaign --laws mpc --speeds 15 13.4 --crude 0 --budget 15000
