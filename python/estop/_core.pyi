@@ -10,6 +10,8 @@ __all__ = [
     "CAN_MESSAGES",
     "DEFAULTS",
     "GRAVITY",
+    "MAX_COORDINATE",
+    "NUMERICAL_FAILURE_MARGIN",
     "PLANT_COLUMNS",
     "STATUS_NAMES",
     "TRACE_COLUMNS",
@@ -44,6 +46,7 @@ __all__ = [
     "__version__",
     "arrival_times",
     "axle_utilization",
+    "campaign_inputs",
     "constant_acceleration",
     "cubic_spline",
     "decode_frame",
@@ -60,7 +63,9 @@ __all__ = [
     "plan_stop",
     "run_closed_loop",
     "run_monte_carlo",
+    "run_point",
     "run_trial",
+    "run_trials_at",
     "safe_path_to_world",
     "sample_plant_parameters",
     "static_axle_utilization",
@@ -695,6 +700,55 @@ def run_trial(
     path_tolerance: float | None = None,
     law: str | None = None,
 ) -> dict[str, Any]: ...
+def campaign_inputs(
+    waypoints: npt.ArrayLike,
+    speed: float,
+    *,
+    profile: str | None = None,
+    mu: float | None = None,
+    vehicle: Vehicle | None = None,
+    plant: _CampaignPlant = None,
+    noise: bool | Mapping[str, float] | None = None,
+    law: str | None = None,
+) -> list[dict[str, Any]]: ...
+def run_trials_at(
+    waypoints: npt.ArrayLike,
+    speed: float,
+    u: npt.ArrayLike,
+    *,
+    seed: int = 0,
+    profile: str | None = None,
+    mu: float | None = None,
+    vehicle: Vehicle | None = None,
+    plant: _CampaignPlant = None,
+    noise: bool | Mapping[str, float] | None = None,
+    control_rate: float | None = None,
+    timeout: float | None = None,
+    path_tolerance: float | None = None,
+    law: str | None = None,
+    threads: int | None = None,
+) -> dict[str, Any]: ...
+def run_point(
+    waypoints: npt.ArrayLike,
+    speed: float,
+    u: npt.ArrayLike,
+    *,
+    seed: int = 0,
+    profile: str | None = None,
+    mu: float | None = None,
+    vehicle: Vehicle | None = None,
+    plant: _CampaignPlant = None,
+    noise: bool | Mapping[str, float] | None = None,
+    control_rate: float | None = None,
+    timeout: float | None = None,
+    record_every: int | None = None,
+    path_tolerance: float | None = None,
+    law: str | None = None,
+) -> dict[str, Any]: ...
+
+NUMERICAL_FAILURE_MARGIN: float
+MAX_COORDINATE: float
+
 def lane_change(
     offset: float | None = None,
     start: float | None = None,

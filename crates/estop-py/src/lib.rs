@@ -17,6 +17,7 @@ mod gateway;
 mod monte_carlo;
 mod planning;
 mod plant;
+mod reliability;
 mod schema;
 mod vehicle;
 
@@ -30,6 +31,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     plant::register(m)?;
     closed_loop::register(m)?;
     monte_carlo::register(m)?;
+    reliability::register(m)?;
     schema::register(m)?;
     control::register(m)?;
     estimation::register(m)?;
