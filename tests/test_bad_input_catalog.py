@@ -48,7 +48,9 @@ import estop.cli
 import estop.gateway
 import estop.inputs
 import estop.replay
+import estop.ros
 import estop.scenarios
+import estop.timeseries
 
 W = estop.scenarios.lane_change()
 N = len(W)
@@ -742,6 +744,17 @@ CLI_CASES = [
     _cli(["simulate", "--speed", "10", "--trial", "1", "--out", "OUT"]),
     _cli(["simulate", "--speed", "10", "--trial", "a:b", "--out", "OUT"]),
     _cli(["simulate", "--speed", "10", "--trial", "-1:3", "--out", "OUT"]),
+    _cli(["monte-carlo", "--method", "importance", "--out", "OUT"]),
+    _cli(["monte-carlo", "--method", "subset", "--target-cov", "0", "--out", "OUT"]),
+    _cli(["monte-carlo", "--method", "subset", "--target-cov", "nan", "--out", "OUT"]),
+    _cli(["monte-carlo", "--method", "subset", "--max-simulations", "10", "--out", "OUT"]),
+    _cli(["monte-carlo", "--method", "crude", "--max-simulations", "-1", "--out", "OUT"]),
+    _cli(["simulate", "--speed", "10", "--u", "/nonexistent.json", "--out", "OUT"]),
+    _cli(["simulate", "--speed", "10", "--u", "FILE:0,0,0", "--out", "OUT"]),
+    _cli(["simulate", "--speed", "10", "--u", "FILE:nan", "--out", "OUT"]),
+    _cli(["falsify", "--radius", "0", "--out", "OUT"]),
+    _cli(["falsify", "--radius", "100", "--out", "OUT"]),
+    _cli(["falsify", "--budget", "1", "--out", "OUT"]),
     _cli(["plan", "--speeds", "nan", "--out", "OUT"]),
     _cli(["plan", "--speeds", "-1", "--out", "OUT"]),
     _cli(["plan", "--mu", "inf", "--out", "OUT"]),
@@ -752,6 +765,10 @@ CLI_CASES = [
     _cli(["monitor", "--interface", "no-such-interface", "--channel", "x", "--count", "1"]),
     _cli(["monitor", "--interface", "virtual", "--channel", "x", "--count", "0"]),
     _cli(["monitor", "--interface", "virtual"]),
+    _cli(["simulate", "--path", "/nonexistent.mcap", "--out", "OUT"]),
+    _cli(["simulate", "--path", "/nonexistent.mcap:/planning@x", "--out", "OUT"]),
+    _cli(["simulate", "--speed", "10", "--format", "mdf", "--out", "OUT"]),
+    _cli(["replay", "/nonexistent.blf", "--config", "/nonexistent.toml", "--out", "OUT"]),
     _cli(["frobnicate"]),
     _cli([]),
 ]
@@ -854,6 +871,57 @@ def _journals(*, optional: bool = True) -> list[Case]:
     ]
 
 
+def _bus_map_texts() -> list[Case]:
+    return [
+        Case("no pair", "autonomy", "reject"),
+        Case("unknown bus", "1=chassis,2=vehicle", "reject"),
+        Case("a bus twice", "1=autonomy,2=autonomy", "reject"),
+        Case("empty channel", "=autonomy", "reject"),
+        Case("int", 3, "reject"),
+        Case("None", None, "reject"),
+        Case("ignore", "1=autonomy,2=vehicle,3=ignore", "accept"),
+    ]
+
+
+def _bus_maps() -> list[Case]:
+    return [
+        *[c for c in _bus_map_texts() if c.label not in ("None", "ignore")],
+        Case("dict", {"1": "autonomy", "2": "vehicle"}, "either"),
+        Case("dict with a bad bus", {"1": "chassis"}, "reject"),
+        Case("list", ["1=autonomy"], "reject"),
+    ]
+
+
+def _valid_bag() -> Path:
+    """A small MCAP recording (rosbags' writer) with a nav_msgs path at 1.5 s."""
+    from tests import bags
+
+    directory = _TMP / "bag"
+    if not directory.exists():
+        _TMP.mkdir(parents=True, exist_ok=True)
+        store = estop.ros._typestore()
+        t = bags.START_NS + 1_500_000_000
+        path = bags.nav_path(store, np.array([[0.0, 0.0], [10.0, 0.0], [20.0, 1.0]]), t)
+        header = store.types["std_msgs/msg/String"](data="start")
+        bags.write_bag(
+            directory,
+            [
+                ("/start", "std_msgs/msg/String", bags.START_NS, header),
+                ("/planning/path", estop.ros.PATH, t, path),
+            ],
+        )
+    (storage,) = directory.glob("*.mcap")
+    return storage
+
+
+def _valid_csv() -> Path:
+    """A small waypoint CSV."""
+    _TMP.mkdir(parents=True, exist_ok=True)
+    path = _TMP / "valid.csv"
+    path.write_text("0,0\n10,0\n20,1\n")
+    return path
+
+
 def _signal_values() -> list[Case]:
     return [
         Case("missing", {}, "reject"),
@@ -870,6 +938,168 @@ def _signal_values() -> list[Case]:
     ]
 
 
+# --------------------------------------------------------------------------------------------
+# Rare-event estimation (estop.reliability).
+
+#: The realistic campaign's input space at the catalogue's speed (its dimension d).
+D_REAL = len(estop.campaign_inputs(W, 10.0, plant="realistic", law="lqr"))
+
+
+def _point_plants() -> list[Case]:
+    """A campaign's plants for a call that also takes a point u of the realistic plant's
+    dimension: a valid plant with another input space (the paper's) may reject u instead."""
+    out = []
+    for c in _campaign_plants():
+        if c.expect == "accept":
+            d = len(estop.campaign_inputs(W, 10.0, plant=c.value, law="lqr"))
+            if d != D_REAL:
+                c = Case(c.label, c.value, "either")
+        out.append(c)
+    return out
+
+
+def _points_u(*, single: bool) -> list[Case]:
+    """Points of the input space: one of d (single) or rows of d."""
+    d = D_REAL
+    ok = np.zeros(d) if single else np.zeros((2, d))
+    nan = ok.copy()
+    nan.flat[3] = math.nan
+    inf = ok.copy()
+    inf.flat[-1] = -math.inf
+    cases = [
+        Case("nan", nan, "reject"),
+        Case("inf", inf, "reject"),
+        Case("short", np.zeros(d - 1), "reject"),
+        Case("long", np.zeros(d + 1), "reject"),
+        Case("wide rows", np.zeros((2, d + 1)), "reject"),
+        Case("3-D", np.zeros((1, 2, d)), "reject"),
+        Case("scalar", 0.0, "reject"),
+        Case("None", None, "reject"),
+        Case("str", "0", "reject"),
+        Case("strings", ["a"] * d, "reject"),
+        Case("complex", ok + 1j, "reject"),
+        Case("list", ok.tolist(), "accept"),
+        Case("int", np.zeros(d, dtype=np.int64), "accept"),
+        # Far tails: each input at the end of its range (a truncated Gaussian's floor).
+        Case("8 sigma", np.full(d, 8.0), "either"),
+        Case("-8 sigma", np.full(d, -8.0), "either"),
+        Case("40 sigma", np.full(d, 40.0), "reject"),
+        Case("1e308", np.full(d, 1e308), "reject"),
+    ]
+    if single:
+        cases.append(Case("rows", np.zeros((2, d)), "reject"))
+    else:
+        cases += [
+            Case("empty", np.zeros((0, d)), "reject"),
+            Case("one point", np.zeros(d), "accept"),
+        ]
+    return cases
+
+
+def _point_args(*, single: bool) -> dict[str, Arg]:
+    """The arguments of run_trial_at and simulate_at: a campaign and a point of it."""
+    args = _scenario_args(monte_carlo=False)
+    del args["trial"]
+    # A point of a campaign is a point of the core loop's inputs.
+    for name in ("loop", "gateway_config", "fault", "fault_duration"):
+        del args[name]
+    if not single:
+        del args["record_every"]
+    args["u"] = Arg(np.zeros(D_REAL) if single else np.zeros((2, D_REAL)), _points_u(single=single))
+    args["plant"] = Arg("realistic", _point_plants(), aliases=("u",))
+    args["seed"] = Arg(0, [c for c in _ints(big=2**64) if c.label != "absurd"])
+    if not single:
+        args["threads"] = Arg(1, _optional([c for c in _ints(big=10**6)]))
+    return args
+
+
+def _estimator_args() -> dict[str, Arg]:
+    """failure_probability's and worst_case's shared arguments on a small realistic campaign
+    (a few LQR runs at 10 m/s per call)."""
+    return {
+        "waypoints": Arg(W, _points(W, huge=False)),
+        "speed": Arg(10.0, _reals(positive=True)),
+        "plant": Arg("realistic", _campaign_plants()),
+        "law": Arg("lqr", _optional(_choices("lag_lqr"))),
+        "profile": Arg("constant", _optional(_choices("constant"))),
+        "mu": Arg(None, _optional_reals(positive=True)),
+        "vehicle": OPT_VEHICLE,
+        "noise": Arg(None, [*_noise(), Case("None", None, "accept")]),
+        "control_rate": Arg(500.0, _optional_reals(positive=True)),
+        "timeout": Arg(5.0, _optional_reals(positive=True)),
+        "path_tolerance": Arg(0.3, _optional_reals(positive=True)),
+        "threads": Arg(1, _optional([c for c in _ints(big=10**6)])),
+        "chunk": Arg(
+            None,
+            [
+                Case("zero", 0, "reject"),
+                Case("negative", -1, "reject"),
+                Case("float", 1.5, "reject"),
+                Case("str", "3", "reject"),
+                Case("one", 1, "accept"),
+                Case("None", None, "accept"),
+            ],
+        ),
+        "executor": Arg(None, _objects("executor", optional=True)),
+        # A limit state or a dimension beside a campaign: one or the other.
+        "limit_state": Arg(
+            None,
+            [
+                Case("with a campaign", lambda u: np.ones(len(u)), "reject"),
+                Case("int", 3, "reject"),
+                Case("None", None, "accept"),
+            ],
+        ),
+        "dimension": Arg(
+            None, [Case("with a campaign", D_REAL, "reject"), Case("None", None, "accept")]
+        ),
+    }
+
+
+def _failure_probability_args() -> dict[str, Arg]:
+    return {
+        **_estimator_args(),
+        "method": Arg("crude", _choices("crude")),
+        "target_cov": Arg(0.5, _reals(positive=True)),
+        "max_simulations": Arg(4, [*_ints(big=10**12), Case("fewer than one level", 1, "reject")]),
+        "samples_per_level": Arg(
+            2,
+            [
+                *_optional([c for c in _ints(big=10**12) if c.label != "absurd"]),
+                Case("zero", 0, "reject"),
+                Case("more than the budget", 5, "reject"),
+            ],
+            aliases=("max_simulations",),
+        ),
+        "seed": Arg(0, [c for c in _ints(big=2**64) if c.label != "absurd"]),
+        "p0": Arg(0.1, [*_reals(positive=True), Case("above a half", 0.9, "reject")]),
+        "chain": Arg("acs", _choices("acs")),
+        "components": Arg(None, _optional(_ints())),
+    }
+
+
+def _worst_case_args() -> dict[str, Arg]:
+    return {
+        **_estimator_args(),
+        "radius": Arg(3.0, _reals(positive=True)),
+        "budget": Arg(4, [*_ints(big=10**12), Case("one", 1, "reject"), Case("zero", 0, "reject")]),
+        "seed": Arg(0, [c for c in _ints(big=2**64) if c.label not in ("absurd",)]),
+        "population": Arg(None, _optional([*_ints(), Case("zero", 0, "reject")])),
+    }
+
+
+def _fp() -> Any:
+    return estop.failure_probability(
+        limit_state=lambda u: 3.0 - u.sum(axis=1), dimension=2, method="subset", seed=1
+    )
+
+
+def _wc() -> Any:
+    return estop.worst_case(
+        limit_state=lambda u: 3.0 - u.sum(axis=1), dimension=2, budget=40, seed=1
+    )
+
+
 #: What `_run_cli` writes on stderr when a rejected command line left its --out behind.
 _CREATED_OUT = "catalogue: --out was created"
 
@@ -877,7 +1107,8 @@ _CREATED_OUT = "catalogue: --out was created"
 def _run_cli(argv: list[str]) -> int:
     out = _TMP / "cli-out"
     shutil.rmtree(out, ignore_errors=True)
-    argv = [str(out) if a == "OUT" else a for a in argv]
+    # "FILE:..." arguments become files with that content.
+    argv = [str(out) if a == "OUT" else str(_materialize(a)) for a in argv]
     try:
         return estop.cli.main(argv)
     except SystemExit as e:
@@ -1422,6 +1653,23 @@ ENTRIES: list[Entry] = [
             ),
         },
     ),
+    # Rare-event estimation.
+    Entry(
+        "campaign_inputs",
+        lambda: estop.campaign_inputs,
+        {
+            k: v
+            for k, v in _scenario_args(monte_carlo=True).items()
+            if k in ("waypoints", "speed", "profile", "mu", "vehicle", "plant", "noise", "law")
+        },
+    ),
+    Entry("run_trial_at", lambda: estop.run_trial_at, _point_args(single=False)),
+    Entry("simulate_at", lambda: estop.simulate_at, _point_args(single=True)),
+    Entry("failure_probability", lambda: estop.failure_probability, _failure_probability_args()),
+    Entry("worst_case", lambda: estop.worst_case, _worst_case_args()),
+    Entry("FailureProbability.as_dict", lambda: _fp().as_dict),
+    Entry("FailureProbability.exceedance", lambda: _fp().exceedance),
+    Entry("WorstCase.as_dict", lambda: _wc().as_dict),
     Entry("SimResult.columns", lambda: _sim().columns),
     Entry(
         "SimResult.save_csv",
@@ -1659,8 +1907,22 @@ ENTRIES: list[Entry] = [
         lambda: estop.can.frame_id,
         {"name": Arg("EstopReset", _choices("EstopReset"))},
     ),
-    Entry("can.database", lambda: estop.can.database, {}),
     Entry("can.dbc_path", lambda: estop.can.dbc_path, {}),
+    Entry(
+        "can.decode",
+        lambda: estop.can.decode,
+        {"name": Arg("EstopStatus", _choices("EstopStatus")), "data": Arg(bytes(8), _payloads())},
+    ),
+    Entry(
+        "can.decode_frame",
+        lambda: estop.can.decode_frame,
+        {
+            "frame_id": Arg(0x058, _ints(big=2**29)),
+            "data": Arg(bytes(8), _payloads()),
+            "extended": Arg(False, _bools()),
+            "remote": Arg(False, _bools()),
+        },
+    ),
     # The gateway's supervisor (estop.gateway) and the replay of a CAN log (estop.replay).
     Entry("gateway.Supervisor", lambda: estop.gateway.Supervisor, {"config": Arg("", _configs())}),
     Entry(
@@ -1703,6 +1965,7 @@ ENTRIES: list[Entry] = [
             "log": Arg(_valid_log(), _logs()),
             "config": Arg("", [c for c in _configs() if c.label != "empty"]),
             "journal": Arg(None, _journals()),
+            "bus_map": Arg(None, _bus_maps()),
         },
     ),
     Entry(
@@ -1712,7 +1975,88 @@ ENTRIES: list[Entry] = [
             "log": Arg(_valid_log(), _logs()),
             "config_text": Arg("", [Case("int", 3, "reject"), Case("bytes", b"", "reject")]),
             "journal": Arg(None, _journals()),
+            "bus_map": Arg(None, _bus_maps()),
         },
+    ),
+    # Paths from ROS bags (estop.ros, estop.inputs.load_path) and time series (estop.timeseries).
+    Entry(
+        "inputs.load_path",
+        lambda: estop.inputs.load_path,
+        {
+            "path": Arg(
+                _valid_csv(),
+                [c for c in _paths("csv") if c.label != "duplicates"]
+                + [Case("not a bag", "FILE:not a bag", "reject")],
+            ),
+            "topic": Arg("/planning/scenario_planning/trajectory", [Case("int", 3, "either")]),
+            "at": Arg(None, [Case("nan", math.nan, "either"), Case("str", "1", "either")]),
+        },
+    ),
+    Entry(
+        "ros.load_bag_path",
+        lambda: estop.ros.load_bag_path,
+        {
+            "path": Arg(
+                _valid_bag(),
+                [
+                    Case("None", None, "reject"),
+                    Case("missing", _TMP / "missing.mcap", "reject"),
+                    Case("not a bag", "FILE:not a bag", "reject"),
+                ],
+            ),
+            "topic": Arg(
+                "/planning/path",
+                [
+                    Case("int", 3, "reject"),
+                    Case("None", None, "reject"),
+                    Case("absent", "/nope", "reject"),
+                ],
+            ),
+            "at": Arg(
+                None,
+                [
+                    Case("None", None, "accept"),
+                    Case("at the message", 1.5, "accept"),
+                    Case("numpy float", np.float64(2.0), "accept"),
+                    Case("before the message", 0.5, "reject"),
+                    Case("negative", -1.0, "reject"),
+                    Case("nan", math.nan, "reject"),
+                    Case("inf", math.inf, "reject"),
+                    Case("bool", True, "reject"),
+                    Case("str", "1", "reject"),
+                ],
+            ),
+        },
+    ),
+    Entry(
+        "timeseries.check_format",
+        lambda: estop.timeseries.check_format,
+        {"fmt": Arg("mf4", _choices("mf4"))},
+    ),
+    Entry(
+        "timeseries.write",
+        lambda: estop.timeseries.write,
+        {
+            "path": Arg(_TMP / "series.mf4", [Case("directory", "DIRECTORY", "reject")]),
+            "columns": Arg(
+                {"t": np.arange(3.0), "x": np.ones(3)},
+                [
+                    Case("no time", {"x": np.ones(3)}, "reject"),
+                    Case("ragged", {"t": np.arange(3.0), "x": np.ones(2)}, "reject"),
+                    Case("None", None, "reject"),
+                ],
+            ),
+            "units": Arg({"t": "s", "x": "m"}, [Case("None", None, "reject")]),
+            "fmt": Arg("mf4", _choices("mf4")),
+            "time": Arg("t", [Case("unknown", "time", "reject")]),
+            "start": Arg(None, [Case("str", "2024", "reject")]),
+            "comment": Arg("estop", [Case("int", 3, "reject")]),
+        },
+    ),
+    Entry(
+        "replay.parse_bus_map",
+        lambda: estop.replay.parse_bus_map,
+        {"bus_map": Arg("1=autonomy,2=vehicle", _bus_map_texts())},
     ),
     Entry(
         "replay.read_journal",
@@ -1726,6 +2070,7 @@ ENTRIES: list[Entry] = [
 RESULT_CLASSES = {
     "AxleForces",
     "ControlCommand",
+    "FailureProbability",
     "FrictionAwareDetails",
     "MonteCarloResult",
     "Plan",
@@ -1734,6 +2079,7 @@ RESULT_CLASSES = {
     "TireForces",
     "Trajectory",
     "TrajectorySample",
+    "WorstCase",
 }
 
 
@@ -1746,7 +2092,8 @@ def public_names() -> list[str]:
             k for k in vars(module) if not k.startswith("_")
         ]:
             obj = getattr(module, n)
-            if inspect.isfunction(obj) and obj.__module__ == module.__name__:
+            # A package's names are defined in its submodules (estop.replay.logs, ...).
+            if inspect.isfunction(obj) and obj.__module__.startswith(module.__name__):
                 names.append(prefix + n)
 
     for n in estop.__all__:
@@ -1770,6 +2117,8 @@ def public_names() -> list[str]:
     functions("inputs.", estop.inputs)
     functions("can.", estop.can)
     functions("replay.", estop.replay)
+    functions("ros.", estop.ros)
+    functions("timeseries.", estop.timeseries)
     names.append("gateway.Supervisor")
     for m in vars(estop.gateway.Supervisor):
         raw = vars(estop.gateway.Supervisor)[m]

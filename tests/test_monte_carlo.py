@@ -242,7 +242,7 @@ def test_tail_statistics_and_the_failure_probability(realistic: estop.MonteCarlo
     f = mc.failure_probability()
     expected = (
         (mc.max_lateral_error > 0.3)
-        | (mc.max_utilization > estop.DEFAULTS["utilization_limit"])
+        | (mc.max_utilization >= estop.DEFAULTS["utilization_limit"])
         | mc.timed_out
     )
     assert f["failures"] == int(np.count_nonzero(expected)) == mc.failures

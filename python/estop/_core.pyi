@@ -7,13 +7,17 @@ import numpy as np
 import numpy.typing as npt
 
 __all__ = [
+    "CAN_MESSAGES",
     "DEFAULTS",
     "GRAVITY",
+    "MAX_COORDINATE",
+    "NUMERICAL_FAILURE_MARGIN",
     "PLANT_COLUMNS",
     "STATUS_NAMES",
     "TRACE_COLUMNS",
     "TRIAL_FIELDS",
     "AxleForces",
+    "CanCodecError",
     "ControlCommand",
     "ControlError",
     "Controller",
@@ -29,6 +33,7 @@ __all__ = [
     "PlantSettings",
     "PlantState",
     "RealisticPlant",
+    "SafePathAssembler",
     "Sensors",
     "SimulationError",
     "SolverError",
@@ -41,9 +46,13 @@ __all__ = [
     "__version__",
     "arrival_times",
     "axle_utilization",
+    "campaign_inputs",
     "constant_acceleration",
     "cubic_spline",
+    "decode_frame",
+    "decode_message",
     "default_lqr_weights",
+    "encode_message",
     "lag_lqr_gain",
     "lane_change",
     "loaded_axle_utilization",
@@ -54,7 +63,10 @@ __all__ = [
     "plan_stop",
     "run_closed_loop",
     "run_monte_carlo",
+    "run_point",
     "run_trial",
+    "run_trials_at",
+    "safe_path_to_world",
     "sample_plant_parameters",
     "static_axle_utilization",
     "steering_feedforward",
@@ -87,6 +99,7 @@ class EstimationError(EstopError, ValueError): ...
 class SimulationError(EstopError, ValueError): ...
 class SolverError(EstopError, RuntimeError): ...
 class GatewayError(EstopError, ValueError): ...
+class CanCodecError(EstopError, ValueError): ...
 
 @final
 class Vehicle:
@@ -702,6 +715,55 @@ def run_trial(
     fault: str | None = None,
     fault_duration: float | None = None,
 ) -> dict[str, Any]: ...
+def campaign_inputs(
+    waypoints: npt.ArrayLike,
+    speed: float,
+    *,
+    profile: str | None = None,
+    mu: float | None = None,
+    vehicle: Vehicle | None = None,
+    plant: _CampaignPlant = None,
+    noise: bool | Mapping[str, float] | None = None,
+    law: str | None = None,
+) -> list[dict[str, Any]]: ...
+def run_trials_at(
+    waypoints: npt.ArrayLike,
+    speed: float,
+    u: npt.ArrayLike,
+    *,
+    seed: int = 0,
+    profile: str | None = None,
+    mu: float | None = None,
+    vehicle: Vehicle | None = None,
+    plant: _CampaignPlant = None,
+    noise: bool | Mapping[str, float] | None = None,
+    control_rate: float | None = None,
+    timeout: float | None = None,
+    path_tolerance: float | None = None,
+    law: str | None = None,
+    threads: int | None = None,
+) -> dict[str, Any]: ...
+def run_point(
+    waypoints: npt.ArrayLike,
+    speed: float,
+    u: npt.ArrayLike,
+    *,
+    seed: int = 0,
+    profile: str | None = None,
+    mu: float | None = None,
+    vehicle: Vehicle | None = None,
+    plant: _CampaignPlant = None,
+    noise: bool | Mapping[str, float] | None = None,
+    control_rate: float | None = None,
+    timeout: float | None = None,
+    record_every: int | None = None,
+    path_tolerance: float | None = None,
+    law: str | None = None,
+) -> dict[str, Any]: ...
+
+NUMERICAL_FAILURE_MARGIN: float
+MAX_COORDINATE: float
+
 def lane_change(
     offset: float | None = None,
     start: float | None = None,
@@ -745,4 +807,27 @@ class Supervisor:
     @property
     def speed(self) -> float | None: ...
     @property
+    def safe_path(self) -> _FloatArray | None: ...
+    @property
     def command(self) -> dict[str, float]: ...
+
+# The gateway's CAN codec (estop_supervisor::codec).
+CAN_MESSAGES: tuple[dict[str, Any], ...]
+
+def encode_message(
+    name: str, values: Mapping[str, float | None], *, argument: str = "values"
+) -> bytes: ...
+def decode_message(name: str, data: bytes) -> dict[str, Any]: ...
+def decode_frame(
+    id: int, data: bytes, extended: bool = False, remote: bool = False
+) -> tuple[str, dict[str, Any]] | None: ...
+def safe_path_to_world(
+    points: npt.ArrayLike, x: float, y: float, heading: float
+) -> _FloatArray: ...
+
+@final
+class SafePathAssembler:
+    def __new__(cls) -> SafePathAssembler: ...
+    def feed(
+        self, id: int, data: bytes, extended: bool = False, remote: bool = False
+    ) -> tuple[int, int, _FloatArray] | None: ...

@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from estop import executor, figures, scenarios, verdicts
+from estop import executor, figures, reliability_cli, scenarios, timeseries, verdicts
 from estop._core import (
     DEFAULTS,
     EstopError,
@@ -51,8 +51,11 @@ from estop.campaign import (
     run_campaign,
     tail_summary,
 )
-from estop.inputs import load_scenario, load_waypoints
+from estop.inputs import load_path, load_scenario, load_waypoints
+from estop.reliability import simulate_at
+from estop.ros import AUTOWARE_TRAJECTORY_TOPIC
 from estop.simulation import (
+    COLUMN_UNITS,
     FIELD_UNITS,
     TRIAL_FIELDS,
     MonteCarloResult,
@@ -221,9 +224,14 @@ def _plant_kind(args: argparse.Namespace) -> str:
     kind: str | None = getattr(args, "plant", None)
     if kind is not None:
         return kind
-    if args.command == "monte-carlo" or getattr(args, "trial", None) is not None:
+    if args.command in ("monte-carlo", "falsify") or _campaign_run(args):
         return "realistic"
     return "paper"
+
+
+def _campaign_run(args: argparse.Namespace) -> bool:
+    """Whether `simulate` re-runs a campaign's run: a trial (--trial) or a point (--u)."""
+    return getattr(args, "trial", None) is not None or getattr(args, "u", None) is not None
 
 
 def _plant(args: argparse.Namespace, vehicle: Vehicle) -> PlantArgument:
@@ -234,7 +242,7 @@ def _plant(args: argparse.Namespace, vehicle: Vehicle) -> PlantArgument:
                 "--actuators and --tire describe the paper's nominal plant; the realistic plant "
                 "draws its own (use --plant paper to set them)"
             )
-        if args.command == "simulate" and getattr(args, "trial", None) is None:
+        if args.command == "simulate" and not _campaign_run(args):
             return "realistic"
         return _realistic(args)
     ranges = ("mu_range", "speed_range", "trigger_range", "brake_efficiency_spread")
@@ -264,6 +272,15 @@ def _setup(args: argparse.Namespace, *, default_profile: str, default_speed: flo
     if args.waypoints is not None:
         waypoints = load_waypoints(args.waypoints)
         name = Path(args.waypoints).stem
+    if getattr(args, "path", None) is not None:
+        file, topic, at = args.path
+        recorded = load_path(file, topic=topic, at=at)
+        waypoints, speed = recorded.waypoints, recorded.speed
+        name = f"{Path(file).name}:{topic}@{recorded.time:.3f}"
+        if speed is None and args.speed is None:
+            raise _UsageError(
+                f"--path {file}: a {recorded.message_type} carries no speed; give --speed"
+            )
     if args.speed is not None:
         speed = args.speed
     if speed is None:
@@ -340,10 +357,38 @@ def _range(text: str) -> float:
         raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
 
 
+def _recorded_path(text: str) -> tuple[str, str, float | None]:
+    """``BAG[:TOPIC][@T]`` of ``--path``: the file, the topic (a ROS name, from its ``/``) and
+    the time."""
+    at: float | None = None
+    head, sep, tail = text.rpartition("@")
+    if sep:
+        try:
+            at = float(tail)
+        except ValueError:
+            at = math.nan
+        if not (math.isfinite(at) and at >= 0.0):
+            raise argparse.ArgumentTypeError(
+                f"@{tail}: not a time in seconds at or after the start"
+            ) from None
+        text = head
+    file, sep, topic = text.partition(":/")
+    return file, ("/" + topic) if sep else AUTOWARE_TRAJECTORY_TOPIC, at
+
+
 def _add_scenario_arguments(p: argparse.ArgumentParser, *, profile: str) -> None:
     where = p.add_mutually_exclusive_group()
     where.add_argument("--waypoints", metavar="CSV", help="waypoints, one 'x,y' per line")
     where.add_argument("--scenario", metavar="TOML", help="a scenario file (see estop.inputs)")
+    where.add_argument(
+        "--path",
+        type=_recorded_path,
+        metavar="BAG[:TOPIC][@T]",
+        help="the path of a ROS 2 recording (a rosbag2 directory, .mcap or .db3; needs "
+        "estop[ros]): the autoware_planning_msgs/msg/Trajectory or nav_msgs/msg/Path on TOPIC "
+        f"(default {AUTOWARE_TRAJECTORY_TOPIC}), the last message at or before T s after the "
+        "start (default: the last); --speed defaults to the trajectory's speed at its first point",
+    )
     p.add_argument("--speed", type=float, help="speed at the trigger, m/s")
     p.add_argument(
         "--profile",
@@ -597,8 +642,19 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     setup = _setup(args, default_profile=default_profile, default_speed=None)
     out = _output_directory(args.out)
     limits = _limits(args)
+    if args.format in timeseries.FORMATS:
+        timeseries.check_format(args.format)
     trial = None if args.trial is None else args.trial[1]
-    result = _run_simulation(setup, trial)
+    if args.u is not None:
+        if trial is not None:
+            raise _UsageError("--u and --trial each say which run to re-run: give one")
+        try:
+            u = reliability_cli.load_point(args.u)
+        except ValueError as e:
+            raise _UsageError(str(e)) from e
+        result = simulate_at(setup.waypoints, setup.speed, u, **reliability_cli.kwargs(setup))
+    else:
+        result = _run_simulation(setup, trial)
     _create(out)
     written: dict[str, Any] = {}
     if not args.no_figures:
@@ -613,8 +669,16 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     series = out / f"timeseries.{args.format}"
     if args.format == "csv":
         result.save_csv(series)
-    else:
+    elif args.format == "npz":
         result.save_npz(series)
+    else:
+        timeseries.write(
+            series,
+            result.columns(),
+            COLUMN_UNITS,
+            fmt=args.format,
+            comment=f"estop simulate {setup.name}",
+        )
     verdict = verdicts.simulation_verdict(result, setup.waypoints, limits)
     summary: dict[str, Any] = {
         "settings": _describe(setup),
@@ -626,10 +690,15 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     }
     if trial is not None:
         summary["trial"] = f"{setup.seed}:{trial}"
+    if args.u is not None:
+        summary["point"] = {"u": args.u, "margin": result.summary["margin"]}
+    if _campaign_run(args):
         summary["drawn"] = drawn({k: result.summary[k] for k in _DRAWN})
     (out / "summary.json").write_text(verdicts.strict_json(summary, _NULL_REASONS))
     r = summary["results"]
     which = "e-stop" if trial is None else f"trial {setup.seed}:{trial} of the campaign"
+    if args.u is not None:
+        which = f"the campaign's run at {args.u}"
     header = _header(replace(setup, speed=result.speed_at_trigger), which)
     text = (
         header
@@ -732,6 +801,12 @@ def cmd_monte_carlo(args: argparse.Namespace) -> int:
     client = None
     if args.scheduler is not None:
         client = executor.connect(args.scheduler, timeout=args.scheduler_timeout)
+    if args.method is not None:
+        try:
+            return reliability_cli.cmd_estimate(args, setup, out, client, _reliability_tools())
+        finally:
+            if client is not None:
+                client.close()
     bar = _progress(args, args.trials)
     start = time.perf_counter()
     try:
@@ -923,9 +998,10 @@ def build_parser() -> argparse.ArgumentParser:
     _add_scenario_arguments(s, profile=str(DEFAULTS["profile"]))
     s.add_argument(
         "--format",
-        choices=("csv", "npz"),
+        choices=("csv", "npz", "mf4", "mcap"),
         default="csv",
-        help="time-series file: timeseries.csv or .npz (default csv)",
+        help="time-series file: timeseries.csv, .npz, .mf4 (ASAM MDF 4, needs estop[mf4]) or "
+        ".mcap (Foxglove, needs estop[ros]); default csv",
     )
     s.add_argument("--no-figures", action="store_true", help="summary and time series only")
     s.add_argument(
@@ -934,6 +1010,12 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="SEED:INDEX",
         help="re-run trial INDEX of the Monte Carlo campaign seeded SEED alone (the same "
         "campaign arguments as monte-carlo; its summary.json lists the worst trials' lines)",
+    )
+    s.add_argument(
+        "--u",
+        metavar="FILE",
+        help="re-run the campaign's run at one point of its standard-normal inputs alone (a "
+        "most_likely_failure.json or worst_case.json of monte-carlo --method or falsify)",
     )
     _add_limit_arguments(s, verdicts.SIMULATION_LIMITS)
     s.set_defaults(func=cmd_simulate)
@@ -987,8 +1069,15 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="S",
         help=f"seconds to wait for the scheduler (default {SCHEDULER_TIMEOUT:g})",
     )
+    reliability_cli.add_estimate_arguments(m)
     _add_limit_arguments(m, verdicts.SIMULATION_LIMITS)
     m.set_defaults(func=cmd_monte_carlo)
+
+    reliability_cli.add_falsify_parser(
+        sub,
+        lambda p: _add_scenario_arguments(p, profile=str(DEFAULTS["profile"])),
+        _reliability_tools(),
+    )
 
     r = sub.add_parser(
         "report",
@@ -1041,7 +1130,8 @@ def build_parser() -> argparse.ArgumentParser:
         "replay",
         help="replay a recorded CAN log through the gateway's supervisor and judge the stop",
         description="Feed every frame of LOG (the gateway's candump log, or any log python-can "
-        "reads: candump, ASC, BLF, CSV) with its timestamp into the gateway's own supervisor, "
+        "reads: candump, Vector ASC and BLF, MF4, TRC, CSV) with its timestamp into the "
+        "gateway's own supervisor, "
         "configured by the gateway's TOML. With the gateway's journal beside the log "
         "(LOG.journal) the replay makes the run's very calls at their recorded microseconds and "
         "compares every output frame with the log's. Writes DIR/summary.json, "
@@ -1065,6 +1155,20 @@ def build_parser() -> argparse.ArgumentParser:
         "--no-journal",
         action="store_true",
         help="ignore the journal: tick at the deadlines and deliver each plan at once",
+    )
+    rp.add_argument(
+        "--bus-map",
+        metavar="CH=BUS,...",
+        help="which channel of LOG is which bus, as the logging tool numbers them (BLF and ASC "
+        "from 1): 1=autonomy,2=vehicle; a channel mapped to 'ignore' is left out (default: "
+        "channels named autonomy and vehicle, or the [buses] interfaces of --config)",
+    )
+    rp.add_argument(
+        "--format",
+        choices=("csv", "mf4", "mcap"),
+        default="csv",
+        help="timeline file: timeline.csv, .mf4 (ASAM MDF 4, needs estop[mf4]) or .mcap "
+        "(Foxglove, needs estop[ros]); default csv",
     )
     _add_limit_arguments(rp, replay_limits())
     rp.set_defaults(func=cmd_replay)
@@ -1094,9 +1198,11 @@ def cmd_replay(args: argparse.Namespace) -> int:
         {lim.key: getattr(args, lim.key) for lim in replay_limits()}, replay_limits()
     )
     journal = "" if args.no_journal else args.journal
-    result = replay.replay(args.log, config_text, journal=journal)
+    if args.format != "csv":
+        timeseries.check_format(args.format)
+    result = replay.replay(args.log, config_text, journal=journal, bus_map=args.bus_map)
     command = "estop " + " ".join(shlex.quote(a) for a in args.argv)
-    measured, judged = result.write(_create(out), limits, command=command)
+    measured, judged = result.write(_create(out), limits, command=command, fmt=args.format)
     reasons = measured["reasons"]
     recording = result.recording
     match = result.compare()
@@ -1122,12 +1228,14 @@ def cmd_replay(args: argparse.Namespace) -> int:
         + row("max_lateral_error", "m", words="peak distance of the INS pose to the plan")
         + row("stop_error", "m", words="rest position to the SafePath's end")
         + row("stopped_at", "s")
+        + row("mrm_state", words="Autoware's MRM state at the end of the log")
         + f"  match: {match.line()}\n"
+        + "".join(f"  cannot prove: {c}\n" for c in measured["cannot_prove"])
         + "".join(f"  problem: {p}\n" for p in result.problems)
         + "".join(line + "\n" for line in judged.lines())
     )
     sys.stdout.write(text)
-    sys.stdout.write(f"wrote summary.json, timeline.csv, report.html to {out}\n")
+    sys.stdout.write(f"wrote summary.json, timeline.{args.format}, report.html to {out}\n")
     return judged.exit_code
 
 
@@ -1160,6 +1268,16 @@ def cmd_report(args: argparse.Namespace) -> int:
         )
     sys.stdout.write(f"wrote {path}\n")
     return 0
+
+
+def _reliability_tools() -> reliability_cli.CliTools:
+    return reliability_cli.CliTools(
+        create=_create,
+        header=_header,
+        rerun_command=_rerun_command,
+        output_directory=_output_directory,
+        setup=_setup,
+    )
 
 
 def cmd_demo(args: argparse.Namespace) -> int:

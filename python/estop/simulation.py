@@ -807,7 +807,7 @@ class MonteCarloResult:
 
         A trial fails when it leaves the path (peak |e1| above ``lateral_limit``, by default
         the campaign's ``path_tolerance``), an axle comes too near its friction circle
-        (peak utilisation above ``utilization_limit``, by default ``estop.DEFAULTS
+        (peak utilisation at or above ``utilization_limit``, by default ``estop.DEFAULTS
         ["utilization_limit"]``, 1 % inside the circle) or it is still
         moving at the timeout; with both limits at their defaults this is the ``failed`` field.
         """
@@ -826,7 +826,7 @@ class MonteCarloResult:
         if lateral_limit is None and utilization_limit is None:
             failed = f["failed"]
         else:
-            failed = (f["max_lateral_error"] > lat) | (f["max_utilization"] > util) | f["timed_out"]
+            failed = (f["max_lateral_error"] > lat) | (f["max_utilization"] >= util) | f["timed_out"]
         k, n = int(np.count_nonzero(failed)), self.trials
         return {
             "failures": k,
@@ -841,7 +841,7 @@ class MonteCarloResult:
                 "timed_out": True,
             },
             "off_path": int(np.count_nonzero(f["max_lateral_error"] > lat)),
-            "at_friction_limit": int(np.count_nonzero(f["max_utilization"] > util)),
+            "at_friction_limit": int(np.count_nonzero(f["max_utilization"] >= util)),
             "timed_out": int(np.count_nonzero(f["timed_out"])),
         }
 

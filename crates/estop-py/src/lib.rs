@@ -8,6 +8,7 @@ use pyo3::prelude::*;
 
 mod arguments;
 mod closed_loop;
+mod codec;
 mod control;
 mod convert;
 mod errors;
@@ -16,6 +17,7 @@ mod gateway;
 mod monte_carlo;
 mod planning;
 mod plant;
+mod reliability;
 mod schema;
 mod stop_loop;
 mod vehicle;
@@ -30,9 +32,11 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     plant::register(m)?;
     closed_loop::register(m)?;
     monte_carlo::register(m)?;
+    reliability::register(m)?;
     schema::register(m)?;
     control::register(m)?;
     estimation::register(m)?;
     gateway::register(m)?;
+    codec::register(m)?;
     Ok(())
 }

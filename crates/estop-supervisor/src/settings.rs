@@ -215,7 +215,7 @@ impl ControlSettings {
 /// | **MPC, friction_aware** | **0 / 200** | **0 / 200** | **1 / 200** | **27 / 200** |
 ///
 /// (`cargo run --release -p estop-gateway-loop --example gateway_campaign -- 200 SPEED [law]
-/// [profile]`; the full table is in BENCHMARKS.md.)
+/// [profile]`; the full table is in RELIABILITY.md.)
 impl Default for ControlSettings {
     fn default() -> Self {
         ControlSettings {

@@ -21,7 +21,7 @@ pub enum Law {
     LagLqr,
     /// The unified model-predictive law. The default: the only law that kept every stop on the
     /// path on the realistic plant, in the core loop and through the gateway's own supervisor
-    /// (BENCHMARKS.md, "The shipped configuration through the gateway loop").
+    /// (RELIABILITY.md, "The shipped configuration through the gateway loop").
     #[default]
     Mpc,
 }

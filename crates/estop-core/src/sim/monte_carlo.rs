@@ -56,17 +56,17 @@ pub const DEFAULT_WORST: usize = 10;
 /// trials' traces run to the timeout (500 traces put a realistic campaign near 600 MB).
 pub const DEFAULT_SAMPLE_TRACES: usize = 200;
 
-/// The largest peak utilisation (eq. 20) of a stop that passes, strictly inside the friction
+/// The peak utilisation (eq. 20) at and above which a stop fails, strictly inside the friction
 /// circle: a tyre at its circle fails (the linear tyre exceeds 1, the Fiala tyre saturates at
 /// 1), and so does one within 1 % of it, where nothing is left for the road being slipperier
 /// than planned. The CLI's and the report's verdicts use the same value.
 pub const UTILIZATION_LIMIT: f64 = 0.99;
 
 /// Whether a run failed: it left the path (peak |e₁| above `path_tolerance`), an axle reached
-/// its friction circle (above [`UTILIZATION_LIMIT`]) or it was still moving at the timeout.
+/// its friction circle (at or above [`UTILIZATION_LIMIT`]) or it was still moving at the timeout.
 pub fn failed(summary: &Summary, path_tolerance: f64) -> bool {
     summary.max_lateral_error > path_tolerance
-        || summary.max_utilization() > UTILIZATION_LIMIT
+        || summary.max_utilization() >= UTILIZATION_LIMIT
         || summary.timed_out
 }
 
@@ -252,6 +252,25 @@ impl MonteCarlo {
             summary,
             trace: None,
         })
+    }
+
+    /// Runs one drawn trial with `sensors`: the campaign's e-stop, planned again when the draw
+    /// has another speed or trigger point. Returns its summary and its timeout instant (the
+    /// plan's end + the timeout, rounded up to a control step), s.
+    pub(crate) fn run_draw(
+        &self,
+        draw: &TrialDraw,
+        mut sensors: Sensors,
+        trace: Option<&mut Trace>,
+    ) -> Result<(Summary, f64)> {
+        let summary = self.stop_loop.run_trial(draw, &mut sensors, trace)?;
+        let nominal = self.closed_loop();
+        let steps = if draw.speed == nominal.plan().speed && draw.trigger == 0.0 {
+            nominal.max_steps()
+        } else {
+            nominal.replanned(draw.speed, draw.trigger)?.max_steps()
+        };
+        Ok((summary, steps as f64 * nominal.settings().period()))
     }
 
     /// Runs `trials` (any indices, any order) in parallel on rayon's current pool; results come
