@@ -826,7 +826,9 @@ class MonteCarloResult:
         if lateral_limit is None and utilization_limit is None:
             failed = f["failed"]
         else:
-            failed = (f["max_lateral_error"] > lat) | (f["max_utilization"] >= util) | f["timed_out"]
+            failed = (
+                (f["max_lateral_error"] > lat) | (f["max_utilization"] >= util) | f["timed_out"]
+            )
         k, n = int(np.count_nonzero(failed)), self.trials
         return {
             "failures": k,
