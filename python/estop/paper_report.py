@@ -518,7 +518,11 @@ def build_report(
             f"{base.max_front_utilization:.3f} / {base.max_rear_utilization:.3f}",
             "inside",
             "yes" if not base.violated else "no",
-            _safe_limit(not base.violated, "≤ 1"),
+            _safe_limit(
+                max(base.max_front_utilization, base.max_rear_utilization)
+                <= verdicts.UTILIZATION.default,
+                f"≤ {verdicts.UTILIZATION.default:g}",
+            ),
         ),
         Row("Whole stop by the limits (15 m/s, constant)", "—", "—", "", _safe(base, lane)),
     ]
@@ -560,7 +564,10 @@ def build_report(
             "partly: the constant plan's rear also leaves the circle"
             if const20.max_rear_utilization > 1.0
             else "yes",
-            _safe_limit(aware20.max_rear_utilization <= 1.0, "friction-aware ≤ 1"),
+            _safe_limit(
+                aware20.max_rear_utilization <= verdicts.UTILIZATION.default,
+                f"friction-aware ≤ {verdicts.UTILIZATION.default:g}",
+            ),
         ),
         Row(
             "Peak |e1| and stop error, 20 m/s friction-aware",
@@ -652,7 +659,11 @@ def build_report(
             f"{s['violations']} (front only: {s['front_violations']})",
             "0",
             "yes" if s["violations"] == 0 else "no",
-            _safe_limit(s["violations"] == 0, "utilisation ≤ 1 in every trial"),
+            _safe_limit(
+                float(np.max(np.maximum(mc.max_front_utilization, mc.max_rear_utilization)))
+                <= verdicts.UTILIZATION.default,
+                f"utilisation ≤ {verdicts.UTILIZATION.default:g} in every trial",
+            ),
         ),
         Row(
             "Worst utilisation front / rear",
