@@ -168,7 +168,8 @@ def test_the_autonomy_example_drives_then_the_gateway_stops_along_its_safe_path(
     assert order[0] == "PASSIVE", order
     assert order[-1] == "STOPPED", order
     assert order.index("ACTIVE") < order.index("STOPPED")
-    passive = [w for w in words if len(w) > 1 and w[1] == "PASSIVE" and w[2] == "armed"]
+    # (time, state, MRM state, armed, ...: see estop.monitor.StatusMonitor.line)
+    passive = [w for w in words if len(w) > 3 and w[1] == "PASSIVE" and w[3] == "armed"]
     rates = [float(w[w.index("commands") + 1].removesuffix("/s")) for w in passive]
     assert max(rates) > 100.0, rates  # the autonomy's 3 x 50 Hz while it was alive
     stopped_lines = [line for line in lines if " STOPPED " in line]
