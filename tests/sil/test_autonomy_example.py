@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import estop
 from tests.sil.binary import ROOT, gateway_binary
 from tests.sil.can_io import decode
 from tests.sil.emulators import BRAKE, COMMANDS, DbwEmulator
@@ -207,6 +208,7 @@ def test_the_autonomy_example_drives_then_the_gateway_stops_along_its_safe_path(
         json.dumps(
             {
                 "variant": "x86_64",
+                "law": str(estop.DEFAULTS["law"]),  # the example's gateway runs the defaults
                 **{k: v for k, v in summary.items() if k != "path_world"},
                 "reaction_s": reaction,
                 "gateway_commands": gateway_commands,
