@@ -4,14 +4,19 @@ paper and being safe are separate columns, and only safety is green or red."""
 from __future__ import annotations
 
 import json
+import math
 import re
 from pathlib import Path
 
+import pytest
 from matplotlib.figure import Figure
 
 import estop
+from estop import report_summary
+from estop.campaign import Setup, run_campaign
 from estop.paper_report import _optimal_planning, _sil_section
 from estop.report import Row, Section, render
+from estop.simulation import MonteCarloResult
 
 
 def test_render_embeds_figures_and_escapes_text() -> None:
@@ -55,6 +60,7 @@ def test_the_sil_section_shows_what_the_sil_tests_wrote(tmp_path: Path) -> None:
         json.dumps(
             {
                 "variant": "x86_64",
+                "law": "mpc",
                 "max_abs_e1_m": 0.0349,
                 "reaction_s": 0.0504,
                 "trigger_to_first_command_s": 0.0004,
@@ -77,12 +83,14 @@ def test_the_sil_section_shows_what_the_sil_tests_wrote(tmp_path: Path) -> None:
         )
     )
     monitor = [
-        f"12:00:00.{k}00 PASSIVE  unarmed cause NONE plan FALLBACK_NO_PATH" for k in range(5)
+        f"12:00:00.{k}00 PASSIVE  NORMAL        unarmed cause NONE plan FALLBACK_NO_PATH"
+        for k in range(5)
     ]
     monitor += [
-        f"12:00:01.{k}00 PASSIVE  armed   cause NONE plan SAFE_PATH ready" for k in range(9)
+        f"12:00:01.{k}00 PASSIVE  NORMAL        armed   cause NONE plan SAFE_PATH ready"
+        for k in range(9)
     ]
-    monitor += ["12:00:02.000 ACTIVE   unarmed cause COMMAND_TIMEOUT plan SAFE_PATH"]
+    monitor += ["12:00:02.000 ACTIVE   MRM_OPERATING unarmed cause COMMAND_TIMEOUT plan SAFE_PATH"]
     (tmp_path / "monitor_x86_64.txt").write_text("\n".join(monitor) + "\n")
     (tmp_path / "fallback_stop_x86_64.json").write_text(
         json.dumps(
@@ -92,11 +100,23 @@ def test_the_sil_section_shows_what_the_sil_tests_wrote(tmp_path: Path) -> None:
     section = _sil_section(tmp_path)
     lane = "lane change along the SafePath, 13.4 m/s"
     assert section.cells == [
-        [lane, "aarch64", "20.00 cm", "60.0 ms", "10.0 ms", "0.100 m", "—", "— / —", "fail"],
-        [lane, "x86_64", "3.49 cm", "50.4 ms", "0.4 ms", "0.038 m", "1234", "2 / 0", "pass"],
+        [
+            lane,
+            "aarch64",
+            "not recorded",
+            "20.00 cm",
+            "60.0 ms",
+            "10.0 ms",
+            "0.100 m",
+            "—",
+            "— / —",
+            "fail",
+        ],
+        [lane, "x86_64", "mpc", "3.49 cm", "50.4 ms", "0.4 ms", "0.038 m", "1234", "2 / 0", "pass"],
         [
             "straight fallback (no SafePath), 13.4 m/s",
             "x86_64",
+            "none (straight)",
             "0.00 cm",
             "50.3 ms",
             "—",
@@ -131,3 +151,104 @@ def test_the_optimal_planning_section_shows_every_profile_and_the_bound_for_both
     )
     assert plan.verdict != "infeasible"
     assert len(section.figures) == 1
+
+
+def test_the_summary_counts_what_reproduces_the_paper() -> None:
+    rows = [
+        Row("a", "1", "1", "yes"),
+        Row("b", "2", "1", "partly: smaller"),
+        Row("c", "3", "1", "no: 4× smaller"),
+        Row("d", "4", "—", "n/a (not given)"),
+        Row("e", "5", "—", ""),
+    ]
+    answer, evidence, todo = report_summary._reproduction(rows)
+    assert answer == "partly"
+    assert evidence == "1 of 3 compared rows yes, 1 partly, 1 no"
+    assert "(b; c)" in todo
+    assert report_summary._reproduction(rows[:1] + rows[3:]) == (
+        "yes",
+        "1 of 1 compared rows yes, 0 partly, 0 no",
+        "—",
+    )
+
+
+def test_the_trials_that_show_a_failure_probability_match_the_closed_form() -> None:
+    # 0 failures in n: the 95 % Clopper-Pearson upper end is 1 - 0.025^(1/n).
+    for target in (0.01, 0.001, 0.2):
+        n = report_summary.trials_to_show(target)
+        assert n == math.ceil(math.log(0.025) / math.log(1.0 - target)), target
+
+
+def _campaign(profile: str, law: str, trials: int) -> tuple[Setup, MonteCarloResult]:
+    setup = Setup(
+        name="lane change",
+        waypoints=estop.scenarios.lane_change(),
+        speed=15.0,
+        profile=profile,
+        mu=1.0,
+        vehicle=estop.Vehicle.mkz(),
+        seed=1,
+        noise=True,
+        plant="realistic",
+        law=law,
+    )
+    return setup, run_campaign(setup, trials)
+
+
+def test_a_failing_campaign_is_answered_with_the_configuration_that_passes_it(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # A target that 30 trials can show (0 of 30: upper end 0.116), so that the advice's own
+    # campaigns can pass; the paper's LQR with constant braking loses about a quarter of its
+    # realistic stops at 15 m/s.
+    monkeypatch.setattr(estop.verdicts, "FAILURE_PROBABILITY_TARGET", 0.2)
+    setup, failing = _campaign("constant", "lqr", 30)
+    assert failing.failure_probability()["failures"] >= 6
+    ran: list[tuple[str, str | None, int]] = []
+
+    def run(s: Setup, trials: int) -> MonteCarloResult:
+        ran.append((s.profile, s.law, trials))
+        return run_campaign(s, trials)
+
+    plant = "realistic plant (Fiala tyres, DBW actuators, η 0.85)"
+    section = report_summary.summary_section([], [(plant, failing, setup)], run=run)
+    assert section.title == report_summary.TITLE
+    (question, answer, evidence, config, todo) = section.cells[1]
+    assert question == "Safe on the realistic plant?"
+    assert answer.startswith("fail")
+    k = failing.failure_probability()["failures"]
+    assert evidence.startswith(f"{k} of 30 stops failed")
+    assert evidence.endswith(f"{float(failing.summary()['worst_lateral_error']):.1f} m")  # > 1 m
+    assert config == (
+        f"{plant}; the MKZ (brake efficiency 0.85); 15 m/s; constant profile, the lqr law; "
+        "30 trials, seed 1"
+    )
+    # The strongest alternative first, on the same trials; it passes, so nothing else runs.
+    assert ran == [("friction_aware", "mpc", 30)]
+    assert todo.startswith(
+        "the same campaign passes with --profile friction_aware --law mpc: 0 of 30"
+    )
+    rows = report_summary.summary_rows(section)
+    assert rows[1]["safe"] == answer
+    assert rows[1]["what_to_do"] == todo
+    assert rows[0]["reproduces"] == "n/a"  # no row compared with the paper
+    assert rows[0]["safe"] == ""
+
+
+def test_a_passing_or_too_small_campaign_runs_nothing_more() -> None:
+    setup, small = _campaign("friction_aware", "mpc", 5)
+    ran: list[Setup] = []
+
+    def run(s: Setup, trials: int) -> MonteCarloResult:
+        ran.append(s)
+        return run_campaign(s, trials)
+
+    section = report_summary.summary_section([], [("realistic plant", small, setup)], run=run)
+    _, answer, _, config, todo = section.cells[1]
+    assert answer.startswith("fail: P(fail) not shown ≤ 0.01")
+    assert "(estop's defaults)" in config
+    assert todo == (
+        "none failed, but 5 trials cannot show P(fail) ≤ 0.01: run at least "
+        f"{report_summary.trials_to_show()} (--trials)"
+    )
+    assert ran == []

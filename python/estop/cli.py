@@ -943,6 +943,19 @@ def _add_report_arguments(p: argparse.ArgumentParser) -> None:
         metavar="DIR",
         help="where the SIL tests wrote their results (default out/sil; shown when present)",
     )
+    p.add_argument(
+        "--law",
+        type=_name(LAWS, "law"),
+        metavar="{" + ",".join(LAWS) + "}",
+        help=f"the realistic campaign's path-tracking law (default {DEFAULTS['law']}); the "
+        "paper's reproduction runs the paper's LQR whatever this is",
+    )
+    p.add_argument(
+        "--profile",
+        type=_name(PLAN_PROFILES, "profile"),
+        metavar="{" + ",".join(PLAN_PROFILES) + "}",
+        help=f"the realistic campaign's braking profile (default {DEFAULTS['profile']})",
+    )
     _add_progress_argument(p)
 
 
@@ -1257,6 +1270,8 @@ def cmd_report(args: argparse.Namespace) -> int:
         progress=bar.update,
         command=command,
         sil=Path(args.sil),
+        law=args.law,
+        profile=args.profile,
     )
     bar.close()
     path = _create(out) / "report.html"

@@ -23,6 +23,7 @@ from estop import figures, scenarios, verdicts
 from estop._core import DEFAULTS, PlantSettings, Vehicle, plan_stop, utilization_bound
 from estop.campaign import Setup, run_campaign
 from estop.report import Row, Section, render
+from estop.report_summary import summary_rows, summary_section
 from estop.simulation import MonteCarloResult, SimResult, simulate
 
 #: The paper's design vehicle (Table 3, brake efficiency 1.0): the controller's vehicle of every
@@ -185,13 +186,14 @@ def _both_plants(lane: Any) -> Section:
     ]
     unsafe = [v for v, r in sweep if _safe(r, lane) != "pass"]
     sweep_text = (
-        f"In a sweep of the friction-aware stop on the realistic plant (16-19 m/s) the first "
-        f"unsafe speed is {unsafe[0]:g} m/s; "
+        f"In a sweep of the paper's friction-aware stop on the realistic plant (16-19 m/s; one "
+        f"nominal stop per speed, the paper's law, not a campaign) the first unsafe speed is "
+        f"{unsafe[0]:g} m/s; "
         + ", ".join(f"{v:g} m/s: {_safe(r, lane).split(':')[0]}" for v, r in sweep)
         + "."
         if unsafe
-        else "A sweep of the friction-aware stop on the realistic plant (16-19 m/s) passes "
-        "at every speed."
+        else "A sweep of the paper's friction-aware stop on the realistic plant (16-19 m/s; one "
+        "nominal stop per speed, the paper's law, not a campaign) passes at every speed."
     )
     return Section(
         "Safety: every stop on both plants, judged by the limits",
@@ -203,8 +205,8 @@ def _both_plants(lane: Any) -> Section:
         "front axle, load transfer) and the car leaves the path, with either braking profile. "
         "The friction-aware plan keeps the static friction circle (its planned utilisation is "
         "below 1) but not the loaded front axle of this plant. " + sweep_text + " These are "
-        "results, not defects of the report: they bound the speeds at which this lane change "
-        "is safe on a car like the realistic plant.",
+        "nominal stops of the paper's configuration, one draw each: whether a configuration "
+        "is safe is the campaigns' answer (the summary at the top).",
         columns=[
             "stop",
             "plant",
@@ -340,9 +342,11 @@ def _sil_row(kind: str, r: dict[str, Any], limits: dict[str, float]) -> list[str
     ]
     ok = all(float(v) <= bound for v, bound in measured if v is not None)
     misses, replans = r.get("deadline_misses"), r.get("replans")
+    law = r.get("law") or ("none (straight)" if kind.startswith("straight") else "not recorded")
     return [
         kind,
         str(r.get("variant", "?")),
+        str(law),
         "—" if e1 is None else _cm(float(e1)),
         _ms(gap),
         _ms(r.get("trigger_to_first_command_s")),
@@ -406,7 +410,8 @@ def _sil_section(sil: Path) -> Section:
         text,
         columns=[
             "stop",
-            "gateway",
+            "gateway (architecture)",
+            "law",
             "max_lateral_error",
             "command_gap",
             "reaction_time",
@@ -428,7 +433,7 @@ def _excerpt(lines: list[str], keep: int = 3) -> list[str]:
     run = 0
     for line in lines:
         words = line.split()
-        current = tuple(words[1:3] + words[6:7])
+        current = tuple(words[1:2] + words[3:4] + words[7:8])  # state, armed, plan source
         if current != phase:
             if run > keep:
                 out.append(f"   ... {run - keep} more lines like these")
@@ -448,12 +453,16 @@ def build_report(
     progress: Callable[[int], None] | None = None,
     command: str = "",
     sil: Path | None = None,
+    law: str | None = None,
+    profile: str | None = None,
 ) -> tuple[str, list[dict[str, str]]]:
     """Run every simulation of the report and render it; returns (HTML, table rows).
 
     ``progress(done)`` is called after each chunk of the 2 × ``trials`` Monte Carlo trials
     (the paper's plant, then the realistic one); ``sil`` is where the SIL tests wrote their
-    results (default ``out/sil``).
+    results (default ``out/sil``); ``law`` and ``profile`` configure the realistic campaign
+    (default: estop's defaults, the configuration that ships). The paper's reproduction runs
+    the paper's configuration whatever they are.
     """
     lane = scenarios.lane_change()
     sections: list[Section] = []
@@ -625,17 +634,19 @@ def build_report(
     start = time.perf_counter()
     mc: MonteCarloResult = run_campaign(setup, trials, traces=True, progress=progress)
     wall = time.perf_counter() - start
-    # The realistic campaign runs estop's default configuration: the one that ships.
+    # The realistic campaign runs estop's default configuration (the one that ships) unless
+    # another is asked for.
     realistic_setup = Setup(
         name="lane change",
         waypoints=lane,
         speed=15.0,
-        profile=str(DEFAULTS["profile"]),
+        profile=str(DEFAULTS["profile"]) if profile is None else profile,
         mu=1.0,
         vehicle=Vehicle.mkz(),
         seed=seed,
         noise=True,
         plant="realistic",
+        law=law,
     )
     after_paper = None if progress is None else (lambda done: progress(trials + done))
     realistic: MonteCarloResult = run_campaign(realistic_setup, trials, progress=after_paper)
@@ -835,8 +846,16 @@ def build_report(
             ],
         )
     )
+    summary = summary_section(
+        [r for sec in sections for r in sec.rows],
+        [
+            ("paper's plant (linear tyres, ideal actuators, η 1)", mc, setup),
+            ("realistic plant (Fiala tyres, DBW actuators, η 0.85)", realistic, realistic_setup),
+        ],
+    )
+    sections.insert(0, summary)
     page = render("estop: e-stop simulation report", sections, command=command)
-    rows: list[dict[str, Any]] = [
+    rows: list[dict[str, Any]] = summary_rows(summary) + [
         {
             "section": sec.title,
             "quantity": r.quantity,
