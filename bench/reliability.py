@@ -108,7 +108,7 @@ def campaign(
     """Subset simulation from `seed` and crude sampling from `seed` + 1 (independent points:
     the same seed would give crude sampling the first level's points)."""
     lane = estop.scenarios.lane_change()
-    profile = str(estop.DEFAULTS["monte_carlo_profile"])
+    profile = str(estop.DEFAULTS["profile"])
     rows = []
     for law in laws:
         for speed in speeds:
@@ -144,7 +144,7 @@ def campaign(
 
 def falsify(speeds: list[float], laws: list[str], budget: int) -> list[dict[str, Any]]:
     lane = estop.scenarios.lane_change()
-    profile = str(estop.DEFAULTS["monte_carlo_profile"])
+    profile = str(estop.DEFAULTS["profile"])
     rows = []
     for law in laws:
         for speed in speeds:
@@ -174,13 +174,13 @@ def dask(speed: float, law: str, budget: int) -> dict[str, Any]:
         "target_cov": 0.2,
         "max_simulations": budget,
         "law": law,
-        "profile": str(estop.DEFAULTS["monte_carlo_profile"]),
+        "profile": str(estop.DEFAULTS["profile"]),
         "seed": 3,
     }
     here = estop.failure_probability(lane, speed, **kwargs)
     with (
-        LocalCluster(n_workers=2, threads_per_worker=1, processes=True) as cluster,
-        Client(cluster) as client,
+        LocalCluster(n_workers=2, threads_per_worker=1, processes=True) as cluster,  # type: ignore[no-untyped-call]
+        Client(cluster) as client,  # type: ignore[no-untyped-call]
     ):
         there = estop.failure_probability(lane, speed, executor=client, **kwargs)
     return {

@@ -25,7 +25,8 @@ def test_demo_writes_the_plan_summary_and_the_report(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     sil = tmp_path / "no-sil"
-    assert cli.main(["demo", "--out", str(tmp_path), "--trials", "6", "--sil", str(sil)]) == 0
+    argv = ["demo", "--out", str(tmp_path), "--trials", "6", "--sil", str(sil)]
+    assert cli.main([*argv, "--reliability", str(tmp_path / "none.json")]) == 0
     for name in ("fig5_min_jerk_vs_cubic.png", "speed_profiles.png", "summary.txt"):
         assert (tmp_path / name).stat().st_size > 0
     rows = json.loads((tmp_path / "summary.json").read_text())
@@ -58,6 +59,8 @@ def test_demo_writes_the_plan_summary_and_the_report(
     assert reproduces[const20] == "yes"
     assert safe[const20].startswith("fail: max_utilization")
     assert "No SIL result in" in page
+    assert "No rare-event result in" in page
+    assert "Summary: is it safe?" in page
     assert "reproduces the paper?" in page
     assert "Why our tracking errors are far below the paper" in page
     assert "Why the drive-by-wire actuator model changes the tracking error" in page

@@ -7,15 +7,18 @@ import json
 import math
 import re
 from pathlib import Path
+from typing import Any
 
+import numpy as np
 import pytest
 from matplotlib.figure import Figure
 
 import estop
-from estop import report_summary
+from estop import report_reliability, report_summary
 from estop.campaign import Setup, run_campaign
 from estop.paper_report import _optimal_planning, _sil_section
 from estop.report import Row, Section, render
+from estop.report_reliability import reliability_section
 from estop.simulation import MonteCarloResult
 
 
@@ -252,3 +255,49 @@ def test_a_passing_or_too_small_campaign_runs_nothing_more() -> None:
         f"{report_summary.trials_to_show()} (--trials)"
     )
     assert ran == []
+
+
+def test_the_reliability_section_shows_what_make_reliability_wrote(tmp_path: Path) -> None:
+    from bench.reliability import _summary
+
+    missing = reliability_section(tmp_path / "none.json")
+    assert "No rare-event result in" in missing.text
+    assert not missing.cells
+    assert not missing.figures
+    # A record in bench/reliability.py's own format: subset simulation on a linear limit state
+    # in 10 dimensions with P = Φ(-3) = 1.35e-3, beside crude sampling of it.
+    beta = 3.0
+
+    def g(u: Any) -> Any:
+        return beta - u.sum(axis=1) / math.sqrt(10)
+
+    subset = estop.failure_probability(limit_state=g, dimension=10, method="subset", seed=1)
+    crude = estop.failure_probability(
+        limit_state=g, dimension=10, method="crude", seed=2, max_simulations=2000, target_cov=1e-3
+    )
+    row: dict[str, Any] = {"law": "mpc", "profile": "friction_aware", "speed": 17.0}
+    row |= {"subset": _summary(subset), "crude": _summary(crude)}
+    falsified = {"law": "mpc", "speed": 17.0, "margin": -0.25, "simulations": 600}
+    falsified["point"] = {"norm": 3.1, "margin": -0.25, "inputs": {"mu": 0.81}, "u": []}
+    path = tmp_path / "reliability.json"
+    path.write_text(json.dumps({"campaign": [row], "falsify": [falsified]}, default=float))
+
+    section = reliability_section(path)
+    assert section.columns == report_reliability.COLUMNS
+    first, second = section.cells
+    assert first[:4] == ["mpc", "friction-aware", "17 m/s", "subset"]
+    assert first[4] == f"{subset.probability:.3g}"
+    assert first[7] == str(subset.simulations)
+    low, high = subset.interval
+    assert low <= 1.35e-3 <= high
+    assert second[3] == "crude"
+    assert (
+        "mpc at 17 m/s: margin -0.250 (fails; 600 simulations), ‖u‖ 3.10: mu 0.81" in section.text
+    )
+    # The exceedance curve read back is the estimate's own.
+    curve = report_reliability.RecordedEstimate.of(row["subset"])
+    b, p = curve.exceedance()
+    b0, p0 = subset.exceedance()
+    np.testing.assert_allclose(b, b0, rtol=1e-12)
+    np.testing.assert_allclose(p, p0, rtol=1e-12)
+    assert len(section.figures) == 1

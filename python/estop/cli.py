@@ -944,6 +944,13 @@ def _add_report_arguments(p: argparse.ArgumentParser) -> None:
         help="where the SIL tests wrote their results (default out/sil; shown when present)",
     )
     p.add_argument(
+        "--reliability",
+        default="out/bench/reliability.json",
+        metavar="FILE",
+        help="the rare-event estimates of make reliability (default "
+        "out/bench/reliability.json; shown when present)",
+    )
+    p.add_argument(
         "--law",
         type=_name(LAWS, "law"),
         metavar="{" + ",".join(LAWS) + "}",
@@ -1270,6 +1277,7 @@ def cmd_report(args: argparse.Namespace) -> int:
         progress=bar.update,
         command=command,
         sil=Path(args.sil),
+        reliability=Path(args.reliability),
         law=args.law,
         profile=args.profile,
     )

@@ -23,6 +23,8 @@ from estop import figures, scenarios, verdicts
 from estop._core import DEFAULTS, PlantSettings, Vehicle, plan_stop, utilization_bound
 from estop.campaign import Setup, run_campaign
 from estop.report import Row, Section, render
+from estop.report_reliability import DEFAULT_PATH as RELIABILITY_PATH
+from estop.report_reliability import reliability_section
 from estop.report_summary import summary_rows, summary_section
 from estop.simulation import MonteCarloResult, SimResult, simulate
 
@@ -455,14 +457,16 @@ def build_report(
     sil: Path | None = None,
     law: str | None = None,
     profile: str | None = None,
+    reliability: Path | None = None,
 ) -> tuple[str, list[dict[str, str]]]:
     """Run every simulation of the report and render it; returns (HTML, table rows).
 
     ``progress(done)`` is called after each chunk of the 2 × ``trials`` Monte Carlo trials
     (the paper's plant, then the realistic one); ``sil`` is where the SIL tests wrote their
-    results (default ``out/sil``); ``law`` and ``profile`` configure the realistic campaign
-    (default: estop's defaults, the configuration that ships). The paper's reproduction runs
-    the paper's configuration whatever they are.
+    results (default ``out/sil``) and ``reliability`` where ``make reliability`` wrote its
+    rare-event estimates (default ``out/bench/reliability.json``); ``law`` and ``profile``
+    configure the realistic campaign (default: estop's defaults, the configuration that
+    ships). The paper's reproduction runs the paper's configuration whatever they are.
     """
     lane = scenarios.lane_change()
     sections: list[Section] = []
@@ -734,6 +738,7 @@ def build_report(
     )
 
     sections.append(_tail_section(mc, realistic))
+    sections.append(reliability_section(RELIABILITY_PATH if reliability is None else reliability))
 
     # Why our tracking errors are smaller than the paper's.
     sections.append(

@@ -61,7 +61,7 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from statistics import NormalDist
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -1354,7 +1354,20 @@ def _fields_at(ev: _Evaluator, u: _FloatArray) -> dict[str, Any] | None:
     return {k: v[0].item() for k, v in fields.items()}
 
 
-def exceedance_figure(results: Sequence[tuple[str, FailureProbability]]) -> Any:
+class Exceedance(Protocol):
+    """What :func:`exceedance_figure` draws: an estimate of P(g ≤ 0), its interval and the
+    curve P(g ≤ b) (a :class:`FailureProbability`, or one read back from a record)."""
+
+    @property
+    def probability(self) -> float: ...
+
+    @property
+    def interval(self) -> tuple[float, float]: ...
+
+    def exceedance(self) -> tuple[_FloatArray, _FloatArray]: ...
+
+
+def exceedance_figure(results: Sequence[tuple[str, Exceedance]]) -> Any:
     """The margin's exceedance curves P(g ≤ b) of subset results (a matplotlib Figure),
     with each estimate of P(g ≤ 0) and its interval."""
     from matplotlib.figure import Figure
@@ -1387,6 +1400,7 @@ def exceedance_figure(results: Sequence[tuple[str, FailureProbability]]) -> Any:
 __all__ = [
     "METHODS",
     "Campaign",
+    "Exceedance",
     "FailurePoint",
     "FailureProbability",
     "InputDimension",
