@@ -318,7 +318,7 @@ def simulate(
         Speed at the trigger, m/s.
     profile : str, optional
         Braking profile of the plan ("constant", "friction_aware", …, as
-        :func:`estop.plan_stop` accepts; None: ``estop.DEFAULTS["profile"]``, constant).
+        :func:`estop.plan_stop` accepts; None: ``estop.DEFAULTS["profile"]``).
     mu : float, optional
         Road friction for the plan and (unless ``plant`` says otherwise) the plant (None:
         ``estop.DEFAULTS["mu"]``, 1).
