@@ -178,6 +178,7 @@ def summary_section(
         ]
     ]
     target = verdicts.FAILURE_PROBABILITY_TARGET
+    limit = float(DEFAULTS["utilization_limit"])
     for plant, mc, setup in campaigns:
         check, _ = _failure(mc)
         cells.append(
@@ -193,9 +194,9 @@ def summary_section(
     return Section(
         TITLE,
         "Three answers first, each with the numbers behind it. A stop fails when it leaves the "
-        f"path by more than its tolerance ({100 * campaigns[0][1].scenario.path_tolerance:g} cm), "
-        f"an axle comes within 1 % of its friction circle (utilisation ≥ "
-        f"{float(DEFAULTS['utilization_limit']):g}) or it is still moving at the timeout; a "
+        f"path by more than its tolerance ({100 * float(DEFAULTS['path_tolerance']):g} cm), an "
+        f"axle comes within {100 * (1 - limit):g} % of its friction circle (utilisation ≥ "
+        f"{limit:g}) or it is still moving at the timeout; a "
         f"campaign is safe when the upper end of its 95 % interval is at most {target:g}. "
         "Reproducing the paper is not a safety verdict: the paper's configuration is shown "
         "as the paper ran it, and estop's defaults are what the realistic campaign judges.",
