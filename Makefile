@@ -25,7 +25,7 @@ DETERMINISTIC := PROPTEST_RNG_SEED=$(PROPTEST_SEED) PROPTEST_DISABLE_FAILURE_PER
 THOROUGH_SCALE ?= 10
 
 .PHONY: help env build demo test lint fmt test-rust test-python stubtest clean \
-	gateway gateway-aarch64 cross-deps cross-build test-aarch64 test-thorough
+	gateway gateway-aarch64 cross-deps cross-build test-aarch64 test-thorough wheel
 
 # aarch64 cross-build (Raspberry Pi Zero 2) with Debian's Rust and cross toolchain, in its own
 # target directory so that it never fights the rustup toolchain's artefacts.
@@ -50,6 +50,17 @@ env: $(ENV_STAMP) ## create the Python environment in .venv
 build: env ## build the extension (release) into .venv
 	VIRTUAL_ENV=$(CURDIR)/$(VENV) $(BIN)/maturin develop --release --quiet 2>&1 \
 		| sed '/^Requirement already satisfied/d'
+
+# The wheel: one file for every CPython from 3.11 on (pyo3's abi3-py311, the stable ABI), with the
+# package data (the DBC, py.typed, _core.pyi, Autoware's message definitions). Built with the
+# interpreter and the features of `make build`, so that it reuses its Cargo artefacts (seconds).
+DIST := dist
+WHEEL_GLOB = $(DIST)/estop-*-cp311-abi3-*_$(1).whl
+
+wheel: env ## build the wheel (release, abi3, x86-64) into dist/
+	rm -f $(call WHEEL_GLOB,x86_64)
+	$(BIN)/maturin build --release --locked --quiet --interpreter $(PY) --out $(DIST)
+	@ls -l $(call WHEEL_GLOB,x86_64)
 
 demo: build ## the main job: simulate the paper's e-stop lane change, write the report
 	$(BIN)/estop demo --out $(OUT)/demo
@@ -82,10 +93,10 @@ test-thorough: build ## property tests from random seeds, THOROUGH_SCALE times t
 # build under qemu: the model-predictive tracking stop (`control.law = "mpc"`) does not keep the
 # 50 Hz command period in an unoptimised build (its pose goes stale and the stop falls back),
 # so the binary tested is the one shipped.
-test-python: build gateway-aarch64 ## pytest + hypothesis (+ the gateway's codec, CLI and SIL tests)
+test-python: build wheel gateway-aarch64 ## pytest + hypothesis (+ the gateway's codec, CLI and SIL tests)
 	cargo build --release --locked -p estop-gateway
 	ESTOP_GATEWAY=$(CURDIR)/target/release/estop-gateway ESTOP_GATEWAY_AARCH64=$(GATEWAY_AARCH64) \
-		$(BIN)/pytest -q
+		ESTOP_WHEEL=$$(ls $(call WHEEL_GLOB,x86_64)) $(BIN)/pytest -q
 
 gateway: ## build the gateway (x86-64, release)
 	cargo build --release --locked -p estop-gateway
@@ -126,7 +137,7 @@ stubtest: build ## check python/estop/_core.pyi against the extension
 
 clean: ## remove build products and the environment
 	cargo clean
-	rm -rf $(VENV) $(OUT) .pytest_cache .mypy_cache .ruff_cache .hypothesis
+	rm -rf $(VENV) $(OUT) $(DIST) .pytest_cache .mypy_cache .ruff_cache .hypothesis
 
 # ---- Benchmarks -------------------------------------------------------------------------------
 # `make bench` runs criterion (short measurement), the Python peers, the Monte Carlo timings, the
