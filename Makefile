@@ -25,13 +25,14 @@ DETERMINISTIC := PROPTEST_RNG_SEED=$(PROPTEST_SEED) PROPTEST_DISABLE_FAILURE_PER
 THOROUGH_SCALE ?= 10
 
 .PHONY: help env build demo test lint fmt test-rust test-python stubtest clean \
-	gateway gateway-aarch64 cross-deps cross-build test-aarch64 test-thorough wheel
+	gateway gateway-aarch64 cross-deps cross-build test-aarch64 test-thorough wheel wheel-aarch64
 
 # aarch64 cross-build (Raspberry Pi Zero 2) with Debian's Rust and cross toolchain, in its own
 # target directory so that it never fights the rustup toolchain's artefacts.
 CROSS_TARGET := aarch64-unknown-linux-gnu
 CROSS_DIR := $(CURDIR)/target/cross
-CROSS_CARGO := RUSTC=/usr/bin/rustc CARGO_TARGET_DIR=$(CROSS_DIR) /usr/bin/cargo
+CROSS_ENV := RUSTC=/usr/bin/rustc CARGO_TARGET_DIR=$(CROSS_DIR)
+CROSS_CARGO := $(CROSS_ENV) /usr/bin/cargo
 CROSS_PKGS := rustc-web cargo-web libstd-rust-web-dev:arm64 libc6:arm64 gcc-aarch64-linux-gnu \
 	libc6-dev-arm64-cross qemu-user-static
 GATEWAY_AARCH64 := $(CROSS_DIR)/$(CROSS_TARGET)/release/estop-gateway
@@ -131,6 +132,41 @@ cross-build: cross-deps
 test-aarch64: cross-build ## the gateway's, the supervisor's and estop-core's tests under qemu-aarch64-static
 	$(DETERMINISTIC) $(CROSS_CARGO) test --profile optimised-test --locked --target $(CROSS_TARGET) \
 		-p estop-gateway -p estop-supervisor -p estop-core --lib --bins
+
+# The wheel for the Pi (aarch64), cross-built like the gateway with Debian's Rust and cross
+# toolchain (abi3: no aarch64 interpreter is needed to build it), then installed and imported
+# under qemu-aarch64-static (tests/wheel_aarch64.py) by Debian's arm64 CPython 3.11 with numpy's
+# aarch64 wheel (PyPI, the pinned version). That CPython is unpacked from its Debian packages into
+# target/cross/python, not installed: python3:arm64 would replace the machine's own python3.
+AARCH64_PY_DEBS := python3.11-minimal libpython3.11-minimal libpython3.11-stdlib libexpat1 \
+	zlib1g libffi8 libbz2-1.0 liblzma5 libuuid1 libcrypt1
+AARCH64_ROOT := $(CROSS_DIR)/python/root
+AARCH64_SITE := $(CROSS_DIR)/python/site-packages
+AARCH64_LIBS := $(AARCH64_ROOT)/lib/aarch64-linux-gnu:$(AARCH64_ROOT)/usr/lib/aarch64-linux-gnu
+AARCH64_PY := $(AARCH64_ROOT)/usr/bin/python3.11
+# The wheels a Debian 12 / Raspberry Pi OS 12 aarch64 (glibc 2.36) installs (pip's --platform
+# takes each tag literally).
+AARCH64_PLATFORMS := $(foreach v,$(shell seq 17 36),--platform manylinux_2_$(v)_aarch64)
+
+$(AARCH64_PY):
+	rm -rf $(CROSS_DIR)/python
+	mkdir -p $(CROSS_DIR)/python/debs
+	cd $(CROSS_DIR)/python/debs && apt-get download -qq $(addsuffix :arm64,$(AARCH64_PY_DEBS))
+	for deb in $(CROSS_DIR)/python/debs/*.deb; do dpkg-deb -x "$$deb" $(AARCH64_ROOT); done
+
+wheel-aarch64: cross-deps env $(AARCH64_PY) ## the wheel for the Pi (aarch64, abi3) into dist/, imported under qemu
+	rm -f $(call WHEEL_GLOB,aarch64)
+	$(CROSS_ENV) CARGO=/usr/bin/cargo $(BIN)/maturin build --release --locked --quiet \
+		--target $(CROSS_TARGET) --out $(DIST)
+	rm -rf $(AARCH64_SITE)
+	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps --only-binary=:all: \
+		--target $(AARCH64_SITE) --implementation cp --python-version 3.11 \
+		$(AARCH64_PLATFORMS) $$(grep '^numpy==' requirements-dev.txt) \
+		$$(ls $(call WHEEL_GLOB,aarch64))
+	run=$$(mktemp -d) && trap 'rm -rf "$$run"' EXIT && cd "$$run" && \
+		LD_LIBRARY_PATH=$(AARCH64_LIBS) qemu-aarch64-static $(AARCH64_PY) -I -S \
+		$(CURDIR)/tests/wheel_aarch64.py $(AARCH64_SITE)
+	@ls -l $(call WHEEL_GLOB,aarch64)
 
 stubtest: build ## check python/estop/_core.pyi against the extension
 	$(PY) -m mypy.stubtest estop._core
