@@ -49,6 +49,8 @@ $(ENV_STAMP): requirements-dev.txt
 env: $(ENV_STAMP) ## create the Python environment in .venv
 
 build: env ## build the extension (release) into .venv
+	@# a version-specific extension left by an older build would shadow _core.abi3.so
+	rm -f python/estop/_core.cpython-*.so
 	VIRTUAL_ENV=$(CURDIR)/$(VENV) $(BIN)/maturin develop --release --quiet 2>&1 \
 		| sed '/^Requirement already satisfied/d'
 
