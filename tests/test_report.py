@@ -15,7 +15,8 @@ from matplotlib.figure import Figure
 
 import estop
 from estop import report_reliability, report_summary
-from estop.campaign import Setup, run_campaign
+from estop.campaign import run_campaign
+from estop.inputs import Scenario
 from estop.paper_report import _optimal_planning, _sil_section
 from estop.report import Row, Section, render
 from estop.report_reliability import reliability_section
@@ -182,8 +183,8 @@ def test_the_trials_that_show_a_failure_probability_match_the_closed_form() -> N
         assert n == math.ceil(math.log(0.025) / math.log(1.0 - target)), target
 
 
-def _campaign(profile: str, law: str, trials: int) -> tuple[Setup, MonteCarloResult]:
-    setup = Setup(
+def _campaign(profile: str, law: str, trials: int) -> tuple[Scenario, MonteCarloResult]:
+    setup = Scenario(
         name="lane change",
         waypoints=estop.scenarios.lane_change(),
         speed=15.0,
@@ -209,7 +210,7 @@ def test_a_failing_campaign_is_answered_with_the_configuration_that_passes_it(
     assert failing.failure_probability()["failures"] >= 6
     ran: list[tuple[str, str | None, int]] = []
 
-    def run(s: Setup, trials: int) -> MonteCarloResult:
+    def run(s: Scenario, trials: int) -> MonteCarloResult:
         ran.append((s.profile, s.law, trials))
         return run_campaign(s, trials)
 
@@ -240,9 +241,9 @@ def test_a_failing_campaign_is_answered_with_the_configuration_that_passes_it(
 
 def test_a_passing_or_too_small_campaign_runs_nothing_more() -> None:
     setup, small = _campaign("friction_aware", "mpc", 5)
-    ran: list[Setup] = []
+    ran: list[Scenario] = []
 
-    def run(s: Setup, trials: int) -> MonteCarloResult:
+    def run(s: Scenario, trials: int) -> MonteCarloResult:
         ran.append(s)
         return run_campaign(s, trials)
 

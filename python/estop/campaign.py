@@ -1,26 +1,24 @@
-"""A Monte Carlo campaign as the command line and the report run it: the resolved scenario
-(:class:`Setup`), a progress bar (:class:`Progress`), the run itself (:func:`run_campaign`, in
-chunks, locally or on a Dask cluster) and what it reports (:func:`tail_summary`: the summary,
-the tail quantiles, the failure probability and the worst trials, each re-runnable alone)."""
+"""A Monte Carlo campaign as the command line and the report run it, of a resolved scenario
+(:class:`estop.inputs.Scenario`): a progress bar (:class:`Progress`), the run itself
+(:func:`run_campaign`, in chunks, locally or on a Dask cluster) and what it reports
+(:func:`tail_summary`: the summary, the tail quantiles, the failure probability and the worst
+trials, each re-runnable alone)."""
 
 from __future__ import annotations
 
 import re
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
 from typing import Any, TextIO
 
 import numpy as np
-import numpy.typing as npt
 
-from estop._core import Vehicle
+from estop.inputs import Scenario
 from estop.simulation import (
     FIELD_DESCRIPTIONS,
     FIELD_UNITS,
     TRIAL_FIELDS,
     MonteCarloResult,
-    PlantArgument,
     monte_carlo,
 )
 
@@ -35,39 +33,6 @@ WORST_METRICS: tuple[str, ...] = tuple(
     for name in TRIAL_FIELDS[1 : TRIAL_FIELDS.index("failed")]
     if name not in ("stop_x", "stop_y")
 )
-
-
-@dataclass(frozen=True)
-class Setup:
-    """The resolved scenario of a command line (or of a report section)."""
-
-    name: str
-    waypoints: npt.NDArray[np.float64]
-    speed: float
-    profile: str
-    mu: float
-    vehicle: Vehicle
-    seed: int
-    noise: bool
-    plant: PlantArgument
-    #: The path-tracking law (None: ``estop.DEFAULTS["law"]``).
-    law: str | None = None
-    #: The loop that runs the stop: "core" (estop's controller) or "gateway" (the gateway's own
-    #: supervisor, configured by ``gateway_config``: a TOML file, None the shipped defaults),
-    #: with the gateway loop's ``fault`` and ``fault_duration`` (None: their defaults).
-    loop: str = "core"
-    gateway_config: str | None = None
-    fault: str | None = None
-    fault_duration: float | None = None
-
-    def loop_arguments(self) -> dict[str, Any]:
-        """The loop's keyword arguments of ``estop.simulate`` and ``estop.monte_carlo``."""
-        return {
-            "loop": self.loop,
-            "gateway_config": self.gateway_config,
-            "fault": self.fault,
-            "fault_duration": self.fault_duration,
-        }
 
 
 class Progress:
@@ -116,7 +81,7 @@ class ChunkLog:
 
 
 def run_campaign(
-    setup: Setup,
+    setup: Scenario,
     trials: int,
     *,
     traces: bool = False,
@@ -243,7 +208,6 @@ __all__ = [
     "Campaigns",
     "ChunkLog",
     "Progress",
-    "Setup",
     "drawn",
     "run_campaign",
     "tail_summary",

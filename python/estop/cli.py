@@ -46,12 +46,11 @@ from estop.campaign import (
     Campaigns,
     ChunkLog,
     Progress,
-    Setup,
     drawn,
     run_campaign,
     tail_summary,
 )
-from estop.inputs import load_path, load_scenario, load_waypoints
+from estop.inputs import Scenario, load_path, load_scenario, load_waypoints
 from estop.reliability import simulate_at
 from estop.ros import AUTOWARE_TRAJECTORY_TOPIC
 from estop.simulation import (
@@ -196,9 +195,6 @@ def cmd_plan(args: argparse.Namespace) -> int:
 # --- Scenario arguments shared by simulate and monte-carlo ---------------------------------------
 
 
-#: The resolved scenario of a command line (kept under its former name).
-_Setup = Setup
-
 #: Seconds to wait for a Dask scheduler before giving up.
 SCHEDULER_TIMEOUT = 10.0
 
@@ -260,7 +256,9 @@ def _plant(args: argparse.Namespace, vehicle: Vehicle) -> PlantArgument:
     return None
 
 
-def _setup(args: argparse.Namespace, *, default_profile: str, default_speed: float | None) -> Setup:
+def _setup(
+    args: argparse.Namespace, *, default_profile: str, default_speed: float | None
+) -> Scenario:
     name = "lane change"
     waypoints = scenarios.lane_change()
     speed, profile, mu, seed, noise = default_speed, default_profile, float(DEFAULTS["mu"]), 0, True
@@ -296,7 +294,7 @@ def _setup(args: argparse.Namespace, *, default_profile: str, default_speed: flo
         seed = trial[0]
     if args.no_noise:
         noise = False
-    return Setup(
+    return Scenario(
         name=name,
         waypoints=waypoints,
         speed=float(speed),
@@ -505,7 +503,7 @@ def _trial_id(text: str) -> tuple[int, int]:
     return s, i
 
 
-def _describe(setup: Setup) -> dict[str, Any]:
+def _describe(setup: Scenario) -> dict[str, Any]:
     plant = setup.plant
     out: dict[str, Any] = {
         "scenario": setup.name,
@@ -567,7 +565,7 @@ def _limits(args: argparse.Namespace) -> dict[str, float]:
     return verdicts.resolve_limits({k: getattr(args, k, None) for k in verdicts.LIMITS})
 
 
-def _run_simulation(setup: Setup, trial: int | None = None) -> SimResult:
+def _run_simulation(setup: Scenario, trial: int | None = None) -> SimResult:
     return simulate(
         setup.waypoints,
         setup.speed,
@@ -610,7 +608,7 @@ def _m(value: float) -> str:
     return verdicts.format_value(value, "m")
 
 
-def _header(setup: Setup, what: str) -> str:
+def _header(setup: Scenario, what: str) -> str:
     """The first line of a run's summary: what ran, on which plant, with which law."""
     d = _describe(setup)
     return (
@@ -757,7 +755,7 @@ def _write_trials(mc: MonteCarloResult, path: Path) -> None:
     np.savetxt(path, data, delimiter=",", header=names, comments="", fmt="%.17g")
 
 
-def _rerun_command(args: argparse.Namespace, setup: Setup, trial: str) -> str:
+def _rerun_command(args: argparse.Namespace, setup: Scenario, trial: str) -> str:
     """The `estop simulate --trial` line that re-runs one trial of this campaign alone."""
     argv = ["estop", "simulate", "--trial", trial, "--speed", f"{setup.speed!r}"]
     argv += ["--profile", setup.profile, "--mu", f"{setup.mu!r}", "--plant", _plant_kind(args)]
@@ -866,7 +864,7 @@ def cmd_monte_carlo(args: argparse.Namespace) -> int:
 
 
 def _campaign_text(
-    setup: Setup,
+    setup: Scenario,
     mc: MonteCarloResult,
     report: dict[str, Any],
     over: dict[str, int],

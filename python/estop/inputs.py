@@ -13,13 +13,16 @@ import tomllib
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
 
 from estop._core import DEFAULTS, EstopError, PlanningError, Vehicle, arrival_times, plan_stop
 from estop.ros import AUTOWARE_TRAJECTORY_TOPIC, BAG_SUFFIXES, RecordedPath, load_bag_path
+
+if TYPE_CHECKING:
+    from estop.simulation import PlantArgument
 
 
 class InputFileError(EstopError, ValueError):
@@ -151,7 +154,10 @@ def _spacing_error(waypoints: npt.NDArray[np.float64]) -> tuple[int, int, str] |
 
 @dataclass(frozen=True)
 class Scenario:
-    """An e-stop scenario: the safe path, the speed at the trigger and the road."""
+    """An e-stop scenario: the safe path, the speed at the trigger and the road; the vehicle
+    the controller plans for, the seed and the sensor noise; and what simulates it: the plant
+    (``plant=`` of ``estop.simulate``), the tracking law and the loop. A scenario file gives
+    the first part (:func:`load_scenario`); the command line and the report resolve the rest."""
 
     waypoints: npt.NDArray[np.float64]
     speed: float
@@ -161,6 +167,26 @@ class Scenario:
     vehicle: Vehicle = field(default_factory=Vehicle.mkz)
     seed: int = 0
     noise: bool = True
+    #: The simulated plant (None: the paper's plant around ``vehicle``).
+    plant: PlantArgument = None
+    #: The path-tracking law (None: ``estop.DEFAULTS["law"]``).
+    law: str | None = None
+    #: The loop that runs the stop: "core" (estop's controller) or "gateway" (the gateway's own
+    #: supervisor, configured by ``gateway_config``: a TOML file, None the shipped defaults),
+    #: with the gateway loop's ``fault`` and ``fault_duration`` (None: their defaults).
+    loop: str = "core"
+    gateway_config: str | None = None
+    fault: str | None = None
+    fault_duration: float | None = None
+
+    def loop_arguments(self) -> dict[str, Any]:
+        """The loop's keyword arguments of ``estop.simulate`` and ``estop.monte_carlo``."""
+        return {
+            "loop": self.loop,
+            "gateway_config": self.gateway_config,
+            "fault": self.fault,
+            "fault_duration": self.fault_duration,
+        }
 
 
 _TABLES = ("scenario", "vehicle")

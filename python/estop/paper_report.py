@@ -21,7 +21,8 @@ import numpy as np
 
 from estop import figures, scenarios, verdicts
 from estop._core import DEFAULTS, PlantSettings, Vehicle, plan_stop, utilization_bound
-from estop.campaign import Setup, run_campaign
+from estop.campaign import run_campaign
+from estop.inputs import Scenario
 from estop.report import Row, Section, render
 from estop.report_reliability import DEFAULT_PATH as RELIABILITY_PATH
 from estop.report_reliability import reliability_section
@@ -623,7 +624,7 @@ def build_report(
     )
 
     # Monte Carlo (section 4.3).
-    setup = Setup(
+    setup = Scenario(
         name="lane change",
         waypoints=lane,
         speed=15.0,
@@ -640,7 +641,7 @@ def build_report(
     wall = time.perf_counter() - start
     # The realistic campaign runs estop's default configuration (the one that ships) unless
     # another is asked for.
-    realistic_setup = Setup(
+    realistic_setup = Scenario(
         name="lane change",
         waypoints=lane,
         speed=15.0,

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from estop import reliability, verdicts
-from estop.campaign import Setup
+from estop.inputs import Scenario
 
 
 @dataclass(frozen=True)
@@ -33,10 +33,10 @@ class CliTools:
     summary, its re-run command and its scenario of a command line."""
 
     create: Callable[[Path], Path]
-    header: Callable[[Setup, str], str]
-    rerun_command: Callable[[argparse.Namespace, Setup, str], str]
+    header: Callable[[Scenario, str], str]
+    rerun_command: Callable[[argparse.Namespace, Scenario, str], str]
     output_directory: Callable[[str], Path]
-    setup: Callable[..., Setup]
+    setup: Callable[..., Scenario]
 
 
 #: The inputs a failing point's summary shows, in physical units.
@@ -113,7 +113,7 @@ def add_falsify_parser(sub: Any, add_scenario: Any, tools: CliTools) -> None:
     f.set_defaults(func=lambda args: cmd_falsify(args, tools))
 
 
-def kwargs(setup: Setup) -> dict[str, Any]:
+def kwargs(setup: Scenario) -> dict[str, Any]:
     return {
         "seed": setup.seed,
         "profile": setup.profile,
@@ -125,7 +125,7 @@ def kwargs(setup: Setup) -> dict[str, Any]:
     }
 
 
-def _write_point(path: Path, point: reliability.FailurePoint, setup: Setup) -> None:
+def _write_point(path: Path, point: reliability.FailurePoint, setup: Scenario) -> None:
     settings = {k: v for k, v in kwargs(setup).items() if k != "seed"}
     inputs = reliability.campaign_inputs(setup.waypoints, setup.speed, **settings)
     names = [d.name for d in inputs]
@@ -133,7 +133,7 @@ def _write_point(path: Path, point: reliability.FailurePoint, setup: Setup) -> N
     path.write_text(json.dumps(data, indent=2, default=float) + "\n")
 
 
-def _rerun_line(args: argparse.Namespace, setup: Setup, path: Path, tools: CliTools) -> str:
+def _rerun_line(args: argparse.Namespace, setup: Scenario, path: Path, tools: CliTools) -> str:
     line = tools.rerun_command(args, setup, f"{setup.seed}:0")
     # The campaign's arguments, with the point instead of a trial.
     line = line.replace(
@@ -150,7 +150,7 @@ def _inputs_text(point: reliability.FailurePoint) -> str:
 
 
 def cmd_estimate(
-    args: argparse.Namespace, setup: Setup, out: Path, client: Any, tools: CliTools
+    args: argparse.Namespace, setup: Scenario, out: Path, client: Any, tools: CliTools
 ) -> int:
     """``estop monte-carlo --method``: the campaign's failure probability."""
     _create, _header = tools.create, tools.header

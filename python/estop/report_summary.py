@@ -18,7 +18,8 @@ from typing import Any
 
 from estop import tails, verdicts
 from estop._core import DEFAULTS, Vehicle
-from estop.campaign import Setup, run_campaign
+from estop.campaign import run_campaign
+from estop.inputs import Scenario
 from estop.report import Row, Section
 from estop.simulation import MonteCarloResult
 
@@ -89,8 +90,8 @@ def trials_to_show(target: float | None = None) -> int:
 
 def _advice(
     mc: MonteCarloResult,
-    setup: Setup | None,
-    run: Callable[[Setup, int], MonteCarloResult],
+    setup: Scenario | None,
+    run: Callable[[Scenario, int], MonteCarloResult],
 ) -> str:
     """What to do when ``mc`` fails: more trials if none failed, else the first other profile
     and law whose campaign passes (or the best of them)."""
@@ -157,9 +158,9 @@ def _reproduction(rows: Sequence[Row]) -> tuple[str, str, str]:
 
 def summary_section(
     rows: Sequence[Row],
-    campaigns: Sequence[tuple[str, MonteCarloResult, Setup | None]],
+    campaigns: Sequence[tuple[str, MonteCarloResult, Scenario | None]],
     *,
-    run: Callable[[Setup, int], MonteCarloResult] | None = None,
+    run: Callable[[Scenario, int], MonteCarloResult] | None = None,
 ) -> Section:
     """The first section of the report. ``rows`` are every other section's rows;
     ``campaigns`` are (plant in words, campaign, the setup that ran it) for the paper's plant
