@@ -228,12 +228,20 @@ def _peak_rate(result: SimResult) -> float:
     return float(np.max(np.abs(np.gradient(result.steering, result.t))))
 
 
+def _drawn_vehicles(mc: MonteCarloResult) -> list[Vehicle]:
+    """Each trial's vehicle: the paper's, with every parameter of it the trial drew."""
+    nominal = dict(PAPER.as_dict())
+    drawn = [k for k in nominal if k in mc.parameters]
+    return [
+        Vehicle(**{**nominal, **{k: float(mc.parameters[k][i]) for k in drawn}})
+        for i in range(mc.trials)
+    ]
+
+
 def _understeer_text(mc: MonteCarloResult) -> str:
     """How the campaign's peak |e1| follows each drawn plant's understeer gradient."""
-    p = mc.parameters
-    gradient = p["m"] / (p["a"] + p["b"]) * (p["b"] / p["c_af"] - p["a"] / p["c_ar"])
-    v = PAPER
-    nominal = v.m / (v.a + v.b) * (v.b / v.c_af - v.a / v.c_ar)
+    gradient = np.array([drawn.understeer_gradient for drawn in _drawn_vehicles(mc)])
+    nominal = PAPER.understeer_gradient
     if mc.trials < 3:
         return "too few trials to say more."
     r = float(np.corrcoef(gradient, mc.max_lateral_error)[0, 1])
