@@ -59,8 +59,8 @@ def test_every_figure_renders_headless(runs: dict[str, object]) -> None:
         figures.monte_carlo_lateral_errors(mc),
         figures.monte_carlo_tire_forces(mc),
         figures.actuator_comparison([("ideal", base), ("other", c20)]),
-        base.plot().figure,
-        mc.plot().figure,
+        figures.path_over_plan(base).figure,
+        figures.path_over_plan(mc).figure,
     ]
     for fig in made:
         assert isinstance(fig, Figure)

@@ -24,13 +24,13 @@ def _is_type_checking(node: ast.stmt) -> bool:
     )
 
 
-def _imports(path: Path, modules: set[str]) -> set[str]:
+def _imports(path: Path, modules: set[str], *, annotations: bool = False) -> set[str]:
     """The estop modules `path` imports anywhere (functions included), except under
-    ``if TYPE_CHECKING:`` (annotations only, never executed)."""
+    ``if TYPE_CHECKING:`` (annotations only, never executed) unless `annotations`."""
     found: set[str] = set()
 
     def visit(node: ast.AST) -> None:
-        if isinstance(node, ast.stmt) and _is_type_checking(node):
+        if not annotations and isinstance(node, ast.stmt) and _is_type_checking(node):
             return
         if isinstance(node, ast.Import):
             found.update(a.name for a in node.names if a.name in modules)
@@ -47,12 +47,16 @@ def _imports(path: Path, modules: set[str]) -> set[str]:
     return found
 
 
-def import_graph() -> dict[str, set[str]]:
-    """Module → the estop modules it imports (the package itself counts as its __init__)."""
+def import_graph(*, annotations: bool = False) -> dict[str, set[str]]:
+    """Module → the estop modules it imports (the package itself counts as its __init__);
+    with `annotations`, those imported for type annotations only too."""
     files = {f"estop.{p.stem}": p for p in PACKAGE.glob("*.py") if p.stem != "__init__"}
     files["estop"] = PACKAGE / "__init__.py"
     modules = set(files) | {"estop._core"}
-    graph = {name: _imports(path, modules) - {name} for name, path in files.items()}
+    graph = {
+        name: _imports(path, modules, annotations=annotations) - {name}
+        for name, path in files.items()
+    }
     # `import estop.x` runs estop/__init__ first, which every module does through `from estop
     # import …`; the package's own imports are its __init__'s, not a cycle through it.
     return {name: deps - {"estop"} for name, deps in graph.items()}
@@ -92,6 +96,28 @@ def test_the_package_has_no_import_cycle() -> None:
     assert "estop.simulation" in graph
     assert "estop.campaign" in graph
     assert find_cycle(graph) is None, find_cycle(graph)
+
+
+def test_the_package_has_no_import_cycle_even_through_annotations() -> None:
+    """A cycle that only annotations close is still two modules that know each other."""
+    graph = import_graph(annotations=True)
+    assert find_cycle(graph) is None, find_cycle(graph)
+
+
+#: The modules that run and describe stops, and those that show them.
+MODELS = ("simulation", "campaign", "inputs", "scenarios", "tails", "executor", "reliability")
+VIEWS = ("figures", "report", "report_summary", "report_reliability", "paper_report", "cli")
+
+
+def test_the_views_know_the_model_not_the_reverse() -> None:
+    graph = import_graph(annotations=True)
+    assert "estop.simulation" in graph["estop.figures"]
+    for model in MODELS:
+        shown = {f"estop.{view}" for view in VIEWS} & graph[f"estop.{model}"]
+        assert not shown, (model, shown)
+    # A result draws itself through the figures, never by a method of its own.
+    assert not hasattr(simulation.SimResult, "plot")
+    assert not hasattr(simulation.MonteCarloResult, "plot")
 
 
 def test_the_report_uses_the_campaign_module_not_the_command_line() -> None:

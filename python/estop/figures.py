@@ -23,11 +23,10 @@ from estop._core import (
     plan_stop,
     utilization_bound,
 )
+from estop.simulation import MonteCarloResult, SimResult
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
-
-    from estop.simulation import MonteCarloResult, SimResult
 
 #: Samples per second used to draw trajectories.
 SAMPLE_RATE = 200.0
@@ -326,6 +325,21 @@ def draw_monte_carlo_paths(ax: Axes, mc: MonteCarloResult) -> None:
     ax.autoscale_view()
     ax.set(xlabel="x (m)", ylabel="y (m)")
     ax.legend(fontsize="small", loc="upper left")
+
+
+def path_over_plan(result: SimResult | MonteCarloResult, ax: Axes | None = None) -> Axes:
+    """A result's paths over its plan onto ``ax`` (None: a new Axes), which it returns: a run's
+    driven path (Figure 7's top view) or every kept trace of a campaign (Figure 12)."""
+    target = axes(ax)
+    if isinstance(result, MonteCarloResult):
+        draw_monte_carlo_paths(target, result)
+    elif isinstance(result, SimResult):
+        draw_path(target, result)
+    else:
+        raise TypeError(
+            f"`result`: expected a SimResult or a MonteCarloResult, got {type(result).__name__}"
+        )
+    return target
 
 
 def monte_carlo_paths(mc: MonteCarloResult, *, name: str | None = None) -> Figure:

@@ -28,7 +28,7 @@ import os
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -47,9 +47,6 @@ from estop._core import (
     run_monte_carlo,
     run_trial,
 )
-
-if TYPE_CHECKING:
-    from matplotlib.axes import Axes
 
 _FloatArray = npt.NDArray[np.float64]
 
@@ -268,14 +265,6 @@ class SimResult:
         """Write the time series as a compressed NumPy archive, one array per column."""
         path = _path(path)
         np.savez_compressed(path, allow_pickle=False, **self._columns)
-
-    def plot(self, ax: Axes | None = None) -> Axes:
-        """Plot the driven path over the planned one (Figure 7's top view); returns the Axes."""
-        from estop.figures import axes, draw_path
-
-        target = axes(ax)
-        draw_path(target, self)
-        return target
 
     def __repr__(self) -> str:
         s = self.summary
@@ -907,14 +896,6 @@ class MonteCarloResult:
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
-
-    def plot(self, ax: Axes | None = None) -> Axes:
-        """Plot every kept trace's path over the plan (Figure 12); returns the Axes."""
-        from estop.figures import axes, draw_monte_carlo_paths
-
-        target = axes(ax)
-        draw_monte_carlo_paths(target, self)
-        return target
 
     def __repr__(self) -> str:
         s = self.summary()
