@@ -9,7 +9,7 @@
 //! [`SLOW_FRACTION`] of the fastest hold the curvature of the last faster sample. κ′ is the
 //! central difference of κ on the grid.
 
-use crate::planning::trajectory::{Trajectory, cross};
+use crate::planning::trajectory::{Trajectory, signed_curvature};
 
 /// Samples per segment of the reference trajectory.
 pub(crate) const SAMPLES_PER_SEGMENT: usize = 16;
@@ -96,8 +96,9 @@ fn samples(trajectory: &Trajectory, per_segment: usize) -> (Vec<f64>, Vec<f64>, 
         for k in first..=per_segment {
             if let Some(s) = trajectory.segment_state(i, h * k as f64) {
                 let v = s.speed();
+                // Eq. (17) at every moving sample, however slow: the slow ones are held below.
                 let kappa = if v > 0.0 {
-                    cross(&s.velocity, &s.acceleration) / (v * v * v)
+                    signed_curvature(&s.velocity, &s.acceleration, v, f64::INFINITY)
                 } else {
                     0.0
                 };
