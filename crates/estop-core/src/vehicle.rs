@@ -149,6 +149,14 @@ impl Vehicle {
         (weight * self.b / l, weight * self.a / l)
     }
 
+    /// Longitudinal load transfer m h a_x / L in N: the normal load the rear axle gains and
+    /// the front axle loses at longitudinal acceleration `longitudinal` (m/s²; braking,
+    /// a_x < 0, loads the front axle). Linear in a_x: its value at 1 m/s² is the transfer per
+    /// unit acceleration.
+    pub fn load_transfer(&self, longitudinal: f64) -> f64 {
+        self.m * self.cg_height * longitudinal / self.wheelbase()
+    }
+
     /// Every parameter with its name (the field's: the Python keywords of `estop.Vehicle` and
     /// the keys of the gateway's `[vehicle]` table), in the order of the fields.
     pub fn parameters(&self) -> [(&'static str, f64); 14] {
@@ -265,6 +273,26 @@ mod tests {
         let (f, r) = v.static_axle_loads();
         assert!((f + r - v.m * crate::GRAVITY).abs() < 1e-9);
         assert!(v.understeer_gradient() > 0.0, "the MKZ understeers");
+    }
+
+    #[test]
+    fn braking_moves_load_to_the_front_axle_and_keeps_the_weight() {
+        // The moment balance about the rear contact patch: F_z,f L = m g b − m h a_x.
+        let v = Vehicle::mkz();
+        let (front, rear) = v.static_axle_loads();
+        let braking = -4.0;
+        let transfer = v.load_transfer(braking);
+        assert!(transfer < 0.0, "braking unloads the rear axle");
+        let l = v.wheelbase();
+        let front_loaded = front - transfer;
+        assert!(
+            (front_loaded * l - v.m * (crate::GRAVITY * v.b - v.cg_height * braking)).abs() < 1e-6
+        );
+        assert!((front_loaded + rear + transfer - v.m * crate::GRAVITY).abs() < 1e-9);
+        assert!(
+            (v.load_transfer(1.0) * braking - transfer).abs() < 1e-9,
+            "linear in a_x"
+        );
     }
 
     #[test]

@@ -132,7 +132,7 @@ pub fn loaded_axle_utilization(
     mu: f64,
 ) -> AxleUtilization {
     let l = vehicle.wheelbase();
-    let transfer = vehicle.m * vehicle.cg_height * longitudinal / l;
+    let transfer = vehicle.load_transfer(longitudinal);
     let (fz_front, fz_rear) = vehicle.static_axle_loads();
     let fx = vehicle.m * longitudinal;
     let fy = vehicle.m * lateral;

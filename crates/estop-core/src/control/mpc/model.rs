@@ -30,16 +30,16 @@
 //! a_y = v ψ̇ with ψ̇ = ė₂ + κ v (linearised about the predicted ė₂ and v̄), split between the
 //! axles by the steady-state moment balance, F_y,f = m a_y b / L and F_y,r = m a_y a / L (the
 //! planner's per-axle model, `planning::friction`); braking split by the front share s,
-//! F_x,f = −s m a, F_x,r = −(1 − s) m a; the normal loads with the longitudinal transfer,
-//! F_z,f = m (g b + h a)/L, F_z,r = m (g a − h a)/L. (The force of a linear tyre at the
-//! measured slip would overstate what a saturating tyre transmits, and so the circle's use.)
+//! F_x,f = −s m a, F_x,r = −(1 − s) m a; the normal loads with the longitudinal transfer
+//! ([`Vehicle::static_axle_loads`], [`Vehicle::load_transfer`]), F_z,f = m (g b + h a)/L,
+//! F_z,r = m (g a − h a)/L. (The force of a linear tyre at the measured slip would overstate
+//! what a saturating tyre transmits, and so the circle's use.)
 //! All are affine in x, so each facet of a polygon inscribed in an axle's friction circle,
 //! cos θ F_x + sin θ F_y ≤ c μ F_z, is one linear row; lowering v lowers a_y, which is how the
 //! QP sees that braking earlier frees lateral force.
 
 use nalgebra::{SMatrix, SVector};
 
-use crate::GRAVITY;
 use crate::control::discrete_riccati::zero_order_hold;
 use crate::control::lag_model::{self, LagModel, SteeringActuatorModel};
 use crate::control::path_model::PathModel;
@@ -370,7 +370,6 @@ impl AxleForces {
             a,
             b,
             m,
-            cg_height,
             front_brake_share,
             ..
         } = *vehicle;
@@ -378,19 +377,13 @@ impl AxleForces {
         let v_bar = bar[SPEED].max(0.0);
         // ψ̇ = ė₂ + κ v about (ė₂, v̄):  a_y = v ψ̇ ≈ v̄ ė₂ + (2 κ v̄ + ė₂,bar) v − v̄ (ė₂,bar + κ v̄).
         let r_bar = bar[3] + curvature * v_bar;
+        let (fz_front, fz_rear) = vehicle.static_axle_loads();
+        // The deceleration a is −a_x: per unit of it the front gains what the rear gains per
+        // unit of a_x.
+        let transfer = vehicle.load_transfer(1.0);
         let (brake_share, lateral_share, fz_deceleration, fz_constant) = match axle {
-            Axle::Front => (
-                front_brake_share,
-                m * b / l,
-                m * cg_height / l,
-                m * GRAVITY * b / l,
-            ),
-            Axle::Rear => (
-                1.0 - front_brake_share,
-                m * a / l,
-                -m * cg_height / l,
-                m * GRAVITY * a / l,
-            ),
+            Axle::Front => (front_brake_share, m * b / l, transfer, fz_front),
+            Axle::Rear => (1.0 - front_brake_share, m * a / l, -transfer, fz_rear),
         };
         AxleForces {
             fx_deceleration: -brake_share * m,
@@ -469,6 +462,7 @@ impl AxleForces {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::GRAVITY;
     use crate::control::lag_model::steady_state_vector;
 
     fn vehicle() -> Vehicle {
