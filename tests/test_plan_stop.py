@@ -105,6 +105,9 @@ def test_reported_peaks_match_dense_sampling(lane_change: npt.NDArray[np.float64
     assert plan.peak_acceleration == pytest.approx(acc.max(), rel=1e-6)
     assert plan.peak_acceleration >= acc.max() - 1e-12
     assert plan.peak_friction_utilization == pytest.approx(acc.max() / (G * plan.mu), rel=1e-6)
+    # The whole vehicle's eq. (20) along the plan is the peak's own formula, sample by sample.
+    assert np.array_equal(plan.friction_utilization(t), acc / (G * plan.mu))
+    assert plan.peak_friction_utilization >= plan.friction_utilization(t).max() - 1e-12
     front, rear = plan.axle_utilization(t)
     assert plan.peak_front_utilization == pytest.approx(front.max(), rel=1e-6)
     assert plan.peak_rear_utilization == pytest.approx(rear.max(), rel=1e-6)

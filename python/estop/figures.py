@@ -101,8 +101,7 @@ def speed_profiles(plans: Sequence[Plan]) -> Figure:
         t = _times(plan.trajectory)
         label = f"{plan.speed:g} m/s {plan.profile}"
         ax_v.plot(t, plan.trajectory.speed(t), label=label)
-        acc = np.linalg.norm(plan.trajectory.sample(t).acceleration, axis=1)
-        ax_a.plot(t, acc / (GRAVITY * plan.mu), label=label)
+        ax_a.plot(t, plan.friction_utilization(t), label=label)
     ax_a.axhline(1.0, color="r", lw=0.8, ls=":", label="friction limit")
     ax_v.set(ylabel="speed (m/s)", title="Planned speed")
     ax_a.set(xlabel="time (s)", ylabel=r"$|a| / \mu g$", title="Friction utilisation (eq. 20)")

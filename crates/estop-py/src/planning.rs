@@ -704,6 +704,24 @@ impl PyPlan {
             .map(PyFrictionAware::from)
     }
 
+    /// |a(t)| / (μ g) at times `t`: eq. (20) for the whole vehicle, whose peak is
+    /// `peak_friction_utilization`.
+    fn friction_utilization<'py>(
+        &self,
+        py: Python<'py>,
+        t: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let mu = self.inner.friction.mu;
+        let utilization: Vec<f64> = checked_times(t)?
+            .iter()
+            .map(|&ti| {
+                let s = self.inner.trajectory.state(ti);
+                friction::vehicle_utilization(s.acceleration_magnitude(), mu)
+            })
+            .collect();
+        Ok(to_array1(py, &utilization))
+    }
+
     /// Per-axle utilisation (front, rear) at times `t`, with static loads or, with
     /// `load_transfer=True`, with the longitudinal load transfer.
     #[pyo3(signature = (t, *, load_transfer = false))]

@@ -25,6 +25,12 @@ pub fn check_mu(mu: f64) -> Result<f64> {
     Ok(mu)
 }
 
+/// Eq. (20) for the vehicle as a whole: |a| / (μ g) of a planned acceleration of magnitude
+/// `acceleration` (m/s²).
+pub fn vehicle_utilization(acceleration: f64, mu: f64) -> f64 {
+    acceleration / (mu * GRAVITY)
+}
+
 /// Eq. (20) for one axle: √(F_x² + F_y²) / (μ F_z); infinite if the axle carries no load.
 pub fn axle_utilization(fx: f64, fy: f64, fz: f64, mu: f64) -> f64 {
     if fz <= 0.0 {
@@ -274,7 +280,7 @@ impl FrictionReport {
         });
         Ok(FrictionReport {
             mu,
-            peak_utilization: peak_acceleration / (mu * GRAVITY),
+            peak_utilization: vehicle_utilization(peak_acceleration, mu),
             peak_acceleration,
             peak_acceleration_time,
             peak_lateral_acceleration,
