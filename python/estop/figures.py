@@ -23,11 +23,10 @@ from estop._core import (
     plan_stop,
     utilization_bound,
 )
+from estop.simulation import MonteCarloResult, SimResult
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
-
-    from estop.simulation import MonteCarloResult, SimResult
 
 #: Samples per second used to draw trajectories.
 SAMPLE_RATE = 200.0
@@ -102,8 +101,7 @@ def speed_profiles(plans: Sequence[Plan]) -> Figure:
         t = _times(plan.trajectory)
         label = f"{plan.speed:g} m/s {plan.profile}"
         ax_v.plot(t, plan.trajectory.speed(t), label=label)
-        acc = np.linalg.norm(plan.trajectory.sample(t).acceleration, axis=1)
-        ax_a.plot(t, acc / (GRAVITY * plan.mu), label=label)
+        ax_a.plot(t, plan.friction_utilization(t), label=label)
     ax_a.axhline(1.0, color="r", lw=0.8, ls=":", label="friction limit")
     ax_v.set(ylabel="speed (m/s)", title="Planned speed")
     ax_a.set(xlabel="time (s)", ylabel=r"$|a| / \mu g$", title="Friction utilisation (eq. 20)")
@@ -326,6 +324,21 @@ def draw_monte_carlo_paths(ax: Axes, mc: MonteCarloResult) -> None:
     ax.autoscale_view()
     ax.set(xlabel="x (m)", ylabel="y (m)")
     ax.legend(fontsize="small", loc="upper left")
+
+
+def path_over_plan(result: SimResult | MonteCarloResult, ax: Axes | None = None) -> Axes:
+    """A result's paths over its plan onto ``ax`` (None: a new Axes), which it returns: a run's
+    driven path (Figure 7's top view) or every kept trace of a campaign (Figure 12)."""
+    target = axes(ax)
+    if isinstance(result, MonteCarloResult):
+        draw_monte_carlo_paths(target, result)
+    elif isinstance(result, SimResult):
+        draw_path(target, result)
+    else:
+        raise TypeError(
+            f"`result`: expected a SimResult or a MonteCarloResult, got {type(result).__name__}"
+        )
+    return target
 
 
 def monte_carlo_paths(mc: MonteCarloResult, *, name: str | None = None) -> Figure:

@@ -21,7 +21,8 @@ import numpy as np
 
 from estop import figures, scenarios, verdicts
 from estop._core import DEFAULTS, PlantSettings, Vehicle, plan_stop, utilization_bound
-from estop.campaign import Setup, run_campaign
+from estop.campaign import run_campaign
+from estop.inputs import Scenario
 from estop.report import Row, Section, render
 from estop.report_reliability import DEFAULT_PATH as RELIABILITY_PATH
 from estop.report_reliability import reliability_section
@@ -227,12 +228,20 @@ def _peak_rate(result: SimResult) -> float:
     return float(np.max(np.abs(np.gradient(result.steering, result.t))))
 
 
+def _drawn_vehicles(mc: MonteCarloResult) -> list[Vehicle]:
+    """Each trial's vehicle: the paper's, with every parameter of it the trial drew."""
+    nominal = dict(PAPER.as_dict())
+    drawn = [k for k in nominal if k in mc.parameters]
+    return [
+        Vehicle(**{**nominal, **{k: float(mc.parameters[k][i]) for k in drawn}})
+        for i in range(mc.trials)
+    ]
+
+
 def _understeer_text(mc: MonteCarloResult) -> str:
     """How the campaign's peak |e1| follows each drawn plant's understeer gradient."""
-    p = mc.parameters
-    gradient = p["m"] / (p["a"] + p["b"]) * (p["b"] / p["c_af"] - p["a"] / p["c_ar"])
-    v = PAPER
-    nominal = v.m / (v.a + v.b) * (v.b / v.c_af - v.a / v.c_ar)
+    gradient = np.array([drawn.understeer_gradient for drawn in _drawn_vehicles(mc)])
+    nominal = PAPER.understeer_gradient
     if mc.trials < 3:
         return "too few trials to say more."
     r = float(np.corrcoef(gradient, mc.max_lateral_error)[0, 1])
@@ -623,7 +632,7 @@ def build_report(
     )
 
     # Monte Carlo (section 4.3).
-    setup = Setup(
+    setup = Scenario(
         name="lane change",
         waypoints=lane,
         speed=15.0,
@@ -640,7 +649,7 @@ def build_report(
     wall = time.perf_counter() - start
     # The realistic campaign runs estop's default configuration (the one that ships) unless
     # another is asked for.
-    realistic_setup = Setup(
+    realistic_setup = Scenario(
         name="lane change",
         waypoints=lane,
         speed=15.0,
