@@ -1008,7 +1008,8 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser(
         "simulate",
         help="simulate one e-stop in closed loop and judge it against limits",
-        description="Simulate one e-stop in closed loop (plan, 500 Hz LQR tracking, plant) and "
+        description="Simulate one e-stop in closed loop (plan, 500 Hz path tracking by --law, "
+        "plant) and "
         "judge it against the limits below; with --trial, re-run one trial of a campaign.",
         epilog=verdicts.EXIT_CODES_TEXT,
         formatter_class=formatter,
