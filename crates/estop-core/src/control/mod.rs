@@ -20,6 +20,7 @@
 //! * [`longitudinal`]: eq. (12) feed-forward + PID to brake torque;
 //! * [`straight_stop`]: the jerk-limited straight stop of every fallback;
 //! * [`tracking_loss`]: when tracking counts as lost, and the stop then ends straight;
+//! * [`status`]: what the controller did at a step, and why a measurement was rejected;
 //! * [`controller`]: the per-step controller tying them together.
 
 pub mod controller;
@@ -35,6 +36,7 @@ pub mod mpc;
 pub mod path_model;
 pub mod reference;
 pub mod riccati;
+pub mod status;
 pub mod steering;
 pub mod steering_identification;
 pub mod straight_stop;
@@ -43,7 +45,7 @@ pub mod tracking_loss;
 #[cfg(test)]
 mod closed_loop_check;
 
-pub use controller::{Controller, ControllerConfig, Fault, Status};
+pub use controller::{Controller, ControllerConfig};
 pub use feedforward::{steering_feedforward, steering_feedforward_checked};
 pub use gain_schedule::{GainSchedule, default_speeds};
 pub use lag_lqr::{LagLqrSchedule, LagLqrWeights, lag_lqr_gain};
@@ -59,6 +61,7 @@ pub use reference::{
     ErrorStates, PathPoint, ReferenceConfig, ReferenceTracker, error_states, path_point,
 };
 pub use riccati::{CareSolution, solve_care};
+pub use status::{Fault, Status};
 pub use steering::{SteeringLimiter, SteeringLimits, steering_wheel_angle};
 pub use straight_stop::{StraightStop, StraightStopSettings};
 pub use tracking_loss::{LossCause, TrackingLossMonitor, TrackingLossSettings};

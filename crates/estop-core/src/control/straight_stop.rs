@@ -18,8 +18,9 @@
 //! braking model [`Vehicle::brake_torque_for`] (η the brake efficiency the vehicle assumes).
 //! Throttle is zero; the road-wheel angle is held at its value at the start.
 
+use super::status::Status;
 use super::steering::steering_wheel_angle;
-use super::{Command, Status, Tracking};
+use super::{Command, Tracking};
 use crate::error::{Domain, Error, Result, finite, positive};
 use crate::vehicle::Vehicle;
 
