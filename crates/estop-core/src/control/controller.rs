@@ -1,27 +1,24 @@
 //! The path-tracking controller: one step maps a [`Measurement`] at time `now` to a
-//! [`Command`] (sections 2.2, 3.1 and 3.3).
+//! [`Command`] (sections 2.2, 3.1 and 3.3). [`Controller::step`] is a pipeline:
 //!
-//! Each step, in order:
-//!
-//! 1. checks the time and the measurement (see *Safe behaviour* below);
-//! 2. runs the lateral-velocity Kalman filter ([`crate::estimation`]): predict over the step
-//!    with the measured road-wheel angle and speed, update with the yaw and yaw rate;
-//! 3. finds the closest point on the trajectory ([`super::reference`]) and the error states
-//!    x = [e₁, ė₁, e₂, ė₂] from the filtered yaw, yaw rate and v_y;
-//! 4. steering and braking by the law of `ControllerConfig::law` ([`Law`]):
-//!    * [`Law::Lqr`] (the default): δ = −K(v) x + δ_ff(v, κ, k₃) (eq. 15, 18-19) with K from
-//!      the [`GainSchedule`]; braking by eq. (12) on the planned speed and acceleration at the
-//!      closest point ([`super::longitudinal`]);
-//!    * [`Law::LagLqr`]: the command's rate from the lag-augmented LQR ([`super::lag_lqr`]);
-//!      braking by eq. (12);
-//!    * [`Law::Mpc`]: the command's rate and the deceleration from the model-predictive law
-//!      ([`super::mpc`], one solve every `mpc.period`, the plan in force in between); a step
-//!      whose solve failed takes the fallback law's command ([`Status::SolverFallback`]), and
-//!      below `mpc.min_speed` the fallback law and eq. (12) finish the stop;
-//!
-//!    the steering limited in angle and rate ([`super::steering`]) and converted to the
-//!    steering-wheel angle; below `steering_hold_speed` the steering is held (at standstill it
-//!    moves nothing but the tyres); zero throttle.
+//! 1. **admission**: the time and the measurement are checked (see *Safe behaviour* below);
+//! 2. **reference**: the lateral-velocity Kalman filter ([`crate::estimation`]) predicts over
+//!    the step with the measured road-wheel angle and speed and updates with the yaw and yaw
+//!    rate; the closest point on the trajectory ([`super::reference`]) and the error states
+//!    x = [e₁, ė₁, e₂, ė₂] follow from the filtered yaw, yaw rate and v_y;
+//! 3. **tracking-loss guard** ([`super::tracking_loss`]): once tracking is lost, the rest of
+//!    the stop is the lost-tracking stop (below) and steps 4 to 6 no longer run;
+//! 4. **law** (`ControllerConfig::law`, each law with its own state in the private
+//!    `tracking_law` module): the LQR (eq. 15, 18-19), the lag-augmented LQR or the
+//!    model-predictive law asks for a steering angle and says how the stop brakes (after a
+//!    failed solve the MPC's fallback law steers, with [`Status::SolverFallback`]);
+//! 5. **longitudinal**: eq. (12) on the planned speed and acceleration at the closest point
+//!    ([`super::longitudinal`]), or the model-predictive law's deceleration; at the end of the
+//!    plan, the brake held at standstill;
+//! 6. **limits**: the steering limited in angle and rate ([`super::steering`]) and converted
+//!    to the steering-wheel angle (below `steering_hold_speed` the feedback laws hold it: at
+//!    standstill it moves nothing but the tyres); zero throttle; a non-finite value falls
+//!    back (below).
 //!
 //! `step` reads no clock (time is the argument, seconds since the trigger — the trajectory's
 //! t = 0), works on fixed-size matrices only, never allocates and never panics.
@@ -59,26 +56,24 @@
 //! plant applies its own true vehicle's.
 
 use super::gain_schedule::GainSchedule;
-use super::lag_lqr::{LagLqrSchedule, LagLqrWeights};
-use super::lag_model::{SteeringActuatorModel, Vector6, steady_state_vector};
+use super::lag_lqr::LagLqrWeights;
+use super::lag_model::SteeringActuatorModel;
 use super::law::Law;
 use super::longitudinal::{LongitudinalConfig, LongitudinalController};
-use super::mpc::{Mpc, MpcInput, MpcPlan, MpcSettings, MpcTables, SolveFailure};
-use super::reference::{
-    ErrorStates, PathPoint, ReferenceConfig, ReferenceTracker, error_states, path_point,
-};
+use super::mpc::{Mpc, MpcPlan, MpcSettings, MpcTables};
+use super::reference::{ErrorStates, PathPoint, ReferenceConfig, ReferenceTracker, error_states};
 use super::status::{Fault, Status};
 use super::steering::{SteeringLimiter, SteeringLimits, steering_wheel_angle};
 use super::straight_stop::{StraightStop, StraightStopSettings};
+use super::tracking_law::{Braking, LawDesign, LawInput, TrackingLaw};
 use super::tracking_loss::{
     LossCause, TrackingLossMonitor, TrackingLossSettings, TrackingSample, friction_limited_steering,
 };
-use super::{Command, Measurement, Tracking, feedforward::steering_feedforward};
+use super::{Command, Measurement, Tracking};
 use crate::error::{Domain, Error, Result, positive};
 use crate::estimation::{KalmanConfig, LateralVelocityFilter};
 use crate::planning::{MAX_SPEED, Point, Trajectory};
 use crate::vehicle::Vehicle;
-use nalgebra::Vector4;
 
 /// Largest plausible |coordinate| of a position, m.
 const MAX_COORDINATE: f64 = 1e7;
@@ -119,6 +114,18 @@ impl Observation {
             lateral_velocity: self.lateral_velocity,
         }
     }
+}
+
+/// Who commands the stop: the law, or the straight stop and why.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Mode {
+    /// The law follows the plan.
+    Tracking,
+    /// A measurement (or a computed value) was rejected: the straight stop until a valid
+    /// measurement arrives.
+    Rejected(StraightStop),
+    /// Tracking was lost: the straight stop for the rest of the stop.
+    Lost(LossCause, StraightStop),
 }
 
 /// Settings of the [`Controller`]; `Default` gives the MKZ values.
@@ -257,28 +264,20 @@ pub struct Controller {
     config: ControllerConfig,
     tracker: ReferenceTracker,
     filter: LateralVelocityFilter,
-    limiter: SteeringLimiter,
+    monitor: TrackingLossMonitor,
+    law: TrackingLaw,
     longitudinal: LongitudinalController,
+    limiter: SteeringLimiter,
+    mode: Mode,
     last_time: Option<f64>,
     last_position: Option<Point>,
     last_command: Command,
-    /// The straight stop while measurements are rejected or tracking is lost (None while
-    /// tracking).
-    straight_stop: Option<StraightStop>,
-    monitor: TrackingLossMonitor,
-    /// Set once tracking is lost: the rest of the stop is the lost-tracking stop.
-    lost: Option<LossCause>,
-    /// The lag-augmented gains (for [`Law::LagLqr`]).
-    lag: Option<LagLqrSchedule>,
-    /// The steady-state command of the last lag-augmented step.
-    lag_steady: Option<f64>,
-    /// The model-predictive law's state (for [`Law::Mpc`]; boxed: its tables and workspace).
-    mpc: Option<Box<Mpc>>,
 }
 
 impl Controller {
     /// A controller for `vehicle` following `trajectory` (t = 0 at the trigger) with the gains
-    /// of `schedule`. With [`Law::Mpc`] this builds the MPC's tables (about 1 ms on x86): see
+    /// of `schedule` (the LQR's, and the MPC's when it falls back to the LQR). With
+    /// [`Law::Mpc`] this builds the MPC's tables (about 1 ms on x86): see
     /// [`Controller::with_mpc_tables`] to build them once.
     pub fn new(
         vehicle: Vehicle,
@@ -332,33 +331,15 @@ impl Controller {
         let tracker = ReferenceTracker::new(&trajectory, config.reference)?;
         let filter = LateralVelocityFilter::new(&vehicle, config.estimator)?;
         let longitudinal = LongitudinalController::new(config.longitudinal, &vehicle)?;
-        let needs_lag = config.law == Law::LagLqr
-            || (config.law == Law::Mpc && config.mpc.fallback == Law::LagLqr);
-        let lag = if needs_lag {
-            Some(LagLqrSchedule::new(
-                &vehicle,
-                &config.steering_actuator,
-                &config.lag_lqr,
-            )?)
-        } else {
-            None
+        let design = LawDesign {
+            law: config.law,
+            vehicle: &vehicle,
+            mu: config.mu,
+            actuator: &config.steering_actuator,
+            lag_lqr: &config.lag_lqr,
+            mpc: config.mpc,
         };
-        let mpc = match (config.law, tables) {
-            (Law::Mpc, Some(tables)) => Some(Box::new(Mpc::with_tables(
-                config.mpc,
-                &vehicle,
-                config.mu,
-                &config.steering_actuator,
-                tables,
-            )?)),
-            (Law::Mpc, None) => Some(Box::new(Mpc::new(
-                config.mpc,
-                &vehicle,
-                config.mu,
-                &config.steering_actuator,
-            )?)),
-            _ => None,
-        };
+        let law = TrackingLaw::new(&design, tables)?;
         Ok(Controller {
             vehicle,
             schedule,
@@ -366,17 +347,14 @@ impl Controller {
             config,
             tracker,
             filter,
-            limiter: SteeringLimiter::new(SteeringLimits::of(&vehicle)),
+            monitor: TrackingLossMonitor::new(config.tracking_loss),
+            law,
             longitudinal,
+            limiter: SteeringLimiter::new(SteeringLimits::of(&vehicle)),
+            mode: Mode::Tracking,
             last_time: None,
             last_position: None,
             last_command: Command::default(),
-            straight_stop: None,
-            monitor: TrackingLossMonitor::new(config.tracking_loss),
-            lost: None,
-            lag,
-            lag_steady: None,
-            mpc,
         })
     }
 
@@ -412,13 +390,13 @@ impl Controller {
 
     /// The model-predictive law ([`Law::Mpc`] only).
     pub fn mpc(&self) -> Option<&Mpc> {
-        self.mpc.as_deref()
+        self.law.mpc().map(|law| law.mpc())
     }
 
     /// The model-predictive law's plan in force ([`Law::Mpc`]; None before its first solve,
     /// after a failed one and for the other laws).
     pub fn mpc_in_force(&self) -> Option<&MpcPlan> {
-        self.mpc.as_deref().and_then(Mpc::plan)
+        self.mpc().and_then(Mpc::plan)
     }
 
     /// Prepares the model-predictive law ([`Law::Mpc`]) before the stop: one solve at the
@@ -428,25 +406,10 @@ impl Controller {
     /// filter or tracking state is set). False for the other laws, a measurement that is not
     /// finite and a solve that failed.
     pub fn prepare(&mut self, measurement: &Measurement) -> bool {
-        let start = self.trajectory.start_time();
         let max_curvature = self.config.reference.max_curvature;
-        let finite = measurement.speed.is_finite() && measurement.steering_angle.is_finite();
-        let Some(mpc) = self.mpc.as_deref_mut() else {
-            return false;
-        };
-        if !finite || measurement.speed < self.config.mpc.min_speed {
-            return false;
-        }
-        let point = path_point(&self.trajectory, start, max_curvature, Point::new(1.0, 0.0));
-        let input = MpcInput {
-            now: start,
-            errors: [0.0; 4],
-            steering: measurement.steering_angle,
-            command: measurement.steering_angle,
-            speed: measurement.speed,
-            reference_time: start,
-        };
-        mpc.prepare(&input, &self.trajectory, max_curvature, point.tangent)
+        self.law
+            .mpc_mut()
+            .is_some_and(|law| law.prepare(&self.trajectory, max_curvature, measurement))
     }
 
     /// Follows `trajectory` from now on (a replan after the trigger). The closest-point search
@@ -467,43 +430,26 @@ impl Controller {
             self.tracker = tracker;
             self.trajectory = trajectory;
             self.monitor.restart_progress();
-            self.lag_steady = None;
-            if let Some(mpc) = self.mpc.as_deref_mut() {
-                mpc.replan();
-            }
+            self.law.replan();
         }
     }
 
-    /// One control step at `now` (s since the trigger) with `measurement`.
+    /// One control step at `now` (s since the trigger) with `measurement`: admission,
+    /// reference, tracking-loss guard, then law, longitudinal and limits (or the lost-tracking
+    /// stop).
     pub fn step(&mut self, now: f64, measurement: &Measurement) -> Command {
-        let dt = match self.advance_time(now) {
+        let dt = match self.admit(now, measurement) {
             Ok(dt) => dt,
             Err(fault) => return self.fallback(fault, measurement),
         };
-        if let Err(fault) = self.check(measurement) {
-            return self.fallback(fault, measurement);
-        }
-        if self.lost.is_none() {
-            // A fallback episode is over: tracking resumes.
-            self.straight_stop = None;
-        }
         let observation = self.observe(dt, measurement);
-        if self.lost.is_none() {
-            let sample = TrackingSample {
-                now,
-                speed: measurement.speed,
-                reference_time: observation.point.time,
-                end_time: self.trajectory.end_time(),
-                large_deviation: observation.errors.e1.abs() > self.config.max_lateral_error,
-            };
-            self.lost = self.monitor.update(&sample);
-        }
-        let command = match self.lost {
-            Some(cause) => {
+        self.guard(now, measurement, &observation);
+        let command = match self.mode {
+            Mode::Lost(cause, stop) => {
                 let tracking = observation.tracking(0.0);
-                self.lost_tracking_stop(now, dt, cause, measurement, tracking)
+                self.lost_tracking_stop(now, dt, (cause, stop), measurement, tracking)
             }
-            None => self.follow(now, dt, measurement, &observation),
+            Mode::Tracking | Mode::Rejected(_) => self.follow(now, dt, measurement, &observation),
         };
         let finite = [
             command.steering_angle,
@@ -522,45 +468,15 @@ impl Controller {
         command
     }
 
-    /// The lost-tracking stop (see the module documentation): the straight stop's
-    /// deceleration, the steering held within the friction circle at the current speed.
-    fn lost_tracking_stop(
-        &mut self,
-        now: f64,
-        dt: f64,
-        cause: LossCause,
-        m: &Measurement,
-        tracking: Tracking,
-    ) -> Command {
-        let speed = m.speed.max(0.0);
-        let mut stop = match self.straight_stop {
-            Some(stop) => stop,
-            None => self.start_straight_stop(now, speed, m.steering_angle),
-        };
-        let deceleration = stop.step(now, speed);
-        self.straight_stop = Some(stop);
-        let bound = friction_limited_steering(
-            &self.vehicle,
-            self.config.mu,
-            speed,
-            deceleration,
-            LOST_TRACKING_FRICTION_SHARE,
-        );
-        let held = self.limiter.last().unwrap_or(stop.steering_angle());
-        let steering = self.limiter.apply(held.clamp(-bound, bound), dt).angle;
-        let brake_torque = self
-            .vehicle
-            .brake_torque_for(deceleration)
-            .clamp(0.0, self.config.longitudinal.max_brake_torque);
-        Command {
-            steering_angle: steering,
-            steering_wheel_angle: steering_wheel_angle(&self.vehicle, steering),
-            wheel_torque: -brake_torque,
-            brake_torque,
-            throttle: 0.0,
-            tracking,
-            status: Status::TrackingLost(cause),
+    /// dt since the last step (0 at the first, clamped to `max_step`) for a valid time and
+    /// measurement, which also ends a fallback episode; else the fault.
+    fn admit(&mut self, now: f64, m: &Measurement) -> std::result::Result<f64, Fault> {
+        let dt = self.advance_time(now)?;
+        self.check(m)?;
+        if let Mode::Rejected(_) = self.mode {
+            self.mode = Mode::Tracking;
         }
+        Ok(dt)
     }
 
     /// dt since the last step (0 at the first), clamped to `max_step`.
@@ -647,157 +563,146 @@ impl Controller {
         }
     }
 
-    /// The configured law on an observation: steering, braking and status.
-    fn follow(&mut self, now: f64, dt: f64, m: &Measurement, o: &Observation) -> Command {
-        let (speed, point, errors) = (o.speed, &o.point, &o.errors);
-        let mut status = o.status;
+    /// The tracking-loss guard: while tracking, the monitor sees the step; a loss starts the
+    /// lost-tracking stop for the rest of the stop, from the steering and deceleration last
+    /// commanded.
+    fn guard(&mut self, now: f64, m: &Measurement, o: &Observation) {
+        let Mode::Tracking = self.mode else {
+            return;
+        };
+        let sample = TrackingSample {
+            now,
+            speed: m.speed,
+            reference_time: o.point.time,
+            end_time: self.trajectory.end_time(),
+            large_deviation: o.errors.e1.abs() > self.config.max_lateral_error,
+        };
+        if let Some(cause) = self.monitor.update(&sample) {
+            let stop = self.start_straight_stop(now, o.speed, m.steering_angle);
+            self.mode = Mode::Lost(cause, stop);
+        }
+    }
 
-        // Eq. (12) runs at every step (its state stays current for the laws that use it); while
-        // the MPC brakes, its integral is held at zero, so that it takes over cleanly.
+    /// Law, longitudinal and limits on a tracked step.
+    fn follow(&mut self, now: f64, dt: f64, m: &Measurement, o: &Observation) -> Command {
+        let input = LawInput {
+            now,
+            dt,
+            vehicle: &self.vehicle,
+            schedule: &self.schedule,
+            trajectory: &self.trajectory,
+            max_curvature: self.config.reference.max_curvature,
+            speed: o.speed,
+            point: &o.point,
+            errors: &o.errors,
+            measured_steering: m.steering_angle,
+            held: self.limiter.last().unwrap_or(m.steering_angle),
+            hold: o.speed < self.config.steering_hold_speed,
+        };
+        let steer = self.law.step(&input);
+        let (brake_torque, standstill) = self.brake(now, dt, o, steer.braking);
+        let steering = self.limiter.apply(steer.desired, dt).angle;
+        let deceleration = self.vehicle.deceleration_from(brake_torque);
+        self.law
+            .record(now, steering, m.steering_angle, deceleration);
+        let status = match (steer.braking, o.status) {
+            _ if standstill => Status::Standstill,
+            (Braking::Predictive(Err(failure)), _) => Status::SolverFallback(failure),
+            (_, Status::Tracking) if o.errors.e1.abs() > self.config.max_lateral_error => {
+                Status::LargeDeviation
+            }
+            (_, status) => status,
+        };
+        self.command(
+            steering,
+            brake_torque,
+            o.tracking(steer.feedforward),
+            status,
+        )
+    }
+
+    /// The brake torque of this step and whether the stop is at standstill. Eq. (12) runs at
+    /// every step (its state stays current for the laws that use it); while the MPC brakes,
+    /// its integral is held at zero, so that it takes over cleanly.
+    fn brake(&mut self, now: f64, dt: f64, o: &Observation, braking: Braking) -> (f64, bool) {
         // At the end of the plan: its closest point is, or its time is over (a vehicle that
         // came to rest a little short of the end, where the plan still moves, holds the brake
         // instead of creeping: the brake-only law cannot drive it on).
-        let at_end = point.time >= self.trajectory.end_time() - TIME_TOLERANCE
-            || now >= self.trajectory.end_time();
-        let mpc_brakes = self.config.law == Law::Mpc && speed >= self.config.mpc.min_speed;
-        if mpc_brakes {
+        let end = self.trajectory.end_time();
+        let at_end = o.point.time >= end - TIME_TOLERANCE || now >= end;
+        if let Braking::Predictive(_) = braking {
             self.longitudinal.reset();
         }
-        let longitudinal =
-            self.longitudinal
-                .step(dt, point.speed, point.acceleration, speed, at_end);
-        let mut brake_torque = longitudinal.brake_torque;
-
-        let (desired, feedforward) = match self.config.law {
-            Law::Mpc if speed >= self.config.mpc.min_speed => match self.mpc_plan(now, dt, m, o) {
-                Ok(plan) => {
-                    if !longitudinal.standstill {
-                        brake_torque = self
-                            .vehicle
-                            .brake_torque_for(plan.deceleration)
-                            .clamp(0.0, self.config.longitudinal.max_brake_torque);
-                    }
-                    (plan.command_at(now), 0.0)
-                }
-                Err(failure) => {
-                    status = Status::SolverFallback(failure);
-                    self.steering_law(self.config.mpc.fallback, dt, m, o)
-                }
-            },
-            Law::Mpc => self.steering_law(self.config.mpc.fallback, dt, m, o),
-            law => self.steering_law(law, dt, m, o),
+        let (point, speed) = (&o.point, o.speed);
+        let eq12 = self
+            .longitudinal
+            .step(dt, point.speed, point.acceleration, speed, at_end);
+        let torque = match braking {
+            Braking::Predictive(Ok(deceleration)) if !eq12.standstill => self
+                .vehicle
+                .brake_torque_for(deceleration)
+                .clamp(0.0, self.config.longitudinal.max_brake_torque),
+            _ => eq12.brake_torque,
         };
-        let steering = self.limiter.apply(desired, dt);
-        if let Some(mpc) = self.mpc.as_deref_mut() {
-            let deceleration = self.vehicle.deceleration_from(brake_torque);
-            mpc.record(now, steering.angle, m.steering_angle, deceleration);
-        }
+        (torque, eq12.standstill)
+    }
 
-        if longitudinal.standstill {
-            status = Status::Standstill;
-        } else if errors.e1.abs() > self.config.max_lateral_error && status == Status::Tracking {
-            status = Status::LargeDeviation;
-        }
+    /// The lost-tracking stop (see the module documentation): the straight stop's
+    /// deceleration, the steering held within the friction circle at the current speed.
+    fn lost_tracking_stop(
+        &mut self,
+        now: f64,
+        dt: f64,
+        (cause, mut stop): (LossCause, StraightStop),
+        m: &Measurement,
+        tracking: Tracking,
+    ) -> Command {
+        let speed = m.speed.max(0.0);
+        let deceleration = stop.step(now, speed);
+        self.mode = Mode::Lost(cause, stop);
+        let bound = friction_limited_steering(
+            &self.vehicle,
+            self.config.mu,
+            speed,
+            deceleration,
+            LOST_TRACKING_FRICTION_SHARE,
+        );
+        let held = self.limiter.last().unwrap_or(stop.steering_angle());
+        let steering = self.limiter.apply(held.clamp(-bound, bound), dt).angle;
+        let brake_torque = self
+            .vehicle
+            .brake_torque_for(deceleration)
+            .clamp(0.0, self.config.longitudinal.max_brake_torque);
+        self.command(
+            steering,
+            brake_torque,
+            tracking,
+            Status::TrackingLost(cause),
+        )
+    }
+
+    /// The command for a road-wheel angle and a brake torque, with zero throttle.
+    fn command(
+        &self,
+        steering: f64,
+        brake_torque: f64,
+        tracking: Tracking,
+        status: Status,
+    ) -> Command {
         Command {
-            steering_angle: steering.angle,
-            steering_wheel_angle: steering_wheel_angle(&self.vehicle, steering.angle),
+            steering_angle: steering,
+            steering_wheel_angle: steering_wheel_angle(&self.vehicle, steering),
             wheel_torque: -brake_torque,
             brake_torque,
             throttle: 0.0,
-            tracking: o.tracking(feedforward),
+            tracking,
             status,
         }
     }
 
-    /// The MPC's plan for this step: a new solve when one is due, else the plan in force.
-    fn mpc_plan(
-        &mut self,
-        now: f64,
-        dt: f64,
-        m: &Measurement,
-        o: &Observation,
-    ) -> std::result::Result<MpcPlan, SolveFailure> {
-        let held = self.limiter.last().unwrap_or(m.steering_angle);
-        let max_curvature = self.config.reference.max_curvature;
-        let Some(mpc) = self.mpc.as_deref_mut() else {
-            return Err(SolveFailure::Numerical);
-        };
-        if !mpc.due(now)
-            && let Some(plan) = mpc.plan()
-        {
-            return Ok(*plan);
-        }
-        let input = MpcInput {
-            now,
-            errors: [o.errors.e1, o.errors.e1_rate, o.errors.e2, o.errors.e2_rate],
-            steering: m.steering_angle,
-            command: held,
-            speed: o.speed,
-            reference_time: o.point.time,
-        };
-        let mut plan = mpc.solve(&input, &self.trajectory, max_curvature, o.point.tangent)?;
-        // The command sent now already moves by the rate over the step just ended, as the
-        // rate limiter counts it (the other laws do the same).
-        plan.command = held + plan.rate * dt;
-        mpc.set_plan(plan);
-        Ok(plan)
-    }
-
-    /// The steering angle asked by `law` (the LQR or the lag-augmented LQR) before the limits,
-    /// and its feed-forward part.
-    fn steering_law(&mut self, law: Law, dt: f64, m: &Measurement, o: &Observation) -> (f64, f64) {
-        let (speed, point, errors) = (o.speed, &o.point, &o.errors);
-        let hold = speed < self.config.steering_hold_speed;
-        let held = self.limiter.last().unwrap_or(m.steering_angle);
-        match (law, &self.lag) {
-            (Law::LagLqr, Some(lag)) => {
-                // Eq. (15) on the lag-augmented model: the command's rate, integrated.
-                let x = Vector6::from_column_slice(&[
-                    errors.e1,
-                    errors.e1_rate,
-                    errors.e2,
-                    errors.e2_rate,
-                    m.steering_angle,
-                    held,
-                ]);
-                let lead = self.config.steering_actuator.lumped_lag();
-                let ahead = path_point(
-                    &self.trajectory,
-                    point.time + lead,
-                    self.config.reference.max_curvature,
-                    point.tangent,
-                );
-                let steady =
-                    steady_state_vector(&self.vehicle, speed, point.curvature, ahead.curvature);
-                // The steady-state command's own motion is fed forward.
-                let command = steady.get(5).copied().unwrap_or(0.0);
-                let moved = self.lag_steady.map_or(0.0, |previous| command - previous);
-                self.lag_steady = Some(command);
-                let desired = if hold {
-                    held
-                } else {
-                    held + moved + lag.rate(speed, &x, &steady) * dt
-                };
-                (desired, command)
-            }
-            _ => {
-                // Eq. (15) feedback plus eq. (18-19) feed-forward.
-                let x = Vector4::new(errors.e1, errors.e1_rate, errors.e2, errors.e2_rate);
-                let gain = self.schedule.gain(speed);
-                let feedforward =
-                    steering_feedforward(&self.vehicle, speed, point.curvature, gain.z);
-                let desired = if hold {
-                    held
-                } else {
-                    -(gain * x).x + feedforward
-                };
-                (desired, feedforward)
-            }
-        }
-    }
-
     /// The safe command: the straight stop, started at the first rejected step from the
-    /// steering and deceleration last commanded.
+    /// steering and deceleration last commanded (the lost-tracking stop's, if tracking is
+    /// lost).
     fn fallback(&mut self, fault: Fault, m: &Measurement) -> Command {
         // `advance_time` has set `last_time` to `now` unless `now` is not finite.
         let now = self.last_time.unwrap_or(0.0);
@@ -806,9 +711,9 @@ impl Controller {
         } else {
             m.speed
         };
-        let mut stop = match self.straight_stop {
-            Some(stop) => stop,
-            None => self.start_straight_stop(now, speed, m.steering_angle),
+        let mut stop = match self.mode {
+            Mode::Rejected(stop) | Mode::Lost(_, stop) => stop,
+            Mode::Tracking => self.start_straight_stop(now, speed, m.steering_angle),
         };
         let mut command = stop.command(
             now,
@@ -820,14 +725,18 @@ impl Controller {
             .brake_torque
             .clamp(0.0, self.config.longitudinal.max_brake_torque);
         command.wheel_torque = -command.brake_torque;
-        if self.lost.is_some()
-            && let Some(angle) = self.limiter.last()
-        {
-            // The lost-tracking stop has been moving the held angle: keep its last value.
-            command.steering_angle = angle;
-            command.steering_wheel_angle = steering_wheel_angle(&self.vehicle, angle);
-        }
-        self.straight_stop = Some(stop);
+        self.mode = match self.mode {
+            Mode::Lost(cause, _) => {
+                if let Some(angle) = self.limiter.last() {
+                    // The lost-tracking stop has been moving the held angle: keep its last
+                    // value.
+                    command.steering_angle = angle;
+                    command.steering_wheel_angle = steering_wheel_angle(&self.vehicle, angle);
+                }
+                Mode::Lost(cause, stop)
+            }
+            Mode::Tracking | Mode::Rejected(_) => Mode::Rejected(stop),
+        };
         self.last_command = command;
         command
     }
@@ -869,6 +778,7 @@ impl Controller {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::control::SolveFailure;
     use crate::control::closed_loop_check::lane_change;
     use proptest::prelude::*;
 

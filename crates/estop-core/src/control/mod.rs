@@ -11,6 +11,7 @@
 //! * [`lag_model`]: eq. (5)-(10) augmented with the steering actuator, its steady state;
 //! * [`lag_lqr`]: the LQR on the lag-augmented model, commanding the steering rate;
 //! * [`law`]: which law the controller runs;
+//! * `tracking_law` (private): the laws as the controller runs them, each with its own state;
 //! * [`mpc`]: the unified model-predictive law (its QP solver, prediction model and tables);
 //! * [`steering_identification`]: the steering actuator's lag identified during the stop;
 //! * [`gain_schedule`]: K over a speed grid, cubic Hermite interpolation with exact slopes;
@@ -21,7 +22,7 @@
 //! * [`straight_stop`]: the jerk-limited straight stop of every fallback;
 //! * [`tracking_loss`]: when tracking counts as lost, and the stop then ends straight;
 //! * [`status`]: what the controller did at a step, and why a measurement was rejected;
-//! * [`controller`]: the per-step controller tying them together.
+//! * [`controller`]: the per-step controller, a pipeline of the above.
 
 pub mod controller;
 pub mod discrete_riccati;
@@ -40,6 +41,7 @@ pub mod status;
 pub mod steering;
 pub mod steering_identification;
 pub mod straight_stop;
+mod tracking_law;
 pub mod tracking_loss;
 
 #[cfg(test)]
