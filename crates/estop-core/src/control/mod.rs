@@ -11,6 +11,7 @@
 //! * [`lag_model`]: eq. (5)-(10) augmented with the steering actuator, its steady state;
 //! * [`lag_lqr`]: the LQR on the lag-augmented model, commanding the steering rate;
 //! * [`law`]: which law the controller runs;
+//! * `tracking_law` (private): the laws as the controller runs them, each with its own state;
 //! * [`mpc`]: the unified model-predictive law (its QP solver, prediction model and tables);
 //! * [`steering_identification`]: the steering actuator's lag identified during the stop;
 //! * [`gain_schedule`]: K over a speed grid, cubic Hermite interpolation with exact slopes;
@@ -20,7 +21,8 @@
 //! * [`longitudinal`]: eq. (12) feed-forward + PID to brake torque;
 //! * [`straight_stop`]: the jerk-limited straight stop of every fallback;
 //! * [`tracking_loss`]: when tracking counts as lost, and the stop then ends straight;
-//! * [`controller`]: the per-step controller tying them together.
+//! * [`status`]: what the controller did at a step, and why a measurement was rejected;
+//! * [`controller`]: the per-step controller, a pipeline of the above.
 
 pub mod controller;
 pub mod discrete_riccati;
@@ -35,15 +37,17 @@ pub mod mpc;
 pub mod path_model;
 pub mod reference;
 pub mod riccati;
+pub mod status;
 pub mod steering;
 pub mod steering_identification;
 pub mod straight_stop;
+mod tracking_law;
 pub mod tracking_loss;
 
 #[cfg(test)]
 mod closed_loop_check;
 
-pub use controller::{Controller, ControllerConfig, Fault, Status};
+pub use controller::{Controller, ControllerConfig};
 pub use feedforward::{steering_feedforward, steering_feedforward_checked};
 pub use gain_schedule::{GainSchedule, default_speeds};
 pub use lag_lqr::{LagLqrSchedule, LagLqrWeights, lag_lqr_gain};
@@ -59,6 +63,7 @@ pub use reference::{
     ErrorStates, PathPoint, ReferenceConfig, ReferenceTracker, error_states, path_point,
 };
 pub use riccati::{CareSolution, solve_care};
+pub use status::{Fault, Status};
 pub use steering::{SteeringLimiter, SteeringLimits, steering_wheel_angle};
 pub use straight_stop::{StraightStop, StraightStopSettings};
 pub use tracking_loss::{LossCause, TrackingLossMonitor, TrackingLossSettings};
