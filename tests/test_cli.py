@@ -798,3 +798,32 @@ def test_one_vocabulary_and_one_unit_on_every_screen(
     with pytest.raises(SystemExit):
         cli.main(["simulate", "--speed", "10", "--law", "pid", "--out", str(tmp_path / "x")])
     assert "unknown law 'pid'; expected one of lqr, lag_lqr, mpc" in capsys.readouterr().err
+
+
+def test_a_closed_output_pipe_exits_141_with_one_line(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    out = tmp_path / "sim"
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "estop.cli",
+            "simulate",
+            "--speed",
+            "10",
+            "--no-noise",
+            "--no-figures",
+            "--out",
+            str(out),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    assert proc.stdout is not None
+    proc.stdout.close()  # the reader is gone before the first line (as `| head -0`)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == cli.EXIT_BROKEN_PIPE == 141
+    assert err.splitlines() == ["estop simulate: output closed by its reader; stopped"], err

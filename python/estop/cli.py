@@ -1310,6 +1310,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 #: The exit code of a command ended by Ctrl-C (SIGINT), as a shell reports it: 128 + 2.
 EXIT_INTERRUPTED = 130
+#: The exit code of a command whose standard output was closed by its reader (``| head``), as a
+#: shell reports a process ended by SIGPIPE: 128 + 13.
+EXIT_BROKEN_PIPE = 141
 
 #: Where a command's option is not the argument's name with dashes.
 _FLAGS = {("plan", "speed"): "--speeds"}
@@ -1332,16 +1335,23 @@ def _flag_names(message: str, command: str, argv: Sequence[str]) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``estop`` console script; returns the exit code (0 pass, 1 a limit
-    failed, 2 bad input, 3 internal error)."""
+    failed, 2 bad input, 3 internal error, 130 interrupted, 141 output closed by its reader)."""
     parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(argv)
     args.argv = argv
     try:
         code: int = args.func(args)
+        sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's exit
     except KeyboardInterrupt:
         print(f"estop {args.command}: interrupted (nothing written)", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        # The reader is gone: nothing more can be shown, and the interpreter's own flush of
+        # stdout at exit must not fail again.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        print(f"estop {args.command}: output closed by its reader; stopped", file=sys.stderr)
+        return EXIT_BROKEN_PIPE
     except _UsageError as e:
         print(f"estop {args.command}: error: {e}", file=sys.stderr)
         return verdicts.EXIT_BAD_INPUT

@@ -40,7 +40,9 @@ EXIT_CODES_TEXT = """exit codes:
   0  every limit passed
   1  a limit failed, or the vehicle did not stop
   2  bad input (arguments, scenario or waypoint files, --out)
-  3  internal error"""
+  3  internal error
+  130  interrupted (Ctrl-C)
+  141  the output's reader closed it early (e.g. | head): the run was cut short"""
 
 
 @dataclass(frozen=True)
