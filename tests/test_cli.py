@@ -58,6 +58,15 @@ def test_demo_writes_the_plan_summary_and_the_report(
     const20 = "Peak front utilisation, 20 m/s, constant profile"
     assert reproduces[const20] == "yes"
     assert safe[const20].startswith("fail: max_utilization")
+    # Every row with a limit has a verdict: only the reproduction question, the tails'
+    # quantiles (distributions; the failure rows beside them judge) and the times have none.
+    unjudged = {r["quantity"] for r in results if not r["safe"]}
+    assert all(
+        q == "Reproduces the paper?"
+        or q.startswith(("Wall time", "Trajectory QP", "Closed-loop step"))
+        or q.endswith("(paper / realistic plant)")
+        for q in unjudged
+    ), unjudged
     assert "No SIL result in" in page
     assert "No rare-event result in" in page
     assert "Summary: is it safe?" in page

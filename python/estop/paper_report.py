@@ -696,7 +696,11 @@ def build_report(
             "yes"
             if max(float(s["worst_front_utilization"]), float(s["worst_rear_utilization"])) < 1
             else "no",
-            "",
+            _safe_limit(
+                max(float(s["worst_front_utilization"]), float(s["worst_rear_utilization"]))
+                <= verdicts.UTILIZATION.default,
+                f"≤ {verdicts.UTILIZATION.default:g}",
+            ),
         ),
         Row(
             "Worst stop error",
