@@ -1257,6 +1257,12 @@ ENTRIES: list[Entry] = [
         check=_finite,
     ),
     Entry(
+        "Plan.friction_utilization",
+        lambda: _plan().friction_utilization,
+        {"t": Arg([0.0], _sample_times())},
+        check=_finite,
+    ),
+    Entry(
         "Plan.axle_utilization",
         lambda: _plan().axle_utilization,
         {
@@ -1698,9 +1704,6 @@ ENTRIES: list[Entry] = [
         },
     ),
     Entry(
-        "SimResult.plot", lambda: _sim().plot, {"ax": Arg(None, _objects("axes", optional=True))}
-    ),
-    Entry(
         "MonteCarloResult.trace",
         lambda: _mc().trace,
         {"i": Arg(0, [*_ints(), Case("too big", 2, "reject")])},
@@ -1763,11 +1766,6 @@ ENTRIES: list[Entry] = [
                 ],
             )
         },
-    ),
-    Entry(
-        "MonteCarloResult.plot",
-        lambda: _mc().plot,
-        {"ax": Arg(None, _objects("axes", optional=True))},
     ),
     # Tail statistics.
     Entry(
