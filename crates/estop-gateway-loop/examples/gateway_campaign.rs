@@ -4,13 +4,10 @@
 
 use std::sync::Arc;
 
-use estop_core::Vehicle;
-use estop_core::control::Law;
-use estop_core::planning::Profile;
+mod common;
+
 use estop_core::scenario::{LANE_CHANGE_WAYPOINTS, lane_change};
-use estop_core::sim::{
-    Draws, LoopSettings, MonteCarlo, PlantParameters, Realistic, SensorNoise, StopKind,
-};
+use estop_core::sim::{LoopSettings, StopKind};
 use estop_gateway_loop::{GatewayLoop, GatewayLoopSettings};
 use estop_supervisor::config::Config;
 use estop_supervisor::supervisor::Settings;
@@ -19,16 +16,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
     let trials: u64 = args.get(1).map_or(Ok(200), |s| s.parse())?;
     let speed: f64 = args.get(2).map_or(Ok(13.4), |s| s.parse())?;
-    let mut settings = match args.get(5) {
+    let base = match args.get(5) {
         Some(path) => Config::from_toml(&std::fs::read_to_string(path)?)?.settings()?,
         None => Settings::default(),
     };
-    if let Some(law) = args.get(3) {
-        settings.control.law = law.parse::<Law>()?;
-    }
-    if let Some(profile) = args.get(4) {
-        settings.plan_options.profile = profile.parse::<Profile>()?;
-    }
+    let settings = common::with_law_and_profile(base, &args)?;
     let w = lane_change(LANE_CHANGE_WAYPOINTS)?;
     let g = GatewayLoop::new(
         settings,
@@ -37,12 +29,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         speed,
         LoopSettings::default(),
     )?;
-    let noise = SensorNoise {
-        position: 0.01,
-        ..SensorNoise::PAPER
-    };
-    let mc = MonteCarlo::with_loop(Arc::new(g), PlantParameters::dbw(Vehicle::mkz()), noise, 1)?
-        .with_draws(Draws::Realistic(Realistic::default()))?;
+    let mc = common::realistic_campaign(Arc::new(g))?;
     let ids: Vec<u64> = (0..trials).collect();
     let start = std::time::Instant::now();
     let results = mc.run(&ids, false)?;

@@ -1,14 +1,10 @@
 //! One trial of the realistic gateway-loop campaign, traced (development):
 //! `cargo run --release -p estop-gateway-loop --example gateway_trial -- TRIAL SPEED [law] [profile]`
 
-use estop_core::Vehicle;
-use estop_core::control::Law;
-use estop_core::planning::Profile;
+mod common;
+
 use estop_core::scenario::{LANE_CHANGE_WAYPOINTS, lane_change};
-use estop_core::sim::{
-    Draws, LoopSettings, MonteCarlo, PlantParameters, Realistic, SensorNoise, Sensors, Stream,
-    Trace, trial_rng,
-};
+use estop_core::sim::{LoopSettings, Sensors, Stream, Trace, trial_rng};
 use estop_gateway_loop::{GatewayLoop, GatewayLoopSettings, Journal, JournalEntry};
 use estop_supervisor::supervisor::Settings;
 use std::sync::Arc;
@@ -17,13 +13,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
     let trial: u64 = args.get(1).map_or(Ok(2), |s| s.parse())?;
     let speed: f64 = args.get(2).map_or(Ok(13.4), |s| s.parse())?;
-    let mut settings = Settings::default();
-    if let Some(law) = args.get(3) {
-        settings.control.law = law.parse::<Law>()?;
-    }
-    if let Some(profile) = args.get(4) {
-        settings.plan_options.profile = profile.parse::<Profile>()?;
-    }
+    let settings = common::with_law_and_profile(Settings::default(), &args)?;
     let w = lane_change(LANE_CHANGE_WAYPOINTS)?;
     let g = GatewayLoop::new(
         settings,
@@ -32,17 +22,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         speed,
         LoopSettings::default(),
     )?;
-    let noise = SensorNoise {
-        position: 0.01,
-        ..SensorNoise::PAPER
-    };
-    let mc = MonteCarlo::with_loop(
-        Arc::new(g.clone()),
-        PlantParameters::dbw(Vehicle::mkz()),
-        noise,
-        1,
-    )?
-    .with_draws(Draws::Realistic(Realistic::default()))?;
+    let mc = common::realistic_campaign(Arc::new(g.clone()))?;
     let draw = mc.draw(trial)?;
     println!("draw: {:?}", draw);
     let mut sensors = Sensors::new(draw.noise, trial_rng(1, trial, Stream::Sensors))?;

@@ -4,16 +4,14 @@
 //! alternate trial by trial so that the machine's load falls on both alike. Prints the median
 //! time per trial of each and their ratio.
 
+mod common;
+
 use std::sync::Arc;
 use std::time::Instant;
 
-use estop_core::Vehicle;
-use estop_core::control::Law;
-use estop_core::planning::{Profile, plan_stop};
+use estop_core::planning::plan_stop;
 use estop_core::scenario::{LANE_CHANGE_WAYPOINTS, lane_change};
-use estop_core::sim::{
-    ClosedLoop, Draws, LoopSettings, MonteCarlo, PlantParameters, Realistic, SensorNoise,
-};
+use estop_core::sim::{ClosedLoop, LoopSettings};
 use estop_gateway_loop::{GatewayLoop, GatewayLoopSettings};
 use estop_supervisor::stop::tracking::PathTracking;
 use estop_supervisor::supervisor::Settings;
@@ -22,20 +20,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
     let trials: u64 = args.get(1).map_or(Ok(20), |s| s.parse())?;
     let speed: f64 = args.get(2).map_or(Ok(13.4), |s| s.parse())?;
-    let mut settings = Settings::default();
-    if let Some(law) = args.get(3) {
-        settings.control.law = law.parse::<Law>()?;
-    }
-    if let Some(profile) = args.get(4) {
-        settings.plan_options.profile = profile.parse::<Profile>()?;
-    }
+    let settings = common::with_law_and_profile(Settings::default(), &args)?;
     let w = lane_change(LANE_CHANGE_WAYPOINTS)?;
-    let noise = SensorNoise {
-        position: 0.01,
-        ..SensorNoise::PAPER
-    };
-    let nominal = PlantParameters::dbw(Vehicle::mkz());
-    let draws = Draws::Realistic(Realistic::default());
     let gateway = GatewayLoop::new(
         settings.clone(),
         GatewayLoopSettings::default(),
@@ -53,8 +39,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         &w,
         LoopSettings::default(),
     )?;
-    let g = MonteCarlo::with_loop(Arc::new(gateway), nominal, noise, 1)?.with_draws(draws)?;
-    let c = MonteCarlo::with_loop(Arc::new(core), nominal, noise, 1)?.with_draws(draws)?;
+    let g = common::realistic_campaign(Arc::new(gateway))?;
+    let c = common::realistic_campaign(Arc::new(core))?;
     let (mut tg, mut tc) = (Vec::new(), Vec::new());
     let (mut sg, mut sc) = (0.0, 0.0);
     for i in 0..trials {
