@@ -407,7 +407,12 @@ fn log_event(t: Duration, supervisor: &Supervisor, event: &Event) {
             "path_rejected",
             &[("seq", seq), ("reason", &"unknown or old pose stamp")],
         ),
-        Event::PlanReady { id, verdict, peak } => log::emit(
+        Event::PlanReady {
+            id,
+            verdict,
+            peak,
+            mu,
+        } => log::emit(
             t,
             match verdict {
                 Verdict::Feasible => Level::Debug,
@@ -418,6 +423,7 @@ fn log_event(t: Duration, supervisor: &Supervisor, event: &Event) {
                 ("id", id),
                 ("verdict", verdict),
                 ("peak", &format!("{peak:.3}")),
+                ("mu", mu),
             ],
         ),
         Event::PlanFailed { id, error } => log::emit(

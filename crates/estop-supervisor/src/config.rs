@@ -219,8 +219,13 @@ pub struct Planning {
     pub replan_period_s: f64,
     /// Largest age of a SafePath, s.
     pub path_max_age_s: f64,
-    /// Road friction coefficient.
+    /// Road friction coefficient: the nominal μ, the top of the road's friction interval.
     pub mu: f64,
+    /// The lowest road μ expected, the bottom of the interval [`mu_min`, `mu`]: every plan is
+    /// made and judged at it (None: the road is exactly `mu`).
+    ///
+    /// [`mu_min`]: Planning::mu_min
+    pub mu_min: Option<f64>,
     /// "constant", "friction_aware" or "optimal".
     pub profile: String,
 }
@@ -230,7 +235,8 @@ impl Default for Planning {
         Planning {
             replan_period_s: 0.2,
             path_max_age_s: 1.0,
-            mu: 1.0,
+            mu: estop_core::planning::DEFAULT_MU,
+            mu_min: None,
             profile: Profile::default().name().into(),
         }
     }
@@ -435,6 +441,7 @@ impl From<SettingsError> for ConfigError {
 pub fn line_of(text: &str, field: &str) -> Option<usize> {
     let (table, key) = field.split_once('.').unwrap_or(("", field));
     let mut current = "";
+    let mut suffixed = None;
     for (n, line) in text.lines().enumerate() {
         let line = line.split('#').next().unwrap_or("").trim();
         if let Some(header) = line.strip_prefix('[').and_then(|l| l.strip_suffix(']')) {
@@ -445,10 +452,19 @@ pub fn line_of(text: &str, field: &str) -> Option<usize> {
             continue;
         };
         let name = name.trim();
-        let matches = name == key || name.strip_prefix(key).is_some_and(|r| r.starts_with('_'));
-        if current == table && matches {
+        if current != table {
+            continue;
+        }
+        if name == key {
             return Some(n + 1);
         }
+        // `mu` must not be found on `mu_min`'s line: a suffixed name only when no exact one.
+        if suffixed.is_none() && name.strip_prefix(key).is_some_and(|r| r.starts_with('_')) {
+            suffixed = Some(n + 1);
+        }
+    }
+    if suffixed.is_some() {
+        return suffixed;
     }
     // A whole table's error (`control`, `buses`): its header.
     text.lines()
@@ -602,7 +618,10 @@ impl Config {
             vehicle,
             plan_options: estop_core::planning::StopOptions {
                 profile,
-                mu: self.planning.mu,
+                // Planned at the bottom of the friction interval; the nominal μ is kept for
+                // the verdict's words.
+                mu: self.planning.mu_min.unwrap_or(self.planning.mu),
+                mu_nominal: self.planning.mu_min.map(|_| self.planning.mu),
                 vehicle,
                 ..d.plan_options
             },
@@ -766,6 +785,40 @@ mod line_tests {
                 );
             }
             other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn the_friction_interval_is_planned_at_its_bottom_and_checked_at_its_line() {
+        let ok = Config::from_toml("[planning]\nmu_min = 0.5\nmu = 0.9\n").unwrap();
+        let s = ok.settings().unwrap();
+        assert_eq!(s.plan_options.mu, 0.5);
+        assert_eq!(s.plan_options.mu_nominal, Some(0.9));
+        // Without mu_min the road is exactly mu (the plan's options as before).
+        let exact = Config::from_toml("[planning]\nmu = 0.9\n").unwrap();
+        let s = exact.settings().unwrap();
+        assert_eq!((s.plan_options.mu, s.plan_options.mu_nominal), (0.9, None));
+        for (text, field, line) in [
+            (
+                "[planning]\nmu_min = 0.95\nmu = 0.9\n",
+                "planning.mu_min",
+                2,
+            ),
+            ("[planning]\nmu = 0.9\nmu_min = 0.0\n", "planning.mu_min", 3),
+            ("[planning]\nmu = 0.9\nmu_min = nan\n", "planning.mu_min", 3),
+            ("[planning]\nmu_min = 0.5\nmu = 3.0\n", "planning.mu", 3),
+            ("[planning]\nmu_min = 0.5\nmu = -1.0\n", "planning.mu", 3),
+        ] {
+            match Config::from_toml(text) {
+                Err(e @ ConfigError::Invalid { line: Some(l), .. }) => {
+                    assert_eq!(l, line, "{text}: {e}");
+                    assert!(
+                        e.to_string().contains(&format!("invalid `{field}`")),
+                        "{text}: {e}"
+                    );
+                }
+                other => panic!("{text}: {other:?}"),
+            }
         }
     }
 }

@@ -7,7 +7,8 @@ use std::time::Duration;
 
 use estop_core::Vehicle;
 use estop_core::control::{ControllerConfig, Law, LqrWeights, StraightStopSettings};
-use estop_core::planning::StopOptions;
+use estop_core::planning::friction::check_mu;
+use estop_core::planning::{FrictionInterval, StopOptions};
 
 use crate::codec::dbw_command::MAX_BRAKE_TORQUE;
 use crate::rules::is_dbw_id;
@@ -336,9 +337,22 @@ impl Settings {
         self.vehicle
             .validate()
             .map_err(|e| bad("vehicle", e.to_string()))?;
-        if !(self.plan_options.mu.is_finite() && self.plan_options.mu > 0.0) {
-            return Err(bad("planning.mu", "must be finite and > 0"));
-        }
+        let (mu, nominal) = (self.plan_options.mu, self.plan_options.mu_nominal);
+        match nominal {
+            None => check_mu(mu).map_err(|e| bad("planning.mu", e.to_string()))?,
+            Some(nominal) => {
+                check_mu(nominal).map_err(|e| bad("planning.mu", e.to_string()))?;
+                check_mu(mu).map_err(|e| bad("planning.mu_min", e.to_string()))?;
+                FrictionInterval::new(mu, nominal)
+                    .map_err(|_| {
+                        bad(
+                            "planning.mu_min",
+                            format!("must not exceed planning.mu ({nominal}), got {mu}"),
+                        )
+                    })?
+                    .minimum()
+            }
+        };
         self.control.weights.validate().map_err(|e| {
             let field = if e.argument() == Some("r") {
                 "control.lqr_r"

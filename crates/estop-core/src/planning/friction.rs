@@ -9,6 +9,9 @@ use crate::GRAVITY;
 use crate::error::{Domain, Error, Result, finite, positive};
 use crate::vehicle::Vehicle;
 
+/// The road's friction coefficient when none is given: dry asphalt (the paper's μ).
+pub const DEFAULT_MU: f64 = 1.0;
+
 /// Largest friction coefficient accepted (racing slicks reach about 1.7).
 pub const MAX_MU: f64 = 2.0;
 
@@ -23,6 +26,79 @@ pub fn check_mu(mu: f64) -> Result<f64> {
         ));
     }
     Ok(mu)
+}
+
+/// The road's friction known only to lie in an interval [`minimum`, `nominal`] (wet, cold or
+/// worn roads lie below the nominal μ, and nothing measures μ before the trigger). A stop
+/// plan holds at the bottom: it is planned and judged at [`FrictionInterval::minimum`], so
+/// that it stays feasible on every road of the interval; the nominal μ only says how much of
+/// the friction the plan asks on the road expected. A single μ is the interval [μ, μ].
+///
+/// [`minimum`]: FrictionInterval::minimum
+/// [`nominal`]: FrictionInterval::nominal
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrictionInterval {
+    minimum: f64,
+    nominal: f64,
+}
+
+impl FrictionInterval {
+    /// The interval [`minimum`, `nominal`]; both by [`check_mu`], and `minimum` ≤ `nominal`
+    /// (the errors name `mu`).
+    pub fn new(minimum: f64, nominal: f64) -> Result<Self> {
+        let minimum = check_mu(minimum)?;
+        let nominal = check_mu(nominal)?;
+        if minimum > nominal {
+            return Err(Error::invalid(
+                Domain::Planning,
+                "mu",
+                format!(
+                    "the friction interval's minimum {minimum} is above its nominal {nominal} \
+                     (expected (mu_min, mu) with mu_min <= mu)"
+                ),
+            ));
+        }
+        Ok(FrictionInterval { minimum, nominal })
+    }
+
+    /// The road at exactly `mu` ([`check_mu`]).
+    pub fn exactly(mu: f64) -> Result<Self> {
+        Self::new(mu, mu)
+    }
+
+    /// The interval of a plan's options: [`mu`, `mu_nominal`], `mu_nominal` defaulting to
+    /// `mu` (the road exactly at `mu`).
+    pub fn of(mu: f64, mu_nominal: Option<f64>) -> Result<Self> {
+        Self::new(mu, mu_nominal.unwrap_or(mu))
+    }
+
+    /// The lowest μ of the road: what a plan must hold at.
+    pub fn minimum(&self) -> f64 {
+        self.minimum
+    }
+
+    /// The road's nominal μ.
+    pub fn nominal(&self) -> f64 {
+        self.nominal
+    }
+
+    /// True for the interval of one μ.
+    pub fn is_exact(&self) -> bool {
+        self.minimum == self.nominal
+    }
+
+    /// The utilisation at the nominal μ of a demand whose utilisation at the minimum is `u`
+    /// (eq. 20 divides by μ: the same forces use less of a grippier road's circle).
+    pub fn at_nominal(&self, u: f64) -> f64 {
+        u * self.minimum / self.nominal
+    }
+}
+
+/// The lowest friction coefficient at which a demand that uses `utilization` of the circle on
+/// a road of friction `mu` stays within `limit` of it: μ u / limit (eq. 20; exact for a plan
+/// whose trajectory does not depend on μ, the constant and friction-aware ones).
+pub fn lowest_mu_within(utilization: f64, mu: f64, limit: f64) -> f64 {
+    utilization * mu / limit
 }
 
 /// Eq. (20) for the vehicle as a whole: |a| / (μ g) of a planned acceleration of magnitude

@@ -25,7 +25,7 @@ pub mod waypoints;
 
 pub use bound::{UtilizationBound, max_entry_speed, utilization_bound, utilization_bound_on};
 pub use cubic::cubic_spline;
-pub use friction::{AxleUtilization, FrictionReport};
+pub use friction::{AxleUtilization, DEFAULT_MU, FrictionInterval, FrictionReport};
 pub use min_jerk::{BoundaryConditions, Solver, min_jerk, min_jerk_with};
 pub use optimal::{OptimalDetails, OptimalSettings};
 pub use path_curve::{CurvePoint, PathCurve};

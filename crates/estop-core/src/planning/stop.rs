@@ -21,7 +21,7 @@ use std::fmt;
 use std::str::FromStr;
 
 use super::friction::loaded_axle_utilization;
-use super::friction::{FrictionReport, check_mu};
+use super::friction::{DEFAULT_MU, FrictionInterval, FrictionReport, lowest_mu_within};
 use super::min_jerk::{BoundaryConditions, MAX_ACCELERATION, Solver, min_jerk_with};
 use super::optimal::{OptimalDetails, OptimalSettings};
 use super::timing::{BrakingPhase, SpeedProfile};
@@ -93,8 +93,12 @@ pub struct StopOptions {
     pub start_acceleration: f64,
     /// Braking profile.
     pub profile: Profile,
-    /// Road friction coefficient μ.
+    /// Road friction coefficient μ the plan is made and judged at: the bottom of the friction
+    /// interval the road is known to lie in ([`FrictionInterval`]).
     pub mu: f64,
+    /// The road's nominal μ, the top of that interval (≥ `mu`); `None`: the road is exactly
+    /// `mu`.
+    pub mu_nominal: Option<f64>,
     /// Vehicle (for the per-axle friction view).
     pub vehicle: Vehicle,
     /// Solver of eq. (13).
@@ -111,7 +115,8 @@ impl Default for StopOptions {
             heading: None,
             start_acceleration: 0.0,
             profile: Profile::default(),
-            mu: 1.0,
+            mu: DEFAULT_MU,
+            mu_nominal: None,
             vehicle: Vehicle::mkz(),
             solver: Solver::default(),
             optimal: OptimalSettings::default(),
@@ -230,11 +235,61 @@ pub struct StopPlan {
     pub optimal: Option<OptimalDetails>,
     /// Road-wheel steering the trajectory demands.
     pub steering: SteeringDemand,
-    /// Feasible, marginal or infeasible ([`super::verdict`]).
+    /// Feasible, marginal or infeasible ([`super::verdict`]), at the interval's minimum μ.
     pub verdict: Verdict,
+    /// The friction interval the plan holds over (`friction` is at its minimum).
+    pub friction_interval: FrictionInterval,
+    /// The margin the verdict was judged against.
+    pub margin: f64,
 }
 
 impl StopPlan {
+    /// The lowest road μ at which this plan's worse axle stays within the verdict's margin
+    /// (eq. 20 scales as 1/μ; exact for the constant and friction-aware plans, whose
+    /// trajectories do not depend on μ, and for the optimal plan at the μ it was made for).
+    pub fn feasible_down_to(&self) -> f64 {
+        lowest_mu_within(
+            self.friction.worse_axle_loaded(),
+            self.friction.mu,
+            self.margin,
+        )
+    }
+
+    /// The verdict in words: the verdict's name, "at μ_min" when the road is an interval, and
+    /// where it is not feasible the worse axle's demand and the lowest μ that would carry it.
+    pub fn verdict_statement(&self) -> String {
+        let interval = &self.friction_interval;
+        let at = if interval.is_exact() {
+            format!("at μ {}", interval.minimum())
+        } else {
+            format!(
+                "at μ_min {} (μ in [{}, {}])",
+                interval.minimum(),
+                interval.minimum(),
+                interval.nominal()
+            )
+        };
+        let name = self.verdict.name();
+        let peak = self.friction.worse_axle_loaded();
+        match self.verdict {
+            Verdict::Feasible => format!(
+                "{name} {at}: the worse axle uses {peak:.3} of its circle (margin {})",
+                self.margin
+            ),
+            Verdict::Marginal | Verdict::Infeasible => format!(
+                "{name} {at}: the worse axle uses {peak:.3} of its circle (margin {}); \
+                 feasible on roads of μ ≥ {:.3}{}",
+                self.margin,
+                self.feasible_down_to(),
+                if self.verdict == Verdict::Infeasible && peak <= 1.0 {
+                    " (the steering's angle or rate is beyond the actuator's on any road)"
+                } else {
+                    ""
+                }
+            ),
+        }
+    }
+
     /// True if the plan asks for more than μ g somewhere (it is still returned: an e-stop must
     /// do something, and the caller decides whether to brake harder instead).
     pub fn exceeds_friction(&self) -> bool {
@@ -282,6 +337,7 @@ pub const MAX_STOP_DURATION: f64 = 1e6;
 pub fn plan_stop(waypoints: &Waypoints, speed: f64, options: &StopOptions) -> Result<StopPlan> {
     let margin = check_margin(options.margin)?;
     let mut plan = plan_profile(waypoints, speed, options)?;
+    plan.margin = margin;
     plan.steering = SteeringDemand::of(&plan.trajectory, &options.vehicle);
     plan.verdict = Verdict::of(
         plan.friction.worse_axle_loaded(),
@@ -297,7 +353,8 @@ pub fn plan_stop(waypoints: &Waypoints, speed: f64, options: &StopOptions) -> Re
 
 fn plan_profile(waypoints: &Waypoints, speed: f64, options: &StopOptions) -> Result<StopPlan> {
     options.vehicle.validate()?;
-    let mu = check_mu(options.mu)?;
+    let friction_interval = FrictionInterval::of(options.mu, options.mu_nominal)?;
+    let mu = friction_interval.minimum();
     let heading = match options.heading {
         Some(h) => finite(Domain::Planning, "heading", h)?,
         None => waypoints.initial_heading(),
@@ -349,6 +406,8 @@ fn plan_profile(waypoints: &Waypoints, speed: f64, options: &StopOptions) -> Res
         optimal: None,
         steering: SteeringDemand::default(),
         verdict: Verdict::Feasible,
+        friction_interval,
+        margin: DEFAULT_MARGIN,
     };
     match options.profile {
         Profile::Constant => Ok(plan),

@@ -190,6 +190,8 @@ pub enum Event {
         verdict: crate::planning::Verdict,
         /// Its worse axle's peak loaded utilisation.
         peak: f64,
+        /// The road μ the verdict and the peak are at (`planning.mu_min` when configured).
+        mu: f64,
     },
     /// Planning failed.
     PlanFailed {
@@ -485,9 +487,15 @@ impl Supervisor {
         match (self.state, ready) {
             (State::Passive, Ok(plan)) => {
                 let (verdict, peak) = (plan.plan.verdict, plan.plan.friction.worse_axle_loaded());
+                let mu = plan.plan.friction.mu;
                 self.takeover.prepare(now, &self.meas, &plan);
                 self.scheduler.keep(Some(plan));
-                self.event(Event::PlanReady { id, verdict, peak });
+                self.event(Event::PlanReady {
+                    id,
+                    verdict,
+                    peak,
+                    mu,
+                });
             }
             (State::Passive, Err(e)) => {
                 self.scheduler.keep(None);
