@@ -94,6 +94,25 @@ def _reals(*, bounded: bool = True, positive: bool = False) -> list[Case]:
     return cases
 
 
+def _friction() -> list[Case]:
+    """``mu=``: a friction coefficient, None (the default), or the interval (mu_min, mu)."""
+    singles = [c for c in _optional_reals(positive=True) if c.label not in ("array", "list")]
+    return [
+        *singles,
+        Case("interval", (0.8, 1.0), "accept"),
+        Case("array interval", np.array([0.8, 1.0]), "accept"),
+        Case("exact interval", [0.9, 0.9], "accept"),
+        Case("inverted interval", (1.0, 0.8), "reject"),
+        Case("one-element", (0.8,), "reject"),
+        Case("empty", (), "reject"),
+        Case("three values", (0.5, 0.7, 1.0), "reject"),
+        Case("nan in interval", (math.nan, 1.0), "reject"),
+        Case("zero in interval", (0.0, 1.0), "reject"),
+        Case("above 2 in interval", (0.5, 3.0), "reject"),
+        Case("str in interval", (0.5, "1"), "reject"),
+    ]
+
+
 def _unlimited() -> list[Case]:
     """A positive limit where +inf means "none"."""
     return [
@@ -609,7 +628,7 @@ def _scenario_args(*, monte_carlo: bool) -> dict[str, Arg]:
         "waypoints": Arg(W, _points(W)),
         "speed": Arg(10.0, _reals(positive=True)),
         "profile": Arg("constant", _optional(_choices("constant"))),
-        "mu": Arg(1.0, _optional_reals(positive=True)),
+        "mu": Arg(1.0, _friction()),
         "vehicle": OPT_VEHICLE,
         "plant": Arg(None, _campaign_plants() if monte_carlo else _plant_mappings()),
         "seed": Arg(0, _ints(big=2**64)),
@@ -1022,7 +1041,7 @@ def _estimator_args() -> dict[str, Arg]:
         "plant": Arg("realistic", _campaign_plants()),
         "law": Arg("lqr", _optional(_choices("lag_lqr"))),
         "profile": Arg("constant", _optional(_choices("constant"))),
-        "mu": Arg(None, _optional_reals(positive=True)),
+        "mu": Arg(None, _friction()),
         "vehicle": OPT_VEHICLE,
         "noise": Arg(None, [*_noise(), Case("None", None, "accept")]),
         "control_rate": Arg(500.0, _optional_reals(positive=True)),
@@ -1164,7 +1183,7 @@ ENTRIES: list[Entry] = [
             "acceleration": Arg(0.0, _reals()),
             # The optimal profile: its programs see every bad waypoint set, speed and vehicle.
             "profile": Arg("optimal", _choices("optimal")),
-            "mu": Arg(1.0, _reals(positive=True)),
+            "mu": Arg(1.0, _friction()),
             "vehicle": OPT_VEHICLE,
             "solver": Arg("banded", _choices("banded")),
             "margin": Arg(0.9, _reals(positive=True)),
@@ -1176,7 +1195,7 @@ ENTRIES: list[Entry] = [
         {
             "waypoints": Arg(W, _points(W)),
             "speed": SPEED,
-            "mu": Arg(1.0, _reals(positive=True)),
+            "mu": Arg(1.0, _friction()),
             "vehicle": OPT_VEHICLE,
         },
     ),
@@ -1185,7 +1204,7 @@ ENTRIES: list[Entry] = [
         lambda: estop.max_entry_speed,
         {
             "waypoints": Arg(W, _points(W)),
-            "mu": Arg(1.0, _reals(positive=True)),
+            "mu": Arg(1.0, _friction()),
             "vehicle": OPT_VEHICLE,
             "profile": Arg(None, [c for c in _choices("optimal") if c.label != "None"]),
         },

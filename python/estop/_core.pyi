@@ -245,6 +245,14 @@ class Plan:
     @property
     def mu(self) -> float: ...
     @property
+    def mu_interval(self) -> tuple[float, float]: ...
+    @property
+    def worse_axle_at_nominal(self) -> float: ...
+    @property
+    def feasible_down_to(self) -> float: ...
+    @property
+    def verdict_statement(self) -> str: ...
+    @property
     def peak_friction_utilization(self) -> float: ...
     @property
     def peak_acceleration(self) -> float: ...
@@ -299,7 +307,7 @@ def plan_stop(
     heading: float | None = None,
     acceleration: float = 0.0,
     profile: str = "constant",
-    mu: float = 1.0,
+    mu: float | tuple[float, float] | None = None,
     vehicle: Vehicle | None = None,
     solver: str = "banded",
     margin: float = 0.9,
@@ -308,13 +316,13 @@ def utilization_bound(
     waypoints: npt.ArrayLike,
     speed: float,
     *,
-    mu: float = 1.0,
+    mu: float | tuple[float, float] | None = None,
     vehicle: Vehicle | None = None,
 ) -> tuple[float, float]: ...
 def max_entry_speed(
     waypoints: npt.ArrayLike,
     *,
-    mu: float = 1.0,
+    mu: float | tuple[float, float] | None = None,
     vehicle: Vehicle | None = None,
     profile: str | None = None,
 ) -> float: ...
@@ -652,7 +660,7 @@ def run_closed_loop(
     speed: float,
     *,
     profile: str | None = None,
-    mu: float | None = None,
+    mu: float | tuple[float, float] | None = None,
     vehicle: Vehicle | None = None,
     plant: PlantSettings | None = None,
     seed: int = 0,
@@ -675,7 +683,7 @@ def run_monte_carlo(
     trials: int | Sequence[int] | None = None,
     seed: int = 0,
     profile: str | None = None,
-    mu: float | None = None,
+    mu: float | tuple[float, float] | None = None,
     vehicle: Vehicle | None = None,
     plant: _CampaignPlant = None,
     noise: bool | Mapping[str, float] | None = None,
@@ -701,7 +709,7 @@ def run_trial(
     trial: int,
     seed: int = 0,
     profile: str | None = None,
-    mu: float | None = None,
+    mu: float | tuple[float, float] | None = None,
     vehicle: Vehicle | None = None,
     plant: _CampaignPlant = None,
     noise: bool | Mapping[str, float] | None = None,
@@ -721,7 +729,7 @@ def campaign_inputs(
     speed: float,
     *,
     profile: str | None = None,
-    mu: float | None = None,
+    mu: float | tuple[float, float] | None = None,
     vehicle: Vehicle | None = None,
     plant: _CampaignPlant = None,
     noise: bool | Mapping[str, float] | None = None,
@@ -734,7 +742,7 @@ def run_trials_at(
     *,
     seed: int = 0,
     profile: str | None = None,
-    mu: float | None = None,
+    mu: float | tuple[float, float] | None = None,
     vehicle: Vehicle | None = None,
     plant: _CampaignPlant = None,
     noise: bool | Mapping[str, float] | None = None,
@@ -751,7 +759,7 @@ def run_point(
     *,
     seed: int = 0,
     profile: str | None = None,
-    mu: float | None = None,
+    mu: float | tuple[float, float] | None = None,
     vehicle: Vehicle | None = None,
     plant: _CampaignPlant = None,
     noise: bool | Mapping[str, float] | None = None,

@@ -101,7 +101,7 @@ def run_campaign(
         trials=trials,
         seed=setup.seed,
         profile=setup.profile,
-        mu=setup.mu,
+        mu=setup.friction,
         vehicle=setup.vehicle,
         plant=setup.plant,
         noise=setup.noise,

@@ -40,6 +40,7 @@ from estop._core import (
     SolverError,
     Vehicle,
     __version__,
+    max_entry_speed,
     plan_stop,
 )
 from estop.campaign import (
@@ -115,11 +116,32 @@ def _limit(value: str) -> float:
     return v
 
 
+#: ``--mu-min``: the bottom of the road's friction interval.
+MU_MIN_HELP = (
+    "the lowest road friction coefficient expected: the road's friction lies in [MU_MIN, MU] "
+    "and every plan is made and judged at MU_MIN (default: MU, a road exactly at MU)"
+)
+
 #: The profiles ``estop plan`` compares.
 PLAN_PROFILES = ("constant", "friction_aware", "optimal")
 
 
-def _plan_summary(speeds: Sequence[float], mu: float) -> list[dict[str, object]]:
+def _friction(args: argparse.Namespace) -> float | tuple[float, float]:
+    """``--mu`` alone, or the road's friction interval (``--mu-min``, ``--mu``)."""
+    mu_min = getattr(args, "mu_min", None)
+    return args.mu if mu_min is None else (mu_min, args.mu)
+
+
+def _friction_words(mu: float | tuple[float, float], equals: str = " ") -> str:
+    """``mu 1`` (``mu = 1`` with ``equals=" = "``), or the interval and the μ planned at."""
+    if isinstance(mu, tuple):
+        return f"mu in [{mu[0]:g}, {mu[1]:g}], planned at mu_min {mu[0]:g}"
+    return f"mu{equals}{mu:g}"
+
+
+def _plan_summary(
+    speeds: Sequence[float], mu: float | tuple[float, float]
+) -> list[dict[str, object]]:
     waypoints = scenarios.lane_change()
     rows: list[dict[str, object]] = []
     for speed in speeds:
@@ -140,6 +162,8 @@ def _plan_summary(speeds: Sequence[float], mu: float) -> list[dict[str, object]]
                     "peak_steering_rate": plan.peak_steering_rate,
                     "exceeds_friction": plan.exceeds_friction,
                     "verdict": plan.verdict,
+                    "verdict_statement": plan.verdict_statement,
+                    "feasible_down_to_mu": plan.feasible_down_to,
                     "duration": plan.trajectory.duration,
                     "transition_speed": details.transition_speed if details else None,
                 }
@@ -147,9 +171,10 @@ def _plan_summary(speeds: Sequence[float], mu: float) -> list[dict[str, object]]
     return rows
 
 
-def _format_summary(rows: list[dict[str, object]], mu: float) -> str:
+def _format_summary(rows: list[dict[str, object]], mu: float | tuple[float, float]) -> str:
+    at = " at mu_min" if isinstance(mu, tuple) else ""
     lines = [
-        f"Planned e-stop on the paper's 4 m single lane change (mu = {mu:g})",
+        f"Planned e-stop on the paper's 4 m single lane change ({_friction_words(mu, ' = ')})",
         "",
         f"{'speed':>6} {'profile':<15} {'outcome':<10} {'peak a_lat':>10} {'peak |a|':>9} "
         f"{'|a|/mu g':>9} {'front':>6} {'rear':>6} {'loaded':>6}  verdict",
@@ -160,7 +185,7 @@ def _format_summary(rows: list[dict[str, object]], mu: float) -> str:
             f"{r['peak_lateral_acceleration']:>10.3f} {r['peak_acceleration']:>9.3f} "
             f"{r['peak_friction_utilization']:>9.3f} {r['peak_front_utilization']:>6.3f} "
             f"{r['peak_rear_utilization']:>6.3f} {r['peak_worse_axle_utilization']:>6.3f}  "
-            f"{r['verdict']}"
+            f"{r['verdict']}{at}"
         )
     lines.append("")
     lines.append(
@@ -172,20 +197,41 @@ def _format_summary(rows: list[dict[str, object]], mu: float) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _entry_speeds(
+    rows: list[dict[str, object]],
+    waypoints: npt.NDArray[np.float64],
+    mu: float | tuple[float, float],
+) -> str:
+    """Where a plan is not feasible: the largest entry speed each profile's plan keeps inside
+    the circles at the μ planned at, and the lowest μ the plans would need."""
+    if all(r["verdict"] == "feasible" for r in rows):
+        return ""
+    low = mu[0] if isinstance(mu, tuple) else mu
+    speeds = ", ".join(
+        f"{p} {max_entry_speed(waypoints, mu=low, profile=p):.1f} m/s" for p in PLAN_PROFILES
+    )
+    return (
+        f"\nNot every plan is feasible at mu {low:g}. The largest entry speed whose plan keeps "
+        "the\n"
+        f"worse axle inside its circle at mu {low:g}: {speeds}.\n"
+    )
+
+
 def cmd_plan(args: argparse.Namespace) -> int:
     """Plan the canonical lane change and write Figure 5, speed profiles and a summary."""
     out = _output_directory(args.out)
     speeds = tuple(args.speeds)
     waypoints = scenarios.lane_change()
-    rows = _plan_summary(speeds, args.mu)  # plans every speed: bad input fails here
-    fig5 = figures.min_jerk_vs_cubic(waypoints, speeds, mu=args.mu)
-    plans = [plan_stop(waypoints, s, profile=p, mu=args.mu) for s in speeds for p in PLAN_PROFILES]
+    mu = _friction(args)
+    rows = _plan_summary(speeds, mu)  # plans every speed: bad input fails here
+    fig5 = figures.min_jerk_vs_cubic(waypoints, speeds, mu=mu)
+    plans = [plan_stop(waypoints, s, profile=p, mu=mu) for s in speeds for p in PLAN_PROFILES]
     profiles = figures.speed_profiles(plans)
     _create(out)
     fig5.savefig(out / "fig5_min_jerk_vs_cubic.png", dpi=110)
     profiles.savefig(out / "speed_profiles.png", dpi=110)
     (out / "summary.json").write_text(json.dumps(rows, indent=2) + "\n")
-    text = _format_summary(rows, args.mu)
+    text = _format_summary(rows, mu) + _entry_speeds(rows, waypoints, mu)
     (out / "summary.txt").write_text(text)
     sys.stdout.write(text)
     sys.stdout.write(f"\nwrote {out}/fig5_min_jerk_vs_cubic.png, speed_profiles.png, summary.*\n")
@@ -262,11 +308,12 @@ def _setup(
     name = "lane change"
     waypoints = scenarios.lane_change()
     speed, profile, mu, seed, noise = default_speed, default_profile, float(DEFAULTS["mu"]), 0, True
+    mu_min: float | None = None
     vehicle = Vehicle.mkz()
     if args.scenario is not None:
         s = load_scenario(args.scenario)
         name, waypoints, speed, profile = s.name, s.waypoints, s.speed, s.profile
-        mu, seed, noise, vehicle = s.mu, s.seed, s.noise, s.vehicle
+        mu, mu_min, seed, noise, vehicle = s.mu, s.mu_min, s.seed, s.noise, s.vehicle
     if args.waypoints is not None:
         waypoints = load_waypoints(args.waypoints)
         name = Path(args.waypoints).stem
@@ -287,6 +334,8 @@ def _setup(
         profile = args.profile
     if args.mu is not None:
         mu = args.mu
+    if args.mu_min is not None:
+        mu_min = args.mu_min
     if args.seed is not None:
         seed = args.seed
     trial = getattr(args, "trial", None)
@@ -300,6 +349,7 @@ def _setup(
         speed=float(speed),
         profile=profile.replace("-", "_"),
         mu=float(mu),
+        mu_min=None if mu_min is None else float(mu_min),
         vehicle=vehicle,
         seed=int(seed),
         noise=noise,
@@ -396,6 +446,7 @@ def _add_scenario_arguments(p: argparse.ArgumentParser, *, profile: str) -> None
     p.add_argument(
         "--mu", type=float, help=f"road friction coefficient (default {DEFAULTS['mu']:g})"
     )
+    p.add_argument("--mu-min", type=float, help=MU_MIN_HELP)
     p.add_argument(
         "--law",
         type=_name(LAWS, "law"),
@@ -510,6 +561,7 @@ def _describe(setup: Scenario) -> dict[str, Any]:
         "speed": setup.speed,
         "profile": setup.profile,
         "mu": setup.mu,
+        "mu_min": setup.mu if setup.mu_min is None else setup.mu_min,
         "seed": setup.seed,
         "noise": setup.noise,
         "law": setup.law if setup.law is not None else DEFAULTS["law"],
@@ -570,7 +622,7 @@ def _run_simulation(setup: Scenario, trial: int | None = None) -> SimResult:
         setup.waypoints,
         setup.speed,
         profile=setup.profile,
-        mu=setup.mu,
+        mu=setup.friction,
         vehicle=setup.vehicle,
         plant=setup.plant,
         seed=setup.seed,
@@ -613,7 +665,7 @@ def _header(setup: Scenario, what: str) -> str:
     d = _describe(setup)
     return (
         f"{what} '{setup.name}' at {setup.speed:g} m/s: {d['plant']} plant, law {d['law']}, "
-        f"profile {setup.profile}, mu {setup.mu:g}"
+        f"profile {setup.profile}, {_friction_words(setup.friction)}"
         + (f", through the gateway loop (fault {d['fault']})" if setup.loop == "gateway" else "")
     )
 
@@ -623,6 +675,9 @@ def _plan_summary_of(plan: Any) -> dict[str, Any]:
     return {
         "feasible": not findings,
         "verdict": plan.verdict,
+        "verdict_statement": plan.verdict_statement,
+        "mu_interval": list(plan.mu_interval),
+        "feasible_down_to_mu": plan.feasible_down_to,
         "peak_worse_axle_utilization": plan.peak_worse_axle_utilization,
         "peak_steering_rate_rad_s": plan.peak_steering_rate,
         "exceeds_friction": plan.exceeds_friction,
@@ -720,7 +775,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         + _row(
             "plan",
             result.plan.verdict,
-            verdicts.worse_axle(result.plan.peak_worse_axle_utilization),
+            verdicts.worse_axle(result.plan.peak_worse_axle_utilization)
+            + (f" at mu_min {result.plan.mu:g}" if setup.mu_min is not None else ""),
         )
         + _row("fallbacks", str(r["fallbacks"]), f"timed_out {'yes' if r['timed_out'] else 'no'}")
         + "".join(line + "\n" for line in verdict.lines())
@@ -759,6 +815,8 @@ def _rerun_command(args: argparse.Namespace, setup: Scenario, trial: str) -> str
     """The `estop simulate --trial` line that re-runs one trial of this campaign alone."""
     argv = ["estop", "simulate", "--trial", trial, "--speed", f"{setup.speed!r}"]
     argv += ["--profile", setup.profile, "--mu", f"{setup.mu!r}", "--plant", _plant_kind(args)]
+    if setup.mu_min is not None:
+        argv += ["--mu-min", f"{setup.mu_min!r}"]
     if setup.law is not None:
         argv += ["--law", setup.law]
     if setup.loop != DEFAULTS["loop"]:
@@ -1000,6 +1058,7 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"road friction coefficient μ, dimensionless (default {scenarios.DRY_ASPHALT_MU:g}, "
         "dry asphalt)",
     )
+    p.add_argument("--mu-min", type=float, help=MU_MIN_HELP)
     p.add_argument(
         "--out", default="out/plan", metavar="DIR", help="output directory (default out/plan)"
     )

@@ -59,12 +59,13 @@ def _times(trajectory: Trajectory) -> npt.NDArray[np.float64]:
 
 
 def min_jerk_vs_cubic(
-    waypoints: npt.ArrayLike, speeds: Sequence[float], *, mu: float = 1.0
+    waypoints: npt.ArrayLike, speeds: Sequence[float], *, mu: float | tuple[float, float] = 1.0
 ) -> Figure:
     """Figure 5: minimum-jerk vs natural cubic spline at the same knot times.
 
     Top row: planned paths with the waypoints. Bottom row: lateral acceleration over time, with
-    the friction limit :math:`\\mu g` for reference. One column per speed.
+    the friction limit :math:`\\mu g` for reference (of the μ planned at: ``mu_min`` for an
+    interval ``(mu_min, mu)``). One column per speed.
     """
     w = np.asarray(waypoints, dtype=float)
     fig = Figure(figsize=(4.2 * len(speeds), 6.4), layout="constrained")
@@ -83,7 +84,7 @@ def min_jerk_vs_cubic(
             bottom.plot(t, trajectory.lateral_acceleration(t), style, label=label)
         top.plot(w[:, 0], w[:, 1], "k.", label="waypoints")
         top.set(title=f"{speed:g} m/s", xlabel="x (m)", ylabel="y (m)")
-        g = GRAVITY * mu
+        g = GRAVITY * plan.mu
         bottom.axhline(g, color="r", lw=0.8, ls=":", label=r"$\mu g$")
         bottom.axhline(-g, color="r", lw=0.8, ls=":")
         bottom.set(xlabel="time (s)", ylabel="lateral acceleration (m/s²)")

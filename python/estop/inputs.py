@@ -163,6 +163,9 @@ class Scenario:
     speed: float
     profile: str = str(DEFAULTS["profile"])
     mu: float = float(DEFAULTS["mu"])
+    #: The bottom of the road's friction interval [mu_min, mu] (None: the road is exactly
+    #: ``mu``); plans are made and judged at it.
+    mu_min: float | None = None
     name: str = "scenario"
     vehicle: Vehicle = field(default_factory=Vehicle.mkz)
     seed: int = 0
@@ -179,6 +182,12 @@ class Scenario:
     fault: str | None = None
     fault_duration: float | None = None
 
+    @property
+    def friction(self) -> float | tuple[float, float]:
+        """The ``mu=`` argument of ``estop.plan_stop``, ``simulate`` and ``monte_carlo``: ``mu``,
+        or the interval ``(mu_min, mu)``."""
+        return self.mu if self.mu_min is None else (self.mu_min, self.mu)
+
     def loop_arguments(self) -> dict[str, Any]:
         """The loop's keyword arguments of ``estop.simulate`` and ``estop.monte_carlo``."""
         return {
@@ -190,7 +199,17 @@ class Scenario:
 
 
 _TABLES = ("scenario", "vehicle")
-_SCENARIO_KEYS = ("name", "speed", "profile", "mu", "waypoints", "points", "seed", "noise")
+_SCENARIO_KEYS = (
+    "name",
+    "speed",
+    "profile",
+    "mu",
+    "mu_min",
+    "waypoints",
+    "points",
+    "seed",
+    "noise",
+)
 
 
 class _Toml:
@@ -277,6 +296,22 @@ def _check_plan_values(
         raise toml.error("scenario", None, str(e)) from None
 
 
+def _mu_min(toml: _Toml, table: dict[str, Any], mu: float) -> float | None:
+    """``mu_min``, the bottom of the road's friction interval: a μ (the planner's rules) not
+    above ``mu``; None when absent."""
+    if "mu_min" not in table:
+        return None
+    mu_min = _finite(toml, table, "mu_min")
+    try:
+        plan_stop(_PROBE_PATH, 10.0, mu=mu_min)
+    except PlanningError as e:
+        reason = re.sub(r"^invalid `mu`: ", "", str(e))
+        raise toml.error("scenario", "mu_min", reason, table["mu_min"]) from None
+    if mu_min > mu:
+        raise toml.error("scenario", "mu_min", f"must not exceed mu ({mu:g})", table["mu_min"])
+    return mu_min
+
+
 def _vehicle(toml: _Toml, data: dict[str, Any]) -> Vehicle:
     if "vehicle" not in data:
         return Vehicle.mkz()
@@ -304,8 +339,9 @@ def load_scenario(path: str | Path) -> Scenario:
 
     The file holds a ``[scenario]`` table with ``speed`` (m/s) and either ``waypoints`` (a CSV
     path, relative to the TOML file) or ``points`` (an inline list of ``[x, y]``), and optionally
-    ``name``, ``profile``, ``mu``, ``seed`` and ``noise``; and an optional ``[vehicle]`` table
-    overriding any :class:`estop.Vehicle` keyword::
+    ``name``, ``profile``, ``mu``, ``mu_min`` (the road's friction interval is
+    [``mu_min``, ``mu``]: plans are made and judged at ``mu_min``), ``seed`` and ``noise``; and
+    an optional ``[vehicle]`` table overriding any :class:`estop.Vehicle` keyword::
 
         [scenario]
         name = "lane change"
@@ -382,11 +418,13 @@ def load_scenario(path: str | Path) -> Scenario:
             raise toml.error("scenario", "seed", f"must lie in [0, 2**64), got {seed}")
     vehicle = _vehicle(toml, data)
     _check_plan_values(toml, table, speed, profile, mu, vehicle)
+    mu_min = _mu_min(toml, table, mu)
     return Scenario(
         waypoints=waypoints,
         speed=speed,
         profile=profile,
         mu=mu,
+        mu_min=mu_min,
         name=str(_require(toml, table, "name", str, "a string")) if "name" in table else p.stem,
         vehicle=vehicle,
         seed=seed,

@@ -117,7 +117,7 @@ def kwargs(setup: Scenario) -> dict[str, Any]:
     return {
         "seed": setup.seed,
         "profile": setup.profile,
-        "mu": setup.mu,
+        "mu": setup.friction,
         "vehicle": setup.vehicle,
         "plant": setup.plant,
         "noise": setup.noise,

@@ -95,6 +95,15 @@ def _plant_settings(plant: PlantSettings | Mapping[str, Any] | None) -> PlantSet
 
 #: What a ``plant=`` argument may be.
 PlantArgument = str | PlantSettings | RealisticPlant | Mapping[str, Any] | None
+#: The ``mu=`` argument: the road's friction coefficient, or the interval ``(mu_min, mu)`` it is
+#: known to lie in (plans are made and judged at ``mu_min``).
+Friction = float | tuple[float, float]
+
+
+def friction_of(plan: Plan) -> Friction:
+    """The ``mu=`` that plans ``plan`` again: its μ, or its friction interval."""
+    low, high = plan.mu_interval
+    return plan.mu if low == high else (low, high)
 
 
 def _campaign_plant(plant: PlantArgument) -> str | PlantSettings | RealisticPlant | None:
@@ -281,7 +290,7 @@ def simulate(
     speed: float,
     *,
     profile: str | None = None,
-    mu: float | None = None,
+    mu: Friction | None = None,
     vehicle: Vehicle | None = None,
     plant: PlantArgument = None,
     seed: int = 0,
@@ -429,7 +438,7 @@ class Campaign:
     waypoints: _FloatArray
     speed: float
     profile: str
-    mu: float
+    mu: Friction
     vehicle: Vehicle
     seed: int
     #: The nominal plant (true vehicle, μ, tyres, actuators) and the sensor noise.
@@ -967,7 +976,7 @@ def monte_carlo(
     trials: int | Sequence[int] | None = None,
     seed: int = 0,
     profile: str | None = None,
-    mu: float | None = None,
+    mu: Friction | None = None,
     vehicle: Vehicle | None = None,
     plant: PlantArgument = None,
     noise: bool | Mapping[str, float] | None = None,
@@ -1061,7 +1070,7 @@ def monte_carlo(
         waypoints=np.asarray(waypoints, dtype=float),
         speed=float(speed),
         profile=plan.profile,
-        mu=plan.mu,
+        mu=friction_of(plan),
         vehicle=v,
         seed=int(seed),
         plant=dict(raw["nominal_plant"]),

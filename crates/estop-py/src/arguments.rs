@@ -5,7 +5,7 @@
 //! signature's defaults stay where they are (a converter runs only on a given value).
 
 use estop_core::control::Law;
-use estop_core::planning::{Profile, Solver};
+use estop_core::planning::{DEFAULT_MU, FrictionInterval, Profile, Solver};
 use pyo3::prelude::*;
 
 use crate::closed_loop::PyPlantSettings;
@@ -86,10 +86,9 @@ macro_rules! optional_reals {
     )*};
 }
 
-reals!(acceleration, mu, margin);
+reals!(acceleration, margin);
 optional_reals!(
     heading: heading,
-    optional_mu: mu,
     control_rate: control_rate,
     timeout: timeout,
     path_tolerance: path_tolerance,
@@ -183,4 +182,81 @@ pub fn fault(obj: &Bound<'_, PyAny>) -> PyResult<Option<String>> {
 /// `fault_duration`: seconds or None.
 pub fn fault_duration(obj: &Bound<'_, PyAny>) -> PyResult<Option<f64>> {
     optional_real(obj, "fault_duration")
+}
+
+/// `mu`: the road's friction, a number (the road exactly at it) or an interval
+/// `(mu_min, mu)` the road is known to lie in: plans are made and judged at `mu_min`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Mu {
+    /// The μ plans are made at (the interval's minimum).
+    pub minimum: f64,
+    /// The interval's top, the nominal μ (None: a single number was given).
+    pub nominal: Option<f64>,
+}
+
+impl Mu {
+    /// The default road: exactly [`DEFAULT_MU`].
+    pub const ROAD: Mu = Mu {
+        minimum: DEFAULT_MU,
+        nominal: None,
+    };
+
+    /// A single μ.
+    pub fn exactly(mu: f64) -> Self {
+        Mu {
+            minimum: mu,
+            nominal: None,
+        }
+    }
+}
+
+/// `mu`: a real number, or a pair `(mu_min, mu)` checked here (a PlanningError naming `mu`:
+/// each in (0, 2], `mu_min` ≤ `mu`). A single number is checked where it is used, as before.
+pub fn mu(obj: &Bound<'_, PyAny>) -> PyResult<Mu> {
+    if let Ok(x) = real(obj, "mu") {
+        return Ok(Mu::exactly(x));
+    }
+    let is_text = obj.is_instance_of::<pyo3::types::PyString>()
+        || obj.is_instance_of::<pyo3::types::PyBytes>();
+    let items: Option<Vec<Bound<'_, PyAny>>> = if is_text {
+        None
+    } else {
+        obj.try_iter()
+            .ok()
+            .and_then(|it| it.collect::<PyResult<Vec<_>>>().ok())
+    };
+    let Some(items) = items else {
+        return Err(type_error(
+            "mu",
+            format!(
+                "expected a real number or a pair (mu_min, mu), got {}",
+                type_name(obj)
+            ),
+        ));
+    };
+    let [low, high] = items.as_slice() else {
+        return Err(crate::errors::invalid(
+            estop_core::error::Domain::Planning,
+            "mu",
+            format!(
+                "a friction interval is a pair (mu_min, mu), got {} value{}",
+                items.len(),
+                if items.len() == 1 { "" } else { "s" }
+            ),
+        ));
+    };
+    let interval = FrictionInterval::new(real(low, "mu")?, real(high, "mu")?).py()?;
+    Ok(Mu {
+        minimum: interval.minimum(),
+        nominal: Some(interval.nominal()),
+    })
+}
+
+/// `mu` or None.
+pub fn optional_mu(obj: &Bound<'_, PyAny>) -> PyResult<Option<Mu>> {
+    if obj.is_none() {
+        Ok(None)
+    } else {
+        mu(obj).map(Some)
+    }
 }

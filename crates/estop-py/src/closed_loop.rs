@@ -320,7 +320,7 @@ pub fn plan_closed_loop(
     speed: f64,
     profile: Option<&str>,
     default_profile: Profile,
-    mu: Option<f64>,
+    mu: Option<crate::arguments::Mu>,
     vehicle: estop_core::Vehicle,
     law: Option<&str>,
     settings: LoopSettings,
@@ -331,7 +331,8 @@ pub fn plan_closed_loop(
     let defaults = StopOptions::default();
     let options = StopOptions {
         profile: profile.map_or(Ok(default_profile), |p| p.parse::<Profile>().py())?,
-        mu: mu.unwrap_or(defaults.mu),
+        mu: mu.map_or(defaults.mu, |m| m.minimum),
+        mu_nominal: mu.and_then(|m| m.nominal),
         vehicle,
         solver: Solver::default(),
         ..defaults
@@ -509,7 +510,7 @@ fn run_closed_loop<'py>(
     waypoints: &Bound<'py, PyAny>,
     speed: &Bound<'py, PyAny>,
     #[pyo3(from_py_with = crate::arguments::optional_profile)] profile: Option<&str>,
-    #[pyo3(from_py_with = crate::arguments::optional_mu)] mu: Option<f64>,
+    #[pyo3(from_py_with = crate::arguments::optional_mu)] mu: Option<crate::arguments::Mu>,
     #[pyo3(from_py_with = crate::arguments::vehicle)] vehicle: Option<PyVehicle>,
     #[pyo3(from_py_with = crate::arguments::plant)] plant: Option<PyPlantSettings>,
     #[pyo3(from_py_with = crate::arguments::seed)] seed: i128,

@@ -121,10 +121,16 @@ fn event_fields<'py>(
             d.set_item("seq", seq)?;
             "path_rejected"
         }
-        Event::PlanReady { id, verdict, peak } => {
+        Event::PlanReady {
+            id,
+            verdict,
+            peak,
+            mu,
+        } => {
             d.set_item("id", id)?;
             d.set_item("verdict", verdict.name())?;
             d.set_item("peak", peak)?;
+            d.set_item("mu", mu)?;
             "plan_ready"
         }
         Event::PlanFailed { id, error } => {

@@ -200,8 +200,11 @@ fn cubic_spline(
 /// acceleration : float, default 0
 ///     Longitudinal acceleration at the trigger, m/s².
 /// profile : {"constant", "friction_aware"}
-/// mu : float, default 1.0
-///     Road friction coefficient, in (0, 2].
+/// mu : float or (float, float), optional
+///     Road friction coefficient, in (0, 2] (default ``estop.DEFAULTS["mu"]``, 1), or the
+///     interval ``(mu_min, mu)`` the road's friction is known to lie in: the plan is made and
+///     judged at ``mu_min`` (``plan.verdict_statement`` says "at μ_min"), so that it holds on
+///     every road of the interval; ``plan.worse_axle_at_nominal`` is its demand at ``mu``.
 /// vehicle : Vehicle, optional
 ///     Default: ``Vehicle.mkz()``.
 /// solver : {"banded", "clarabel"}
@@ -219,7 +222,7 @@ fn cubic_spline(
 ///     If the QP solver does not reach a verified solution.
 #[pyfunction]
 #[pyo3(signature = (
-    waypoints, speed, *, heading = None, acceleration = 0.0, profile = "constant", mu = 1.0,
+    waypoints, speed, *, heading = None, acceleration = 0.0, profile = "constant", mu = None,
     vehicle = None, solver = "banded", margin = 0.9,
 ))]
 #[allow(clippy::too_many_arguments)]
@@ -230,18 +233,20 @@ fn plan_stop(
     #[pyo3(from_py_with = crate::arguments::heading)] heading: Option<f64>,
     #[pyo3(from_py_with = crate::arguments::acceleration)] acceleration: f64,
     #[pyo3(from_py_with = crate::arguments::profile)] profile: &str,
-    #[pyo3(from_py_with = crate::arguments::mu)] mu: f64,
+    #[pyo3(from_py_with = crate::arguments::optional_mu)] mu: Option<crate::arguments::Mu>,
     #[pyo3(from_py_with = crate::arguments::vehicle)] vehicle: Option<PyVehicle>,
     #[pyo3(from_py_with = crate::arguments::solver)] solver: &str,
     #[pyo3(from_py_with = crate::arguments::margin)] margin: f64,
 ) -> PyResult<PyPlan> {
     let speed = crate::convert::real(speed, "speed")?;
     let w = self::waypoints(waypoints)?;
+    let mu = mu.unwrap_or(crate::arguments::Mu::ROAD);
     let options = StopOptions {
         heading,
         start_acceleration: acceleration,
         profile: profile.parse::<Profile>().py()?,
-        mu,
+        mu: mu.minimum,
+        mu_nominal: mu.nominal,
         vehicle: or_mkz(vehicle.as_ref()),
         solver: solver.parse::<Solver>().py()?,
         margin,
@@ -264,19 +269,22 @@ fn plan_stop(
 /// PlanningError
 ///     On bad input; the message names the argument.
 #[pyfunction]
-#[pyo3(signature = (waypoints, speed, *, mu = 1.0, vehicle = None))]
+#[pyo3(signature = (waypoints, speed, *, mu = None, vehicle = None))]
 fn utilization_bound(
     py: Python<'_>,
     waypoints: &Bound<'_, PyAny>,
     speed: &Bound<'_, PyAny>,
-    mu: f64,
+    #[pyo3(from_py_with = crate::arguments::optional_mu)] mu: Option<crate::arguments::Mu>,
     vehicle: Option<PyVehicle>,
 ) -> PyResult<(f64, f64)> {
     let speed = crate::convert::real(speed, "speed")?;
     let w = self::waypoints(waypoints)?;
     let vehicle = or_mkz(vehicle.as_ref());
     let b = py
-        .detach(|| core::utilization_bound(&w, speed, mu, &vehicle))
+        .detach(|| {
+            let mu = mu.unwrap_or(crate::arguments::Mu::ROAD).minimum;
+            core::utilization_bound(&w, speed, mu, &vehicle)
+        })
         .py()?;
     Ok((b.axle, b.point_mass))
 }
@@ -289,17 +297,18 @@ fn utilization_bound(
 /// PlanningError
 ///     On bad input; the message names the argument.
 #[pyfunction]
-#[pyo3(signature = (waypoints, *, mu = 1.0, vehicle = None, profile = None))]
+#[pyo3(signature = (waypoints, *, mu = None, vehicle = None, profile = None))]
 fn max_entry_speed(
     py: Python<'_>,
     waypoints: &Bound<'_, PyAny>,
-    mu: f64,
+    #[pyo3(from_py_with = crate::arguments::optional_mu)] mu: Option<crate::arguments::Mu>,
     vehicle: Option<PyVehicle>,
     profile: Option<&str>,
 ) -> PyResult<f64> {
     let w = self::waypoints(waypoints)?;
     let vehicle = or_mkz(vehicle.as_ref());
     let profile = profile.map(|p| p.parse::<Profile>()).transpose().py()?;
+    let mu = mu.unwrap_or(crate::arguments::Mu::ROAD).minimum;
     py.detach(|| core::max_entry_speed(&w, mu, &vehicle, profile))
         .py()
 }
@@ -618,10 +627,35 @@ impl PyPlan {
             .map(|p| (p.end_distance, p.acceleration))
             .collect()
     }
-    /// Friction coefficient the plan was checked against.
+    /// Friction coefficient the plan was made and checked at (the interval's minimum when
+    /// ``mu=(mu_min, mu)`` was given).
     #[getter]
     fn mu(&self) -> f64 {
         self.inner.friction.mu
+    }
+    /// The friction interval (mu_min, mu) the plan holds over; (mu, mu) for a single μ.
+    #[getter]
+    fn mu_interval(&self) -> (f64, f64) {
+        let i = self.inner.friction_interval;
+        (i.minimum(), i.nominal())
+    }
+    /// The worse axle's peak utilisation on the road of the interval's nominal μ.
+    #[getter]
+    fn worse_axle_at_nominal(&self) -> f64 {
+        self.inner
+            .friction_interval
+            .at_nominal(self.inner.friction.worse_axle_loaded())
+    }
+    /// The lowest road μ at which the worse axle stays within the verdict's margin.
+    #[getter]
+    fn feasible_down_to(&self) -> f64 {
+        self.inner.feasible_down_to()
+    }
+    /// The verdict in words: its name, the μ it is judged at ("at μ_min" for an interval),
+    /// the worse axle's demand and, when not feasible, the lowest μ that would carry it.
+    #[getter]
+    fn verdict_statement(&self) -> String {
+        self.inner.verdict_statement()
     }
     /// Peak |a(t)| / (μ g), eq. (20) for the whole vehicle.
     #[getter]

@@ -106,7 +106,7 @@ pub fn choose(
     speed: f64,
     profile: Option<&str>,
     default_profile: Profile,
-    mu: Option<f64>,
+    mu: Option<crate::arguments::Mu>,
     vehicle: Option<estop_core::Vehicle>,
     law: Option<&str>,
     settings: LoopSettings,
@@ -155,7 +155,8 @@ pub fn choose(
                 s.plan_options.profile = p.parse::<Profile>().py()?;
             }
             if let Some(mu) = mu {
-                s.plan_options.mu = mu;
+                s.plan_options.mu = mu.minimum;
+                s.plan_options.mu_nominal = mu.nominal;
             }
             if let Some(law) = law {
                 s.control.law = law.parse().py()?;
