@@ -13,7 +13,8 @@ DBC = ROOT / "python" / "estop" / "estop.dbc"
 
 
 def gateway_binary() -> Path:
-    """The x86-64 release binary: `$ESTOP_GATEWAY`, else target/release (built if missing)."""
+    """The x86-64 binary: `$ESTOP_GATEWAY` (`make test`: its optimised-test build), else the
+    release build in target/release (built if missing)."""
     env = os.environ.get("ESTOP_GATEWAY")
     if env:
         return Path(env)

@@ -61,7 +61,7 @@ RESERVED = {0x050, 0x051, 0x058, 0x060, 0x062, 0x064}
 def variants() -> list[Any]:
     return [
         pytest.param("x86_64", id="x86_64"),
-        pytest.param("aarch64", id="aarch64-qemu"),
+        pytest.param("aarch64", id="aarch64-qemu", marks=pytest.mark.aarch64),
     ]
 
 
