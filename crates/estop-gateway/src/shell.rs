@@ -126,8 +126,7 @@ pub fn run(config: &Config, choice: &TransportChoice) -> Result<(), ShellError> 
         }
         TransportChoice::Sil(addr) => {
             let server_settings = ServerSettings {
-                handshake_delay: Duration::try_from_secs_f64(config.sil.handshake_delay_s)
-                    .unwrap_or(Duration::from_millis(20)),
+                handshake_delay: config.sil.handshake_delay(),
                 client_queue: config.sil.client_queue,
             };
             let server = Socketcand::start(*addr, server_settings, inputs.clone())
@@ -493,8 +492,7 @@ pub fn gpio_active(content: &str, active_low: bool) -> Option<bool> {
 fn spawn_gpio(config: &Config, inputs: Sender<Input>, start: Instant) -> std::io::Result<()> {
     let path = PathBuf::from(&config.trigger.gpio_path);
     let active_low = config.trigger.gpio_active_low;
-    let poll =
-        Duration::try_from_secs_f64(config.trigger.gpio_poll_s).unwrap_or(Duration::from_millis(5));
+    let poll = config.trigger.gpio_poll();
     std::thread::Builder::new()
         .name("gpio".into())
         .spawn(move || {

@@ -371,6 +371,28 @@ impl Default for Trigger {
     }
 }
 
+/// `seconds` s as a duration; where it is not one (a text `Config::from_toml` did not check),
+/// `default` s, the setting's one default.
+fn duration_or(seconds: f64, default: f64) -> Duration {
+    Duration::try_from_secs_f64(seconds)
+        .or_else(|_| Duration::try_from_secs_f64(default))
+        .unwrap_or(Duration::ZERO)
+}
+
+impl Trigger {
+    /// The polling period (`gpio_poll_s`).
+    pub fn gpio_poll(&self) -> Duration {
+        duration_or(self.gpio_poll_s, Trigger::default().gpio_poll_s)
+    }
+}
+
+impl Sil {
+    /// The handshake delay (`handshake_delay_s`).
+    pub fn handshake_delay(&self) -> Duration {
+        duration_or(self.handshake_delay_s, Sil::default().handshake_delay_s)
+    }
+}
+
 /// `[log]`.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -786,6 +808,26 @@ mod line_tests {
             }
             other => panic!("{other:?}"),
         }
+    }
+
+    #[test]
+    fn the_shells_durations_read_the_settings_or_their_one_default() {
+        let c =
+            Config::from_toml("[trigger]\ngpio_poll_s = 0.01\n[sil]\nhandshake_delay_s = 0.5\n")
+                .unwrap();
+        assert_eq!(c.trigger.gpio_poll(), Duration::from_millis(10));
+        assert_eq!(c.sil.handshake_delay(), Duration::from_millis(500));
+        // An unchecked value (a Config built in code) reads as the default, not a panic.
+        let bad = Trigger {
+            gpio_poll_s: f64::NAN,
+            ..Trigger::default()
+        };
+        assert_eq!(bad.gpio_poll(), Trigger::default().gpio_poll());
+        let bad = Sil {
+            handshake_delay_s: -1.0,
+            ..Sil::default()
+        };
+        assert_eq!(bad.handshake_delay(), Duration::from_millis(20));
     }
 
     #[test]
