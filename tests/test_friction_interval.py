@@ -178,3 +178,23 @@ def test_a_scenario_file_gives_mu_min_checked_at_its_line(tmp_path: Path) -> Non
         with pytest.raises(InputFileError, match=r"s\.toml:4: \[scenario\] mu_min") as e:
             load_scenario(path)
         assert words in str(e.value)
+
+
+def test_the_tracking_law_assumes_the_nominal_mu() -> None:
+    # The constant plan does not depend on μ, so a stop planned for [0.8, 1.0] and one planned
+    # at 1.0 differ only in what the tracking law assumes: the nominal μ in both (the
+    # realistic campaign's evidence, `StopOptions::nominal_mu`), so they are the same stop.
+    plant = estop.PlantSettings(mu=0.9)
+    for law in ("mpc", "lqr"):
+        interval = estop.simulate(W, 13.4, profile="constant", mu=(0.8, 1.0), plant=plant, law=law)
+        exact = estop.simulate(W, 13.4, profile="constant", mu=1.0, plant=plant, law=law)
+        assert interval.summary["max_lateral_error"] == exact.summary["max_lateral_error"], law
+        assert np.array_equal(interval.position, exact.position), law
+    for loop in ("core", "gateway"):
+        runs = [
+            estop.monte_carlo(
+                W, 13.4, trials=3, seed=5, profile="constant", mu=mu, plant="realistic", loop=loop
+            )
+            for mu in ((0.8, 1.0), 1.0)
+        ]
+        assert np.array_equal(runs[0].max_lateral_error, runs[1].max_lateral_error), loop

@@ -70,10 +70,16 @@ pub fn summary(path: &Path, config: &Config) -> Result<String, SettingsError> {
     );
     let _ = writeln!(
         out,
-        "stop       profile {}, mu {}, path tracking {}, replanning {}; brake at most {} N·m, \
+        "stop       profile {}, {}, path tracking {}, replanning {}; brake at most {} N·m, \
          hold {} N·m, Park at standstill {}",
         s.plan_options.profile.name(),
-        s.plan_options.mu,
+        match s.plan_options.mu_nominal {
+            Some(nominal) => format!(
+                "mu in [{}, {nominal}] (planned at mu_min {})",
+                s.plan_options.mu, s.plan_options.mu
+            ),
+            None => format!("mu {}", s.plan_options.mu),
+        },
         if s.control.path_tracking {
             "on"
         } else {

@@ -312,7 +312,7 @@ pub fn sensor_noise(noise: Option<&Bound<'_, PyAny>>) -> PyResult<SensorNoise> {
 /// The e-stop of a scenario: the path, speed, profile (None: `default_profile`), μ (None:
 /// `StopOptions::default`'s), controller vehicle and tracking law (None: the controller's
 /// default), planned once. Its plan carries the profile and μ it was planned with; the
-/// controller assumes the plan's μ.
+/// controller assumes the road's nominal μ (`StopOptions::nominal_mu`).
 #[allow(clippy::too_many_arguments)]
 pub fn plan_closed_loop(
     py: Python<'_>,
@@ -339,7 +339,7 @@ pub fn plan_closed_loop(
     };
     let controller = ControllerConfig {
         law,
-        mu: options.mu,
+        mu: options.nominal_mu(),
         ..defaults_controller
     };
     // Planning arguments first (PlanningError), then the simulation's.

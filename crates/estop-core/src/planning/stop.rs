@@ -126,6 +126,16 @@ impl Default for StopOptions {
 }
 
 impl StopOptions {
+    /// The road's nominal μ, the top of the friction interval: what the tracking law assumes.
+    /// The plan holds at the bottom (`mu`); a model-predictive law whose friction circles were
+    /// drawn at the bottom too would hold back the steering and braking that keep the car on
+    /// the path (the realistic campaign: 829 of 1000 stops failed at 18 m/s with μ in
+    /// [0.5, 1.0] against 584 with the nominal μ, and 25 against 8 at 13.4 m/s on a road at
+    /// 0.5), and the plant's own tyres bound what it gets.
+    pub fn nominal_mu(&self) -> f64 {
+        self.mu_nominal.unwrap_or(self.mu)
+    }
+
     /// The paper's planning: the defaults with the constant braking of eq. (11). For
     /// reproducing the paper, and for tests written against it.
     pub fn paper() -> Self {

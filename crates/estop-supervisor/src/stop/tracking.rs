@@ -52,7 +52,7 @@ pub struct PathTracking {
 impl PathTracking {
     /// Designs the gain schedule for `vehicle` with `control`'s weights on the default speed
     /// grid, the controller settings with `control`'s law, the road's friction `mu` (the
-    /// planner's) and the brake limits of the gateway, and for the model-predictive law its
+    /// nominal one, `StopOptions::nominal_mu`) and the brake limits of the gateway, and for the model-predictive law its
     /// tables. Slow (one CARE and one Lyapunov solve per grid speed): call once, at start-up.
     pub fn new(
         vehicle: &Vehicle,
@@ -100,7 +100,7 @@ impl PathTracking {
         Self::new(
             &settings.vehicle,
             &settings.control,
-            settings.plan_options.mu,
+            settings.plan_options.nominal_mu(),
             settings.max_brake_torque,
         )
         .map(Some)
