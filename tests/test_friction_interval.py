@@ -1,4 +1,4 @@
-"""The road's friction as an interval [mu_min, mu]: plans made and judged at mu_min.
+"""The road's friction as an interval [mu_min, mu]: plans judged at mu_min.
 
 References: eq. (20) divides the force demand by μ, so the constant plan (whose trajectory does
 not depend on μ) uses u·μ_a/μ_b of the circle at μ_b when it uses u at μ_a (a closed form);
@@ -45,19 +45,28 @@ def test_a_single_value_interval_is_todays_plan(profile: str) -> None:
 
 
 @pytest.mark.parametrize("profile", PROFILES)
-def test_an_interval_plans_and_judges_at_its_bottom(profile: str) -> None:
+def test_an_interval_is_judged_at_its_bottom(profile: str) -> None:
     interval = estop.plan_stop(W, 18.0, profile=profile, mu=(0.5, 1.0))
-    bottom = estop.plan_stop(W, 18.0, profile=profile, mu=0.5)
-    _same_plan(interval, bottom)
+    nominal = estop.plan_stop(W, 18.0, profile=profile, mu=1.0)
+    # The nominal road's plan (eq. 20 scales every demand as 1/μ: the least demanding shape
+    # is the same at μ_min), its demand judged at μ_min.
+    t = np.linspace(0.0, nominal.trajectory.duration, 50)
+    assert np.array_equal(
+        interval.trajectory.sample(t).position, nominal.trajectory.sample(t).position
+    )
     assert interval.mu == 0.5
     assert interval.mu_interval == (0.5, 1.0)
+    assert interval.peak_worse_axle_utilization == pytest.approx(
+        2.0 * nominal.peak_worse_axle_utilization, rel=1e-9
+    )
     assert interval.worse_axle_at_nominal == pytest.approx(
-        interval.peak_worse_axle_utilization * 0.5, rel=1e-12
+        nominal.peak_worse_axle_utilization, rel=1e-9
     )
     # 18 m/s on the lane change asks more than any tyre at μ 0.5 gives (the bound says so
     # independently of the profiles), and the verdict says so before the trigger.
     assert min(estop.utilization_bound(W, 18.0, mu=0.5)) > 1.0
     assert interval.verdict == "infeasible"
+    assert nominal.verdict != "infeasible" or profile == "constant"
     statement = interval.verdict_statement
     assert statement.startswith("infeasible at μ_min 0.5 (μ in [0.5, 1])"), statement
     assert f"μ ≥ {interval.feasible_down_to:.3f}" in statement
@@ -148,7 +157,7 @@ def test_the_cli_plans_at_mu_min_and_names_the_entry_speeds(
     argv = ["plan", "--speeds", "18", "--mu-min", "0.5", "--out", str(tmp_path / "plan")]
     assert cli.main(argv) == 0
     out = capsys.readouterr().out
-    assert "(mu in [0.5, 1], planned at mu_min 0.5)" in out
+    assert "(mu in [0.5, 1], judged at mu_min 0.5)" in out
     assert "infeasible at mu_min" in out
     assert "largest entry speed whose plan keeps the" in out
     code = cli.main(
@@ -180,21 +189,26 @@ def test_a_scenario_file_gives_mu_min_checked_at_its_line(tmp_path: Path) -> Non
         assert words in str(e.value)
 
 
-def test_the_tracking_law_assumes_the_nominal_mu() -> None:
-    # The constant plan does not depend on μ, so a stop planned for [0.8, 1.0] and one planned
-    # at 1.0 differ only in what the tracking law assumes: the nominal μ in both (the
-    # realistic campaign's evidence, `StopOptions::nominal_mu`), so they are the same stop.
+def test_the_interval_changes_the_verdict_not_the_stop() -> None:
+    # A stop judged for [0.8, 1.0] is the stop planned at 1.0: the same shape (eq. 20 scales
+    # every demand by 1/μ) tracked by a law that assumes the nominal μ (the realistic
+    # campaign's evidence, `StopOptions::nominal_mu`), whatever the plant.
     plant = estop.PlantSettings(mu=0.9)
     for law in ("mpc", "lqr"):
         interval = estop.simulate(W, 13.4, profile="constant", mu=(0.8, 1.0), plant=plant, law=law)
         exact = estop.simulate(W, 13.4, profile="constant", mu=1.0, plant=plant, law=law)
         assert interval.summary["max_lateral_error"] == exact.summary["max_lateral_error"], law
         assert np.array_equal(interval.position, exact.position), law
-    for loop in ("core", "gateway"):
-        runs = [
-            estop.monte_carlo(
-                W, 13.4, trials=3, seed=5, profile="constant", mu=mu, plant="realistic", loop=loop
+    for profile in PROFILES:
+        for loop in ("core", "gateway"):
+            runs = [
+                estop.monte_carlo(
+                    W, 15.0, trials=2, seed=5, profile=profile, mu=mu, plant="realistic", loop=loop
+                )
+                for mu in ((0.5, 1.0), 1.0)
+            ]
+            assert np.array_equal(runs[0].max_lateral_error, runs[1].max_lateral_error), (
+                profile,
+                loop,
             )
-            for mu in ((0.8, 1.0), 1.0)
-        ]
-        assert np.array_equal(runs[0].max_lateral_error, runs[1].max_lateral_error), loop
+            assert " at μ_min 0.5 (μ in [0.5, 1])" in runs[0].plan.verdict_statement

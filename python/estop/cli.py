@@ -119,7 +119,7 @@ def _limit(value: str) -> float:
 #: ``--mu-min``: the bottom of the road's friction interval.
 MU_MIN_HELP = (
     "the lowest road friction coefficient expected: the road's friction lies in [MU_MIN, MU] "
-    "and every plan is made and judged at MU_MIN (default: MU, a road exactly at MU)"
+    "and every plan is judged at MU_MIN (default: MU, a road exactly at MU)"
 )
 
 #: The profiles ``estop plan`` compares.
@@ -135,7 +135,7 @@ def _friction(args: argparse.Namespace) -> float | tuple[float, float]:
 def _friction_words(mu: float | tuple[float, float], equals: str = " ") -> str:
     """``mu 1`` (``mu = 1`` with ``equals=" = "``), or the interval and the μ planned at."""
     if isinstance(mu, tuple):
-        return f"mu in [{mu[0]:g}, {mu[1]:g}], planned at mu_min {mu[0]:g}"
+        return f"mu in [{mu[0]:g}, {mu[1]:g}], judged at mu_min {mu[0]:g}"
     return f"mu{equals}{mu:g}"
 
 

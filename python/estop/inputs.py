@@ -164,7 +164,7 @@ class Scenario:
     profile: str = str(DEFAULTS["profile"])
     mu: float = float(DEFAULTS["mu"])
     #: The bottom of the road's friction interval [mu_min, mu] (None: the road is exactly
-    #: ``mu``); plans are made and judged at it.
+    #: ``mu``); plans are judged at it.
     mu_min: float | None = None
     name: str = "scenario"
     vehicle: Vehicle = field(default_factory=Vehicle.mkz)
@@ -340,7 +340,7 @@ def load_scenario(path: str | Path) -> Scenario:
     The file holds a ``[scenario]`` table with ``speed`` (m/s) and either ``waypoints`` (a CSV
     path, relative to the TOML file) or ``points`` (an inline list of ``[x, y]``), and optionally
     ``name``, ``profile``, ``mu``, ``mu_min`` (the road's friction interval is
-    [``mu_min``, ``mu``]: plans are made and judged at ``mu_min``), ``seed`` and ``noise``; and
+    [``mu_min``, ``mu``]: plans are judged at ``mu_min``), ``seed`` and ``noise``; and
     an optional ``[vehicle]`` table overriding any :class:`estop.Vehicle` keyword::
 
         [scenario]

@@ -96,7 +96,7 @@ def _plant_settings(plant: PlantSettings | Mapping[str, Any] | None) -> PlantSet
 #: What a ``plant=`` argument may be.
 PlantArgument = str | PlantSettings | RealisticPlant | Mapping[str, Any] | None
 #: The ``mu=`` argument: the road's friction coefficient, or the interval ``(mu_min, mu)`` it is
-#: known to lie in (plans are made and judged at ``mu_min``).
+#: known to lie in (plans are judged at ``mu_min``).
 Friction = float | tuple[float, float]
 
 

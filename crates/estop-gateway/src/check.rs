@@ -75,7 +75,7 @@ pub fn summary(path: &Path, config: &Config) -> Result<String, SettingsError> {
         s.plan_options.profile.name(),
         match s.plan_options.mu_nominal {
             Some(nominal) => format!(
-                "mu in [{}, {nominal}] (planned at mu_min {})",
+                "mu in [{}, {nominal}] (judged at mu_min {})",
                 s.plan_options.mu, s.plan_options.mu
             ),
             None => format!("mu {}", s.plan_options.mu),

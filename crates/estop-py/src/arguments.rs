@@ -185,10 +185,10 @@ pub fn fault_duration(obj: &Bound<'_, PyAny>) -> PyResult<Option<f64>> {
 }
 
 /// `mu`: the road's friction, a number (the road exactly at it) or an interval
-/// `(mu_min, mu)` the road is known to lie in: plans are made and judged at `mu_min`.
+/// `(mu_min, mu)` the road is known to lie in: plans are judged at `mu_min`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Mu {
-    /// The μ plans are made at (the interval's minimum).
+    /// The μ plans are judged at (the interval's minimum).
     pub minimum: f64,
     /// The interval's top, the nominal μ (None: a single number was given).
     pub nominal: Option<f64>,

@@ -202,9 +202,11 @@ fn cubic_spline(
 /// profile : {"constant", "friction_aware"}
 /// mu : float or (float, float), optional
 ///     Road friction coefficient, in (0, 2] (default ``estop.DEFAULTS["mu"]``, 1), or the
-///     interval ``(mu_min, mu)`` the road's friction is known to lie in: the plan is made and
-///     judged at ``mu_min`` (``plan.verdict_statement`` says "at μ_min"), so that it holds on
-///     every road of the interval; ``plan.worse_axle_at_nominal`` is its demand at ``mu``.
+///     interval ``(mu_min, mu)`` the road's friction is known to lie in: the plan is judged at
+///     ``mu_min`` (``plan.verdict_statement`` says "at μ_min"), so that a feasible one holds
+///     on every road of the interval; its shape is the nominal road's (each profile asks the
+///     least it can of the circles, which scale as 1/μ); ``plan.worse_axle_at_nominal`` is its
+///     demand at ``mu``.
 /// vehicle : Vehicle, optional
 ///     Default: ``Vehicle.mkz()``.
 /// solver : {"banded", "clarabel"}

@@ -222,7 +222,7 @@ pub struct Planning {
     /// Road friction coefficient: the nominal μ, the top of the road's friction interval.
     pub mu: f64,
     /// The lowest road μ expected, the bottom of the interval [`mu_min`, `mu`]: every plan is
-    /// made and judged at it (None: the road is exactly `mu`).
+    /// judged at it (None: the road is exactly `mu`).
     ///
     /// [`mu_min`]: Planning::mu_min
     pub mu_min: Option<f64>,
@@ -640,8 +640,8 @@ impl Config {
             vehicle,
             plan_options: estop_core::planning::StopOptions {
                 profile,
-                // Planned at the bottom of the friction interval; the nominal μ is kept for
-                // the verdict's words.
+                // Judged at the bottom of the friction interval; shaped and tracked at the
+                // nominal μ.
                 mu: self.planning.mu_min.unwrap_or(self.planning.mu),
                 mu_nominal: self.planning.mu_min.map(|_| self.planning.mu),
                 vehicle,

@@ -30,9 +30,10 @@ pub fn check_mu(mu: f64) -> Result<f64> {
 
 /// The road's friction known only to lie in an interval [`minimum`, `nominal`] (wet, cold or
 /// worn roads lie below the nominal μ, and nothing measures μ before the trigger). A stop
-/// plan holds at the bottom: it is planned and judged at [`FrictionInterval::minimum`], so
-/// that it stays feasible on every road of the interval; the nominal μ only says how much of
-/// the friction the plan asks on the road expected. A single μ is the interval [μ, μ].
+/// plan is judged at the bottom, [`FrictionInterval::minimum`], so that a feasible plan stays
+/// feasible on every road of the interval; the nominal μ shapes the plan and the tracking
+/// law's model (see `plan_stop` and `StopOptions::nominal_mu`). A single μ is the interval
+/// [μ, μ].
 ///
 /// [`minimum`]: FrictionInterval::minimum
 /// [`nominal`]: FrictionInterval::nominal

@@ -93,8 +93,9 @@ pub struct StopOptions {
     pub start_acceleration: f64,
     /// Braking profile.
     pub profile: Profile,
-    /// Road friction coefficient μ the plan is made and judged at: the bottom of the friction
-    /// interval the road is known to lie in ([`FrictionInterval`]).
+    /// Road friction coefficient μ the plan is judged at: the bottom of the friction interval
+    /// the road is known to lie in ([`FrictionInterval`]; the plan's shape is the nominal
+    /// road's, which holds best there too).
     pub mu: f64,
     /// The road's nominal μ, the top of that interval (≥ `mu`); `None`: the road is exactly
     /// `mu`.
@@ -348,6 +349,12 @@ pub fn plan_stop(waypoints: &Waypoints, speed: f64, options: &StopOptions) -> Re
     let margin = check_margin(options.margin)?;
     let mut plan = plan_profile(waypoints, speed, options)?;
     plan.margin = margin;
+    // Judged at the bottom of the friction interval (the plan itself is the nominal road's:
+    // see `plan_profile`).
+    let interval = plan.friction_interval;
+    if !interval.is_exact() {
+        plan.friction = FrictionReport::of(&plan.trajectory, &options.vehicle, interval.minimum())?;
+    }
     plan.steering = SteeringDemand::of(&plan.trajectory, &options.vehicle);
     plan.verdict = Verdict::of(
         plan.friction.worse_axle_loaded(),
@@ -363,8 +370,14 @@ pub fn plan_stop(waypoints: &Waypoints, speed: f64, options: &StopOptions) -> Re
 
 fn plan_profile(waypoints: &Waypoints, speed: f64, options: &StopOptions) -> Result<StopPlan> {
     options.vehicle.validate()?;
+    // The shape of the plan is the nominal road's. Each profile's plan asks the least of the
+    // circles it can, and eq. (20) scales every demand by 1/μ, so the shape that holds best
+    // at μ_min is the nominal one (the friction-aware transition-speed search, which runs
+    // only above a utilisation, is the exception: run at μ 0.5 it lowered the worse axle's
+    // peak by 1 % and its stops failed three times as often in the realistic campaign, 25
+    // against 8 of 1000 at 13.4 m/s on a road at 0.5). `plan_stop` judges it at μ_min.
     let friction_interval = FrictionInterval::of(options.mu, options.mu_nominal)?;
-    let mu = friction_interval.minimum();
+    let mu = friction_interval.nominal();
     let heading = match options.heading {
         Some(h) => finite(Domain::Planning, "heading", h)?,
         None => waypoints.initial_heading(),
