@@ -78,6 +78,8 @@ demo: build ## the main job: simulate the paper's e-stop lane change, write the 
 CROSS_LOG := $(CROSS_DIR)/cross-build.log
 
 test: ## every test suite
+	@# every crate downloaded first, so that the two cargos never fetch at the same time
+	cargo fetch --locked
 	@mkdir -p $(CROSS_DIR)
 	@echo "== the aarch64 cross-build, niced, in the background (log: $(CROSS_LOG))"
 	@nice -n 19 $(MAKE) cross-build > $(CROSS_LOG) 2>&1 & cross=$$!; \
