@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import json
 import shlex
 from pathlib import Path
@@ -836,3 +837,38 @@ def test_a_closed_output_pipe_exits_141_with_one_line(tmp_path: Path) -> None:
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == cli.EXIT_BROKEN_PIPE == 141
     assert err.splitlines() == ["estop simulate: output closed by its reader; stopped"], err
+
+
+def test_a_ctrl_c_python_dropped_still_ends_the_campaign_at_its_next_chunk(tmp_path: Path) -> None:
+    # A KeyboardInterrupt raised inside a finaliser is printed and dropped by Python; the flag
+    # the command line's handler sets still ends the campaign, exit 130, nothing written.
+    from estop import campaign
+
+    bar = campaign.ChunkLog(10, io.StringIO())
+    bar.update(5)
+    campaign.INTERRUPTED.set()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            bar.update(10)
+    finally:
+        campaign.INTERRUPTED.clear()
+    real = campaign.ChunkLog.update
+    calls = {"n": 0}
+
+    def update(self: campaign.ChunkLog, done: int) -> None:
+        calls["n"] += 1
+        if calls["n"] == 1:
+            campaign.INTERRUPTED.set()  # as the handler does when its raise is dropped
+        real(self, done)
+
+    out = tmp_path / "mc"
+    try:
+        campaign.ChunkLog.update = update  # type: ignore[method-assign]
+        code = cli.main(["monte-carlo", "--trials", "40", "--chunk", "5", "--no-figures",
+                         "--out", str(out)])  # fmt: skip
+    finally:
+        campaign.ChunkLog.update = real  # type: ignore[method-assign]
+    assert code == 130
+    assert not out.exists()
+    assert calls["n"] == 1
+    assert not campaign.INTERRUPTED.is_set()

@@ -7,6 +7,7 @@ trials, each re-runnable alone)."""
 from __future__ import annotations
 
 import re
+import threading
 import time
 from collections.abc import Callable, Mapping
 from typing import Any, TextIO
@@ -35,6 +36,18 @@ WORST_METRICS: tuple[str, ...] = tuple(
 )
 
 
+#: Set by the command line's Ctrl-C handler. Python drops a KeyboardInterrupt raised where it
+#: cannot propagate (in a finaliser or a weakref callback, "Exception ignored in ..."); the flag
+#: outlives it, and the next chunk's progress ends the campaign.
+INTERRUPTED = threading.Event()
+
+
+def check_interrupted() -> None:
+    """KeyboardInterrupt if Ctrl-C was pressed since the command began."""
+    if INTERRUPTED.is_set():
+        raise KeyboardInterrupt
+
+
 class Progress:
     """A one-line progress bar on a terminal; silent elsewhere."""
 
@@ -43,6 +56,7 @@ class Progress:
         self.start = time.perf_counter()
 
     def update(self, done: int) -> None:
+        check_interrupted()
         if not self.enabled:
             return
         width = 30
@@ -69,6 +83,7 @@ class ChunkLog:
         self.start = time.perf_counter()
 
     def update(self, done: int) -> None:
+        check_interrupted()
         elapsed = time.perf_counter() - self.start
         eta = elapsed / done * (self.total - done) if done else 0.0
         self.stream.write(
@@ -190,6 +205,7 @@ class Campaigns:
         self.current = 0
 
     def update(self, done: int) -> None:
+        check_interrupted()
         k = min(max(done - 1, 0) // self.each, len(self.bars) - 1)
         while self.current < k:
             self.bars[self.current].close()

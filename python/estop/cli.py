@@ -20,7 +20,9 @@ import math
 import os
 import re
 import shlex
+import signal
 import sys
+import threading
 import time
 import traceback
 from collections.abc import Sequence
@@ -44,6 +46,7 @@ from estop._core import (
     plan_stop,
 )
 from estop.campaign import (
+    INTERRUPTED,
     Campaigns,
     ChunkLog,
     Progress,
@@ -1392,6 +1395,21 @@ def _flag_names(message: str, command: str, argv: Sequence[str]) -> str:
     return re.sub(r"`(\w+)`", name, message)
 
 
+def _on_interrupt(signum: int, frame: Any) -> None:
+    INTERRUPTED.set()
+    raise KeyboardInterrupt
+
+
+def _catch_interrupts() -> Any:
+    """Ctrl-C raises KeyboardInterrupt as before and also sets ``INTERRUPTED``, so that one
+    raised where Python drops it still ends a campaign at its next chunk; returns the handler
+    it replaced (None off the main thread, where none can be set)."""
+    INTERRUPTED.clear()
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    return signal.signal(signal.SIGINT, _on_interrupt)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``estop`` console script; returns the exit code (0 pass, 1 a limit
     failed, 2 bad input, 3 internal error, 130 interrupted, 141 output closed by its reader)."""
@@ -1399,6 +1417,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(argv)
     args.argv = argv
+    previous = _catch_interrupts()
     try:
         code: int = args.func(args)
         sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's exit
@@ -1425,6 +1444,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         traceback.print_exc(file=sys.stderr)
         print(f"estop: internal error: {type(e).__name__}: {e}", file=sys.stderr)
         return verdicts.EXIT_INTERNAL
+    finally:
+        INTERRUPTED.clear()
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
     return code
 
 
