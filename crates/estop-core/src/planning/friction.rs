@@ -62,11 +62,6 @@ impl FrictionInterval {
         Ok(FrictionInterval { minimum, nominal })
     }
 
-    /// The road at exactly `mu` ([`check_mu`]).
-    pub fn exactly(mu: f64) -> Result<Self> {
-        Self::new(mu, mu)
-    }
-
     /// The interval of a plan's options: [`mu`, `mu_nominal`], `mu_nominal` defaulting to
     /// `mu` (the road exactly at `mu`).
     pub fn of(mu: f64, mu_nominal: Option<f64>) -> Result<Self> {
