@@ -24,8 +24,7 @@ PROPTEST_SEED ?= 20231217
 DETERMINISTIC := PROPTEST_RNG_SEED=$(PROPTEST_SEED) PROPTEST_DISABLE_FAILURE_PERSISTENCE=1
 THOROUGH_SCALE ?= 10
 
-.PHONY: help env build demo test lint fmt test-rust test-python test-python-x86 \
-	test-python-aarch64 stubtest clean \
+.PHONY: help env build demo test lint fmt test-rust test-python stubtest clean \
 	gateway gateway-aarch64 cross-deps cross-build test-aarch64 test-thorough wheel wheel-aarch64
 
 # aarch64 cross-build (Raspberry Pi Zero 2) with Debian's Rust and cross toolchain, in its own
@@ -70,26 +69,7 @@ demo: build ## the main job: simulate the paper's e-stop lane change, write the 
 	$(BIN)/estop demo --out $(OUT)/demo
 	@echo "== make demo: report in $(OUT)/demo/report.html"
 
-# The aarch64 cross-build (a third of the suites' CPU time) runs from the start at the lowest
-# CPU priority, in the cycles the x86-64 suites leave idle: the linking and single-crate stages
-# of their builds, and most of pytest, whose time is the gateway's SIL runs waiting on their
-# real-time loop. Niced, it takes nothing they want (the SIL harness also detects an overloaded
-# machine and runs again). Its output is printed when it ends; its tests run after it.
-CROSS_LOG := $(CROSS_DIR)/cross-build.log
-
-test: ## every test suite
-	@# every crate downloaded first, so that the two cargos never fetch at the same time
-	cargo fetch --locked
-	@mkdir -p $(CROSS_DIR)
-	@echo "== the aarch64 cross-build, niced, in the background (log: $(CROSS_LOG))"
-	@nice -n 19 $(MAKE) cross-build > $(CROSS_LOG) 2>&1 & cross=$$!; \
-	status=0; $(MAKE) lint test-rust test-python-x86 || status=$$?; \
-	cross_status=0; wait $$cross || cross_status=$$?; \
-	echo "== the aarch64 cross-build (background) ended with status $$cross_status:"; \
-	tail -n 40 $(CROSS_LOG); \
-	if [ $$status != 0 ]; then exit $$status; fi; \
-	if [ $$cross_status != 0 ]; then cat $(CROSS_LOG); exit $$cross_status; fi
-	$(MAKE) test-aarch64 test-python-aarch64 stubtest
+test: lint test-rust test-aarch64 test-python stubtest ## every test suite
 	@echo "== make test: all suites passed"
 
 lint: env ## rustfmt, clippy -D warnings, ruff, mypy
@@ -112,24 +92,14 @@ test-thorough: build ## property tests from random seeds, THOROUGH_SCALE times t
 		ESTOP_FUZZ_CASES=100000 cargo test --release --workspace --locked
 	HYPOTHESIS_PROFILE=thorough $(BIN)/pytest -q -p no:cacheprovider -m "not sil"
 
-# The gateway's codec, CLI and SIL tests run an optimised build: the model-predictive tracking
-# stop (`control.law = "mpc"`) does not keep the 50 Hz command period in an unoptimised one (its
-# pose goes stale and the stop falls back). On x86-64 that is the optimised-test build `make
-# test-rust` has made (the release profile's arithmetic without its link-time optimisation:
-# no second build of the same code); on aarch64 under qemu, the release binary that ships.
-GATEWAY_X86 := $(CURDIR)/target/optimised-test/estop-gateway
-PYTEST_ENV = ESTOP_GATEWAY=$(GATEWAY_X86) ESTOP_GATEWAY_AARCH64=$(GATEWAY_AARCH64) \
-	ESTOP_WHEEL=$$(ls $(call WHEEL_GLOB,x86_64))
-
-test-python: test-python-x86 test-python-aarch64 ## pytest + hypothesis (+ the gateway's codec, CLI and SIL tests)
-
-test-python-x86: build wheel ## pytest: everything but the aarch64 binary's SIL runs
-	@# exactly test-rust's build (a `cargo build` would unify other features and build it again)
-	cargo test --profile optimised-test --workspace --locked --no-run
-	$(PYTEST_ENV) $(BIN)/pytest -q -m "not aarch64"
-
-test-python-aarch64: build wheel gateway-aarch64 ## pytest: the aarch64 binary's SIL runs under qemu
-	$(PYTEST_ENV) $(BIN)/pytest -q -m aarch64
+# The gateway's codec, CLI and SIL tests run the x86-64 release build and the aarch64 release
+# build under qemu: the model-predictive tracking stop (`control.law = "mpc"`) does not keep the
+# 50 Hz command period in an unoptimised build (its pose goes stale and the stop falls back),
+# so the binary tested is the one shipped.
+test-python: build wheel gateway-aarch64 ## pytest + hypothesis (+ the gateway's codec, CLI and SIL tests)
+	cargo build --release --locked -p estop-gateway
+	ESTOP_GATEWAY=$(CURDIR)/target/release/estop-gateway ESTOP_GATEWAY_AARCH64=$(GATEWAY_AARCH64) \
+		ESTOP_WHEEL=$$(ls $(call WHEEL_GLOB,x86_64)) $(BIN)/pytest -q
 
 gateway: ## build the gateway (x86-64, release)
 	cargo build --release --locked -p estop-gateway
