@@ -532,6 +532,19 @@ def _plant() -> estop.Plant:
     return estop.Plant(speed=10.0)
 
 
+def _friction_estimator() -> estop.FrictionEstimator:
+    e = estop.FrictionEstimator()
+    e.update(0.0, 10.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    return e
+
+
+def _finite_estimate(result: Any) -> str | None:
+    lower, upper = result["lower"], result["upper"]
+    if not math.isfinite(lower) or (upper is not None and not math.isfinite(upper)):
+        return f"non-finite interval {result}"
+    return None
+
+
 def _filter() -> estop.LateralVelocityFilter:
     f = estop.LateralVelocityFilter()
     f.update(0.0, 0.0)
@@ -1573,6 +1586,64 @@ ENTRIES: list[Entry] = [
         },
         check=_finite,
     ),
+    Entry(
+        "FrictionEstimator",
+        lambda: estop.FrictionEstimator,
+        {
+            "vehicle": OPT_VEHICLE,
+            "cg_uncertainty": Arg(0.6, _reals()),
+            "stiffness_uncertainty": Arg(0.3, _reals()),
+            "filter_time_constant": Arg(0.05, _reals(bounded=False, positive=True)),
+            "evidence_window": Arg(0.1, _reals(bounded=False)),
+            "min_speed": Arg(5.0, _reals(bounded=False, positive=True)),
+            "estimate_width": Arg(0.2, _reals(bounded=False, positive=True)),
+            "min_lateral_utilization": Arg(0.2, _reals(bounded=False)),
+            "ratio_uncertainty": Arg(0.03, _reals(bounded=False)),
+            "brake_efficiency_uncertainty": Arg(0.1, _reals()),
+            "mass_uncertainty": Arg(300.0, _reals(bounded=False)),
+            "lateral_velocity": Arg(0.0, _reals(bounded=False)),
+        },
+    ),
+    Entry(
+        "FrictionEstimator.update",
+        lambda: _friction_estimator().update,
+        {
+            "time": Arg(
+                1.0,
+                [
+                    Case(c.label, c.value, "either") if c.label == "1e308" else c
+                    for c in _reals(bounded=False)
+                ],
+            ),
+            "speed": Arg(10.0, _reals(positive=False)),
+            "yaw_rate": Arg(0.1, _reals()),
+            "steering_angle": Arg(0.02, _reals()),
+            "longitudinal_acceleration": Arg(-3.0, _reals()),
+            "lateral_acceleration": Arg(1.0, _reals()),
+            "wheel_torque": Arg(-1000.0, _reals()),
+        },
+        check=_finite_estimate,
+    ),
+    Entry(
+        "FrictionEstimator.run",
+        lambda: _friction_estimator().run,
+        {
+            "time": Arg(
+                1.0 + 0.01 * np.arange(5),
+                [
+                    *(c for c in _series(5) if c.label != "list"),
+                    Case("list", [1.0, 1.01, 1.02, 1.03, 1.04], "accept"),
+                    Case("not increasing", [1.0, 1.01, 1.01, 1.03, 1.04], "reject"),
+                ],
+            ),
+            "speed": Arg(np.full(5, 10.0), _series(5)),
+            "yaw_rate": Arg(np.zeros(5), _series(5)),
+            "steering_angle": Arg(np.zeros(5), _series(5)),
+            "longitudinal_acceleration": Arg(np.full(5, -3.0), _series(5)),
+            "lateral_acceleration": Arg(np.zeros(5), _series(5)),
+            "wheel_torque": Arg(np.full(5, -1000.0), _series(5)),
+        },
+    ),
     # Plant and sensors.
     Entry("Plant", lambda: estop.Plant, _plant_args(with_state=True)),
     Entry(
@@ -1608,11 +1679,17 @@ ENTRIES: list[Entry] = [
             "yaw_rate_noise": Arg(0.000192, _optional_reals()),
             "speed_noise": Arg(0.0, _optional_reals()),
             "steering_noise": Arg(0.0, _optional_reals()),
+            "acceleration_noise": Arg(0.05, _optional_reals()),
         },
     ),
     Entry(
         "Sensors.measure",
         lambda: estop.Sensors(0).measure,
+        {"plant": Arg(estop.Plant(speed=5.0), _objects("plant", optional=False))},
+    ),
+    Entry(
+        "Sensors.measure_acceleration",
+        lambda: estop.Sensors(0).measure_acceleration,
         {"plant": Arg(estop.Plant(speed=5.0), _objects("plant", optional=False))},
     ),
     Entry(

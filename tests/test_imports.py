@@ -187,7 +187,8 @@ def test_results_carry_every_exported_column_and_field() -> None:
             names = np.asarray(estop._core.STATUS_NAMES)[r.columns()[name].astype(int)]
             assert np.array_equal(r.status, names)
         else:
-            assert np.array_equal(getattr(r, name), r.columns()[name])
+            # NaN where a column has no value (the friction bounds): equal as NaN.
+            assert np.array_equal(getattr(r, name), r.columns()[name], equal_nan=True)
         assert simulation.COLUMN_UNITS[name] == unit
     mc = estop.monte_carlo(lane, 8.0, trials=2, sample_traces=0, worst=0)
     for name, _, kind, _ in estop._core.TRIAL_FIELDS:

@@ -84,7 +84,7 @@ def test_chunks_in_any_order_equal_one_run(lane: npt.NDArray[np.float64]) -> Non
     for i in (0, 6, 11):
         a, b = joined.trace(i), whole.trace(i)
         assert a.keys() == b.keys()
-        assert all(np.array_equal(a[k], b[k]) for k in a)
+        assert all(np.array_equal(a[k], b[k], equal_nan=True) for k in a)
     # A trial's result does not depend on the other trials of the call.
     alone = estop.monte_carlo(lane, 12.0, trials=[7], seed=5)
     assert alone.max_lateral_error[0] == whole.max_lateral_error[7]

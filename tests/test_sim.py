@@ -124,6 +124,7 @@ def test_noise_is_seeded(lane: Waypoints) -> None:
         "yaw_rate": 0.000192,
         "speed": 0.0,
         "steering_angle": 0.0,
+        "acceleration": 0.05,
     }
     d = estop.simulate(lane, 12.0, noise={"position": 0.01})
     assert not np.allclose(d.e1[:-1], d.lateral_error[:-1], atol=1e-6)

@@ -24,6 +24,7 @@ __all__ = [
     "EstimationError",
     "EstopError",
     "FrictionAwareDetails",
+    "FrictionEstimator",
     "GainSchedule",
     "GatewayError",
     "LateralVelocityFilter",
@@ -410,6 +411,8 @@ class Plant:
     @property
     def forces(self) -> TireForces: ...
     @property
+    def specific_force(self) -> tuple[float, float]: ...
+    @property
     def stopped(self) -> bool: ...
     @property
     def stop_time(self) -> float | None: ...
@@ -434,8 +437,10 @@ class Sensors:
         yaw_rate_noise: float | None = None,
         speed_noise: float | None = None,
         steering_noise: float | None = None,
+        acceleration_noise: float | None = None,
     ) -> Sensors: ...
     def measure(self, plant: Plant) -> dict[str, float]: ...
+    def measure_acceleration(self, plant: Plant) -> tuple[float, float]: ...
 
 def sample_plant_parameters(
     n: int, seed: int = 0, *, vehicle: Vehicle | None = None
@@ -586,6 +591,47 @@ class LateralVelocityFilter:
     def lateral_velocity(self) -> float: ...
     @property
     def is_initialized(self) -> bool: ...
+
+@final
+class FrictionEstimator:
+    def __new__(
+        cls,
+        vehicle: Vehicle | None = None,
+        *,
+        cg_uncertainty: float = 0.6,
+        stiffness_uncertainty: float = 0.3,
+        filter_time_constant: float = 0.05,
+        evidence_window: float = 0.1,
+        min_speed: float = 5.0,
+        estimate_width: float = 0.2,
+        min_lateral_utilization: float = 0.2,
+        ratio_uncertainty: float = 0.03,
+        brake_efficiency_uncertainty: float = 0.1,
+        mass_uncertainty: float = 300.0,
+        lateral_velocity: float = 0.0,
+    ) -> FrictionEstimator: ...
+    def update(
+        self,
+        time: float,
+        speed: float,
+        yaw_rate: float,
+        steering_angle: float,
+        longitudinal_acceleration: float,
+        lateral_acceleration: float,
+        wheel_torque: float,
+    ) -> dict[str, float | None]: ...
+    def run(
+        self,
+        time: npt.ArrayLike,
+        speed: npt.ArrayLike,
+        yaw_rate: npt.ArrayLike,
+        steering_angle: npt.ArrayLike,
+        longitudinal_acceleration: npt.ArrayLike,
+        lateral_acceleration: npt.ArrayLike,
+        wheel_torque: npt.ArrayLike,
+    ) -> dict[str, _FloatArray]: ...
+    @property
+    def estimate(self) -> dict[str, float | None]: ...
 
 @final
 class PlantSettings:

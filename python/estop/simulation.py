@@ -893,7 +893,10 @@ class MonteCarloResult:
             and self.scenario == other.scenario
             and np.array_equal(self._traced, other._traced)
             and np.array_equal(self._offsets, other._offsets)
-            and all(np.array_equal(self._traces[k], other._traces[k]) for k in COLUMNS)
+            # NaN marks "no value" in a column (the friction bounds): equal as NaN.
+            and all(
+                np.array_equal(self._traces[k], other._traces[k], equal_nan=True) for k in COLUMNS
+            )
         )
 
     __hash__ = None  # type: ignore[assignment]

@@ -573,6 +573,8 @@ impl GatewayLoop {
                         command,
                         lateral_error: -sin * d.x + cos * d.y,
                         heading_error: estop_core::angle::wrap_angle(state.heading - point.heading),
+                        // The supervisor does not estimate the road's friction (yet).
+                        friction: estop_core::estimation::FrictionEstimate::UNKNOWN,
                     };
                     if summary.add(&sample, tolerance) {
                         off_path += 1;

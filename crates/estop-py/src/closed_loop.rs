@@ -255,7 +255,7 @@ impl PyPlantSettings {
 
 /// Sensor noise of a `noise=` argument: None or True (the core's default, the paper's), False
 /// (exact), or a dict of standard deviations with keys among `position`, `heading`,
-/// `yaw_rate`, `speed`, `steering_angle` (missing keys are exact).
+/// `yaw_rate`, `speed`, `steering_angle`, `acceleration` (missing keys are exact).
 pub fn sensor_noise(noise: Option<&Bound<'_, PyAny>>) -> PyResult<SensorNoise> {
     let Some(noise) = noise else {
         return Ok(SensorNoise::default());
@@ -290,13 +290,14 @@ pub fn sensor_noise(noise: Option<&Bound<'_, PyAny>>) -> PyResult<SensorNoise> {
             "yaw_rate" => &mut n.yaw_rate,
             "speed" => &mut n.speed,
             "steering_angle" => &mut n.steering_angle,
+            "acceleration" => &mut n.acceleration,
             other => {
                 return Err(invalid(
                     D,
                     "noise",
                     format!(
-                        "unknown key {other:?}; expected position, heading, yaw_rate, speed \
-                         or steering_angle"
+                        "unknown key {other:?}; expected position, heading, yaw_rate, speed, \
+                         steering_angle or acceleration"
                     ),
                 ));
             }
@@ -372,6 +373,7 @@ pub fn loop_settings(
         timeout: timeout.unwrap_or(defaults.timeout),
         record_every,
         path_tolerance: path_tolerance.unwrap_or(defaults.path_tolerance),
+        ..defaults
     })
 }
 
@@ -461,6 +463,7 @@ pub fn noise_dict<'py>(py: Python<'py>, n: &SensorNoise) -> PyResult<Bound<'py, 
     out.set_item("yaw_rate", n.yaw_rate)?;
     out.set_item("speed", n.speed)?;
     out.set_item("steering_angle", n.steering_angle)?;
+    out.set_item("acceleration", n.acceleration)?;
     Ok(out)
 }
 

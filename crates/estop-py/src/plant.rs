@@ -287,6 +287,12 @@ impl PyPlant {
         tire_forces(py, &self.inner.forces())
     }
 
+    /// The specific force an accelerometer at the CG reads: (a_x, a_y), m/s², body axes.
+    #[getter]
+    fn specific_force(&self) -> (f64, f64) {
+        self.inner.specific_force()
+    }
+
     /// True once the vehicle is at rest.
     #[getter]
     fn stopped(&self) -> bool {
@@ -348,7 +354,8 @@ impl PyPlant {
 }
 
 /// Seeded sensors with Gaussian noise. Defaults are the paper's (section 4.3,
-/// `SensorNoise::default`): heading σ = 0.004 rad, yaw rate σ = 0.000192 rad/s, the rest exact.
+/// `SensorNoise::default`): heading σ = 0.004 rad, yaw rate σ = 0.000192 rad/s, the rest exact;
+/// the accelerometer (not in the paper) σ = 0.05 m/s².
 #[pyclass(module = "estop._core", name = "Sensors")]
 pub struct PySensors {
     inner: Sensors,
@@ -376,6 +383,7 @@ impl PySensors {
     #[pyo3(signature = (
         seed = 0, *, trial = 0, position_noise = None, heading_noise = None,
         yaw_rate_noise = None, speed_noise = None, steering_noise = None,
+        acceleration_noise = None,
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -386,6 +394,7 @@ impl PySensors {
         yaw_rate_noise: Option<f64>,
         speed_noise: Option<f64>,
         steering_noise: Option<f64>,
+        acceleration_noise: Option<f64>,
     ) -> PyResult<Self> {
         let d = SensorNoise::default();
         let noise = SensorNoise {
@@ -394,6 +403,7 @@ impl PySensors {
             yaw_rate: yaw_rate_noise.unwrap_or(d.yaw_rate),
             speed: speed_noise.unwrap_or(d.speed),
             steering_angle: steering_noise.unwrap_or(d.steering_angle),
+            acceleration: acceleration_noise.unwrap_or(d.acceleration),
         };
         let inner = Sensors::seeded(noise, index(seed, "seed")?, index(trial, "trial")?).py()?;
         Ok(PySensors { inner })
@@ -411,6 +421,13 @@ impl PySensors {
         out.set_item("speed", m.speed)?;
         out.set_item("steering_angle", m.steering_angle)?;
         Ok(out)
+    }
+
+    /// The accelerometer's reading of `plant`: (a_x, a_y), m/s², body axes (the specific force
+    /// plus its own noise stream, which leaves `measure` unchanged).
+    fn measure_acceleration(&mut self, plant: &PyPlant) -> (f64, f64) {
+        self.inner
+            .measure_acceleration(plant.inner.specific_force())
     }
 }
 

@@ -8,11 +8,13 @@
 //! * [`min_jerk`]: the minimum-jerk QP of eq. (13), solved directly or with clarabel;
 //! * [`cubic`]: the natural cubic spline the paper compares against;
 //! * [`friction`]: the friction circle of eq. (20) applied to a plan;
-//! * [`stop`]: `plan_stop`, the constant and friction-aware stop plans of section 4.2.
+//! * [`stop`]: `plan_stop`, the constant and friction-aware stop plans of section 4.2;
+//! * [`friction_replan`]: when and how a stop plans again for a slipperier road.
 
 pub mod bound;
 pub mod cubic;
 pub mod friction;
+pub mod friction_replan;
 pub mod min_jerk;
 pub mod optimal;
 pub mod path_curve;
@@ -26,6 +28,7 @@ pub mod waypoints;
 pub use bound::{UtilizationBound, max_entry_speed, utilization_bound, utilization_bound_on};
 pub use cubic::cubic_spline;
 pub use friction::{AxleUtilization, DEFAULT_MU, FrictionInterval, FrictionReport};
+pub use friction_replan::{FrictionReplan, replan_for_friction};
 pub use min_jerk::{BoundaryConditions, Solver, min_jerk, min_jerk_with};
 pub use optimal::{OptimalDetails, OptimalSettings};
 pub use path_curve::{CurvePoint, PathCurve};

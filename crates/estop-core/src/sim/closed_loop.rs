@@ -41,10 +41,16 @@ use super::plant::{Plant, PlantInput, PlantState, TireForces};
 use super::sensors::{SensorNoise, Sensors};
 use crate::angle::wrap_angle;
 use crate::control::{
-    Command, Controller, ControllerConfig, GainSchedule, Law, MpcTables, Tracking,
+    Command, Controller, ControllerConfig, GainSchedule, Law, Measurement, MpcTables, Tracking,
 };
 use crate::error::{Domain, Error, Result, positive};
-use crate::planning::{Point, StopOptions, StopPlan, Waypoints, plan_stop};
+use crate::estimation::{
+    FrictionEstimate, FrictionEstimator, FrictionEstimatorConfig, FrictionReading,
+};
+use crate::planning::{
+    FrictionReplan, PathCurve, Point, StopOptions, StopPlan, Waypoints, plan_stop,
+    replan_for_friction,
+};
 use crate::vehicle::Vehicle;
 
 /// Highest control rate accepted, Hz.
@@ -77,6 +83,9 @@ pub struct LoopSettings {
     /// spent so. Default 0.3 m (half the margin of a 3.5 m lane to a 1.9 m wide car, less
     /// what the sensors and the map leave).
     pub path_tolerance: f64,
+    /// When the stop plans again for a road the friction estimate shows slipperier than
+    /// planned ([`FrictionReplan`]; only a loop that planned its own stop can).
+    pub friction_replan: FrictionReplan,
 }
 
 impl Default for LoopSettings {
@@ -86,6 +95,7 @@ impl Default for LoopSettings {
             timeout: 10.0,
             record_every: 1,
             path_tolerance: 0.3,
+            friction_replan: FrictionReplan::DEFAULT,
         }
     }
 }
@@ -127,7 +137,7 @@ impl LoopSettings {
                 ),
             ));
         }
-        Ok(())
+        self.friction_replan.validate()
     }
 
     /// The control period, s.
@@ -151,6 +161,9 @@ pub struct Sample {
     pub lateral_error: f64,
     /// True heading error ψ − ψ_des, rad, wrapped to (−π, π].
     pub heading_error: f64,
+    /// The online friction interval after the measurements up to `time` (observed only: the
+    /// controller does not read it).
+    pub friction: FrictionEstimate,
 }
 
 /// A recorded run: decimated samples in time order.
@@ -201,7 +214,8 @@ pub struct Summary {
     /// Time from the fault to the first stop command, s. The core loop's controller commands
     /// at the trigger instant (0); the gateway loop's supervisor first has to see the fault.
     pub reaction_time: f64,
-    /// Plans followed after the trigger (the core loop plans once: 0).
+    /// Plans followed after the trigger: the core loop's replans for the road
+    /// ([`FrictionReplan`]), the gateway loop's replans.
     pub replans: u32,
     /// Which stop was made.
     pub stop_kind: StopKind,
@@ -520,6 +534,14 @@ impl ClosedLoop {
             )?,
         };
         let mut plant = Plant::new(*plant, &self.initial_state())?;
+        let mut friction =
+            FrictionEstimator::new(self.vehicle, FrictionEstimatorConfig::default())?;
+        let mass = plant.parameters().vehicle.m;
+        let mut replanning = self.friction_replanning();
+        // The accelerometer reports at its own rate (the DBW Accel report's 100 Hz).
+        let accelerometer_every = (ACCELEROMETER_PERIOD / self.settings.period())
+            .round()
+            .max(1.0) as usize;
         if let Some(t) = trace.as_deref_mut() {
             t.samples.clear();
         }
@@ -545,13 +567,29 @@ impl ClosedLoop {
                 tracking = command.tracking;
             }
             let (lateral_error, heading_error) = true_errors(&state, &tracking);
+            let forces = plant.forces();
+            let estimate = if k.is_multiple_of(accelerometer_every) {
+                observe_friction(
+                    &mut friction,
+                    t,
+                    &measurement,
+                    sensors.measure_acceleration(forces.specific_force(state.steering_angle, mass)),
+                    state.wheel_torque,
+                )
+            } else {
+                friction.estimate()
+            };
+            if let Some(replan) = replanning.as_mut() {
+                replan.consider(&mut controller, &estimate, &measurement, &command, t);
+            }
             let sample = Sample {
                 time: t,
                 state,
-                forces: plant.forces(),
+                forces,
                 command,
                 lateral_error,
                 heading_error,
+                friction: estimate,
             };
             if summary.add(&sample, tolerance) {
                 off_path += 1;
@@ -565,6 +603,7 @@ impl ClosedLoop {
             k += 1;
         }
         let last = *plant.state();
+        summary.replans = replanning.as_ref().map_or(0, |r| r.replans);
         summary.steps = k;
         summary.time_off_path = off_path as f64 * dt;
         summary.stop_position = last.position;
@@ -583,9 +622,28 @@ impl ClosedLoop {
                 command,
                 lateral_error,
                 heading_error,
+                friction: friction.estimate(),
             });
         }
         Ok(summary)
+    }
+
+    /// The friction replanning of a run, if the settings ask for it and the loop planned its
+    /// own stop (a loop built from a given plan has no path to plan along).
+    fn friction_replanning(&self) -> Option<FrictionReplanning<'_>> {
+        let policy = self.settings.friction_replan;
+        let (waypoints, options) = self.planning.as_ref()?;
+        if !policy.enabled {
+            return None;
+        }
+        Some(FrictionReplanning {
+            policy,
+            waypoints,
+            curve: None,
+            options,
+            planned_mu: self.plan.friction_interval.nominal(),
+            replans: 0,
+        })
     }
 
     /// One run of the nominal case: `plant` with sensors of `noise` seeded by `seed` (trial 0).
@@ -599,6 +657,89 @@ impl ClosedLoop {
         let mut sensors = Sensors::seeded(noise, seed, 0)?;
         self.run(plant, &mut sensors, trace)
     }
+}
+
+/// A run's replanning for the road (see [`FrictionReplan`]).
+struct FrictionReplanning<'a> {
+    policy: FrictionReplan,
+    waypoints: &'a Waypoints,
+    /// The path's curve, made at the first replan (most stops never replan).
+    curve: Option<PathCurve>,
+    options: &'a StopOptions,
+    /// The μ the plan being followed was made for.
+    planned_mu: f64,
+    replans: u32,
+}
+
+impl FrictionReplanning<'_> {
+    /// Plans again from `measurement` at `t` if `estimate` asks for it. A replan that fails
+    /// keeps the plan (and is not tried again at that μ).
+    fn consider(
+        &mut self,
+        controller: &mut Controller,
+        estimate: &FrictionEstimate,
+        measurement: &Measurement,
+        command: &Command,
+        t: f64,
+    ) {
+        let Some(mu) =
+            self.policy
+                .replan_mu(self.planned_mu, estimate, measurement.speed, self.replans)
+        else {
+            return;
+        };
+        self.planned_mu = mu;
+        if self.curve.is_none() {
+            self.curve = PathCurve::new(self.waypoints).ok();
+        }
+        let Some(curve) = self.curve.as_ref() else {
+            return;
+        };
+        let acceleration = controller
+            .trajectory()
+            .state(command.tracking.reference_time)
+            .tangential_acceleration();
+        if let Ok(plan) = replan_for_friction(
+            curve,
+            &measurement.position,
+            measurement.speed,
+            acceleration,
+            self.options,
+            mu,
+            t,
+        ) {
+            controller.replace_trajectory(plan.trajectory);
+            self.replans += 1;
+        }
+    }
+}
+
+/// Period of the accelerometer's reports (DBW Accel 0x06B: 100 Hz), s.
+pub const ACCELEROMETER_PERIOD: f64 = 0.01;
+
+/// Feeds one instant to the friction estimator: the measurement, the accelerometer's reading
+/// and the brakes' actual torque (the plant's, as BrakeInfo reports it to 4 N·m). Its readings
+/// come from a finite plant state
+/// at increasing times, so it cannot refuse them; if it did, the last interval stands.
+pub fn observe_friction(
+    estimator: &mut FrictionEstimator,
+    time: f64,
+    measurement: &Measurement,
+    (ax, ay): (f64, f64),
+    wheel_torque: f64,
+) -> FrictionEstimate {
+    let reading = FrictionReading {
+        time,
+        speed: measurement.speed,
+        yaw_rate: measurement.yaw_rate,
+        steering_angle: measurement.steering_angle,
+        longitudinal_acceleration: ax,
+        lateral_acceleration: ay,
+        wheel_torque,
+    };
+    estimator
+        .update(&reading)
+        .unwrap_or_else(|_| estimator.estimate())
 }
 
 #[cfg(test)]

@@ -339,6 +339,8 @@ pub(crate) fn draw_from<S: Source + ?Sized>(
         yaw_rate: noise.yaw_rate * sr,
         speed: noise.speed * sv,
         steering_angle: noise.steering_angle * sd,
+        // Not drawn: a sixth scale would move every later draw of the trial.
+        acceleration: noise.acceleration,
     };
     let speed = source.optional_uniform("speed", "m/s", r.speed, speed)?;
     let trigger = source.optional_uniform("trigger", "m", r.trigger, 0.0)?;

@@ -171,6 +171,19 @@ pub struct TireForces {
     pub rear: AxleForces,
 }
 
+impl TireForces {
+    /// The specific force (a_x, a_y) in body axes, m/s², these forces give a vehicle of mass
+    /// `m` with road-wheel angle `steering_angle`: their sum over m, the front ones turned by δ.
+    pub fn specific_force(&self, steering_angle: f64, m: f64) -> (f64, f64) {
+        let (front, rear) = (&self.front, &self.rear);
+        let (sd, cd) = steering_angle.sin_cos();
+        (
+            (front.fx * cd - front.fy * sd + rear.fx) / m,
+            (front.fx * sd + front.fy * cd + rear.fy) / m,
+        )
+    }
+}
+
 /// The integrated part of the state: x, y, ψ, v_x, v_y, r.
 type Motion = [f64; 6];
 
@@ -349,6 +362,14 @@ impl Plant {
         let steer = Steer::new(s.steering_angle, s.steering_rate);
         self.evaluate(&motion, heading_unused, &steer, s.wheel_torque)
             .forces(self.params.mu)
+    }
+
+    /// The specific force an accelerometer at the CG reads, (a_x, a_y) in body axes, m/s²: the
+    /// tyre forces' sum over the mass (the front ones turned by δ), i.e. v̇_x − v_y r and
+    /// v̇_y + v_x r of the dynamic model. 0 at rest.
+    pub fn specific_force(&self) -> (f64, f64) {
+        self.forces()
+            .specific_force(self.state.steering_angle, self.params.vehicle.m)
     }
 
     /// Advances the plant by `dt` seconds with `input` held constant (after the actuators).

@@ -24,7 +24,7 @@ const fn column(name: &'static str, unit: &'static str, read: fn(&Sample) -> f64
 }
 
 /// The trace columns, in order (see `Sample` for what is sampled when).
-pub const TRACE_COLUMNS: [Column; 39] = [
+pub const TRACE_COLUMNS: [Column; 42] = [
     column("t", "s", |s| s.time),
     column("x", "m", |s| s.state.position.x),
     column("y", "m", |s| s.state.position.y),
@@ -78,6 +78,12 @@ pub const TRACE_COLUMNS: [Column; 39] = [
     column("rear_fz", "N", |s| s.forces.rear.fz),
     column("rear_utilization", "1", |s| s.forces.rear.utilization),
     column("rear_slip_angle", "rad", |s| s.forces.rear.slip_angle),
+    // The online friction interval; NaN where the evidence does not tell.
+    column("mu_lower", "1", |s| s.friction.lower),
+    column("mu_upper", "1", |s| s.friction.upper.unwrap_or(f64::NAN)),
+    column("mu_estimate", "1", |s| {
+        s.friction.estimate.unwrap_or(f64::NAN)
+    }),
 ];
 
 /// One column of a stepped plant's record (`estop.Plant.run`): the state after a step and the

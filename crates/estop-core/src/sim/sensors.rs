@@ -5,6 +5,10 @@
 //! and have configurable noise here. Every measurement draws six standard normals in a fixed
 //! order (x, y, ψ, ψ̇, v_x, δ), whether or not their σ is zero, so a seed gives the same numbers
 //! whatever noise is switched on, on any platform and thread.
+//!
+//! The accelerometer (the DBW Accel report: a_x, a_y) draws from its own stream, 2⁶³ words
+//! further along the same generator, two normals per reading: reading it or not never changes
+//! the other measurements. Nothing in the paper's loop reads it; the friction estimator does.
 
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
@@ -30,6 +34,9 @@ pub struct SensorNoise {
     pub speed: f64,
     /// Measured road-wheel angle δ, rad (paper: none).
     pub steering_angle: f64,
+    /// Accelerometer, each axis, m/s² (the paper has none; 0.05 by default: five counts of
+    /// the DBW Accel report's 0.01 m/s² resolution).
+    pub acceleration: f64,
 }
 
 impl Default for SensorNoise {
@@ -46,6 +53,7 @@ impl SensorNoise {
         yaw_rate: 0.000192,
         speed: 0.0,
         steering_angle: 0.0,
+        acceleration: ACCELEROMETER_NOISE,
     };
 
     /// Exact measurements.
@@ -55,6 +63,7 @@ impl SensorNoise {
         yaw_rate: 0.0,
         speed: 0.0,
         steering_angle: 0.0,
+        acceleration: 0.0,
     };
 
     /// Checks every σ (finite, ≥ 0), naming it as `<field>_noise`.
@@ -65,22 +74,44 @@ impl SensorNoise {
         non_negative(d, "yaw_rate_noise", self.yaw_rate)?;
         non_negative(d, "speed_noise", self.speed)?;
         non_negative(d, "steering_noise", self.steering_angle)?;
+        non_negative(d, "acceleration_noise", self.acceleration)?;
         Ok(())
     }
 }
 
-/// The sensor suite: noise levels and their random stream.
+/// The accelerometer's σ by default (see [`SensorNoise::acceleration`]), m/s².
+pub const ACCELEROMETER_NOISE: f64 = 0.05;
+
+/// How far along the sensors' generator the accelerometer's numbers start, in 32-bit words.
+const ACCELEROMETER_OFFSET: u128 = 1 << 63;
+
+/// The sensor suite: noise levels and their random streams.
 #[derive(Debug, Clone)]
 pub struct Sensors {
     noise: SensorNoise,
     rng: ChaCha8Rng,
+    accelerometer: ChaCha8Rng,
 }
 
 impl Sensors {
-    /// Sensors drawing from `rng`.
+    /// Sensors drawing from `rng` (the accelerometer 2⁶³ words further along it).
     pub fn new(noise: SensorNoise, rng: ChaCha8Rng) -> Result<Self> {
         noise.validate()?;
-        Ok(Sensors { noise, rng })
+        let mut accelerometer = rng.clone();
+        accelerometer.set_word_pos(rng.get_word_pos().wrapping_add(ACCELEROMETER_OFFSET));
+        Ok(Sensors {
+            noise,
+            rng,
+            accelerometer,
+        })
+    }
+
+    /// The accelerometer's reading of the specific force `(a_x, a_y)` (m/s², body axes).
+    pub fn measure_acceleration(&mut self, specific_force: (f64, f64)) -> (f64, f64) {
+        let sigma = self.noise.acceleration;
+        let zx = standard_normal(&mut self.accelerometer);
+        let zy = standard_normal(&mut self.accelerometer);
+        (specific_force.0 + sigma * zx, specific_force.1 + sigma * zy)
     }
 
     /// Sensors of `trial` in a campaign seeded `seed` (the [`Stream::Sensors`] stream of
@@ -202,5 +233,31 @@ mod tests {
         };
         let err = Sensors::seeded(bad, 0, 0).unwrap_err();
         assert_eq!(err.argument(), Some("yaw_rate_noise"));
+        let bad = SensorNoise {
+            acceleration: f64::NAN,
+            ..SensorNoise::NONE
+        };
+        let err = Sensors::seeded(bad, 0, 0).unwrap_err();
+        assert_eq!(err.argument(), Some("acceleration_noise"));
+    }
+
+    #[test]
+    fn the_accelerometer_leaves_the_other_measurements_alone() {
+        // Reading the accelerometer between measurements changes none of them; its own noise
+        // has the stated spread.
+        let st = state();
+        let mut plain = Sensors::seeded(SensorNoise::PAPER, 4, 2).unwrap();
+        let mut with = Sensors::seeded(SensorNoise::PAPER, 4, 2).unwrap();
+        let n = 20_000;
+        let mut errors = Vec::with_capacity(2 * n);
+        for _ in 0..n {
+            assert_eq!(plain.measure(&st), with.measure(&st));
+            let (ax, ay) = with.measure_acceleration((1.0, -2.0));
+            errors.extend([ax - 1.0, ay + 2.0]);
+        }
+        let sd = (errors.iter().map(|e| e * e).sum::<f64>() / errors.len() as f64).sqrt();
+        assert!((sd / ACCELEROMETER_NOISE - 1.0).abs() < 4.0 / (2.0 * errors.len() as f64).sqrt());
+        let mut exact = Sensors::seeded(SensorNoise::NONE, 4, 2).unwrap();
+        assert_eq!(exact.measure_acceleration((1.0, -2.0)), (1.0, -2.0));
     }
 }

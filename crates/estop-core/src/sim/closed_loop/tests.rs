@@ -247,3 +247,53 @@ proptest! {
         prop_assert!(s.max_front_utilization < 1.0, "{:?}", s);
     }
 }
+
+#[test]
+fn the_friction_estimate_is_recorded_and_a_replan_follows_it_when_asked() {
+    // The drive-by-wire plant on a road of μ 0.3 at 15 m/s, the stop planned for μ 1 (friction-aware,
+    // MKZ): the hard braking shows the road within the first second, the trace carries the
+    // interval, and with replanning on the stop plans again for the bound (off by default).
+    let vehicle = Vehicle::mkz();
+    let options = StopOptions {
+        profile: Profile::FrictionAware,
+        vehicle,
+        ..StopOptions::default()
+    };
+    let plant = PlantParameters {
+        mu: 0.3,
+        ..PlantParameters::dbw(vehicle)
+    };
+    let run = |replan: FrictionReplan| {
+        let settings = LoopSettings {
+            friction_replan: replan,
+            ..LoopSettings::default()
+        };
+        let cl = ClosedLoop::new(&lane_change(), 15.0, &options, settings).unwrap();
+        let mut trace = cl.trace_buffer();
+        let s = cl
+            .simulate(&plant, SensorNoise::PAPER, 3, Some(&mut trace))
+            .unwrap();
+        (s, trace)
+    };
+    let (once, trace) = run(FrictionReplan::DEFAULT);
+    assert_eq!(once.replans, 0);
+    let bounded = trace
+        .samples
+        .iter()
+        .find(|x| x.friction.upper.is_some())
+        .expect("an upper bound");
+    assert!(bounded.time < 1.0, "first bounded at {}", bounded.time);
+    for x in &trace.samples {
+        assert!(x.friction.lower <= 0.3 * 1.02, "{:?}", x.friction);
+        assert!(
+            x.friction.upper.is_none_or(|u| u >= 0.3 - 0.01),
+            "{:?}",
+            x.friction
+        );
+    }
+    let (replanned, _) = run(FrictionReplan::ON);
+    assert!(replanned.replans >= 1, "{replanned:?}");
+    assert!(!replanned.timed_out);
+    // Replanning changes the stop; planning once is the loop as it was.
+    assert_ne!(replanned.stop_time, once.stop_time);
+}
