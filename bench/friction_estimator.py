@@ -11,7 +11,10 @@ utilisation ≥ 0.6 for 0.5 s, the share whose estimate lies within ±0.1 of μ 
 first such window, and by the end of the stop.
 
     python -m bench.friction_estimator OUT.json [--trials 200] [--speeds 13.4 15]
-        [--mus 0.3 0.5 0.7 0.9 1.0]
+        [--mus 0.3 0.5 0.7 0.9 1.0] [--loop core|gateway]
+
+With ``--loop gateway`` the shipped configuration's supervisor estimates from the DBW's Accel
+and BrakeInfo reports (``estop_supervisor::road``) in the gateway loop.
 """
 
 from __future__ import annotations
@@ -43,7 +46,7 @@ def first_window(t: np.ndarray, utilization: np.ndarray, level: float, hold: flo
     return None
 
 
-def trial(w: np.ndarray, speed: float, mu: float, index: int) -> dict[str, Any]:
+def trial(w: np.ndarray, speed: float, mu: float, index: int, loop: str) -> dict[str, Any]:
     result = estop.simulate(
         w,
         speed,
@@ -51,6 +54,7 @@ def trial(w: np.ndarray, speed: float, mu: float, index: int) -> dict[str, Any]:
         seed=1,
         plant=estop.RealisticPlant(mu_range=(mu, mu)),
         record_every=RECORD_EVERY,
+        loop=loop,
     )
     c = result.columns()
     t = c["t"]
@@ -89,10 +93,10 @@ def summarise(mu: float, rows: list[tuple[float, float, float]]) -> dict[str, An
     }
 
 
-def run(speed: float, mu: float, trials: int) -> dict[str, Any]:
+def run(speed: float, mu: float, trials: int, loop: str) -> dict[str, Any]:
     w = estop.scenarios.lane_change()
     started = time.perf_counter()
-    results = [trial(w, speed, mu, i) for i in range(trials)]
+    results = [trial(w, speed, mu, i, loop) for i in range(trials)]
     windows = [r["window_estimate"] for r in results if r["window_estimate"] is not None]
     windowed = [r for r in results if r["window_estimate"] is not None]
     at_window = [abs(e - mu) <= 0.1 for e in windows if np.isfinite(e)]
@@ -100,6 +104,7 @@ def run(speed: float, mu: float, trials: int) -> dict[str, Any]:
     return {
         "speed": speed,
         "mu": mu,
+        "loop": loop,
         "trials": trials,
         "at": {str(tau): summarise(mu, [r["at"][tau] for r in results]) for tau in TIMES},
         "final": summarise(mu, [r["final"] for r in results]),
@@ -116,11 +121,12 @@ def main() -> None:
     parser.add_argument("--trials", type=int, default=200)
     parser.add_argument("--speeds", type=float, nargs="+", default=[13.4, 15.0])
     parser.add_argument("--mus", type=float, nargs="+", default=[0.3, 0.5, 0.7, 0.9, 1.0])
+    parser.add_argument("--loop", choices=("core", "gateway"), default="core")
     args = parser.parse_args()
     rows = []
     for speed in args.speeds:
         for mu in args.mus:
-            row = run(speed, mu, args.trials)
+            row = run(speed, mu, args.trials, args.loop)
             rows.append(row)
             f = row["final"]
             print(

@@ -120,6 +120,18 @@ def test_the_loop_records_the_interval_and_the_paper_plant_shows_nothing() -> No
     assert np.all(np.isnan(paper["mu_estimate"]))
 
 
+def test_the_gateway_learns_the_road_from_its_reports() -> None:
+    # The gateway loop: the supervisor reads the DBW's Accel and BrakeInfo reports.
+    w = estop.scenarios.lane_change()
+    wet = estop.simulate(
+        w, 15.0, plant=estop.RealisticPlant(mu_range=(0.3, 0.3)), trial=1, loop="gateway"
+    )
+    upper = wet.columns()["mu_upper"]
+    bounded = np.isfinite(upper)
+    assert bounded.any()
+    assert np.all(upper[bounded] >= 0.3 - 0.01)
+
+
 def test_the_accelerometer_has_its_own_noise_stream() -> None:
     plant = estop.Plant(MKZ, speed=10.0)
     quiet = estop.Sensors(3, acceleration_noise=0.0)

@@ -12,8 +12,8 @@
 //! * Rules (the modules' watchdog): each command's COUNT goes up by one, EN never drops while
 //!   moving, IGNORE is never set, and no enabled module goes [`DBW_COMMAND_TIMEOUT`] without a
 //!   command while moving. Breaches are counted in [`DbwFaults`].
-//! * Reports: WheelSpeed and Gyro, the brake, throttle and steering reports and GearReport,
-//!   from a measurement (their noise) and the modules' state.
+//! * Reports: WheelSpeed and Gyro, Accel and BrakeInfo, the brake, throttle and steering
+//!   reports and GearReport, from a measurement (their noise) and the modules' state.
 
 use estop_core::Vehicle;
 use estop_core::control::Measurement;
@@ -23,7 +23,8 @@ use estop_supervisor::codec::dbw_command::{
     BrakeCmd, BrakeCmdType, GearCmd, SteeringCmd, ThrottleCmd, ThrottleCmdType,
 };
 use estop_supervisor::codec::dbw_report::{
-    BrakeReport, GearReport, Gyro, ModuleFlags, SteeringReport, ThrottleReport, WheelSpeed,
+    Accel, BrakeInfo, BrakeReport, GearReport, Gyro, ModuleFlags, SteeringReport, ThrottleReport,
+    WheelSpeed,
 };
 use estop_supervisor::codec::{Gear, Message};
 
@@ -40,6 +41,10 @@ const STANDSTILL: f64 = 0.05;
 const MAX_GYRO: f64 = 6.5534;
 /// Largest |wheel speed| WheelSpeed carries, rad/s.
 const MAX_WHEEL: f64 = 327.67;
+/// Largest |specific force| Accel carries, m/s².
+const MAX_ACCEL: f64 = 327.67;
+/// Largest brake torque BrakeInfo carries, N·m.
+const MAX_BRAKE_INFO_TORQUE: f64 = 16_380.0;
 /// Largest |steering-wheel angle| SteeringReport carries, rad.
 const MAX_REPORTED_ANGLE: f64 = 3276.7 * std::f64::consts::PI / 180.0;
 
@@ -227,6 +232,24 @@ impl Dbw {
             yaw_rate: m.yaw_rate.clamp(-MAX_GYRO, MAX_GYRO),
         };
         [wheels.encode(), gyro.encode()]
+            .into_iter()
+            .filter_map(Result::ok)
+            .collect()
+    }
+
+    /// Accel from the accelerometer's `reading` (a_x, a_y, m/s²) and BrakeInfo with the
+    /// brakes' applied torque in `state` (its wheel torque's braking part).
+    pub fn motion_frames(&self, reading: (f64, f64), state: &PlantState) -> Vec<CanFrame> {
+        let accel = Accel {
+            longitudinal: reading.0.clamp(-MAX_ACCEL, MAX_ACCEL),
+            lateral: reading.1.clamp(-MAX_ACCEL, MAX_ACCEL),
+            vertical: 0.0,
+        };
+        let brake = BrakeInfo {
+            torque_actual: (-state.wheel_torque).clamp(0.0, MAX_BRAKE_INFO_TORQUE),
+            ..BrakeInfo::default()
+        };
+        [accel.encode(), brake.encode()]
             .into_iter()
             .filter_map(Result::ok)
             .collect()

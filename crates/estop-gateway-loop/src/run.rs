@@ -495,9 +495,17 @@ impl GatewayLoop {
                 }
             }
             if sources.wheel.due(now) {
-                let (_, m) = measure(&mut car, &dbw, sensors)?;
+                let (state, m) = measure(&mut car, &dbw, sensors)?;
                 for f in dbw.wheel_frames(&m) {
                     bus.send(now, Receiver::Gateway(Bus::Vehicle), f);
+                }
+                // The accelerometer and the brakes' torque at the same rate (once the car is
+                // the plant's: before, the autonomy drives it on rails).
+                if let Some(force) = car.plant.as_ref().map(Plant::specific_force) {
+                    let reading = sensors.measure_acceleration(force);
+                    for f in dbw.motion_frames(reading, &state) {
+                        bus.send(now, Receiver::Gateway(Bus::Vehicle), f);
+                    }
                 }
             }
             if sources.report.due(now) {
@@ -573,8 +581,7 @@ impl GatewayLoop {
                         command,
                         lateral_error: -sin * d.x + cos * d.y,
                         heading_error: estop_core::angle::wrap_angle(state.heading - point.heading),
-                        // The supervisor does not estimate the road's friction (yet).
-                        friction: estop_core::estimation::FrictionEstimate::UNKNOWN,
+                        friction: sup.road_estimate(),
                     };
                     if summary.add(&sample, tolerance) {
                         off_path += 1;

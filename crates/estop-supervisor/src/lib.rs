@@ -3,7 +3,8 @@
 //! The decision logic of estop's inline CAN gateway (section 5.1 of the specification paper),
 //! pure like estop-core: the DBW and estop frames ([`codec`], [`frame`]), the deny-by-default
 //! forwarding rules ([`rules`]), the measurement and SafePath intake ([`measurement`],
-//! [`safe_path`]), the planning jobs ([`planning`]), the stop controllers ([`stop`]), their
+//! [`safe_path`]), the planning jobs ([`planning`]), the stop controllers ([`stop`]), what a
+//! stop learns about the road ([`road`]), their
 //! [`settings`] and the configuration schema they are read from ([`config`]), and the sans-IO
 //! state machine that ties them together ([`supervisor`]).
 //!
@@ -17,6 +18,7 @@ pub mod config;
 pub mod frame;
 pub mod measurement;
 pub mod planning;
+pub mod road;
 pub mod rules;
 pub mod safe_path;
 pub mod settings;

@@ -176,3 +176,45 @@ fn the_journal_replays_bit_for_bit() {
     assert!(logged.len() > 1000);
     assert_eq!(sent, logged);
 }
+
+#[test]
+fn the_supervisor_learns_the_road_from_the_dbw_reports() {
+    // A road of μ 0.3 at 15 m/s: the Accel and BrakeInfo reports the loop now sends let the
+    // supervisor bound μ within the first second, and the bound holds; on a dry road it never
+    // bounds it (the tyres stay far from their limit).
+    let g = gateway_loop(15.0, GatewayLoopSettings::default());
+    let icy = TrialDraw {
+        plant: PlantParameters {
+            mu: 0.3,
+            ..PlantParameters::dbw(Vehicle::mkz())
+        },
+        ..draw(15.0)
+    };
+    let mut trace = Trace::default();
+    let mut sensors = Sensors::seeded(icy.noise, 1, 0).unwrap();
+    g.run(&icy, &mut sensors, Some(&mut trace), None).unwrap();
+    let first = trace
+        .samples
+        .iter()
+        .find(|s| s.friction.upper.is_some())
+        .expect("an upper bound");
+    assert!(
+        (0.0..1.0).contains(&first.time),
+        "first bounded at {}",
+        first.time
+    );
+    for s in &trace.samples {
+        assert!(s.friction.lower <= 0.3 * 1.02, "{:?}", s.friction);
+        assert!(
+            s.friction.upper.is_none_or(|u| u >= 0.3 - 0.01),
+            "{:?}",
+            s.friction
+        );
+    }
+    let mut dry = Trace::default();
+    let mut sensors = Sensors::seeded(INS_NOISE, 1, 0).unwrap();
+    g.run(&draw(15.0), &mut sensors, Some(&mut dry), None)
+        .unwrap();
+    assert!(dry.samples.iter().all(|s| s.friction.upper.is_none()));
+    assert!(dry.samples.iter().any(|s| s.friction.lower > 0.2));
+}

@@ -71,16 +71,18 @@ use std::collections::VecDeque;
 use std::time::Duration;
 
 use estop_core::control::Command;
+use estop_core::estimation::FrictionEstimate;
 
 use crate::codec::Gear;
 use crate::codec::Message;
-use crate::codec::dbw_report::{GearReport, Gyro, SteeringReport, WheelSpeed};
+use crate::codec::dbw_report::{Accel, BrakeInfo, GearReport, Gyro, SteeringReport, WheelSpeed};
 use crate::codec::estop::{Cause, EstopReset, EstopStatus, EstopTrigger, PlanSource, StateCode};
 use crate::codec::pose::{Pose, PoseMotion};
 use crate::codec::safe_path::{SafePathHeader, SafePathPoint};
 use crate::frame::{Bus, CanFrame};
 use crate::measurement::MeasurementState;
 use crate::planning::{PlanOutcome, PlanRequest};
+use crate::road::RoadEstimate;
 use crate::rules::{self, Mode, Verdict};
 use crate::safe_path::WorldPath;
 use crate::stop::{NoTracker, TrackerFactory};
@@ -256,6 +258,7 @@ pub struct Supervisor {
     state: State,
     cause: Cause,
     meas: MeasurementState,
+    road: RoadEstimate,
     watchdog: Watchdog,
     scheduler: PlanScheduler,
     takeover: Takeover,
@@ -293,11 +296,13 @@ impl Supervisor {
             settings.vehicle.wheel_radius,
             settings.vehicle.steering_ratio,
         );
+        let road = RoadEstimate::new(settings.vehicle, settings.measurement_max_age);
         Ok(Supervisor {
             s: settings,
             state: State::Passive,
             cause: Cause::None,
             meas,
+            road,
             watchdog: Watchdog::default(),
             scheduler: PlanScheduler::default(),
             takeover: Takeover::new(tracker),
@@ -306,6 +311,12 @@ impl Supervisor {
             status_counter: 0,
             out: VecDeque::new(),
         })
+    }
+
+    /// What the running stop has learnt about the road's friction (unknown in PASSIVE; see
+    /// [`crate::road`]).
+    pub fn road_estimate(&self) -> FrictionEstimate {
+        self.road.estimate()
     }
 
     /// The settings.
@@ -572,6 +583,16 @@ impl Supervisor {
                     self.meas.gyro(now, &g);
                 }
             }
+            (Bus::Vehicle, Accel::ID) => {
+                if let Ok(a) = Accel::decode(frame) {
+                    self.road.accel(now, &a, &self.meas);
+                }
+            }
+            (Bus::Vehicle, BrakeInfo::ID) => {
+                if let Ok(b) = BrakeInfo::decode(frame) {
+                    self.road.brake_info(now, &b);
+                }
+            }
             (Bus::Vehicle, GearReport::ID) => {
                 if let Ok(g) = GearReport::decode(frame) {
                     self.takeover.set_parked(g.state == Gear::Park);
@@ -629,6 +650,7 @@ impl Supervisor {
         }
         self.state = State::Active;
         self.cause = cause;
+        self.road.start(now);
         self.update_silence();
         let decision =
             self.scheduler
@@ -748,6 +770,7 @@ impl Supervisor {
             return;
         }
         self.state = State::Passive;
+        self.road.stop();
         self.cause = Cause::None;
         self.takeover.release();
         self.scheduler.end_stop();
