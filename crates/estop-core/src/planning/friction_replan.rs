@@ -49,12 +49,12 @@ impl FrictionReplan {
     };
 
     /// The default: planned once at the trigger (the paper's stop). Measured on the realistic
-    /// campaign (μ drawn in 0.5-1.0, the default law, 300 trials per row,
-    /// `examples/friction_replan.rs`), replanning changed failures from 40 to 44 (constant),
-    /// 0 to 0 (friction-aware) and 0 to 0 (optimal) at 13.4 m/s and from 120 to 119, 10 to 10
-    /// and 5 to 8 at 15 m/s: the tyres show the road's limit during the lane change, too late
-    /// for a new speed profile to matter. Until a replan is shown to help, the stop keeps its
-    /// plan.
+    /// campaign (the default law, 500 trials per row, `examples/friction_replan.rs`; the table
+    /// in RELIABILITY.md), replanning changed no outcome for the better beyond a few trials
+    /// and some for the worse: on μ 0.5-1.0 at 15 m/s 196 → 196 (constant), 19 → 18
+    /// (friction-aware), 12 → 16 (optimal); on 0.3-0.5 at 13.4 m/s the optimal profile's
+    /// 269 → 313. The tyres show the road's limit during the lane change, too late for a new
+    /// speed profile to matter. Until a replan is shown to help, the stop keeps its plan.
     pub const DEFAULT: Self = FrictionReplan {
         enabled: false,
         ..Self::ON
